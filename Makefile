@@ -1,0 +1,41 @@
+# make demo / make test / make bench: each bootstraps .venv and the system library itself.
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench lint clean syslibs
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(VENV)/bin/python
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+# Open3D needs libusb-1.0 to import; install it when missing (root), else say what to run.
+syslibs:
+	@if ! ldconfig -p | grep -q 'libusb-1.0.so.0'; then \
+	  if [ "$$(id -u)" = "0" ]; then \
+	    echo "installing libusb-1.0-0 (needed by Open3D)"; \
+	    (apt-get update -qq && apt-get install -y -qq libusb-1.0-0) >/dev/null; \
+	  else \
+	    echo "Open3D needs libusb-1.0: run 'sudo apt-get install libusb-1.0-0', then retry"; exit 1; \
+	  fi; \
+	fi
+
+demo: $(STAMP) syslibs
+	$(VENV)/bin/fgplan demo --out out/demo
+
+test: $(STAMP) syslibs
+	$(PY) -m pytest -q -m "not benchmark" --benchmark-disable
+
+bench: $(STAMP) syslibs
+	$(PY) -m pytest -q tests/test_benchmarks.py --benchmark-only --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check factorgraph_planner factors tests examples
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .benchmarks

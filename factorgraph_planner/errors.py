@@ -1,0 +1,17 @@
+"""Errors raised at the user: each names the file, the field and the reason."""
+
+from __future__ import annotations
+
+
+class PlannerInputError(ValueError):
+    """Bad input (a scene, a trajectory, a demonstration file): names where and why.
+
+    The CLI turns it into exit status 2 and a one-line message, never a traceback.
+    """
+
+    def __init__(self, reason: str, *, file: str | None = None, field: str | None = None):
+        self.reason = reason
+        self.file = file
+        self.field = field
+        where = ": ".join(part for part in (file, field) if part)
+        super().__init__(f"{where}: {reason}" if where else reason)

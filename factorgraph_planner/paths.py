@@ -1,0 +1,22 @@
+"""Where the real datasets and the on-disk caches live."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def data_dir() -> Path:
+    """The shared datasets: $FGP_DATA_DIR, else ../shared/data beside the repository."""
+    env = os.environ.get("FGP_DATA_DIR")
+    return Path(env) if env else REPO_ROOT.parent / "shared" / "data"
+
+
+def cache_dir() -> Path:
+    """Cache for fitted body spheres: $FGP_CACHE_DIR, else ~/.cache/factorgraph_planner."""
+    env = os.environ.get("FGP_CACHE_DIR")
+    path = Path(env) if env else Path.home() / ".cache" / "factorgraph_planner"
+    path.mkdir(parents=True, exist_ok=True)
+    return path

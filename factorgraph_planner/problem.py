@@ -1,0 +1,336 @@
+"""A reach as MAP inference: support states, factor families, GTSAM optimization.
+
+`TrajectoryProblem.from_scene(scene)` builds the default families (GP prior, start and
+goal-velocity priors, reach, obstacle clearance, joint and velocity limits); `add` takes
+a family of the user's own; `solve` optimizes with GTSAM (Levenberg-Marquardt by default),
+GP-interpolates the dense trajectory and verifies it on the exact geometry.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.ik import solve_position_ik
+from factorgraph_planner.kinematics import BatchedKinematics
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import Scene
+from factorgraph_planner.spheres import BodySpheres, fit_body_spheres, self_collision_sphere_pairs
+from factorgraph_planner.trajectory import Trajectory
+from factorgraph_planner.world import CheckReport, World
+from factors import (
+    FactorFamily,
+    GoalVelocity,
+    GPPrior,
+    JointLimits,
+    ObstacleClearance,
+    Reach,
+    SelfCollision,
+    StartState,
+    TrajectoryContext,
+    VelocityLimits,
+    build_graph,
+)
+from factors.gp import interpolate
+
+DEFAULT_WEIGHTS: dict[str, float] = {
+    "gp_prior": 1.0,
+    "start_state": 1e8,
+    "goal_velocity": 1e4,
+    "reach": 1e7,
+    "obstacle": 1e5,
+    "joint_limits": 1e5,
+    "velocity_limits": 1e4,
+    "self_collision": 1e5,
+}
+
+OPTIMIZERS = ("lm", "dogleg", "gn")
+
+# task-space detours (metres, root frame) tried as via points when the straight line fails
+_VIA_OFFSETS = np.array([
+    [0.0, 0.0, 0.0], [0.15, 0.0, 0.10], [0.0, 0.0, 0.15], [0.15, 0.0, 0.0],
+    [0.0, -0.15, 0.10], [0.0, 0.15, 0.10], [-0.10, 0.0, 0.15], [0.20, 0.0, 0.20],
+])
+
+
+@dataclass
+class PlanResult:
+    """A plan: the dense trajectory, its exact verification and a report (JSON-ready)."""
+
+    trajectory: Trajectory
+    support_times: np.ndarray
+    support_states: np.ndarray
+    check: CheckReport
+    report: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True only if the exact World check passed."""
+        return self.check.success
+
+
+class TrajectoryProblem:
+    """Support states over a time grid, a set of factor families, and how to solve them.
+
+    Frames: positions in the robot's root frame; states x = [q; qd] (rad, rad/s) in the
+    scene's joint order.
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        robot: Robot | None = None,
+        world: World | None = None,
+        spheres: BodySpheres | None = None,
+        support_states: int | None = None,
+        qc: float = 1.0,
+        interp_per_interval: int = 8,
+    ):
+        self.scene = scene
+        self.robot = robot or Robot.from_spec(scene.robot)
+        self.world = world or World(scene, self.robot)
+        self.kinematics: BatchedKinematics = self.world.kin
+        self.spheres = spheres or fit_body_spheres(self.robot)
+        self._body_spheres: BodySpheres | None = None
+        K = support_states or scene.planning.support_states
+        if K < 3:
+            raise PlannerInputError("at least 3 support states", field="planning.support_states")
+        times = np.linspace(0.0, scene.planning.duration, K)
+        self.context = TrajectoryContext(times, self.robot.nq, np.full(self.robot.nq, qc),
+                                         interp_per_interval)
+        self.keys = [gtsam.symbol("x", i) for i in range(K)]
+        self.families: list[FactorFamily] = []
+        self.q_start = np.asarray(scene.robot.start, float)
+        self.target = np.asarray(scene.target.position, float)
+
+    # --- composition ---------------------------------------------------------------------
+    @classmethod
+    def from_scene(
+        cls,
+        scene: Scene,
+        obstacles: bool = True,
+        weights: dict[str, float] | None = None,
+        **kwargs,
+    ) -> TrajectoryProblem:
+        """The default problem of a scene: every family at its default (or given) weight."""
+        problem = cls(scene, **kwargs)
+        problem.world.validate_start()
+        w = DEFAULT_WEIGHTS | (weights or {})
+        unknown = set(weights or {}) - set(DEFAULT_WEIGHTS)
+        if unknown:
+            raise PlannerInputError(f"unknown factor families {sorted(unknown)}", field="weights")
+        robot, kin = problem.robot, problem.kinematics
+        problem.add(GPPrior(weight=w["gp_prior"]))
+        problem.add(StartState(problem.q_start, weight=w["start_state"]))
+        problem.add(GoalVelocity(weight=w["goal_velocity"]))
+        jid, pt = kin.frame_point(robot.end_effector)
+        problem.add(Reach(kin, jid, pt, problem.target, weight=w["reach"]))
+        if obstacles and problem.world.obstacles:
+            sp = problem.spheres
+            problem.add(ObstacleClearance(
+                kin, problem.world.field, sp.joint_ids, sp.centres, sp.radii,
+                epsilon=scene.planning.clearance + 0.005, weight=w["obstacle"],
+            ))
+        if w["self_collision"] > 0:
+            problem.add(problem.self_collision_family(weight=w["self_collision"]))
+        problem.add(JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]))
+        problem.add(VelocityLimits(robot.velocity_limit, weight=w["velocity_limits"]))
+        return problem
+
+    def self_collision_family(self, weight: float, epsilon: float = 0.01) -> SelfCollision:
+        """Self-collision on spheres of every link (moving and fixed) for the link pairs the
+        World checks. A sphere pair already closer than `epsilon` at the start (the sphere
+        model overlaps there, the meshes do not) may not get closer than it is there."""
+        robot = self.robot
+        body = fit_body_spheres(robot, robot.links)
+        link_pairs = [(self.world.links[a].name, self.world.links[b].name) for a, b in self.world.self_pairs]
+        pairs = self_collision_sphere_pairs(body, link_pairs, self.kinematics, robot.lower, robot.upper,
+                                            margin=0.0, cache_key=robot.fingerprint)
+        c = self.kinematics.point_positions(self.q_start[None], body.joint_ids, body.centres)[0]
+        gap = (np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
+               - body.radii[pairs[:, 0]] - body.radii[pairs[:, 1]])
+        eps = np.minimum(epsilon, gap - 0.005)
+        return SelfCollision(self.kinematics, body.joint_ids, body.centres, body.radii, pairs,
+                             epsilon=eps, weight=weight)
+
+    def add(self, family: FactorFamily) -> FactorFamily:
+        """Add a factor family (it is bound to this problem's time grid)."""
+        if any(f.name == family.name for f in self.families):
+            raise ValueError(f"a family named {family.name!r} is already in the problem")
+        family.bind(self.context)
+        self.families.append(family)
+        return family
+
+    def remove(self, name: str) -> None:
+        """Drop the family called `name`."""
+        self.families = [f for f in self.families if f.name != name]
+
+    def family(self, name: str) -> FactorFamily:
+        """The family called `name`."""
+        for f in self.families:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+    # --- costs ---------------------------------------------------------------------------
+    def cost_by_family(self, X: np.ndarray) -> dict[str, float]:
+        """Weighted cost of each family at support states X (K, 2n)."""
+        return {f.name: f.weighted_cost(X) for f in self.families}
+
+    def total_cost(self, X: np.ndarray) -> float:
+        """Sum of the weighted costs."""
+        return float(sum(self.cost_by_family(X).values()))
+
+    # --- initialization ------------------------------------------------------------------
+    def goal_configuration(self, q_seed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
+        """IK configuration reaching the target from `q_seed` (default: the start)."""
+        r = self.robot
+        return solve_position_ik(self.kinematics, r.end_effector, self.target,
+                                 self.q_start if q_seed is None else q_seed, r.lower, r.upper)
+
+    def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
+        """Support states (K, 2n) of the piecewise-linear joint path through waypoints."""
+        times = self.context.times
+        q = np.stack([np.interp(times, t_way, q_way[:, j]) for j in range(q_way.shape[1])], axis=1)
+        qd = np.gradient(q, times, axis=0)
+        qd[0] = 0.0
+        qd[-1] = 0.0
+        return np.hstack([q, qd])
+
+    def straight_line(self, q_goal: np.ndarray) -> np.ndarray:
+        """Support states of the straight line in joint space, start to q_goal."""
+        T = self.scene.planning.duration
+        return self.states_from_waypoints(np.array([0.0, T]), np.stack([self.q_start, q_goal]))
+
+    def initial_candidates(self) -> list[tuple[str, np.ndarray]]:
+        """Straight line and via-point initializations, cheapest (sphere-model cost) first."""
+        q_goal, _ = self.goal_configuration()
+        T = self.scene.planning.duration
+        hand0 = self.robot.frame_position(self.q_start)
+        mid = 0.5 * (hand0 + self.target)
+        cands = [("straight line", self.straight_line(q_goal))]
+        for off in _VIA_OFFSETS[1:]:
+            q_via, _ = solve_position_ik(self.kinematics, self.robot.end_effector, mid + off,
+                                         self.q_start, self.robot.lower, self.robot.upper)
+            q_end, _ = self.goal_configuration(q_via)
+            X = self.states_from_waypoints(np.array([0.0, T / 2, T]), np.stack([self.q_start, q_via, q_end]))
+            cands.append((f"via {np.round(mid + off, 3).tolist()}", X))
+        costs = [self.total_cost(X) for _, X in cands]
+        return [cands[i] for i in np.argsort(costs, kind="stable")]
+
+    # --- inference -----------------------------------------------------------------------
+    def optimize(
+        self, X0: np.ndarray, optimizer: str = "lm", max_iterations: int = 100
+    ) -> tuple[np.ndarray, int, gtsam.NonlinearFactorGraph]:
+        """MAP support states from X0 with GTSAM; returns (X, iterations, graph)."""
+        if optimizer not in OPTIMIZERS:
+            raise PlannerInputError(f"unknown optimizer {optimizer!r}; one of {OPTIMIZERS}",
+                                    field="planning.optimizer")
+        graph, _ = build_graph(self.families, self.keys, X0)
+        values = gtsam.Values()
+        for k, x in zip(self.keys, X0):
+            values.insert(k, x)
+        if optimizer == "lm":
+            params = gtsam.LevenbergMarquardtParams()
+            params.setMaxIterations(max_iterations)
+            params.setRelativeErrorTol(1e-6)
+            params.setAbsoluteErrorTol(1e-8)
+            opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        elif optimizer == "dogleg":
+            params = gtsam.DoglegParams()
+            params.setMaxIterations(max_iterations)
+            params.setRelativeErrorTol(1e-6)
+            opt = gtsam.DoglegOptimizer(graph, values, params)
+        else:
+            params = gtsam.GaussNewtonParams()
+            params.setMaxIterations(max_iterations)
+            params.setRelativeErrorTol(1e-6)
+            opt = gtsam.GaussNewtonOptimizer(graph, values, params)
+        result = opt.optimize()
+        X = np.array([result.atVector(k) for k in self.keys])
+        return X, int(opt.iterations()), graph
+
+    def dense(self, X: np.ndarray, steps: int | None = None) -> Trajectory:
+        """GP interpolation of support states X to `steps` evenly spaced times."""
+        steps = steps or self.scene.planning.steps
+        t = np.linspace(0.0, self.scene.planning.duration, steps)
+        S = interpolate(self.context.times, X, t, self.context.qc)
+        n = self.robot.nq
+        return Trajectory(t, S[:, :n], S[:, n:], tuple(self.robot.joint_names))
+
+    def solve(
+        self,
+        optimizer: str | None = None,
+        initial: np.ndarray | Trajectory | None = None,
+        max_attempts: int = 4,
+        progress: Callable[[str], None] | None = None,
+    ) -> PlanResult:
+        """Optimize, interpolate and verify. Tries initializations in order of their
+        sphere-model cost until one verifies (at most `max_attempts`); a given `initial`
+        (support states (K, 2n) or a Trajectory) is used alone."""
+        optimizer = optimizer or self.scene.planning.optimizer
+        t0 = time.perf_counter()
+        if initial is not None:
+            if isinstance(initial, Trajectory):
+                X0 = self.states_from_waypoints(initial.t, initial.q)
+            else:
+                X0 = np.asarray(initial, float)
+            if X0.shape != (self.context.n_states, self.context.state_dim):
+                raise PlannerInputError(
+                    f"initial states must be {(self.context.n_states, self.context.state_dim)}, "
+                    f"got {X0.shape}")
+            candidates = [("given", X0)]
+        else:
+            candidates = self.initial_candidates()[:max_attempts]
+        solve_time, check_time, iterations = time.perf_counter() - t0, 0.0, 0
+        best = None
+        for attempt, (label, X0) in enumerate(candidates):
+            if progress:
+                progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
+            t1 = time.perf_counter()
+            X, its, _ = self.optimize(X0, optimizer)
+            traj = self.dense(X)
+            solve_time += time.perf_counter() - t1
+            iterations += its
+            t2 = time.perf_counter()
+            check = self.world.check(traj.t, traj.q)
+            check_time += time.perf_counter() - t2
+            cost = self.total_cost(X)
+            if best is None or (check.success, -cost) > (best[2].success, -best[3]):
+                best = (X, traj, check, cost, label, attempt + 1)
+            if check.success:
+                break
+        X, traj, check, cost, label, attempt = best
+        q = traj.q
+        report = check.as_dict() | {
+            "solve_time_s": solve_time,
+            "verify_time_s": check_time,
+            "iterations": iterations,
+            "attempts": attempt,
+            "initialization": label,
+            "optimizer": optimizer,
+            "support_states": self.context.n_states,
+            "steps": len(traj.t),
+            "final_cost": cost,
+            "cost_by_family": self.cost_by_family(X),
+            "torso_excursion_rad": _torso_excursion(self.robot.joint_names, q),
+            "jerk_rms": traj.jerk_rms(),
+        }
+        _, ik_err = self.goal_configuration()
+        if not check.success and ik_err > self.scene.target.tolerance:
+            report["reason"] = (
+                f"target unreachable: the closest IK solution is {ik_err:.3f} m away; "
+                + (report["reason"] or ""))
+        return PlanResult(traj, self.context.times.copy(), X, check, report)
+
+
+def _torso_excursion(names: list[str], q: np.ndarray) -> float:
+    cols = [i for i, n in enumerate(names) if n.startswith("torso")]
+    if not cols:
+        return 0.0
+    return float(np.abs(q[:, cols] - q[:1, cols]).max())

@@ -1,0 +1,206 @@
+"""The robot: a pinocchio model reduced to the planned joints, its limits and link geometry.
+
+Frames: everything is expressed in the model's root frame (for the iCub `root_link`: x
+backward, y to the robot's right, z up). Units: metres, radians, seconds.
+Style follows pinocchio: an immutable `model` plus a scratch `data`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.scene import RobotSpec
+
+
+def resolve_urdf(model_name: str | None, urdf: Path | None) -> tuple[Path, list[str]]:
+    """The URDF file and the package directories that resolve its `package://` paths."""
+    if urdf is not None:
+        urdf = Path(urdf)
+        if not urdf.is_file():
+            raise PlannerInputError(f"URDF {urdf} not found", field="robot.urdf")
+        # package://NAME/... is looked up in the ancestors of the URDF file
+        return urdf, [str(p) for p in urdf.resolve().parents]
+    import icub_models
+
+    names = icub_models.get_robot_names()
+    if model_name not in names:
+        raise PlannerInputError(
+            f"unknown icub-models model {model_name!r}; known: {', '.join(sorted(names))}",
+            field="robot.model",
+        )
+    path = Path(icub_models.get_model_file(model_name))
+    # share/iCub/robots/<name>/model.urdf; meshes are package://iCub/meshes/...
+    share = path.parents[3]
+    return path, [str(share)]
+
+
+@dataclass(frozen=True)
+class LinkGeometry:
+    """A collision mesh of one link, vertices in the frame of its parent joint (metres)."""
+
+    name: str
+    joint_id: int  # joint of the reduced model that carries it (0: the fixed root)
+    joint_M_geom: pin.SE3
+    mesh: trimesh.Trimesh  # already in the joint frame (placement and scale applied)
+
+
+class Robot:
+    """A robot model reduced to `joints`; other joints locked at `fixed` (default 0 rad).
+
+    Gives forward kinematics and Jacobians of any frame (`LOCAL_WORLD_ALIGNED`: linear
+    velocity of the frame origin in the root frame), position limits from the URDF,
+    velocity limits from the scene and the collision meshes of every link.
+    """
+
+    def __init__(
+        self,
+        joints: list[str],
+        *,
+        model: str | None = "iCubGazeboV2_5",
+        urdf: Path | None = None,
+        fixed: dict[str, float] | None = None,
+        velocity_limits: list[float] | None = None,
+        end_effector: str = "l_hand",
+    ):
+        self.urdf_path, self.package_dirs = resolve_urdf(model, urdf)
+        full = pin.buildModelFromUrdf(str(self.urdf_path))
+        fixed = dict(fixed or {})
+        for i, name in enumerate(joints):
+            if not full.existJointName(name):
+                raise PlannerInputError(
+                    f"unknown joint {name!r} (not in {self.urdf_path.name})",
+                    field=f"robot.joints.{i}",
+                )
+            if full.joints[full.getJointId(name)].nq != 1:
+                raise PlannerInputError(
+                    f"joint {name!r} is not a 1-dof joint", field=f"robot.joints.{i}"
+                )
+        for name in fixed:
+            if not full.existJointName(name):
+                raise PlannerInputError(f"unknown joint {name!r}", field=f"robot.fixed.{name}")
+        q_lock = pin.neutral(full)
+        for name, value in fixed.items():
+            q_lock[full.idx_qs[full.getJointId(name)]] = value
+        locked = [full.getJointId(n) for n in full.names[1:] if n not in joints]
+        geom_full = pin.buildGeomFromUrdf(
+            full, str(self.urdf_path), pin.GeometryType.COLLISION, package_dirs=self.package_dirs
+        )
+        self.model, self.collision_model = pin.buildReducedModel(full, geom_full, locked, q_lock)
+        self.data = self.model.createData()
+        self.full_model = full
+        self.q_locked = q_lock
+        self.joint_names = list(joints)
+        # reduced model keeps joint order of the URDF tree; map scene order <-> model order
+        model_order = [self.model.getJointId(n) for n in joints]
+        self._idx = np.array([self.model.idx_qs[j] for j in model_order])
+        self.nq = len(joints)
+        if not self.model.existFrame(end_effector):
+            raise PlannerInputError(
+                f"unknown frame {end_effector!r} (not in {self.urdf_path.name})",
+                field="robot.end_effector",
+            )
+        self.end_effector = end_effector
+        self.lower = self.model.lowerPositionLimit[self._idx].copy()
+        self.upper = self.model.upperPositionLimit[self._idx].copy()
+        vel = velocity_limits if velocity_limits is not None else [1.0] * self.nq
+        self.velocity_limit = np.asarray(vel, dtype=float)
+        self.fingerprint = hashlib.sha1(
+            self.urdf_path.read_bytes()
+            + repr((sorted(joints), sorted(fixed.items()))).encode()
+        ).hexdigest()[:16]
+        self._links: list[LinkGeometry] | None = None
+
+    @classmethod
+    def from_spec(cls, spec: RobotSpec) -> Robot:
+        """The robot a scene's `robot:` section describes."""
+        return cls(
+            spec.joints,
+            model=None if spec.urdf else spec.model,
+            urdf=spec.urdf,
+            fixed=spec.fixed,
+            velocity_limits=spec.velocity_limits(),
+            end_effector=spec.end_effector,
+        )
+
+    # --- configuration order -------------------------------------------------------------
+    def to_model_q(self, q: np.ndarray) -> np.ndarray:
+        """Scene-order joint vector (radians) -> the reduced model's configuration vector."""
+        out = np.empty(self.model.nq)
+        out[self._idx] = q
+        return out
+
+    def from_model_v(self, v: np.ndarray) -> np.ndarray:
+        """Columns/entries in the reduced model's order -> scene order (last axis)."""
+        return v[..., self._idx]
+
+    # --- kinematics ----------------------------------------------------------------------
+    def frame_placement(self, q: np.ndarray, frame: str | None = None) -> pin.SE3:
+        """root_M_frame at configuration q (scene order)."""
+        fid = self.model.getFrameId(frame or self.end_effector)
+        pin.framesForwardKinematics(self.model, self.data, self.to_model_q(q))
+        return self.data.oMf[fid]
+
+    def frame_position(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """Origin of `frame` in the root frame (metres)."""
+        return self.frame_placement(q, frame).translation.copy()
+
+    def frame_jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """6 x n Jacobian of `frame`, LOCAL_WORLD_ALIGNED (linear rows first), scene order."""
+        fid = self.model.getFrameId(frame or self.end_effector)
+        J = pin.computeFrameJacobian(
+            self.model, self.data, self.to_model_q(q), fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        return self.from_model_v(J)
+
+    def joint_placements(self, q: np.ndarray) -> list[pin.SE3]:
+        """root_M_joint for every joint of the reduced model (index 0: the root)."""
+        pin.forwardKinematics(self.model, self.data, self.to_model_q(q))
+        return [pin.SE3(m) for m in self.data.oMi]
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
+        """Boolean per joint: lower <= q <= upper."""
+        return (q >= self.lower - tol) & (q <= self.upper + tol)
+
+    # --- geometry ------------------------------------------------------------------------
+    @property
+    def links(self) -> list[LinkGeometry]:
+        """Collision meshes of all links (moving and fixed), in their joint frames."""
+        if self._links is None:
+            self._links = [self._load_link(go) for go in self.collision_model.geometryObjects]
+        return self._links
+
+    @property
+    def moving_links(self) -> list[LinkGeometry]:
+        """Links moved by at least one planned joint."""
+        return [lk for lk in self.links if lk.joint_id > 0]
+
+    def _load_link(self, go: pin.GeometryObject) -> LinkGeometry:
+        if go.meshPath and go.meshPath != "BOX":
+            mesh = trimesh.load(go.meshPath, force="mesh")
+            mesh.apply_scale(np.asarray(go.meshScale))
+        else:
+            geom = go.geometry
+            half = np.asarray(geom.halfSide)
+            mesh = trimesh.creation.box(extents=2 * half)
+        mesh.apply_transform(go.placement.homogeneous)
+        name = go.name.rsplit("_", 1)[0]
+        return LinkGeometry(name, int(go.parentJoint), go.placement, mesh)
+
+    def summary(self) -> str:
+        """One paragraph: model, planned joints with limits, end effector."""
+        rows = [
+            f"  {n:18s} [{lo:+.3f}, {hi:+.3f}] rad, |v| <= {v:.2f} rad/s"
+            for n, lo, hi, v in zip(self.joint_names, self.lower, self.upper, self.velocity_limit)
+        ]
+        return (
+            f"{self.urdf_path.parent.name}: {self.nq} planned joints, "
+            f"{len(self.moving_links)} moving links, end effector {self.end_effector}\n"
+            + "\n".join(rows)
+        )

@@ -1,0 +1,268 @@
+"""Scene files: YAML validated by pydantic. Every position is in the robot's root frame.
+
+A scene names the robot and its planned joints, the reach target, the obstacles and the
+planning horizon. Paths inside a scene are relative to the scene file. Errors name the
+file, the field (dotted path) and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from factorgraph_planner.errors import PlannerInputError
+
+Vec3 = tuple[float, float, float]
+
+
+def _finite(values: list[float] | tuple[float, ...] | float, what: str) -> None:
+    items = values if isinstance(values, (list, tuple)) else [values]
+    for v in items:
+        if not math.isfinite(v):
+            raise ValueError(f"{what} must be finite, got {v}")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class RobotSpec(_Strict):
+    """Which robot, which joints are planned, where they start (radians)."""
+
+    model: str | None = "iCubGazeboV2_5"
+    urdf: Path | None = None
+    end_effector: str = "l_hand"
+    joints: list[str] = Field(min_length=1)
+    start: list[float]
+    fixed: dict[str, float] = Field(default_factory=dict)
+    velocity_limit: float | list[float] = 1.0
+    root_height: float = 0.6  # metres of the root above the floor, for simulation only
+
+    @field_validator("start")
+    @classmethod
+    def _start_finite(cls, v: list[float]) -> list[float]:
+        _finite(v, "start")
+        return v
+
+    @field_validator("fixed")
+    @classmethod
+    def _fixed_finite(cls, v: dict[str, float]) -> dict[str, float]:
+        _finite(list(v.values()), "fixed joint values")
+        return v
+
+    @field_validator("velocity_limit")
+    @classmethod
+    def _vel_positive(cls, v: float | list[float]) -> float | list[float]:
+        _finite(v, "velocity_limit")
+        items = v if isinstance(v, list) else [v]
+        if any(x <= 0 for x in items):
+            raise ValueError("velocity_limit must be positive (rad/s)")
+        return v
+
+    @model_validator(mode="after")
+    def _lengths(self) -> RobotSpec:
+        if len(set(self.joints)) != len(self.joints):
+            raise ValueError("joints: a joint is listed twice")
+        if len(self.start) != len(self.joints):
+            raise ValueError(
+                f"start has {len(self.start)} values but joints has {len(self.joints)}"
+            )
+        if isinstance(self.velocity_limit, list) and len(self.velocity_limit) != len(self.joints):
+            raise ValueError(
+                f"velocity_limit has {len(self.velocity_limit)} values "
+                f"but joints has {len(self.joints)}"
+            )
+        overlap = set(self.fixed) & set(self.joints)
+        if overlap:
+            raise ValueError(f"fixed: joints {sorted(overlap)} are also planned")
+        return self
+
+    def velocity_limits(self) -> list[float]:
+        """Velocity limit per planned joint (rad/s), in `joints` order."""
+        if isinstance(self.velocity_limit, list):
+            return list(self.velocity_limit)
+        return [float(self.velocity_limit)] * len(self.joints)
+
+
+class TargetSpec(_Strict):
+    """The grasp point (metres, root frame) and how close the end effector must get."""
+
+    position: Vec3
+    tolerance: float = Field(default=0.01, gt=0)
+
+    @field_validator("position")
+    @classmethod
+    def _pos_finite(cls, v: Vec3) -> Vec3:
+        _finite(list(v), "position")
+        return v
+
+
+class _Placed(_Strict):
+    name: str
+    position: Vec3
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+    @field_validator("position", "rpy")
+    @classmethod
+    def _placed_finite(cls, v: Vec3) -> Vec3:
+        _finite(list(v), "value")
+        return v
+
+
+class BoxObstacle(_Placed):
+    """A box; `size` is the full extent along its own x, y, z (metres)."""
+
+    type: Literal["box"]
+    size: Vec3
+
+    @field_validator("size")
+    @classmethod
+    def _size_positive(cls, v: Vec3) -> Vec3:
+        _finite(list(v), "size")
+        if any(s <= 0 for s in v):
+            raise ValueError(f"size must be positive, got {list(v)}")
+        return v
+
+
+class SphereObstacle(_Placed):
+    """A sphere of `radius` metres centred at `position`."""
+
+    type: Literal["sphere"]
+    radius: float = Field(gt=0, allow_inf_nan=False)
+
+
+class CylinderObstacle(_Placed):
+    """A cylinder along its own z axis, `length` metres long, centred at `position`."""
+
+    type: Literal["cylinder"]
+    radius: float = Field(gt=0, allow_inf_nan=False)
+    length: float = Field(gt=0, allow_inf_nan=False)
+
+
+class MeshObstacle(_Placed):
+    """A triangle mesh file (STL, OBJ, PLY) placed at `position`/`rpy`, scaled by `scale`."""
+
+    type: Literal["mesh"]
+    file: Path
+    scale: float | Vec3 = 1.0
+
+
+class PointCloudObstacle(_Placed):
+    """A point cloud file turned into obstacle models by the perception module."""
+
+    type: Literal["pointcloud"]
+    file: Path
+    position: Vec3 = (0.0, 0.0, 0.0)
+    camera_pose: list[float] | None = None
+
+
+Obstacle = Annotated[
+    Union[BoxObstacle, SphereObstacle, CylinderObstacle, MeshObstacle, PointCloudObstacle],
+    Field(discriminator="type"),
+]
+
+
+class PlanningSpec(_Strict):
+    """The horizon (seconds), dense output steps, the clearance the exact check demands."""
+
+    duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
+    steps: int = Field(default=600, ge=2)
+    clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
+    support_states: int = Field(default=12, ge=3)
+    optimizer: Literal["lm", "dogleg", "gn"] = "lm"
+
+
+class Scene(_Strict):
+    """A reach scene: robot, target, obstacles and planning horizon (root frame, SI units)."""
+
+    name: str
+    description: str = ""
+    robot: RobotSpec
+    target: TargetSpec
+    obstacles: list[Obstacle] = Field(default_factory=list)
+    planning: PlanningSpec = Field(default_factory=PlanningSpec)
+    source: Path | None = Field(default=None, exclude=True)
+
+    @model_validator(mode="after")
+    def _unique_obstacles(self) -> Scene:
+        names = [o.name for o in self.obstacles]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"obstacle names must be unique, repeated: {sorted(dup)}")
+        return self
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Read and validate a scene file; relative paths in it become relative to the file."""
+        path = Path(path)
+        if not path.is_file():
+            raise PlannerInputError("no such scene file", file=str(path))
+        try:
+            raw = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as exc:
+            raise PlannerInputError(f"not valid YAML: {exc}", file=str(path)) from None
+        if not isinstance(raw, dict):
+            raise PlannerInputError("a scene must be a YAML mapping", file=str(path))
+        return cls.from_dict(raw, source=path)
+
+    @classmethod
+    def from_dict(cls, raw: dict, source: Path | None = None) -> Scene:
+        """Validate a scene given as a dict (as read from YAML)."""
+        where = str(source) if source else "<scene>"
+        try:
+            scene = cls.model_validate({**raw, "source": source})
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            field = ".".join(str(p) for p in err["loc"]) or "(top level)"
+            msg = err["msg"].removeprefix("Value error, ")
+            more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+            raise PlannerInputError(msg + more, file=where, field=field) from None
+        return scene._resolve_paths()
+
+    def _resolve_paths(self) -> Scene:
+        base = self.source.parent if self.source else Path.cwd()
+        obstacles = []
+        for i, obs in enumerate(self.obstacles):
+            if isinstance(obs, (MeshObstacle, PointCloudObstacle)):
+                file = obs.file if obs.file.is_absolute() else base / obs.file
+                if not file.is_file():
+                    raise PlannerInputError(
+                        f"file {obs.file} not found", file=str(self.source),
+                        field=f"obstacles.{i}.file",
+                    )
+                obs = obs.model_copy(update={"file": file})
+            obstacles.append(obs)
+        robot = self.robot
+        if robot.urdf is not None and not robot.urdf.is_absolute():
+            robot = robot.model_copy(update={"urdf": base / robot.urdf})
+        return self.model_copy(update={"obstacles": obstacles, "robot": robot})
+
+    def with_updates(self, **planning: object) -> Scene:
+        """A copy with some `planning` fields replaced (None values are ignored)."""
+        changes = {k: v for k, v in planning.items() if v is not None}
+        if not changes:
+            return self
+        data = self.planning.model_dump() | changes
+        try:
+            new_planning = PlanningSpec.model_validate(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise PlannerInputError(
+                err["msg"], field="planning." + ".".join(str(p) for p in err["loc"])
+            ) from None
+        return self.model_copy(update={"planning": new_planning})
+
+    def without_obstacles(self) -> Scene:
+        """A copy with no obstacles (the seed's Fig. 6 ablation plans in this one)."""
+        return self.model_copy(update={"obstacles": []})

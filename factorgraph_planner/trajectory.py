@@ -1,0 +1,48 @@
+"""A dense joint trajectory (the planner's output) and its derived measures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from factorgraph_planner.errors import PlannerInputError
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """t (N,) seconds, q (N, n) radians and qd (N, n) rad/s, joints in `joint_names` order."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    joint_names: tuple[str, ...]
+
+    def save(self, path: str | Path) -> None:
+        """Write `t`, `q`, `qd` and `joint_names` to an .npz file."""
+        np.savez(path, t=self.t, q=self.q, qd=self.qd, joint_names=np.array(self.joint_names))
+
+    @staticmethod
+    def load(path: str | Path) -> Trajectory:
+        """Read a trajectory .npz (as written by `save` or `fgplan plan`)."""
+        path = Path(path)
+        if not path.is_file():
+            raise PlannerInputError("no such trajectory file", file=str(path))
+        try:
+            data = np.load(path)
+            t, q, names = data["t"], data["q"], tuple(str(s) for s in data["joint_names"])
+        except (KeyError, ValueError, OSError) as exc:
+            raise PlannerInputError(f"not a trajectory file ({exc})", file=str(path)) from None
+        if q.ndim != 2 or len(t) != len(q) or q.shape[1] != len(names):
+            raise PlannerInputError(f"inconsistent shapes t {t.shape}, q {q.shape}", file=str(path))
+        qd = data["qd"] if "qd" in data else np.gradient(q, t, axis=0)
+        return Trajectory(t, q, qd, names)
+
+    def jerk_rms(self) -> float:
+        """RMS joint jerk (rad/s^3) by finite differences, a smoothness measure."""
+        if len(self.t) < 4:
+            return 0.0
+        dt = float(np.mean(np.diff(self.t)))
+        jerk = np.diff(self.q, n=3, axis=0) / dt**3
+        return float(np.sqrt(np.mean(jerk**2)))

@@ -1,0 +1,386 @@
+"""The exact world: scene obstacles and the robot's link meshes in python-fcl.
+
+`distance(q)` gives the smallest robot-obstacle distance with the pair attaining it;
+`check(t, q)` verifies a dense trajectory: clearance at every step (and between steps where
+the motion is large), self-collision of the moving links with the rest of the body, joint
+and velocity limits, the start, and the final end-effector error. A plan is successful
+only when this check says so; the sphere model of the factors only guides the optimizer.
+Frames: the robot's root frame; units metres, radians, seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import fcl
+import numpy as np
+import pinocchio as pin
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from factorgraph_planner.distance_field import Primitive, PrimitiveField
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.kinematics import BatchedKinematics
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import (
+    BoxObstacle,
+    CylinderObstacle,
+    MeshObstacle,
+    PointCloudObstacle,
+    Scene,
+    SphereObstacle,
+)
+
+def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+    model = fcl.BVHModel()
+    model.beginModel(len(mesh.vertices), len(mesh.faces))
+    model.addSubModel(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int))
+    model.endModel()
+    return model
+
+
+@dataclass
+class ObstacleModel:
+    """One obstacle: exact fcl geometry, its primitive for the factors, a bounding sphere."""
+
+    name: str
+    obj: fcl.CollisionObject
+    primitive: Primitive
+    centre: np.ndarray
+    radius: float
+
+
+def obstacle_model(obs) -> ObstacleModel:
+    """fcl geometry and factor primitive of one scene obstacle (root frame)."""
+    R = Rotation.from_euler("xyz", obs.rpy).as_matrix()
+    p = np.asarray(obs.position, float)
+    if isinstance(obs, BoxObstacle):
+        half = np.asarray(obs.size) / 2
+        geom = fcl.Box(*obs.size)
+        prim = Primitive(obs.name, "box", R, p, half)
+        radius = float(np.linalg.norm(half))
+    elif isinstance(obs, SphereObstacle):
+        geom = fcl.Sphere(obs.radius)
+        prim = Primitive(obs.name, "sphere", R, p, np.full(3, obs.radius))
+        radius = obs.radius
+    elif isinstance(obs, CylinderObstacle):
+        geom = fcl.Cylinder(obs.radius, obs.length)
+        prim = Primitive(obs.name, "cylinder", R, p, np.array([obs.radius, obs.radius, obs.length / 2]))
+        radius = float(np.hypot(obs.radius, obs.length / 2))
+    elif isinstance(obs, MeshObstacle):
+        mesh = trimesh.load(obs.file, force="mesh")
+        mesh.apply_scale(obs.scale if isinstance(obs.scale, float) else np.asarray(obs.scale))
+        geom = _bvh(mesh)
+        obb = mesh.bounding_box_oriented
+        oR, op = obb.primitive.transform[:3, :3], obb.primitive.transform[:3, 3]
+        prim = Primitive(obs.name, "box", R @ oR, p + R @ op, np.asarray(obb.primitive.extents) / 2)
+        radius = float(np.linalg.norm(obb.primitive.extents) / 2)
+        p = p + R @ op
+    elif isinstance(obs, PointCloudObstacle):
+        raise PlannerInputError(
+            "point-cloud obstacles need the perception module, not available yet",
+            field=f"obstacles.{obs.name}",
+        )
+    else:  # pragma: no cover - the scene schema admits no other type
+        raise PlannerInputError(f"unsupported obstacle type {type(obs).__name__}")
+    if isinstance(obs, MeshObstacle):
+        obj = fcl.CollisionObject(geom, fcl.Transform(R, np.asarray(obs.position, float)))
+    else:
+        obj = fcl.CollisionObject(geom, fcl.Transform(R, p))
+    return ObstacleModel(obs.name, obj, prim, p, radius)
+
+
+@dataclass
+class CheckReport:
+    """The exact verification of a trajectory. `success` only if every check passed."""
+
+    success: bool
+    reasons: list[str]
+    min_clearance_m: float
+    min_clearance_pair: tuple[str, str]
+    min_clearance_step: int
+    colliding_steps: int
+    colliding_obstacles: list[str]
+    self_collision_steps: int
+    self_collision_pairs: list[tuple[str, str]]
+    final_position_error_m: float
+    max_joint_velocity: float
+    joint_limit_violation_rad: float
+    velocity_limit_ratio: float
+    checked_configurations: int
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return {
+            "success": self.success,
+            "reason": "; ".join(self.reasons) if self.reasons else None,
+            "min_clearance_m": self.min_clearance_m,
+            "min_clearance_pair": list(self.min_clearance_pair),
+            "min_clearance_step": self.min_clearance_step,
+            "colliding_steps": self.colliding_steps,
+            "colliding_obstacles": self.colliding_obstacles,
+            "self_collision_steps": self.self_collision_steps,
+            "self_collision_pairs": [list(p) for p in self.self_collision_pairs],
+            "final_position_error_m": self.final_position_error_m,
+            "max_joint_velocity": self.max_joint_velocity,
+            "joint_limit_violation_rad": self.joint_limit_violation_rad,
+            "velocity_limit_ratio": self.velocity_limit_ratio,
+            "checked_configurations": self.checked_configurations,
+        }
+
+
+START_TOLERANCE_RAD = 1e-4  # how far the trajectory's first configuration may be from the start
+
+
+class World:
+    """Exact geometry of a scene for one robot, in python-fcl, plus the factors' SDF."""
+
+    def __init__(self, scene: Scene, robot: Robot):
+        self.scene = scene
+        self.robot = robot
+        self.kin = BatchedKinematics(robot)
+        self.obstacles = [obstacle_model(o) for o in scene.obstacles]
+        self.field = PrimitiveField([o.primitive for o in self.obstacles])
+        self.links = robot.links
+        self._link_geoms = [_bvh(lk.mesh) for lk in self.links]
+        self._link_objects = [fcl.CollisionObject(g) for g in self._link_geoms]
+        self._link_joint = np.array([lk.joint_id for lk in self.links])
+        # bounding sphere of each link in its joint frame
+        self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links])
+        self._link_radius = np.array([lk.mesh.bounding_sphere.primitive.radius for lk in self.links])
+        self.moving = np.where(self._link_joint > 0)[0]
+        self.self_pairs, self.excluded_pairs = self._self_collision_pairs()
+
+    # --- placement of links --------------------------------------------------------------
+    def _joint_frames(self, Q: np.ndarray):
+        return self.kin.joint_frames(np.atleast_2d(Q))
+
+    def _link_object(self, i: int, R: np.ndarray, p: np.ndarray) -> fcl.CollisionObject:
+        """Link i's fcl object placed at the joint frames (R, p) of one configuration."""
+        j = self._link_joint[i]
+        obj = self._link_objects[i]
+        obj.setTransform(fcl.Transform(R[j], p[j]))
+        return obj
+
+    def _self_collision_pairs(self):
+        """Pairs (moving link, other link) whose relative pose depends on the planned joints.
+
+        Excluded (and listed in `excluded_pairs`): links at most two joints apart in the
+        kinematic tree (the forearm and the hand across the two-axis wrist, the upper arm and
+        the forearm across the elbow: they can only touch at a joint housing, as in MoveIt's
+        adjacency rule), and pairs touching both at the model's neutral pose and at the start.
+        """
+        q0 = np.clip(np.zeros(self.robot.nq), self.robot.lower, self.robot.upper)
+        qs = np.asarray(self.scene.robot.start, float)
+        R, p = self._joint_frames(np.vstack([q0, qs]))
+        pairs, excluded = [], []
+        parents = self.kin.parents
+        for a in self.moving:
+            for b in range(len(self.links)):
+                ja, jb = self._link_joint[a], self._link_joint[b]
+                if b == a or ja == jb or (b in self.moving and b < a):
+                    continue
+                if not (self.kin.ancestors[ja] ^ self.kin.ancestors[jb]).any():
+                    continue  # rigidly attached to each other
+                touching = [
+                    fcl.distance(self._link_object(a, R[k], p[k]), self._link_object(b, R[k], p[k]),
+                                 fcl.DistanceRequest(), fcl.DistanceResult()) <= 1e-3
+                    for k in (0, 1)
+                ]
+                near = jb in (parents[ja], parents[parents[ja]]) or ja in (parents[jb], parents[parents[jb]])
+                if near or (touching[0] and touching[1]):
+                    excluded.append((self.links[a].name, self.links[b].name))
+                else:
+                    pairs.append((a, b))
+        return np.array(pairs, dtype=int).reshape(-1, 2), excluded
+
+    def _link_centres(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Bounding-sphere centres of every link (B, L, 3) in the root frame."""
+        return p[:, self._link_joint] + np.einsum(
+            "blij,lj->bli", R[:, self._link_joint], self._link_centre
+        )
+
+    # --- queries -------------------------------------------------------------------------
+    def _bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Lower bounds (B, L, O) on link-obstacle distances from bounding spheres."""
+        c = self._link_centres(R, p)
+        out = np.empty((c.shape[0], c.shape[1], len(self.obstacles)))
+        for k, obs in enumerate(self.obstacles):
+            d, _ = obs.primitive.distance_and_gradient(c.reshape(-1, 3))
+            out[:, :, k] = d.reshape(c.shape[:2]) - self._link_radius[None]
+        return out
+
+    def _exact(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
+        """Exact distance link i - obstacle k (fcl); when they intersect, minus the depth of
+        the deepest mesh vertex inside the obstacle (fcl's BVH depth is no signed distance)."""
+        o = self._link_object(i, R, p)
+        d = float(fcl.distance(o, self.obstacles[k].obj, fcl.DistanceRequest(), fcl.DistanceResult()))
+        if d > 0:
+            return d
+        j = self._link_joint[i]
+        verts = np.asarray(self.links[i].mesh.vertices) @ R[j].T + p[j]
+        depth, _ = self.obstacles[k].primitive.distance_and_gradient(verts)
+        return float(min(depth.min(), -1e-6))
+
+    def distance(self, q: np.ndarray) -> tuple[float, str, str]:
+        """Smallest robot-obstacle distance at q (metres, negative when penetrating),
+        with the (link, obstacle) pair that attains it. Every link is considered."""
+        if not self.obstacles:
+            return float("inf"), "", ""
+        R, p = self._joint_frames(q)
+        bounds = self._bounds(R, p)[0]
+        best = (float("inf"), "", "")
+        for i, k in sorted(np.ndindex(bounds.shape), key=lambda ik: bounds[ik]):
+            if bounds[i, k] >= best[0]:
+                break
+            d = self._exact(i, k, R[0], p[0])
+            if d < best[0]:
+                best = (d, self.links[i].name, self.obstacles[k].name)
+        return best
+
+    def self_collisions(self, q: np.ndarray) -> list[tuple[str, str]]:
+        """Pairs (moving link, other link) in contact at q; see `excluded_pairs`."""
+        R, p = self._joint_frames(q)
+        return sorted({pair for _, pair in self._self_collisions(R, p)})
+
+    def _self_collisions(self, R: np.ndarray, p: np.ndarray) -> list[tuple[int, tuple[str, str]]]:
+        """(configuration index, link pair) of every self-contact among B configurations."""
+        if not len(self.self_pairs):
+            return []
+        c = self._link_centres(R, p)
+        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
+        gap = np.linalg.norm(c[:, a] - c[:, b], axis=2) - self._link_radius[a] - self._link_radius[b]
+        out = []
+        for k, m in np.argwhere(gap < 0):
+            ia, ib = self.self_pairs[m]
+            if fcl.collide(self._link_object(ia, R[k], p[k]), self._link_object(ib, R[k], p[k]),
+                           fcl.CollisionRequest(), fcl.CollisionResult()):
+                out.append((int(k), (self.links[ia].name, self.links[ib].name)))
+        return out
+
+    def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None) -> CheckReport:
+        """Verify a dense trajectory (t (N,), q (N, n) in scene joint order) exactly."""
+        scene, robot = self.scene, self.robot
+        clearance = scene.planning.clearance if clearance is None else clearance
+        q = np.asarray(q, float)
+        t = np.asarray(t, float)
+        reasons: list[str] = []
+        if q.ndim != 2 or q.shape[1] != robot.nq or len(t) != len(q):
+            raise PlannerInputError(f"trajectory shape {q.shape} does not match {robot.nq} joints")
+        if not np.isfinite(q).all():
+            return self._failed(["trajectory contains NaN or infinite values"], len(q))
+        # dense configurations: subdivide steps where link bounding spheres move > clearance/2
+        Q = self._densify(q, max(clearance, 0.005) / 2)
+        R, p = self._joint_frames(Q)
+        step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
+        min_d, min_pair, min_step = float("inf"), ("", ""), -1
+        colliding: set[int] = set()
+        colliding_obs: set[str] = set()
+        if self.obstacles:
+            bounds = self._bounds(R, p)
+            order = np.argsort(bounds, axis=None)
+            for flat in order:
+                b, i, k = np.unravel_index(flat, bounds.shape)
+                lb = bounds[b, i, k]
+                if lb >= clearance and lb >= min_d:
+                    break  # no remaining pair can collide or lower the minimum
+                step = int(step_of[b])
+                if lb >= min_d and step in colliding and self.obstacles[k].name in colliding_obs:
+                    continue
+                d = self._exact(i, k, R[b], p[b])
+                if d < min_d:
+                    min_d, min_pair, min_step = d, (self.links[i].name, self.obstacles[k].name), step
+                if d < clearance:
+                    colliding.add(step)
+                    colliding_obs.add(self.obstacles[k].name)
+        if colliding:
+            reasons.append(
+                f"clearance below {clearance:.3f} m at {len(colliding)} steps "
+                f"(min {min_d:.4f} m, {min_pair[0]} vs {min_pair[1]}); "
+                f"obstacles: {', '.join(sorted(colliding_obs))}"
+            )
+        hits = self._self_collisions(R, p)
+        self_steps = {int(step_of[b]) for b, _ in hits}
+        self_pairs = {pair for _, pair in hits}
+        if self_steps:
+            reasons.append(f"self-collision at {len(self_steps)} steps: {sorted(self_pairs)[:3]}")
+        below = np.maximum(robot.lower - q, 0).max()
+        above = np.maximum(q - robot.upper, 0).max()
+        limit_violation = float(max(below, above))
+        if limit_violation > 1e-6:
+            reasons.append(f"joint limits exceeded by {limit_violation:.4f} rad")
+        qd = np.diff(q, axis=0) / np.diff(t)[:, None] if len(q) > 1 else np.zeros((1, robot.nq))
+        vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
+        if vel_ratio > 1.0 + 1e-3:
+            reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
+        start_err = float(np.abs(q[0] - np.asarray(scene.robot.start)).max())
+        if start_err > START_TOLERANCE_RAD:
+            reasons.append(f"trajectory does not begin at the scene's start (off by {start_err:.2e} rad)")
+        hand = robot.frame_position(q[-1])
+        final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
+        if final_err > scene.target.tolerance:
+            reasons.append(
+                f"final end-effector error {final_err:.4f} m exceeds the tolerance "
+                f"{scene.target.tolerance:.4f} m"
+            )
+        return CheckReport(
+            success=not reasons, reasons=reasons, min_clearance_m=float(min_d),
+            min_clearance_pair=min_pair, min_clearance_step=min_step,
+            colliding_steps=len(colliding), colliding_obstacles=sorted(colliding_obs),
+            self_collision_steps=len(self_steps), self_collision_pairs=sorted(self_pairs),
+            final_position_error_m=final_err,
+            max_joint_velocity=float(np.abs(qd).max()) if len(qd) else 0.0,
+            joint_limit_violation_rad=limit_violation, velocity_limit_ratio=vel_ratio,
+            checked_configurations=len(Q),
+        )
+
+    def _failed(self, reasons: list[str], n: int) -> CheckReport:
+        return CheckReport(False, reasons, float("nan"), ("", ""), -1, n, [], 0, [], float("nan"),
+                           float("nan"), float("nan"), float("nan"), 0)
+
+    def _densify(self, q: np.ndarray, max_step: float) -> np.ndarray:
+        c = self._link_centres(*self._joint_frames(q))
+        move = np.linalg.norm(np.diff(c, axis=0), axis=2).max(axis=1) if len(q) > 1 else np.zeros(0)
+        # a link rotating moves its surface farther than its centre: add radius x angle bound
+        move = move + np.abs(np.diff(q, axis=0)).sum(axis=1) * self._link_radius.max()
+        out = [q[:1]]
+        for k, m in enumerate(move):
+            n = max(1, int(np.ceil(m / max_step)))
+            s = np.linspace(0, 1, n + 1)[1:, None]
+            out.append(q[k] + s * (q[k + 1] - q[k]))
+        return np.vstack(out)
+
+    def start_clearance(self) -> tuple[float, str, str]:
+        """Exact clearance of the scene's start configuration."""
+        return self.distance(np.asarray(self.scene.robot.start))
+
+    def validate_start(self) -> None:
+        """Raise PlannerInputError if the start is outside the limits or in collision."""
+        q = np.asarray(self.scene.robot.start)
+        bad = ~self.robot.within_limits(q)
+        src = str(self.scene.source) if self.scene.source else None
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise PlannerInputError(
+                f"{self.robot.joint_names[i]} = {q[i]:.4f} rad is outside its limits "
+                f"[{self.robot.lower[i]:.4f}, {self.robot.upper[i]:.4f}]",
+                file=src, field=f"robot.start.{i}",
+            )
+        d, link, obs = self.start_clearance()
+        if d <= 0:
+            raise PlannerInputError(
+                f"the start configuration is in collision: {link} penetrates {obs} by {-d:.4f} m",
+                file=src, field="robot.start",
+            )
+        hits = self.self_collisions(q)
+        if hits:
+            raise PlannerInputError(
+                f"the start configuration is in self-collision: {hits[0][0]} vs {hits[0][1]}",
+                file=src, field="robot.start",
+            )
+
+
+def pose_SE3(position, rpy) -> pin.SE3:
+    """SE3 from a position and roll-pitch-yaw (extrinsic xyz), root frame."""
+    return pin.SE3(Rotation.from_euler("xyz", rpy).as_matrix(), np.asarray(position, float))

@@ -1,0 +1,24 @@
+"""factors: the factor library of factorgraph_planner, one module per family.
+
+It depends only on gtsam and numpy; kinematics and distance fields come in through the
+protocols of `factors.protocols`.
+"""
+
+from factors.context import TrajectoryContext
+from factors.custom import StateResidual
+from factors.family import FactorFamily, LinearFamily, numerical_jacobian
+from factors.gp_prior import GPPrior
+from factors.graph import BatchEvaluator, build_graph
+from factors.interval import IntervalFamily
+from factors.limits import JointLimits, VelocityLimits
+from factors.obstacle import ObstacleClearance
+from factors.reach import Reach
+from factors.self_collision import SelfCollision
+from factors.state_priors import GoalConfiguration, GoalVelocity, StartState
+
+__all__ = [
+    "BatchEvaluator", "FactorFamily", "GPPrior", "GoalConfiguration", "GoalVelocity",
+    "IntervalFamily", "JointLimits", "LinearFamily", "ObstacleClearance", "Reach",
+    "SelfCollision", "StartState", "StateResidual", "TrajectoryContext", "VelocityLimits", "build_graph",
+    "numerical_jacobian",
+]

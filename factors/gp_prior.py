@@ -1,0 +1,35 @@
+"""GP prior (dynamics): constant-velocity motion prior between consecutive support states.
+
+Residual per interval: W (Phi(dt) x_i - x_{i+1}) with W^T W = Q(dt)^-1 (Qc per joint).
+Linear, so it becomes native GTSAM factors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factors.family import LinearFamily
+from factors.gp import prior_whitener, transition
+
+
+class GPPrior(LinearFamily):
+    """Smoothness: the white-noise-on-acceleration prior of GPMP2, one factor per interval."""
+
+    name = "gp_prior"
+
+    def groups(self) -> np.ndarray:
+        """Consecutive pairs (i, i+1)."""
+        K = self.ctx.n_states
+        return np.stack([np.arange(K - 1), np.arange(1, K)], axis=1)
+
+    def blocks(self):
+        """A = [W Phi, -W], b = 0 per interval."""
+        ctx = self.ctx
+        n = ctx.n_joints
+        A = []
+        for i in range(ctx.n_states - 1):
+            dt = ctx.times[i + 1] - ctx.times[i]
+            W = prior_whitener(dt, ctx.qc)
+            A.append(np.hstack([W @ transition(dt, n), -W]))
+        A = np.array(A)
+        return A, np.zeros(A.shape[:2])

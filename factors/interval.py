@@ -1,0 +1,52 @@
+"""Shared machinery of families evaluated between support states (at GP-interpolated points).
+
+A hinge h(x(t_i + tau)) at the interval's checked points is pulled back to the two support
+states through x(t_i + tau) = Lambda x_i + Psi x_{i+1}. Each entity (a sphere, a joint)
+gets one row per interval, r = sqrt(sum_tau h^2), so the family's cost is exactly
+0.5 * sum of all hinge terms squared while the factor stays small.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factors.family import FactorFamily
+
+
+class IntervalFamily(FactorFamily):
+    """Base: groups are the intervals (i, i+1); subclasses give hinge values per point."""
+
+    def groups(self) -> np.ndarray:
+        """Consecutive pairs (i, i+1)."""
+        K = self.ctx.n_states
+        return np.stack([np.arange(K - 1), np.arange(1, K)], axis=1)
+
+    def hinge(self, S: np.ndarray, jacobian: bool):
+        """At interpolated states S (P, 2n): h (P, E) and, if asked, the active entries as
+        (p_idx, e_idx, dh/dS (A, 2n))."""
+        raise NotImplementedError
+
+    def evaluate(self, X: np.ndarray, jacobian: bool = True):
+        """Aggregated rows (G, E) and Jacobians (G, E, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
+        ctx = self.ctx
+        S = ctx.interval_states(X)
+        h, active = self.hinge(S, jacobian)
+        idx, lam, psi = ctx.interval_operators
+        G, E, d = ctx.n_states - 1, h.shape[1], ctx.state_dim
+        sq = np.zeros((G, E))
+        np.add.at(sq, idx, h**2)
+        r = np.sqrt(sq)
+        if not jacobian:
+            return r, None
+        J = np.zeros((G, E, 2 * d))
+        p_idx, e_idx, dh = active
+        if len(p_idx):
+            hv = h[p_idx, e_idx][:, None]
+            Ji = np.einsum("ak,akl->al", dh, lam[p_idx]) * hv
+            Jj = np.einsum("ak,akl->al", dh, psi[p_idx]) * hv
+            g = idx[p_idx]
+            np.add.at(J, (g, e_idx, slice(0, d)), Ji)
+            np.add.at(J, (g, e_idx, slice(d, 2 * d)), Jj)
+            nz = r > 0
+            J[nz] /= r[nz][:, None]
+        return r, J

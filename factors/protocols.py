@@ -1,0 +1,42 @@
+"""What the factor library needs from the outside world, as duck-typed protocols.
+
+`factors` never imports `factorgraph_planner`; the planner hands it objects with these
+methods. Frames: positions are in the robot's root frame; units metres and radians.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class BodyPointKinematics(Protocol):
+    """Batched forward kinematics of points rigidly attached to the robot's joints."""
+
+    n_joints: int
+
+    def point_positions(
+        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray
+    ) -> np.ndarray:
+        """(B, n) configurations, S points (joint id, point in that joint's frame) -> (B, S, 3)."""
+        ...
+
+    def point_jacobians(
+        self,
+        Q: np.ndarray,
+        joint_ids: np.ndarray,
+        local_points: np.ndarray,
+        pairs: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (B, S, 3) and d position / d q (B, S, 3, n), or only for the (b, s) pairs
+        given, then shaped (P, 3, n)."""
+        ...
+
+
+class DistanceField(Protocol):
+    """Signed distance to the obstacles (metres; negative inside) and its gradient."""
+
+    def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 3) points in the root frame -> distances (M,), gradients (M, 3)."""
+        ...

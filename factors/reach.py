@@ -1,0 +1,60 @@
+"""Reaching the grasp point: end-effector position minus the target (root frame, metres),
+optionally the approach axis (a unit axis of the end-effector frame) aligned with a
+desired direction. A unary factor on the last support state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factors.family import FactorFamily
+
+
+class Reach(FactorFamily):
+    """r = p_ee(q_K) - target [; R_ee a - direction]."""
+
+    name = "reach"
+
+    def __init__(
+        self,
+        kinematics,
+        ee_joint: int,
+        ee_point: np.ndarray,
+        target,
+        weight: float = 1e6,
+        approach_axis=None,
+        approach_direction=None,
+        frame_rotation=None,
+        approach_weight: float = 0.01,
+    ):
+        """`frame_rotation(Q) -> (R (B,3,3), Jw (B,3,n))` is needed with an approach axis."""
+        super().__init__(weight)
+        self.kin = kinematics
+        self.ee_joint = np.array([ee_joint])
+        self.ee_point = np.asarray(ee_point, float)[None]
+        self.target = np.asarray(target, float)
+        self.axis = None if approach_axis is None else np.asarray(approach_axis, float)
+        self.direction = None if approach_direction is None else np.asarray(approach_direction, float)
+        self.frame_rotation = frame_rotation
+        self.approach_scale = np.sqrt(approach_weight)
+
+    def groups(self) -> np.ndarray:
+        """The last support state."""
+        return np.array([[self.ctx.n_states - 1]])
+
+    def evaluate(self, X: np.ndarray, jacobian: bool = True):
+        """Position (and approach) error (1, 3 or 6) and its Jacobian (1, m, 2n)."""
+        n = self.ctx.n_joints
+        q = X[-1:, :n]
+        c, Jc = self.kin.point_jacobians(q, self.ee_joint, self.ee_point)
+        r = [c[0, 0] - self.target]
+        J = [np.hstack([Jc[0, 0], np.zeros((3, n))])]
+        if self.axis is not None:
+            R, Jw = self.frame_rotation(q)
+            a = R[0] @ self.axis
+            r.append(self.approach_scale * (a - self.direction))
+            # d(R a)/dq = -[R a]_x Jw
+            ax = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+            J.append(np.hstack([-self.approach_scale * ax @ Jw[0], np.zeros((3, n))]))
+        r = np.concatenate(r)[None]
+        return r, (np.vstack(J)[None] if jacobian else None)

@@ -1,0 +1,66 @@
+"""Start and goal state priors (linear, native GTSAM factors)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factors.family import LinearFamily
+
+
+class StartState(LinearFamily):
+    """x_0 = [q_start; qd_start] (rad, rad/s); a stiff prior pins the start."""
+
+    name = "start_state"
+
+    def __init__(self, q_start, qd_start=None, weight: float = 1e8):
+        super().__init__(weight)
+        self.q_start = np.asarray(q_start, float)
+        self.qd_start = np.zeros_like(self.q_start) if qd_start is None else np.asarray(qd_start, float)
+
+    def groups(self) -> np.ndarray:
+        """The first support state."""
+        return np.array([[0]])
+
+    def blocks(self):
+        """A = I, b = [q_start; qd_start]."""
+        d = self.ctx.state_dim
+        return np.eye(d)[None], np.concatenate([self.q_start, self.qd_start])[None]
+
+
+class GoalVelocity(LinearFamily):
+    """The motion ends at rest: qd_K = 0 (rad/s)."""
+
+    name = "goal_velocity"
+
+    def __init__(self, weight: float = 1e4):
+        super().__init__(weight)
+
+    def groups(self) -> np.ndarray:
+        """The last support state."""
+        return np.array([[self.ctx.n_states - 1]])
+
+    def blocks(self):
+        """Selects the velocity half of the last state."""
+        n = self.ctx.n_joints
+        A = np.hstack([np.zeros((n, n)), np.eye(n)])
+        return A[None], np.zeros((1, n))
+
+
+class GoalConfiguration(LinearFamily):
+    """Optional: the last configuration near q_goal (rad), for a goal given in joints."""
+
+    name = "goal_configuration"
+
+    def __init__(self, q_goal, weight: float = 1e4):
+        super().__init__(weight)
+        self.q_goal = np.asarray(q_goal, float)
+
+    def groups(self) -> np.ndarray:
+        """The last support state."""
+        return np.array([[self.ctx.n_states - 1]])
+
+    def blocks(self):
+        """Selects the position half of the last state."""
+        n = self.ctx.n_joints
+        A = np.hstack([np.eye(n), np.zeros((n, n))])
+        return A[None], self.q_goal[None]
