@@ -60,10 +60,20 @@ class BatchedKinematics:
                 anc[j, k] = True
                 k = self.parents[k]
         self.ancestors = anc
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def joint_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """root_R_joint (B, nj, 3, 3) and root_p_joint (B, nj, 3) for configurations (B, n)."""
-        Q = np.atleast_2d(Q)
+        """root_R_joint (B, nj, 3, 3) and root_p_joint (B, nj, 3) for configurations (B, n).
+
+        The last result is cached: the families of one evaluation pass share it."""
+        Q = np.atleast_2d(np.asarray(Q, float))
+        if self._last is not None and self._last[0].shape == Q.shape and np.array_equal(self._last[0], Q):
+            return self._last[1], self._last[2]
+        R, p = self._joint_frames(Q)
+        self._last = (Q.copy(), R, p)
+        return R, p
+
+    def _joint_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         B, nj = Q.shape[0], len(self.parents)
         angles = np.zeros((B, nj))
         idx = np.where(self.col_of_joint >= 0)[0]
@@ -86,6 +96,16 @@ class BatchedKinematics:
         R, p = self.joint_frames(Q)
         return p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
 
+    def point_positions_at(
+        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray,
+        pairs: tuple[np.ndarray, np.ndarray],
+    ) -> np.ndarray:
+        """Root-frame positions (P, 3) of point s at configuration b for the (b, s) pairs."""
+        R, p = self.joint_frames(Q)
+        b, s = pairs
+        j = joint_ids[s]
+        return p[b, j] + np.einsum("pij,pj->pi", R[b, j], local_points[s])
+
     def point_jacobians(
         self,
         Q: np.ndarray,
@@ -93,20 +113,23 @@ class BatchedKinematics:
         local_points: np.ndarray,
         pairs: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Positions (B, S, 3) and Jacobians d c / d q: (B, S, 3, n), or (P, 3, n) for `pairs`.
+        """Positions and Jacobians d c / d q: (B, S, 3) and (B, S, 3, n), or for the (b, s)
+        `pairs` only: (P, 3) and (P, 3, n).
 
         The Jacobian column of joint k is axis_k x (c - origin_k) for the joints k between the
         root and the point's joint, zero otherwise.
         """
         R, p = self.joint_frames(Q)
-        c = p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
         axis_w = np.einsum("bjik,jk->bji", R, self.axes)  # (B, nj, 3)
         if pairs is None:
+            c = p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
             b_idx = np.repeat(np.arange(c.shape[0]), c.shape[1])
             s_idx = np.tile(np.arange(c.shape[1]), c.shape[0])
+            cp = c[b_idx, s_idx]
         else:
             b_idx, s_idx = pairs
-        cp = c[b_idx, s_idx]  # (P, 3)
+            cp = self.point_positions_at(Q, joint_ids, local_points, pairs)
+            c = cp
         cols = np.where(self.col_of_joint >= 0)[0]  # model joints that are planned
         a = axis_w[b_idx][:, cols]  # (P, m, 3)
         o = p[b_idx][:, cols]

@@ -134,7 +134,8 @@ class TrajectoryProblem:
             sp = problem.spheres
             problem.add(ObstacleClearance(
                 kin, problem.world.field, sp.joint_ids, sp.centres, sp.radii,
-                epsilon=scene.planning.clearance + 0.005, weight=w["obstacle"],
+                epsilon=scene.planning.clearance + 0.01, weight=w["obstacle"],
+                sphere_groups=np.array(sp.links),
             ))
         if w["self_collision"] > 0:
             problem.add(problem.self_collision_family(weight=w["self_collision"]))
@@ -154,7 +155,7 @@ class TrajectoryProblem:
         c = self.kinematics.point_positions(self.q_start[None], body.joint_ids, body.centres)[0]
         gap = (np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
                - body.radii[pairs[:, 0]] - body.radii[pairs[:, 1]])
-        eps = np.minimum(epsilon, gap - 0.005)
+        eps = np.minimum(epsilon, gap)
         return SelfCollision(self.kinematics, body.joint_ids, body.centres, body.radii, pairs,
                              epsilon=eps, weight=weight)
 

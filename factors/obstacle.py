@@ -1,6 +1,10 @@
 """Obstacle clearance: hinge(eps + r_s - d(c_s(q))) for every body sphere s, at the support
 states and at GP-interpolated points between them (GPMP2's obstacle factor with
 interpolation). d is a signed distance field (metres), c_s the sphere centre (root frame).
+
+Distances first, Jacobians only for active hinges: spheres are grouped (one group per
+link); a group's bounding sphere is tested first and only groups that may be within
+epsilon of an obstacle have their spheres evaluated.
 """
 
 from __future__ import annotations
@@ -9,6 +13,24 @@ import numpy as np
 
 from factors.interval import IntervalFamily
 from factors.protocols import BodyPointKinematics, DistanceField
+
+
+def bounding_groups(
+    joint_ids: np.ndarray, centres: np.ndarray, radii: np.ndarray, group_of: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per group (spheres sharing a joint and a label): joint id, centre, radius covering
+    all of its spheres (metres, in that joint's frame)."""
+    groups = np.unique(group_of)
+    gj, gc, gr = [], [], []
+    for g in groups:
+        m = group_of == g
+        if len(np.unique(joint_ids[m])) != 1:
+            raise ValueError("spheres of one group must share a joint")
+        c = centres[m].mean(axis=0)
+        gj.append(joint_ids[m][0])
+        gc.append(c)
+        gr.append(float((np.linalg.norm(centres[m] - c, axis=1) + radii[m]).max()))
+    return np.array(gj), np.array(gc), np.array(gr)
 
 
 class ObstacleClearance(IntervalFamily):
@@ -25,7 +47,9 @@ class ObstacleClearance(IntervalFamily):
         sphere_radii: np.ndarray,
         epsilon: float = 0.03,
         weight: float = 1e4,
+        sphere_groups: np.ndarray | None = None,
     ):
+        """`sphere_groups` (S,) labels spheres of one link (default: one group per joint)."""
         super().__init__(weight)
         self.kin = kinematics
         self.field = field
@@ -33,22 +57,36 @@ class ObstacleClearance(IntervalFamily):
         self.sphere_centres = np.asarray(sphere_centres, float)
         self.sphere_radii = np.asarray(sphere_radii, float)
         self.epsilon = float(epsilon)
+        groups = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
+        _, self.group_of = np.unique(groups, return_inverse=True)
+        self.group_joint, self.group_centre, self.group_radius = bounding_groups(
+            self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of)
+        self.members = [np.where(self.group_of == g)[0] for g in range(len(self.group_joint))]
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """h (P, spheres) and the active terms' dh/dS."""
         n = self.ctx.n_joints
         Q = S[:, :n]
-        c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
-        P, Sn = c.shape[:2]
-        dist, grad = self.field.distance_and_gradient(c.reshape(-1, 3))
-        h = np.maximum(0.0, self.epsilon + self.sphere_radii[None] - dist.reshape(P, Sn))
+        P, Sn = len(Q), len(self.sphere_radii)
+        gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
+        gd, _ = self.field.distance_and_gradient(gc.reshape(-1, 3))
+        near = gd.reshape(P, -1) - self.group_radius[None] < self.epsilon
+        h = np.zeros((P, Sn))
+        p_g, g_idx = np.nonzero(near)
+        if len(p_g):
+            counts = np.array([len(self.members[g]) for g in g_idx])
+            p_idx = np.repeat(p_g, counts)
+            s_idx = np.concatenate([self.members[g] for g in g_idx])
+            c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
+            dist, grad = self.field.distance_and_gradient(c)
+            h[p_idx, s_idx] = np.maximum(0.0, self.epsilon + self.sphere_radii[s_idx] - dist)
         if not jacobian:
             return h, None
-        p_idx, s_idx = np.nonzero(h > 0)
-        if not len(p_idx):
-            return h, (p_idx, s_idx, np.zeros((0, 2 * n)))
+        if not len(p_g):
+            return h, (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
+        act = h[p_idx, s_idx] > 0
+        p_idx, s_idx, grad = p_idx[act], s_idx[act], grad[act]
         _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-        g = grad.reshape(P, Sn, 3)[p_idx, s_idx]
         dh = np.zeros((len(p_idx), 2 * n))
-        dh[:, :n] = -np.einsum("ai,aij->aj", g, Jc)
+        dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
         return h, (p_idx, s_idx, dh)

@@ -22,6 +22,13 @@ class BodyPointKinematics(Protocol):
         """(B, n) configurations, S points (joint id, point in that joint's frame) -> (B, S, 3)."""
         ...
 
+    def point_positions_at(
+        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray,
+        pairs: tuple[np.ndarray, np.ndarray],
+    ) -> np.ndarray:
+        """Positions (P, 3) of point s at configuration b, for the (b, s) pairs only."""
+        ...
+
     def point_jacobians(
         self,
         Q: np.ndarray,
@@ -30,7 +37,7 @@ class BodyPointKinematics(Protocol):
         pairs: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Positions (B, S, 3) and d position / d q (B, S, 3, n), or only for the (b, s) pairs
-        given, then shaped (P, 3, n)."""
+        given, then shaped (P, 3) and (P, 3, n)."""
         ...
 
 
