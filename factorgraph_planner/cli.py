@@ -21,7 +21,7 @@ from factorgraph_planner.errors import PlannerInputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Plan iCub reaches by MAP inference on a GTSAM factor graph.")
-console = Console(stderr=True)
+console = Console(stderr=True, soft_wrap=True)
 
 
 @contextmanager
@@ -59,7 +59,9 @@ def plan_scene(scene, out: Path, no_obstacles: bool = False, optimizer: str | No
             # plan without the obstacle family, but verify against the real scene
             problem.remove("obstacle")
     with console.status("planning") as status:
-        result = problem.solve(optimizer=optimizer, progress=lambda m: status.update(f"planning: {m}"))
+        # restarts only help find a collision-free homotopy; without obstacles one is enough
+        result = problem.solve(optimizer=optimizer, max_attempts=1 if no_obstacles else 4,
+                               progress=lambda m: status.update(f"planning: {m}"))
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
     report = result.report | {"scene": scene.name, "no_obstacles": no_obstacles}

@@ -40,7 +40,7 @@ from factors.gp import interpolate
 
 DEFAULT_WEIGHTS: dict[str, float] = {
     "gp_prior": 1.0,
-    "start_state": 1e8,
+    "start_state": 1e10,
     "goal_velocity": 1e4,
     "reach": 1e7,
     "obstacle": 1e5,
@@ -146,7 +146,7 @@ class TrajectoryProblem:
     def self_collision_family(self, weight: float, epsilon: float = 0.01) -> SelfCollision:
         """Self-collision on spheres of every link (moving and fixed) for the link pairs the
         World checks. A sphere pair already closer than `epsilon` at the start (the sphere
-        model overlaps there, the meshes do not) may not get closer than it is there."""
+        model overlaps there, the meshes do not) may not get more than 1 mm closer."""
         robot = self.robot
         body = fit_body_spheres(robot, robot.links)
         link_pairs = [(self.world.links[a].name, self.world.links[b].name) for a, b in self.world.self_pairs]
@@ -155,7 +155,7 @@ class TrajectoryProblem:
         c = self.kinematics.point_positions(self.q_start[None], body.joint_ids, body.centres)[0]
         gap = (np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
                - body.radii[pairs[:, 0]] - body.radii[pairs[:, 1]])
-        eps = np.minimum(epsilon, gap)
+        eps = np.minimum(epsilon, gap - 1e-3)
         return SelfCollision(self.kinematics, body.joint_ids, body.centres, body.radii, pairs,
                              epsilon=eps, weight=weight)
 

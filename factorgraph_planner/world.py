@@ -183,17 +183,21 @@ class World:
                     continue
                 if not (self.kin.ancestors[ja] ^ self.kin.ancestors[jb]).any():
                     continue  # rigidly attached to each other
-                touching = [
-                    fcl.distance(self._link_object(a, R[k], p[k]), self._link_object(b, R[k], p[k]),
-                                 fcl.DistanceRequest(), fcl.DistanceResult()) <= 1e-3
-                    for k in (0, 1)
-                ]
                 near = jb in (parents[ja], parents[parents[ja]]) or ja in (parents[jb], parents[parents[jb]])
+                touching = [not near and self._touching(a, b, R[k], p[k]) for k in (0, 1)]
                 if near or (touching[0] and touching[1]):
                     excluded.append((self.links[a].name, self.links[b].name))
                 else:
                     pairs.append((a, b))
         return np.array(pairs, dtype=int).reshape(-1, 2), excluded
+
+    def _touching(self, a: int, b: int, R: np.ndarray, p: np.ndarray, tol: float = 1e-3) -> bool:
+        """Links a and b within `tol` metres of each other at joint frames (R, p)."""
+        c = self._link_centres(R[None], p[None])[0]
+        if np.linalg.norm(c[a] - c[b]) > self._link_radius[a] + self._link_radius[b] + tol:
+            return False
+        oa, ob = self._link_object(a, R, p), self._link_object(b, R, p)
+        return fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult()) <= tol
 
     def _link_centres(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Bounding-sphere centres of every link (B, L, 3) in the root frame."""

@@ -12,7 +12,7 @@ class StartState(LinearFamily):
 
     name = "start_state"
 
-    def __init__(self, q_start, qd_start=None, weight: float = 1e8):
+    def __init__(self, q_start, qd_start=None, weight: float = 1e10):
         super().__init__(weight)
         self.q_start = np.asarray(q_start, float)
         self.qd_start = np.zeros_like(self.q_start) if qd_start is None else np.asarray(qd_start, float)

@@ -1,0 +1,58 @@
+"""Shared fixtures: the seed scene, its robot, world and default problem (built once)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.paths import REPO_ROOT, data_dir
+
+SCENES = REPO_ROOT / "scenes"
+
+
+@pytest.fixture(scope="session")
+def seed_scene():
+    from factorgraph_planner.scene import Scene
+
+    return Scene.load(SCENES / "icub_table_reach.yaml")
+
+
+@pytest.fixture(scope="session")
+def robot(seed_scene):
+    from factorgraph_planner.robot import Robot
+
+    return Robot.from_spec(seed_scene.robot)
+
+
+@pytest.fixture(scope="session")
+def world(seed_scene, robot):
+    from factorgraph_planner.world import World
+
+    return World(seed_scene, robot)
+
+
+@pytest.fixture(scope="session")
+def seed_problem(seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world)
+
+
+@pytest.fixture(scope="session")
+def seed_plan(seed_problem):
+    return seed_problem.solve()
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(1234)
+
+
+def shared_data(sub: str) -> Path:
+    """A folder of the shared datasets, or skip with the reason."""
+    path = data_dir() / sub
+    if not path.exists():
+        pytest.skip(f"dataset {sub} not found under {data_dir()} (set FGP_DATA_DIR)")
+    return path

@@ -1,0 +1,63 @@
+"""`fgplan`: files written, exit codes 0 / 1 / 2, messages naming the field."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import yaml
+from typer.testing import CliRunner
+
+from factorgraph_planner.cli import app
+
+from .conftest import SCENES
+
+runner = CliRunner()
+
+
+def test_plan_writes_trajectory_and_report(tmp_path):
+    out = tmp_path / "plan"
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(out), "--steps", "300"])
+    assert res.exit_code == 0, res.output
+    traj = np.load(out / "trajectory.npz")
+    assert traj["q"].shape == (300, 10) and traj["t"].shape == (300,)
+    assert list(traj["joint_names"])[:3] == ["torso_pitch", "torso_roll", "torso_yaw"]
+    report = json.loads((out / "report.json").read_text())
+    for key in ("success", "solve_time_s", "iterations", "final_cost", "cost_by_family", "min_clearance_m",
+                "final_position_error_m", "max_joint_velocity", "torso_excursion_rad", "reason"):
+        assert key in report
+    assert report["success"] is True and report["reason"] is None
+
+
+def test_no_obstacles_exits_1_naming_the_table(tmp_path):
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(tmp_path),
+                              "--no-obstacles", "--steps", "200"])
+    assert res.exit_code == 1
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["success"] is False and "table" in report["reason"]
+
+
+def test_bad_input_exits_2_with_the_field(tmp_path):
+    raw = yaml.safe_load((SCENES / "icub_table_reach.yaml").read_text())
+    raw["robot"]["start"] = [0, 0, 0]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(raw))
+    res = runner.invoke(app, ["plan", str(bad), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert "robot" in res.output and "start has 3 values" in res.output
+    raw = yaml.safe_load((SCENES / "icub_table_reach.yaml").read_text())
+    raw["obstacles"][0]["position"] = [-0.30, 0.0, -0.04]  # the table through the hand
+    coll = tmp_path / "coll.yaml"
+    coll.write_text(yaml.safe_dump(raw))
+    res = runner.invoke(app, ["plan", str(coll), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "robot.start" in res.output and "in collision" in res.output
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--optimizer", "adam"])
+    assert res.exit_code == 2 and "optimizer" in res.output
+    res = runner.invoke(app, ["plan", str(tmp_path / "missing.yaml")])
+    assert res.exit_code == 2 and "no such scene file" in res.output
+
+
+def test_show_prints_robot_and_start_clearance():
+    res = runner.invoke(app, ["show", str(SCENES / "icub_table_reach.yaml")])
+    assert res.exit_code == 0
+    assert "10 planned joints" in res.output and "clearance" in res.output

@@ -1,0 +1,144 @@
+"""Every family's Jacobian against numerical differentiation; costs against GTSAM."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+
+from factors import StateResidual, build_graph
+from factors.gp import interpolate, interpolation, prior_whitener, process_covariance, transition
+
+
+@pytest.fixture(scope="module")
+def small_problem(seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4,
+                                        interp_per_interval=4)
+
+
+@pytest.fixture(scope="module")
+def states(small_problem):
+    """A straight line through the table (hinges active) with some velocity noise."""
+    p = small_problem
+    q_goal, _ = p.goal_configuration()
+    X = p.straight_line(q_goal)
+    X[1:, p.robot.nq:] += np.random.default_rng(0).normal(scale=0.3, size=X[1:, p.robot.nq:].shape)
+    return X
+
+
+def _numerical(fam, X, eps=1e-6):
+    groups = fam.groups()
+    r0, _ = fam.evaluate(X, jacobian=False)
+    J = np.zeros(r0.shape + (groups.shape[1] * X.shape[1],))
+    d = X.shape[1]
+    for j in range(groups.shape[1]):
+        for k in range(d):
+            for g, grp in enumerate(groups):
+                Xp, Xm = X.copy(), X.copy()
+                Xp[grp[j], k] += eps
+                Xm[grp[j], k] -= eps
+                J[g, :, j * d + k] = (fam.evaluate(Xp, False)[0][g] - fam.evaluate(Xm, False)[0][g]) / (2 * eps)
+    return J
+
+
+@pytest.mark.parametrize("name", ["gp_prior", "start_state", "goal_velocity", "reach", "obstacle",
+                                  "self_collision", "joint_limits", "velocity_limits"])
+def test_jacobian_matches_numerical(small_problem, states, name):
+    fam = small_problem.family(name)
+    if name == "joint_limits":
+        states = states.copy()
+        states[2, 6] = small_problem.robot.upper[6] + 0.05
+    r, J = fam.evaluate(states, jacobian=True)
+    num = _numerical(fam, states)
+    assert J.shape == num.shape
+    scale = max(1.0, np.abs(num).max())
+    assert np.allclose(J, num, atol=1e-5 * scale), np.abs(J - num).max()
+    if name in ("obstacle", "reach", "joint_limits"):
+        assert np.abs(r).max() > 0  # the test point exercises the residual
+
+
+def test_obstacle_hinge_is_active_for_a_line_through_the_table(small_problem, states):
+    assert small_problem.family("obstacle").cost(states) > 0
+
+
+def test_reach_with_approach_axis(small_problem, states):
+    from factors import Reach, TrajectoryContext
+
+    kin = small_problem.kinematics
+    jid, pt = kin.frame_point("l_hand")
+    fam = Reach(kin, jid, pt, small_problem.target, approach_axis=[0, 0, 1],
+                approach_direction=[0, 0, -1], frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"))
+    ctx = small_problem.context
+    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
+    r, J = fam.evaluate(states)
+    assert r.shape == (1, 6)
+    assert np.allclose(J, _numerical(fam, states), atol=1e-6)
+
+
+def test_gradient_is_the_derivative_of_cost(small_problem, states):
+    fam = small_problem.family("obstacle")
+    g = fam.gradient(states)
+    eps = 1e-6
+    for k, s in [(1, 3), (2, 0), (2, 7)]:
+        Xp, Xm = states.copy(), states.copy()
+        Xp[k, s] += eps
+        Xm[k, s] -= eps
+        assert g[k, s] == pytest.approx((fam.cost(Xp) - fam.cost(Xm)) / (2 * eps), rel=1e-4, abs=1e-6)
+
+
+def test_gtsam_graph_error_equals_family_costs(small_problem, states):
+    graph, ev = build_graph(small_problem.families, small_problem.keys, states)
+    values = gtsam.Values()
+    for k, x in zip(small_problem.keys, states):
+        values.insert(k, x)
+    assert graph.error(values) == pytest.approx(small_problem.total_cost(states), rel=1e-9)
+    # one vectorized pass served every Python factor of that evaluation
+    passes = ev.passes
+    graph.error(values)
+    assert ev.passes == passes
+    graph.linearize(values)
+    assert ev.passes == passes + 1
+
+
+def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
+    from factors import TrajectoryContext
+
+    ctx = small_problem.context
+    n = ctx.n_joints
+
+    def fn(X):
+        return np.stack([np.sin(X[:, 0]) * X[:, n], X[:, 1] ** 2], axis=1)
+
+    def jac(X):
+        J = np.zeros((len(X), 2, 2 * n))
+        J[:, 0, 0] = np.cos(X[:, 0]) * X[:, n]
+        J[:, 0, n] = np.sin(X[:, 0])
+        J[:, 1, 1] = 2 * X[:, 1]
+        return J
+
+    numeric = StateResidual("mine", fn, weight=2.0)
+    analytic = StateResidual("mine2", fn, weight=2.0, jac=jac, states=[-1])
+    for fam in (numeric, analytic):
+        fam.bind(TrajectoryContext(ctx.times, n, ctx.qc))
+        r, J = fam.evaluate(states)
+        assert np.allclose(J, _numerical(fam, states), atol=1e-6)
+    assert analytic.groups().tolist() == [[ctx.n_states - 1]]
+
+
+def test_gp_interpolation_properties():
+    n, dt = 3, 0.5
+    qc = np.ones(n)
+    W = prior_whitener(dt, qc)
+    assert np.allclose(W.T @ W, np.linalg.inv(process_covariance(dt, qc)))
+    lam, psi = interpolation(0.0, dt, qc)
+    assert np.allclose(lam, np.eye(2 * n)) and np.allclose(psi, 0)
+    # a constant-velocity motion is interpolated exactly
+    x0 = np.array([0.1, -0.2, 0.3, 1.0, 0.5, -0.4])
+    x1 = transition(dt, n) @ x0
+    times = np.array([0.0, dt])
+    t = np.linspace(0, dt, 7)
+    S = interpolate(times, np.stack([x0, x1]), t, qc)
+    assert np.allclose(S[:, :n], x0[:n] + t[:, None] * x0[n:])
+    assert np.allclose(S[:, n:], x0[n:])

@@ -1,0 +1,83 @@
+"""The planner on the seed and board scenes, the ablation, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.ik import solve_position_ik
+from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.scene import Scene
+
+from .conftest import SCENES
+
+
+def test_seed_scene_plans_successfully(seed_plan, seed_scene, robot):
+    rep = seed_plan.report
+    assert seed_plan.success, rep["reason"]
+    assert rep["min_clearance_m"] >= seed_scene.planning.clearance
+    assert rep["final_position_error_m"] <= 0.01
+    assert rep["joint_limit_violation_rad"] == 0.0 and rep["velocity_limit_ratio"] <= 1.0
+    assert rep["self_collision_steps"] == 0
+    traj = seed_plan.trajectory
+    assert traj.q.shape == (600, 10) and traj.t[-1] == pytest.approx(6.0)
+    assert np.allclose(traj.q[0], seed_scene.robot.start, atol=1e-4)
+    # the torso moves, and has to: with the torso locked the arm cannot reach the target
+    assert rep["torso_excursion_rad"] > 0.05
+    lower, upper = robot.lower.copy(), robot.upper.copy()
+    lower[:3] = upper[:3] = 0.0
+    from factorgraph_planner.kinematics import BatchedKinematics
+
+    _, arm_only_error = solve_position_ik(BatchedKinematics(robot), "l_hand", np.array(seed_scene.target.position),
+                                          np.asarray(seed_scene.robot.start), lower, upper, iterations=500)
+    assert arm_only_error > seed_scene.target.tolerance
+    assert set(rep["cost_by_family"]) >= {"gp_prior", "reach", "obstacle", "joint_limits", "velocity_limits"}
+
+
+def test_without_obstacles_the_plan_hits_the_table(seed_scene, robot, world):
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, obstacles=False)
+    assert "obstacle" not in [f.name for f in problem.families]
+    result = problem.solve(max_attempts=1)
+    assert not result.success
+    assert "table" in result.report["reason"] and result.report["colliding_steps"] > 0
+    assert result.report["final_position_error_m"] <= 0.01  # it reaches, through the table
+
+
+def test_board_scene_plans_successfully():
+    scene = Scene.load(SCENES / "icub_board_reach.yaml")
+    result = TrajectoryProblem.from_scene(scene).solve()
+    assert result.success, result.report["reason"]
+    assert result.report["min_clearance_m"] >= 0.01
+
+
+def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
+    far = seed_scene.model_copy(update={"target": seed_scene.target.model_copy(update={"position": (-0.9, -0.1, 0.15)})})
+    from factorgraph_planner.world import World
+
+    result = TrajectoryProblem.from_scene(far, robot=robot, world=World(far, robot)).solve(max_attempts=1)
+    assert not result.success
+    assert "unreachable" in result.report["reason"]
+
+
+def test_initialization_from_a_given_trajectory(seed_problem, seed_plan):
+    again = seed_problem.solve(initial=seed_plan.trajectory)
+    assert again.success and again.report["initialization"] == "given"
+    assert again.report["iterations"] <= seed_plan.report["iterations"]
+    with pytest.raises(ValueError, match="initial states must be"):
+        seed_problem.solve(initial=np.zeros((3, 20)))
+
+
+def test_dogleg_keeps_a_converged_plan(seed_problem, seed_plan):
+    result = seed_problem.solve(optimizer="dogleg", initial=seed_plan.support_states)
+    assert result.report["optimizer"] == "dogleg"
+    assert result.report["final_cost"] <= seed_plan.report["final_cost"] * 1.05
+
+
+def test_gauss_newton_is_selectable(seed_problem, seed_plan):
+    # undamped Gauss-Newton overshoots on hinge costs (documented in the README); it is
+    # selectable, and its result is verified like any other
+    result = seed_problem.solve(optimizer="gn", initial=seed_plan.support_states)
+    assert result.report["optimizer"] == "gn" and result.report["iterations"] >= 1
+    assert result.success == result.check.success
+    with pytest.raises(ValueError, match="unknown optimizer"):
+        seed_problem.optimize(seed_plan.support_states, "adam")

@@ -1,0 +1,63 @@
+"""The reduced iCub model: limits, frames, Jacobians, batched kinematics against pinocchio."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factorgraph_planner.kinematics import BatchedKinematics
+
+
+def test_reduced_model_and_limits(robot, seed_scene):
+    assert robot.nq == 10 and robot.joint_names == seed_scene.robot.joints
+    # limits from the URDF (l_elbow: 15 to 106 degrees), velocity limits from the scene
+    i = robot.joint_names.index("l_elbow")
+    assert np.isclose(robot.lower[i], np.deg2rad(15.0), atol=1e-3)
+    assert np.isclose(robot.upper[i], np.deg2rad(106.0), atol=1e-2)
+    assert np.all(robot.velocity_limit == 1.0)
+    assert robot.full_model.velocityLimit.max() >= 50000  # the URDF's placeholder, not used
+
+
+def test_collision_geometry_of_moving_links(robot):
+    names = {lk.name for lk in robot.moving_links}
+    assert {"chest", "l_upper_arm", "l_forearm", "l_hand", "torso_1"} <= names
+    assert not {"l_upper_leg", "root_link"} & names  # fixed: not moved by planned joints
+    hand = next(lk for lk in robot.moving_links if lk.name == "l_hand")
+    assert 0.1 < hand.mesh.extents.max() < 0.2  # metres (the STL is in mm, scaled)
+
+
+def test_frame_jacobian_matches_finite_differences(robot, rng):
+    q = rng.uniform(robot.lower, robot.upper)
+    J = robot.frame_jacobian(q)[:3]
+    eps = 1e-6
+    num = np.column_stack([
+        (robot.frame_position(q + eps * e) - robot.frame_position(q - eps * e)) / (2 * eps)
+        for e in np.eye(robot.nq)
+    ])
+    assert np.allclose(J, num, atol=1e-6)
+
+
+def test_batched_kinematics_matches_pinocchio(robot, rng):
+    kin = BatchedKinematics(robot)
+    Q = rng.uniform(robot.lower, robot.upper, size=(20, robot.nq))
+    jid, pt = kin.frame_point("l_hand")
+    c, J = kin.point_jacobians(Q, np.array([jid]), pt[None])
+    Rf, Jw = kin.frame_rotation_jacobian(Q, "l_hand")
+    for b in range(len(Q)):
+        assert np.allclose(c[b, 0], robot.frame_position(Q[b]), atol=1e-12)
+        Jp = robot.frame_jacobian(Q[b])
+        assert np.allclose(J[b, 0], Jp[:3], atol=1e-12)
+        assert np.allclose(Jw[b], Jp[3:], atol=1e-12)
+        assert np.allclose(Rf[b], robot.frame_placement(Q[b]).rotation, atol=1e-12)
+    # the pair-wise path agrees with the dense one
+    pairs = (np.array([0, 5, 7]), np.array([0, 0, 0]))
+    cp, Jp2 = kin.point_jacobians(Q, np.array([jid]), pt[None], pairs)
+    assert np.allclose(cp, c[pairs[0], 0]) and np.allclose(Jp2, J[pairs[0], 0])
+
+
+def test_urdf_path_loading(robot, seed_scene):
+    from factorgraph_planner.robot import Robot
+
+    r2 = Robot(seed_scene.robot.joints, model=None, urdf=robot.urdf_path)
+    q = np.asarray(seed_scene.robot.start)
+    assert np.allclose(r2.frame_position(q), robot.frame_position(q))
+    assert len(r2.links) == len(robot.links)  # package:// meshes resolved from the URDF's folders

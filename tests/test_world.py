@@ -1,0 +1,95 @@
+"""Exact geometry: fcl distances against hand-computed values; the trajectory check."""
+
+from __future__ import annotations
+
+import fcl
+import numpy as np
+import pytest
+
+from factorgraph_planner.scene import BoxObstacle, SphereObstacle
+from factorgraph_planner.world import obstacle_model
+
+
+def _dist(a, b) -> float:
+    return fcl.distance(a.obj, b.obj, fcl.DistanceRequest(), fcl.DistanceResult())
+
+
+def test_fcl_distance_box_and_sphere_hand_computed():
+    box = obstacle_model(BoxObstacle(type="box", name="b", size=(0.2, 0.4, 0.1), position=(0, 0, 0)))
+    ball = obstacle_model(SphereObstacle(type="sphere", name="s", radius=0.05, position=(0.3, 0, 0)))
+    assert _dist(box, ball) == pytest.approx(0.3 - 0.1 - 0.05, abs=1e-6)
+    # towards a corner of the box: distance from the corner (0.1, 0.2, 0.05)
+    ball2 = obstacle_model(SphereObstacle(type="sphere", name="s2", radius=0.05, position=(0.2, 0.3, 0.15)))
+    assert _dist(box, ball2) == pytest.approx(np.linalg.norm([0.1, 0.1, 0.1]) - 0.05, abs=1e-6)
+    # a rotated box: 90 degrees about z swaps its x and y extents
+    rot = obstacle_model(BoxObstacle(type="box", name="r", size=(0.2, 0.4, 0.1), position=(0, 0, 0),
+                                     rpy=(0, 0, np.pi / 2)))
+    assert _dist(rot, ball) == pytest.approx(0.3 - 0.2 - 0.05, abs=1e-6)
+    # and the factor-side primitive agrees with fcl
+    d, _ = rot.primitive.distance_and_gradient(np.array([[0.3, 0.0, 0.0]]))
+    assert d[0] - 0.05 == pytest.approx(_dist(rot, ball), abs=1e-9)
+
+
+def test_seed_start_is_clear_and_hand_under_tabletop(seed_scene, robot, world):
+    d, link, obs = world.start_clearance()
+    assert d > seed_scene.planning.clearance and obs == "table"
+    q = np.asarray(seed_scene.robot.start)
+    assert world.self_collisions(q) == []
+    hand = robot.frame_position(q)
+    table = seed_scene.obstacles[0]
+    cx, cy, cz = table.position
+    sx, sy, sz = table.size
+    assert hand[2] < cz - sz / 2  # below the tabletop's underside
+    assert abs(hand[0] - cx) < sx / 2 and abs(hand[1] - cy) < sy / 2  # under its footprint
+    # the exact distance is no larger than the vertex-based upper bound of the nearest link
+    lk = next(i for i, l in enumerate(world.links) if l.name == link)
+    R, p = world.kin.joint_frames(q[None])
+    j = world.links[lk].joint_id
+    verts = np.asarray(world.links[lk].mesh.vertices) @ R[0, j].T + p[0, j]
+    upper = world.obstacles[0].primitive.distance_and_gradient(verts)[0].min()
+    assert d <= upper + 1e-9 and upper - d < 0.01
+
+
+def test_check_flags_each_violation(seed_scene, robot, world):
+    q0 = np.asarray(seed_scene.robot.start)
+    t = np.linspace(0, 6, 50)
+    still = np.tile(q0, (50, 1))
+    rep = world.check(t, still)
+    assert not rep.success and "final end-effector error" in rep.reasons[0]
+    assert rep.min_clearance_m > 0.01 and rep.colliding_steps == 0
+    fast = still.copy()
+    fast[25:, 3] += 0.5  # a 0.5 rad jump in 0.12 s
+    assert any("velocity limit" in r for r in world.check(t, fast).reasons)
+    out = still.copy()
+    out[10:, 6] = robot.upper[6] + 0.1
+    out[10:12, 6] = np.linspace(q0[6], robot.upper[6] + 0.1, 2)
+    assert any("joint limits" in r for r in world.check(np.linspace(0, 600, 50), out).reasons)
+    shifted = still + 0.01
+    assert any("does not begin at the scene's start" in r for r in world.check(t, shifted).reasons)
+    bad = still.copy()
+    bad[3, 2] = np.nan
+    rep = world.check(t, bad)
+    assert not rep.success and "NaN" in rep.reasons[0]
+
+
+def test_check_finds_the_table_through_the_hand(seed_scene, world):
+    q0 = np.asarray(seed_scene.robot.start)
+    up = q0 + np.array([0.3, 0, 0, -0.5, 0, 0, 0.3, 0, 0, 0])  # lifts the hand through the table
+    t = np.linspace(0, 6, 200)
+    rep = world.check(t, np.linspace(q0, up, 200))
+    assert not rep.success
+    assert rep.colliding_obstacles == ["table"] and rep.min_clearance_m < 0
+    assert "table" in rep.as_dict()["reason"]
+
+
+def test_self_collision_is_detected(world, robot):
+    # left arm swung across the chest
+    q = np.zeros(robot.nq)
+    names = robot.joint_names
+    q[names.index("l_shoulder_pitch")] = -1.2
+    q[names.index("l_shoulder_roll")] = 0.0
+    q[names.index("l_shoulder_yaw")] = 1.39
+    q[names.index("l_elbow")] = 1.85
+    q = np.clip(q, robot.lower, robot.upper)
+    assert world.self_collisions(q), "arm folded onto the chest must touch it"
+    assert ("l_forearm", "l_hand") in world.excluded_pairs or ("l_hand", "l_forearm") in world.excluded_pairs
