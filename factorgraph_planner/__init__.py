@@ -1,0 +1,18 @@
+"""factorgraph_planner: iCub reaching by MAP inference on GTSAM factor graphs.
+
+The public API: `Scene` (YAML scenes), `Robot` (pinocchio model), `World` (exact
+python-fcl geometry), `TrajectoryProblem` (factor families + GTSAM inference) and
+`PlanResult`. Frames: the robot's root frame; units metres, radians, seconds.
+"""
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.problem import DEFAULT_WEIGHTS, PlanResult, TrajectoryProblem
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import Scene
+from factorgraph_planner.trajectory import Trajectory
+from factorgraph_planner.world import World
+
+__all__ = [
+    "DEFAULT_WEIGHTS", "PlanResult", "PlannerInputError", "Robot", "Scene", "Trajectory",
+    "TrajectoryProblem", "World",
+]
