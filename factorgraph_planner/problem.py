@@ -89,14 +89,14 @@ class TrajectoryProblem:
         spheres: BodySpheres | None = None,
         support_states: int | None = None,
         qc: float = 1.0,
-        interp_per_interval: int = 8,
+        interp_per_interval: int = 6,
     ):
         self.scene = scene
         self.robot = robot or Robot.from_spec(scene.robot)
         self.world = world or World(scene, self.robot)
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
-        self._body_spheres: BodySpheres | None = None
+        self._goal_ik: tuple[np.ndarray, float] | None = None
         K = support_states or scene.planning.support_states
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")
@@ -157,7 +157,7 @@ class TrajectoryProblem:
                - body.radii[pairs[:, 0]] - body.radii[pairs[:, 1]])
         eps = np.minimum(epsilon, gap - 1e-3)
         return SelfCollision(self.kinematics, body.joint_ids, body.centres, body.radii, pairs,
-                             epsilon=eps, weight=weight)
+                             epsilon=eps, weight=weight, sphere_groups=np.array(body.links))
 
     def add(self, family: FactorFamily) -> FactorFamily:
         """Add a factor family (it is bound to this problem's time grid)."""
@@ -190,9 +190,11 @@ class TrajectoryProblem:
     # --- initialization ------------------------------------------------------------------
     def goal_configuration(self, q_seed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """IK configuration reaching the target from `q_seed` (default: the start)."""
-        r = self.robot
-        return solve_position_ik(self.kinematics, r.end_effector, self.target,
-                                 self.q_start if q_seed is None else q_seed, r.lower, r.upper)
+        if q_seed is None:
+            if self._goal_ik is None:
+                self._goal_ik = solve_position_ik(self.robot, self.target, self.q_start)
+            return self._goal_ik
+        return solve_position_ik(self.robot, self.target, q_seed)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
         """Support states (K, 2n) of the piecewise-linear joint path through waypoints."""
@@ -216,8 +218,7 @@ class TrajectoryProblem:
         mid = 0.5 * (hand0 + self.target)
         cands = [("straight line", self.straight_line(q_goal))]
         for off in _VIA_OFFSETS[1:]:
-            q_via, _ = solve_position_ik(self.kinematics, self.robot.end_effector, mid + off,
-                                         self.q_start, self.robot.lower, self.robot.upper)
+            q_via, _ = solve_position_ik(self.robot, mid + off, self.q_start)
             q_end, _ = self.goal_configuration(q_via)
             X = self.states_from_waypoints(np.array([0.0, T / 2, T]), np.stack([self.q_start, q_via, q_end]))
             cands.append((f"via {np.round(mid + off, 3).tolist()}", X))
@@ -226,7 +227,8 @@ class TrajectoryProblem:
 
     # --- inference -----------------------------------------------------------------------
     def optimize(
-        self, X0: np.ndarray, optimizer: str = "lm", max_iterations: int = 100
+        self, X0: np.ndarray, optimizer: str = "lm", max_iterations: int = 100,
+        relative_tolerance: float = 1e-3,
     ) -> tuple[np.ndarray, int, gtsam.NonlinearFactorGraph]:
         """MAP support states from X0 with GTSAM; returns (X, iterations, graph)."""
         if optimizer not in OPTIMIZERS:
@@ -239,18 +241,18 @@ class TrajectoryProblem:
         if optimizer == "lm":
             params = gtsam.LevenbergMarquardtParams()
             params.setMaxIterations(max_iterations)
-            params.setRelativeErrorTol(1e-6)
+            params.setRelativeErrorTol(relative_tolerance)
             params.setAbsoluteErrorTol(1e-8)
             opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
         elif optimizer == "dogleg":
             params = gtsam.DoglegParams()
             params.setMaxIterations(max_iterations)
-            params.setRelativeErrorTol(1e-6)
+            params.setRelativeErrorTol(relative_tolerance)
             opt = gtsam.DoglegOptimizer(graph, values, params)
         else:
             params = gtsam.GaussNewtonParams()
             params.setMaxIterations(max_iterations)
-            params.setRelativeErrorTol(1e-6)
+            params.setRelativeErrorTol(relative_tolerance)
             opt = gtsam.GaussNewtonOptimizer(graph, values, params)
         result = opt.optimize()
         X = np.array([result.atVector(k) for k in self.keys])
@@ -293,14 +295,20 @@ class TrajectoryProblem:
         for attempt, (label, X0) in enumerate(candidates):
             if progress:
                 progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
-            t1 = time.perf_counter()
-            X, its, _ = self.optimize(X0, optimizer)
-            traj = self.dense(X)
-            solve_time += time.perf_counter() - t1
-            iterations += its
-            t2 = time.perf_counter()
-            check = self.world.check(traj.t, traj.q)
-            check_time += time.perf_counter() - t2
+            X = X0
+            # a coarse solve first; a plan that fails verification is refined once with a
+            # tight tolerance before the next initialization is tried
+            for tol in (1e-3, 1e-6):
+                t1 = time.perf_counter()
+                X, its, _ = self.optimize(X, optimizer, relative_tolerance=tol)
+                traj = self.dense(X)
+                solve_time += time.perf_counter() - t1
+                iterations += its
+                t2 = time.perf_counter()
+                check = self.world.check(traj.t, traj.q)
+                check_time += time.perf_counter() - t2
+                if check.success:
+                    break
             cost = self.total_cost(X)
             if best is None or (check.success, -cost) > (best[2].success, -best[3]):
                 best = (X, traj, check, cost, label, attempt + 1)

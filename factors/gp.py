@@ -22,18 +22,36 @@ def process_covariance(tau: float, qc: np.ndarray) -> np.ndarray:
     return np.block([[tau**3 / 3 * qc, tau**2 / 2 * qc], [tau**2 / 2 * qc, tau * qc]])
 
 
-def interpolation(tau: float, dt: float, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lambda, Psi with x(t_i + tau) = Lambda x_i + Psi x_{i+1} (GP posterior mean)."""
-    n = len(qc)
-    if tau <= 0.0:
-        return np.eye(2 * n), np.zeros((2 * n, 2 * n))
-    if tau >= dt:
-        return np.zeros((2 * n, 2 * n)), np.eye(2 * n)
-    q_tau = process_covariance(tau, qc)
-    q_dt_inv = np.linalg.inv(process_covariance(dt, qc))
-    psi = q_tau @ transition(dt - tau, n).T @ q_dt_inv
-    lam = transition(tau, n) - psi @ transition(dt, n)
+def interpolation_blocks(tau: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint 2x2 blocks (M, 2, 2) of Lambda and Psi for offsets tau (M,) in intervals dt.
+
+    Qc cancels in Psi = Q(tau) Phi(dt - tau)^T Q(dt)^-1 (joint by joint), so the blocks
+    are the same for every joint and every Qc.
+    """
+    tau = np.atleast_1d(np.asarray(tau, float))
+    dt = np.broadcast_to(np.asarray(dt, float), tau.shape)
+
+    def q(x):
+        return np.stack([np.stack([x**3 / 3, x**2 / 2], -1), np.stack([x**2 / 2, x], -1)], -2)
+
+    def phi(x):
+        one, zero = np.ones_like(x), np.zeros_like(x)
+        return np.stack([np.stack([one, x], -1), np.stack([zero, one], -1)], -2)
+
+    psi = q(tau) @ np.swapaxes(phi(dt - tau), -1, -2) @ np.linalg.inv(q(dt))
+    lam = phi(tau) - psi @ phi(dt)
+    end = tau >= dt
+    lam[end], psi[end] = 0.0, np.eye(2)
+    start = tau <= 0
+    lam[start], psi[start] = np.eye(2), 0.0
     return lam, psi
+
+
+def interpolation(tau: float, dt: float, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lambda, Psi (2n x 2n) with x(t_i + tau) = Lambda x_i + Psi x_{i+1} (GP posterior mean)."""
+    lam, psi = interpolation_blocks(np.array([tau]), np.array([dt]))
+    eye = np.eye(len(qc))
+    return np.kron(lam[0], eye), np.kron(psi[0], eye)
 
 
 def prior_whitener(dt: float, qc: np.ndarray) -> np.ndarray:
@@ -46,10 +64,12 @@ def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray)
     """GP posterior mean of the state at times t (M,), from support states X (K, 2n)."""
     t = np.clip(np.asarray(t, float), times[0], times[-1])
     seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
-    out = np.empty((len(t), X.shape[1]))
-    for i in np.unique(seg):
-        dt = times[i + 1] - times[i]
-        for m in np.where(seg == i)[0]:
-            lam, psi = interpolation(t[m] - times[i], dt, qc)
-            out[m] = lam @ X[i] + psi @ X[i + 1]
+    lam, psi = interpolation_blocks(t - times[seg], times[seg + 1] - times[seg])
+    n = X.shape[1] // 2
+    a, b = X[seg], X[seg + 1]
+    out = np.empty((len(t), 2 * n))
+    for row in (0, 1):
+        out[:, row * n:(row + 1) * n] = (
+            lam[:, row, 0, None] * a[:, :n] + lam[:, row, 1, None] * a[:, n:]
+            + psi[:, row, 0, None] * b[:, :n] + psi[:, row, 1, None] * b[:, n:])
     return out

@@ -3,7 +3,7 @@
 Linear families give native factors. The nonlinear families are evaluated together, in
 one vectorized pass per linearization point, by a shared `BatchEvaluator`; the GTSAM side
 is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) are
-looked up from that pass. A unary group at state k lives in interval min(k, K-2). So a
+looked up from that pass and compressed to 2 * 2n + 1 rows by a QR of [J r]. A unary group at state k lives in interval min(k, K-2). So a
 linearization costs one numpy pass plus K-1 cheap Python callbacks, not one Python call
 per sphere and time step (see DESIGN.md, "Performance facts").
 """
@@ -65,34 +65,52 @@ class _Member:
 
 
 def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Member]):
-    rows = []
-    for m in members:
-        r, _ = ev.results[m.family]
-        rows.append(r.shape[1])
-    total = int(sum(rows))
+    """One CustomFactor on states idx = (i, i+1) holding the rows of `members`.
+
+    Its rows are compressed: with all nonzero rows stacked as [J r] (J over both states),
+    the factor returns the triangular factor R of [J r] = Q R, so J'^T J' = J^T J,
+    J'^T r' = J^T r and ||r'|| = ||r||: the Gauss-Newton system and the error are exactly
+    those of the full rows, in 2 * 2n + 1 rows however many spheres are active.
+    """
     d = ev.d
     keys = [ev.keys[i] for i in idx]
+    width = len(keys) * d
+    dim = width + 1
+
+    def stacked(jacobian: bool):
+        rs, Js = [], []
+        for m in members:
+            r, J = ev.results[m.family]
+            rg = m.scale * r[m.group]
+            nz = rg != 0
+            if jacobian:
+                Jg = np.zeros((len(rg), width))
+                for j, slot in enumerate(m.slots):
+                    Jg[:, slot * d:(slot + 1) * d] += m.scale * J[m.group][:, j * d:(j + 1) * d]
+                nz = nz | np.any(Jg != 0, axis=1)
+                Js.append(Jg[nz])
+            rs.append(rg[nz])
+        return np.concatenate(rs), (np.vstack(Js) if jacobian else None)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H):
         own = np.array([values.atVector(k) for k in keys])
         ev.ensure(values, idx, own, H is not None)
-        r_out = np.empty(total)
-        J_out = [np.zeros((total, d)) for _ in keys] if H is not None else None
-        row = 0
-        for m, mrows in zip(members, rows):
-            r, J = ev.results[m.family]
-            r_out[row:row + mrows] = m.scale * r[m.group]
-            if J_out is not None:
-                Jg = J[m.group]
-                for j, slot in enumerate(m.slots):
-                    J_out[slot][row:row + mrows] += m.scale * Jg[:, j * d:(j + 1) * d]
-            row += mrows
-        if H is not None:
-            for j in range(len(keys)):
-                H[j] = J_out[j]
-        return r_out
+        r, J = stacked(H is not None)
+        out = np.zeros(dim)
+        if H is None:
+            out[0] = np.linalg.norm(r)
+            return out
+        A = np.hstack([J, r[:, None]])
+        if len(A) > dim:
+            A = np.linalg.qr(A, mode="r")
+        Jc = np.zeros((dim, width))
+        Jc[: len(A)] = A[:, :width]
+        out[: len(A)] = A[:, width]
+        for j in range(len(keys)):
+            H[j] = Jc[:, j * d:(j + 1) * d]
+        return out
 
-    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(total), keys, error)
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(dim), keys, error)
 
 
 def build_graph(

@@ -9,6 +9,7 @@ gets one row per interval, r = sqrt(sum_tau h^2), so the family's cost is exactl
 from __future__ import annotations
 
 import numpy as np
+from scipy import sparse
 
 from factors.family import FactorFamily
 
@@ -33,20 +34,18 @@ class IntervalFamily(FactorFamily):
         h, active = self.hinge(S, jacobian)
         idx, lam, psi = ctx.interval_operators
         G, E, d = ctx.n_states - 1, h.shape[1], ctx.state_dim
-        sq = np.zeros((G, E))
-        np.add.at(sq, idx, h**2)
-        r = np.sqrt(sq)
+        starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])  # points are grouped by interval
+        r = np.sqrt(np.add.reduceat(h**2, starts, axis=0))
         if not jacobian:
             return r, None
-        J = np.zeros((G, E, 2 * d))
         p_idx, e_idx, dh = active
-        if len(p_idx):
-            hv = h[p_idx, e_idx][:, None]
-            Ji = np.einsum("ak,akl->al", dh, lam[p_idx]) * hv
-            Jj = np.einsum("ak,akl->al", dh, psi[p_idx]) * hv
-            g = idx[p_idx]
-            np.add.at(J, (g, e_idx, slice(0, d)), Ji)
-            np.add.at(J, (g, e_idx, slice(d, 2 * d)), Jj)
-            nz = r > 0
-            J[nz] /= r[nz][:, None]
+        if not len(p_idx):
+            return r, np.zeros((G, E, 2 * d))
+        hv = h[p_idx, e_idx][:, None]
+        Jpt = np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])]) * hv
+        flat = idx[p_idx] * E + e_idx
+        gather = sparse.csr_matrix((np.ones(len(flat)), (flat, np.arange(len(flat)))), shape=(G * E, len(flat)))
+        J = np.asarray(gather @ Jpt).reshape(G, E, 2 * d)
+        nz = r > 0
+        J[nz] /= r[nz][:, None]
         return r, J

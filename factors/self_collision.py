@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from factors.interval import IntervalFamily
+from factors.obstacle import bounding_groups
 from factors.protocols import BodyPointKinematics
 
 
@@ -23,7 +24,11 @@ class SelfCollision(IntervalFamily):
         pairs: np.ndarray,
         epsilon: float | np.ndarray = 0.01,
         weight: float = 1e5,
+        sphere_groups: np.ndarray | None = None,
     ):
+        """`sphere_groups` (S,) labels the spheres of one link (default: one per joint); the
+        groups' bounding spheres are tested first, and only pairs of groups that may be
+        within epsilon have their sphere pairs evaluated."""
         super().__init__(weight)
         self.kin = kinematics
         self.sphere_joints = np.asarray(sphere_joints, int)
@@ -31,25 +36,49 @@ class SelfCollision(IntervalFamily):
         self.sphere_radii = np.asarray(sphere_radii, float)
         self.pairs = np.asarray(pairs, int).reshape(-1, 2)
         self.epsilon = np.broadcast_to(np.asarray(epsilon, float), (len(self.pairs),)).copy()
+        labels = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
+        _, group_of = np.unique(labels, return_inverse=True)
+        self.group_joint, self.group_centre, self.group_radius = bounding_groups(
+            self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of)
+        gp = np.sort(group_of[self.pairs], axis=1)
+        self.group_pairs, pair_group = np.unique(gp, axis=0, return_inverse=True)
+        pair_group = pair_group.ravel()
+        self.members = [np.where(pair_group == k)[0] for k in range(len(self.group_pairs))]
+        self.member_count = np.array([len(m) for m in self.members], dtype=int)
+        self.group_eps = np.array([self.epsilon[m].max() for m in self.members]) if len(self.members) else np.zeros(0)
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """h (P, pairs) and the active terms' dh/dS."""
         n = self.ctx.n_joints
         Q = S[:, :n]
+        P = len(Q)
+        h = np.zeros((P, len(self.pairs)))
+        empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
+        if not len(self.pairs):
+            return h, (None if not jacobian else empty)
+        gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
+        ga, gb = self.group_pairs[:, 0], self.group_pairs[:, 1]
+        ggap = np.sqrt(((gc[:, ga] - gc[:, gb]) ** 2).sum(axis=2)) - self.group_radius[ga] - self.group_radius[gb]
+        p_g, k_g = np.nonzero(ggap < self.group_eps[None])
+        if not len(p_g):
+            return h, (None if not jacobian else empty)
+        p_idx = np.repeat(p_g, self.member_count[k_g])
+        k_idx = np.concatenate([self.members[k] for k in k_g])
+        a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
         c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        diff = c[:, a] - c[:, b]
-        dist = np.linalg.norm(diff, axis=2)
-        h = np.maximum(0.0, self.epsilon[None] + self.sphere_radii[a] + self.sphere_radii[b] - dist)
+        diff = c[p_idx, a] - c[p_idx, b]
+        dist = np.sqrt((diff**2).sum(axis=1))
+        hv = np.maximum(0.0, self.epsilon[k_idx] + self.sphere_radii[a] + self.sphere_radii[b] - dist)
+        h[p_idx, k_idx] = hv
         if not jacobian:
             return h, None
-        p_idx, k_idx = np.nonzero(h > 0)
+        act = hv > 0
+        p_idx, k_idx, a, b, diff, dist = p_idx[act], k_idx[act], a[act], b[act], diff[act], dist[act]
         dh = np.zeros((len(p_idx), 2 * n))
         if len(p_idx):
-            both = np.concatenate([a[k_idx], b[k_idx]])
             _, Jab = self.kin.point_jacobians(
-                Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), both))
+                Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), np.concatenate([a, b])))
             Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx):]
-            u = diff[p_idx, k_idx] / np.maximum(dist[p_idx, k_idx], 1e-12)[:, None]
+            u = diff / np.maximum(dist, 1e-12)[:, None]
             dh[:, :n] = -np.einsum("ai,aij->aj", u, Ja - Jb)
         return h, (p_idx, k_idx, dh)

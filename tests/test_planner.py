@@ -26,9 +26,7 @@ def test_seed_scene_plans_successfully(seed_plan, seed_scene, robot):
     assert rep["torso_excursion_rad"] > 0.05
     lower, upper = robot.lower.copy(), robot.upper.copy()
     lower[:3] = upper[:3] = 0.0
-    from factorgraph_planner.kinematics import BatchedKinematics
-
-    _, arm_only_error = solve_position_ik(BatchedKinematics(robot), "l_hand", np.array(seed_scene.target.position),
+    _, arm_only_error = solve_position_ik(robot, np.array(seed_scene.target.position),
                                           np.asarray(seed_scene.robot.start), lower, upper, iterations=500)
     assert arm_only_error > seed_scene.target.tolerance
     assert set(rep["cost_by_family"]) >= {"gp_prior", "reach", "obstacle", "joint_limits", "velocity_limits"}
