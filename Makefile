@@ -29,10 +29,13 @@ demo: $(STAMP) syslibs
 	$(VENV)/bin/fgplan demo --out out/demo
 
 test: $(STAMP) syslibs
-	$(PY) -m pytest -q -m "not benchmark" --benchmark-disable
+	$(PY) -m pytest -q -m "not benchmark"
 
 bench: $(STAMP) syslibs
-	$(PY) -m pytest -q tests/test_benchmarks.py --benchmark-only --benchmark-columns=min,median,mean,max,rounds --benchmark-sort=name
+	mkdir -p out
+	$(PY) -m pytest -q tests/test_benchmarks.py --benchmark-only --benchmark-columns=min,median,max,rounds \
+	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
+	$(PY) -m factorgraph_planner.bench_table out/benchmarks.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check factorgraph_planner factors tests examples

@@ -10,8 +10,10 @@ result = problem.solve()  # Levenberg-Marquardt, verified on the exact geometry
 
 print("success:", result.success, "|", result.report["reason"] or "verified")
 print(f"solve time {result.report['solve_time_s']:.2f} s, {result.report['iterations']} iterations")
-print(f"min clearance {result.report['min_clearance_m'] * 100:.1f} cm "
-      f"({' vs '.join(result.report['min_clearance_pair'])})")
+print(
+    f"min clearance {result.report['min_clearance_m'] * 100:.1f} cm "
+    f"({' vs '.join(result.report['min_clearance_pair'])})"
+)
 print(f"final hand error {result.report['final_position_error_m'] * 100:.2f} cm")
 for name, cost in result.report["cost_by_family"].items():
     print(f"  {name:16s} {cost:10.3f}")

@@ -25,7 +25,7 @@ def hand_above_plane(X: np.ndarray) -> np.ndarray:
 problem.add(StateResidual("hand_above_plane", hand_above_plane, weight=1e5, states=range(K // 2, K - 1)))
 result = problem.solve()
 
-hand_z = [problem.robot.frame_position(q)[2] for q in result.support_states[K // 2:K - 1, :n]]
+hand_z = [problem.robot.frame_position(q)[2] for q in result.support_states[K // 2 : K - 1, :n]]
 print("success:", result.success, "|", result.report["reason"] or "verified")
 print("hand height at the later support states (m):", np.round(hand_z, 3))
 print("cost of the new family:", round(result.report["cost_by_family"]["hand_above_plane"], 6))

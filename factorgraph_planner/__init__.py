@@ -13,6 +13,12 @@ from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import World
 
 __all__ = [
-    "DEFAULT_WEIGHTS", "PlanResult", "PlannerInputError", "Robot", "Scene", "Trajectory",
-    "TrajectoryProblem", "World",
+    "DEFAULT_WEIGHTS",
+    "PlanResult",
+    "PlannerInputError",
+    "Robot",
+    "Scene",
+    "Trajectory",
+    "TrajectoryProblem",
+    "World",
 ]

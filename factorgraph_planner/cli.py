@@ -19,8 +19,11 @@ from rich.console import Console
 
 from factorgraph_planner.errors import PlannerInputError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Plan iCub reaches by MAP inference on a GTSAM factor graph.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Plan iCub reaches by MAP inference on a GTSAM factor graph.",
+)
 console = Console(stderr=True, soft_wrap=True)
 
 
@@ -47,21 +50,30 @@ def _json_default(o):
     return str(o)
 
 
-def plan_scene(scene, out: Path, no_obstacles: bool = False, optimizer: str | None = None,
-               support_states: int | None = None) -> dict:
+def plan_scene(
+    scene,
+    out: Path,
+    no_obstacles: bool = False,
+    optimizer: str | None = None,
+    support_states: int | None = None,
+) -> dict:
     """Plan `scene`, write trajectory.npz and report.json into `out`, return the report."""
     from factorgraph_planner.problem import TrajectoryProblem
 
     with console.status("loading the robot and the world"):
-        problem = TrajectoryProblem.from_scene(scene, obstacles=not no_obstacles,
-                                               support_states=support_states)
+        problem = TrajectoryProblem.from_scene(
+            scene, obstacles=not no_obstacles, support_states=support_states
+        )
         if no_obstacles:
             # plan without the obstacle family, but verify against the real scene
             problem.remove("obstacle")
     with console.status("planning") as status:
         # restarts only help find a collision-free homotopy; without obstacles one is enough
-        result = problem.solve(optimizer=optimizer, max_attempts=1 if no_obstacles else 4,
-                               progress=lambda m: status.update(f"planning: {m}"))
+        result = problem.solve(
+            optimizer=optimizer,
+            max_attempts=1 if no_obstacles else 4,
+            progress=lambda m: status.update(f"planning: {m}"),
+        )
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
     report = result.report | {"scene": scene.name, "no_obstacles": no_obstacles}
@@ -115,8 +127,10 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None
     console.print(f"scene {sc.name}: {len(sc.obstacles)} obstacles, target {list(sc.target.position)}")
     console.print(robot.summary())
     hand = robot.frame_position(np.asarray(sc.robot.start))
-    console.print(f"start: {robot.end_effector} at {np.round(hand, 3).tolist()} m; "
-                  f"clearance {d * 100:.2f} cm ({link} to {obs})")
+    console.print(
+        f"start: {robot.end_effector} at {np.round(hand, 3).tolist()} m; "
+        f"clearance {d * 100:.2f} cm ({link} to {obs})"
+    )
 
 
 @app.command()

@@ -75,8 +75,11 @@ def _cylinder_sdf(x: np.ndarray, r: float, half_len: float) -> tuple[np.ndarray,
     n_out = np.linalg.norm(out, axis=1)
     inside = n_out <= 0
     d = np.where(inside, np.maximum(a, b), n_out)
-    g2 = np.where(inside[:, None], np.where((a > b)[:, None], [1.0, 0.0], [0.0, 1.0]),
-                  out / np.maximum(n_out, 1e-300)[:, None])
+    g2 = np.where(
+        inside[:, None],
+        np.where((a > b)[:, None], [1.0, 0.0], [0.0, 1.0]),
+        out / np.maximum(n_out, 1e-300)[:, None],
+    )
     g = np.concatenate([radial * g2[:, :1], (sz * g2[:, 1])[:, None]], axis=1)
     return d, g
 

@@ -89,15 +89,16 @@ class BatchedKinematics:
             R[:, j] = Rp @ Rq[:, j]
         return R, p
 
-    def point_positions(
-        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray
-    ) -> np.ndarray:
+    def point_positions(self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray) -> np.ndarray:
         """Root-frame positions (B, S, 3) of points given in their joint frames."""
         R, p = self.joint_frames(Q)
         return p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
 
     def point_positions_at(
-        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray,
+        self,
+        Q: np.ndarray,
+        joint_ids: np.ndarray,
+        local_points: np.ndarray,
         pairs: tuple[np.ndarray, np.ndarray],
     ) -> np.ndarray:
         """Root-frame positions (P, 3) of point s at configuration b for the (b, s) pairs."""

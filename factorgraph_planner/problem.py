@@ -52,10 +52,18 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 OPTIMIZERS = ("lm", "dogleg", "gn")
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
-_VIA_OFFSETS = np.array([
-    [0.0, 0.0, 0.0], [0.15, 0.0, 0.10], [0.0, 0.0, 0.15], [0.15, 0.0, 0.0],
-    [0.0, -0.15, 0.10], [0.0, 0.15, 0.10], [-0.10, 0.0, 0.15], [0.20, 0.0, 0.20],
-])
+_VIA_OFFSETS = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.15, 0.0, 0.10],
+        [0.0, 0.0, 0.15],
+        [0.15, 0.0, 0.0],
+        [0.0, -0.15, 0.10],
+        [0.0, 0.15, 0.10],
+        [-0.10, 0.0, 0.15],
+        [0.20, 0.0, 0.20],
+    ]
+)
 
 
 @dataclass
@@ -101,8 +109,9 @@ class TrajectoryProblem:
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")
         times = np.linspace(0.0, scene.planning.duration, K)
-        self.context = TrajectoryContext(times, self.robot.nq, np.full(self.robot.nq, qc),
-                                         interp_per_interval)
+        self.context = TrajectoryContext(
+            times, self.robot.nq, np.full(self.robot.nq, qc), interp_per_interval
+        )
         self.keys = [gtsam.symbol("x", i) for i in range(K)]
         self.families: list[FactorFamily] = []
         self.q_start = np.asarray(scene.robot.start, float)
@@ -132,11 +141,18 @@ class TrajectoryProblem:
         problem.add(Reach(kin, jid, pt, problem.target, weight=w["reach"]))
         if obstacles and problem.world.obstacles:
             sp = problem.spheres
-            problem.add(ObstacleClearance(
-                kin, problem.world.field, sp.joint_ids, sp.centres, sp.radii,
-                epsilon=scene.planning.clearance + 0.01, weight=w["obstacle"],
-                sphere_groups=np.array(sp.links),
-            ))
+            problem.add(
+                ObstacleClearance(
+                    kin,
+                    problem.world.field,
+                    sp.joint_ids,
+                    sp.centres,
+                    sp.radii,
+                    epsilon=scene.planning.clearance + 0.01,
+                    weight=w["obstacle"],
+                    sphere_groups=np.array(sp.links),
+                )
+            )
         if w["self_collision"] > 0:
             problem.add(problem.self_collision_family(weight=w["self_collision"]))
         problem.add(JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]))
@@ -150,14 +166,32 @@ class TrajectoryProblem:
         robot = self.robot
         body = fit_body_spheres(robot, robot.links)
         link_pairs = [(self.world.links[a].name, self.world.links[b].name) for a, b in self.world.self_pairs]
-        pairs = self_collision_sphere_pairs(body, link_pairs, self.kinematics, robot.lower, robot.upper,
-                                            margin=0.0, cache_key=robot.fingerprint)
+        pairs = self_collision_sphere_pairs(
+            body,
+            link_pairs,
+            self.kinematics,
+            robot.lower,
+            robot.upper,
+            margin=0.0,
+            cache_key=robot.fingerprint,
+        )
         c = self.kinematics.point_positions(self.q_start[None], body.joint_ids, body.centres)[0]
-        gap = (np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
-               - body.radii[pairs[:, 0]] - body.radii[pairs[:, 1]])
+        gap = (
+            np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)
+            - body.radii[pairs[:, 0]]
+            - body.radii[pairs[:, 1]]
+        )
         eps = np.minimum(epsilon, gap - 1e-3)
-        return SelfCollision(self.kinematics, body.joint_ids, body.centres, body.radii, pairs,
-                             epsilon=eps, weight=weight, sphere_groups=np.array(body.links))
+        return SelfCollision(
+            self.kinematics,
+            body.joint_ids,
+            body.centres,
+            body.radii,
+            pairs,
+            epsilon=eps,
+            weight=weight,
+            sphere_groups=np.array(body.links),
+        )
 
     def add(self, family: FactorFamily) -> FactorFamily:
         """Add a factor family (it is bound to this problem's time grid)."""
@@ -227,13 +261,17 @@ class TrajectoryProblem:
 
     # --- inference -----------------------------------------------------------------------
     def optimize(
-        self, X0: np.ndarray, optimizer: str = "lm", max_iterations: int = 100,
+        self,
+        X0: np.ndarray,
+        optimizer: str = "lm",
+        max_iterations: int = 100,
         relative_tolerance: float = 1e-3,
     ) -> tuple[np.ndarray, int, gtsam.NonlinearFactorGraph]:
         """MAP support states from X0 with GTSAM; returns (X, iterations, graph)."""
         if optimizer not in OPTIMIZERS:
-            raise PlannerInputError(f"unknown optimizer {optimizer!r}; one of {OPTIMIZERS}",
-                                    field="planning.optimizer")
+            raise PlannerInputError(
+                f"unknown optimizer {optimizer!r}; one of {OPTIMIZERS}", field="planning.optimizer"
+            )
         graph, _ = build_graph(self.families, self.keys, X0)
         values = gtsam.Values()
         for k, x in zip(self.keys, X0):
@@ -286,7 +324,8 @@ class TrajectoryProblem:
             if X0.shape != (self.context.n_states, self.context.state_dim):
                 raise PlannerInputError(
                     f"initial states must be {(self.context.n_states, self.context.state_dim)}, "
-                    f"got {X0.shape}")
+                    f"got {X0.shape}"
+                )
             candidates = [("given", X0)]
         else:
             candidates = self.initial_candidates()[:max_attempts]
@@ -332,9 +371,9 @@ class TrajectoryProblem:
         }
         _, ik_err = self.goal_configuration()
         if not check.success and ik_err > self.scene.target.tolerance:
-            report["reason"] = (
-                f"target unreachable: the closest IK solution is {ik_err:.3f} m away; "
-                + (report["reason"] or ""))
+            report["reason"] = f"target unreachable: the closest IK solution is {ik_err:.3f} m away; " + (
+                report["reason"] or ""
+            )
         return PlanResult(traj, self.context.times.copy(), X, check, report)
 
 

@@ -79,9 +79,7 @@ class Robot:
                     field=f"robot.joints.{i}",
                 )
             if full.joints[full.getJointId(name)].nq != 1:
-                raise PlannerInputError(
-                    f"joint {name!r} is not a 1-dof joint", field=f"robot.joints.{i}"
-                )
+                raise PlannerInputError(f"joint {name!r} is not a 1-dof joint", field=f"robot.joints.{i}")
         for name in fixed:
             if not full.existJointName(name):
                 raise PlannerInputError(f"unknown joint {name!r}", field=f"robot.fixed.{name}")
@@ -112,8 +110,7 @@ class Robot:
         vel = velocity_limits if velocity_limits is not None else [1.0] * self.nq
         self.velocity_limit = np.asarray(vel, dtype=float)
         self.fingerprint = hashlib.sha1(
-            self.urdf_path.read_bytes()
-            + repr((sorted(joints), sorted(fixed.items()))).encode()
+            self.urdf_path.read_bytes() + repr((sorted(joints), sorted(fixed.items()))).encode()
         ).hexdigest()[:16]
         self._links: list[LinkGeometry] | None = None
 
@@ -154,9 +151,7 @@ class Robot:
     def frame_jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
         """6 x n Jacobian of `frame`, LOCAL_WORLD_ALIGNED (linear rows first), scene order."""
         fid = self.model.getFrameId(frame or self.end_effector)
-        J = pin.computeFrameJacobian(
-            self.model, self.data, self.to_model_q(q), fid, pin.LOCAL_WORLD_ALIGNED
-        )
+        J = pin.computeFrameJacobian(self.model, self.data, self.to_model_q(q), fid, pin.LOCAL_WORLD_ALIGNED)
         return self.from_model_v(J)
 
     def joint_placements(self, q: np.ndarray) -> list[pin.SE3]:
@@ -201,6 +196,5 @@ class Robot:
         ]
         return (
             f"{self.urdf_path.parent.name}: {self.nq} planned joints, "
-            f"{len(self.moving_links)} moving links, end effector {self.end_effector}\n"
-            + "\n".join(rows)
+            f"{len(self.moving_links)} moving links, end effector {self.end_effector}\n" + "\n".join(rows)
         )

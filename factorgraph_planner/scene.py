@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import yaml
 from pydantic import (
@@ -75,13 +75,10 @@ class RobotSpec(_Strict):
         if len(set(self.joints)) != len(self.joints):
             raise ValueError("joints: a joint is listed twice")
         if len(self.start) != len(self.joints):
-            raise ValueError(
-                f"start has {len(self.start)} values but joints has {len(self.joints)}"
-            )
+            raise ValueError(f"start has {len(self.start)} values but joints has {len(self.joints)}")
         if isinstance(self.velocity_limit, list) and len(self.velocity_limit) != len(self.joints):
             raise ValueError(
-                f"velocity_limit has {len(self.velocity_limit)} values "
-                f"but joints has {len(self.joints)}"
+                f"velocity_limit has {len(self.velocity_limit)} values but joints has {len(self.joints)}"
             )
         overlap = set(self.fixed) & set(self.joints)
         if overlap:
@@ -168,7 +165,7 @@ class PointCloudObstacle(_Placed):
 
 
 Obstacle = Annotated[
-    Union[BoxObstacle, SphereObstacle, CylinderObstacle, MeshObstacle, PointCloudObstacle],
+    BoxObstacle | SphereObstacle | CylinderObstacle | MeshObstacle | PointCloudObstacle,
     Field(discriminator="type"),
 ]
 
@@ -238,7 +235,8 @@ class Scene(_Strict):
                 file = obs.file if obs.file.is_absolute() else base / obs.file
                 if not file.is_file():
                     raise PlannerInputError(
-                        f"file {obs.file} not found", file=str(self.source),
+                        f"file {obs.file} not found",
+                        file=str(self.source),
                         field=f"obstacles.{i}.file",
                     )
                 obs = obs.model_copy(update={"file": file})

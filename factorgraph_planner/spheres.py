@@ -48,8 +48,11 @@ class BodySpheres:
         """Only the spheres of the named links."""
         keep = np.array([lk in links for lk in self.links])
         return BodySpheres(
-            self.joint_ids[keep], self.centres[keep], self.radii[keep],
-            tuple(lk for lk, k in zip(self.links, keep) if k), self.coverage,
+            self.joint_ids[keep],
+            self.centres[keep],
+            self.radii[keep],
+            tuple(lk for lk, k in zip(self.links, keep) if k),
+            self.coverage,
             self.max_overshoot_m,
         )
 
@@ -87,7 +90,9 @@ def _overshoot(mesh: trimesh.Trimesh, centres: np.ndarray, radii: np.ndarray) ->
 
 
 def fit_body_spheres(
-    robot: Robot, links: list[LinkGeometry] | None = None, max_radius: float = 0.045,
+    robot: Robot,
+    links: list[LinkGeometry] | None = None,
+    max_radius: float = 0.045,
     use_cache: bool = True,
 ) -> BodySpheres:
     """Fit (or load from the cache) spheres covering every vertex of `links`.
@@ -103,8 +108,11 @@ def fit_body_spheres(
     if use_cache and path.is_file():
         raw = json.loads(path.read_text())
         return BodySpheres(
-            np.array(raw["joint_ids"], dtype=int), np.array(raw["centres"]),
-            np.array(raw["radii"]), tuple(raw["links"]), raw["coverage"],
+            np.array(raw["joint_ids"], dtype=int),
+            np.array(raw["centres"]),
+            np.array(raw["radii"]),
+            tuple(raw["links"]),
+            raw["coverage"],
             raw["max_overshoot_m"],
         )
     rng = np.random.default_rng(7)
@@ -122,35 +130,57 @@ def fit_body_spheres(
         radii.append(r)
         names += [link.name] * len(r)
     spheres = BodySpheres(
-        np.array(joint_ids, dtype=int), np.vstack(centres), np.concatenate(radii),
-        tuple(names), inside / max(total, 1), overshoot,
+        np.array(joint_ids, dtype=int),
+        np.vstack(centres),
+        np.concatenate(radii),
+        tuple(names),
+        inside / max(total, 1),
+        overshoot,
     )
-    path.write_text(json.dumps({
-        "joint_ids": spheres.joint_ids.tolist(), "centres": spheres.centres.tolist(),
-        "radii": spheres.radii.tolist(), "links": list(spheres.links),
-        "coverage": spheres.coverage, "max_overshoot_m": spheres.max_overshoot_m,
-    }))
+    path.write_text(
+        json.dumps(
+            {
+                "joint_ids": spheres.joint_ids.tolist(),
+                "centres": spheres.centres.tolist(),
+                "radii": spheres.radii.tolist(),
+                "links": list(spheres.links),
+                "coverage": spheres.coverage,
+                "max_overshoot_m": spheres.max_overshoot_m,
+            }
+        )
+    )
     return spheres
 
 
 def self_collision_sphere_pairs(
-    spheres: BodySpheres, link_pairs: list[tuple[str, str]], kin, lower: np.ndarray,
-    upper: np.ndarray, margin: float = 0.05, samples: int = 1500, cache_key: str | None = None,
+    spheres: BodySpheres,
+    link_pairs: list[tuple[str, str]],
+    kin,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    margin: float = 0.05,
+    samples: int = 1500,
+    cache_key: str | None = None,
 ) -> np.ndarray:
     """Sphere index pairs (a, b) of the given link pairs that can come within `margin`
     metres of touching somewhere in the joint limits (checked on random configurations).
     Cached on disk under `cache_key` (with the link pairs) when one is given."""
     path = None
     if cache_key is not None:
-        key = hashlib.sha1(json.dumps([_VERSION, cache_key, sorted(map(list, link_pairs)), margin,
-                                       samples]).encode()).hexdigest()[:20]
+        key = hashlib.sha1(
+            json.dumps([_VERSION, cache_key, sorted(map(list, link_pairs)), margin, samples]).encode()
+        ).hexdigest()[:20]
         path = cache_dir() / f"selfpairs-{key}.npy"
         if path.is_file():
             return np.load(path)
     link_of = np.array(spheres.links)
     wanted = {tuple(p) for p in link_pairs} | {tuple(reversed(p)) for p in link_pairs}
-    cand = [(a, b) for a in range(len(spheres)) for b in range(a + 1, len(spheres))
-            if (link_of[a], link_of[b]) in wanted]
+    cand = [
+        (a, b)
+        for a in range(len(spheres))
+        for b in range(a + 1, len(spheres))
+        if (link_of[a], link_of[b]) in wanted
+    ]
     if not cand:
         return np.zeros((0, 2), dtype=int)
     cand = np.array(cand)
@@ -159,8 +189,11 @@ def self_collision_sphere_pairs(
     keep = np.zeros(len(cand), dtype=bool)
     for chunk in np.array_split(Q, max(1, samples // 500)):
         c = kin.point_positions(chunk, spheres.joint_ids, spheres.centres)
-        gap = (np.linalg.norm(c[:, cand[:, 0]] - c[:, cand[:, 1]], axis=2)
-               - spheres.radii[cand[:, 0]] - spheres.radii[cand[:, 1]])
+        gap = (
+            np.linalg.norm(c[:, cand[:, 0]] - c[:, cand[:, 1]], axis=2)
+            - spheres.radii[cand[:, 0]]
+            - spheres.radii[cand[:, 1]]
+        )
         keep |= (gap < margin).any(axis=0)
     if path is not None:
         np.save(path, cand[keep])

@@ -31,6 +31,7 @@ from factorgraph_planner.scene import (
     SphereObstacle,
 )
 
+
 def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
     model = fcl.BVHModel()
     model.beginModel(len(mesh.vertices), len(mesh.faces))
@@ -201,9 +202,7 @@ class World:
 
     def _link_centres(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Bounding-sphere centres of every link (B, L, 3) in the root frame."""
-        return p[:, self._link_joint] + np.einsum(
-            "blij,lj->bli", R[:, self._link_joint], self._link_centre
-        )
+        return p[:, self._link_joint] + np.einsum("blij,lj->bli", R[:, self._link_joint], self._link_centre)
 
     # --- queries -------------------------------------------------------------------------
     def _bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -258,8 +257,12 @@ class World:
         out = []
         for k, m in np.argwhere(gap < 0):
             ia, ib = self.self_pairs[m]
-            if fcl.collide(self._link_object(ia, R[k], p[k]), self._link_object(ib, R[k], p[k]),
-                           fcl.CollisionRequest(), fcl.CollisionResult()):
+            if fcl.collide(
+                self._link_object(ia, R[k], p[k]),
+                self._link_object(ib, R[k], p[k]),
+                fcl.CollisionRequest(),
+                fcl.CollisionResult(),
+            ):
                 out.append((int(k), (self.links[ia].name, self.links[ib].name)))
         return out
 
@@ -329,19 +332,39 @@ class World:
                 f"{scene.target.tolerance:.4f} m"
             )
         return CheckReport(
-            success=not reasons, reasons=reasons, min_clearance_m=float(min_d),
-            min_clearance_pair=min_pair, min_clearance_step=min_step,
-            colliding_steps=len(colliding), colliding_obstacles=sorted(colliding_obs),
-            self_collision_steps=len(self_steps), self_collision_pairs=sorted(self_pairs),
+            success=not reasons,
+            reasons=reasons,
+            min_clearance_m=float(min_d),
+            min_clearance_pair=min_pair,
+            min_clearance_step=min_step,
+            colliding_steps=len(colliding),
+            colliding_obstacles=sorted(colliding_obs),
+            self_collision_steps=len(self_steps),
+            self_collision_pairs=sorted(self_pairs),
             final_position_error_m=final_err,
             max_joint_velocity=float(np.abs(qd).max()) if len(qd) else 0.0,
-            joint_limit_violation_rad=limit_violation, velocity_limit_ratio=vel_ratio,
+            joint_limit_violation_rad=limit_violation,
+            velocity_limit_ratio=vel_ratio,
             checked_configurations=len(Q),
         )
 
     def _failed(self, reasons: list[str], n: int) -> CheckReport:
-        return CheckReport(False, reasons, float("nan"), ("", ""), -1, n, [], 0, [], float("nan"),
-                           float("nan"), float("nan"), float("nan"), 0)
+        return CheckReport(
+            False,
+            reasons,
+            float("nan"),
+            ("", ""),
+            -1,
+            n,
+            [],
+            0,
+            [],
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            float("nan"),
+            0,
+        )
 
     def _densify(self, q: np.ndarray, max_step: float) -> np.ndarray:
         c = self._link_centres(*self._joint_frames(q))
@@ -369,19 +392,22 @@ class World:
             raise PlannerInputError(
                 f"{self.robot.joint_names[i]} = {q[i]:.4f} rad is outside its limits "
                 f"[{self.robot.lower[i]:.4f}, {self.robot.upper[i]:.4f}]",
-                file=src, field=f"robot.start.{i}",
+                file=src,
+                field=f"robot.start.{i}",
             )
         d, link, obs = self.start_clearance()
         if d <= 0:
             raise PlannerInputError(
                 f"the start configuration is in collision: {link} penetrates {obs} by {-d:.4f} m",
-                file=src, field="robot.start",
+                file=src,
+                field="robot.start",
             )
         hits = self.self_collisions(q)
         if hits:
             raise PlannerInputError(
                 f"the start configuration is in self-collision: {hits[0][0]} vs {hits[0][1]}",
-                file=src, field="robot.start",
+                file=src,
+                field="robot.start",
             )
 
 

@@ -17,8 +17,21 @@ from factors.self_collision import SelfCollision
 from factors.state_priors import GoalConfiguration, GoalVelocity, StartState
 
 __all__ = [
-    "BatchEvaluator", "FactorFamily", "GPPrior", "GoalConfiguration", "GoalVelocity",
-    "IntervalFamily", "JointLimits", "LinearFamily", "ObstacleClearance", "Reach",
-    "SelfCollision", "StartState", "StateResidual", "TrajectoryContext", "VelocityLimits", "build_graph",
+    "BatchEvaluator",
+    "FactorFamily",
+    "GPPrior",
+    "GoalConfiguration",
+    "GoalVelocity",
+    "IntervalFamily",
+    "JointLimits",
+    "LinearFamily",
+    "ObstacleClearance",
+    "Reach",
+    "SelfCollision",
+    "StartState",
+    "StateResidual",
+    "TrajectoryContext",
+    "VelocityLimits",
+    "build_graph",
     "numerical_jacobian",
 ]

@@ -100,7 +100,7 @@ class LinearFamily(FactorFamily):
         for gi, grp in enumerate(self.groups()):
             m = A.shape[1]
             noise = gtsam.noiseModel.Isotropic.Sigma(m, 1.0 / np.sqrt(max(self.weight, 1e-300)))
-            terms = [(keys[s], A[gi][:, j * d:(j + 1) * d]) for j, s in enumerate(grp)]
+            terms = [(keys[s], A[gi][:, j * d : (j + 1) * d]) for j, s in enumerate(grp)]
             if len(terms) == 1:
                 jf = gtsam.JacobianFactor(terms[0][0], terms[0][1], b[gi], noise)
             elif len(terms) == 2:

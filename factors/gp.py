@@ -69,7 +69,10 @@ def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray)
     a, b = X[seg], X[seg + 1]
     out = np.empty((len(t), 2 * n))
     for row in (0, 1):
-        out[:, row * n:(row + 1) * n] = (
-            lam[:, row, 0, None] * a[:, :n] + lam[:, row, 1, None] * a[:, n:]
-            + psi[:, row, 0, None] * b[:, :n] + psi[:, row, 1, None] * b[:, n:])
+        out[:, row * n : (row + 1) * n] = (
+            lam[:, row, 0, None] * a[:, :n]
+            + lam[:, row, 1, None] * a[:, n:]
+            + psi[:, row, 0, None] * b[:, :n]
+            + psi[:, row, 1, None] * b[:, n:]
+        )
     return out

@@ -3,9 +3,10 @@
 Linear families give native factors. The nonlinear families are evaluated together, in
 one vectorized pass per linearization point, by a shared `BatchEvaluator`; the GTSAM side
 is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) are
-looked up from that pass and compressed to 2 * 2n + 1 rows by a QR of [J r]. A unary group at state k lives in interval min(k, K-2). So a
-linearization costs one numpy pass plus K-1 cheap Python callbacks, not one Python call
-per sphere and time step (see DESIGN.md, "Performance facts").
+looked up from that pass and compressed to 2 * 2n + 1 rows by a QR of [J r]. A unary
+group at state k lives in interval min(k, K-2). So a linearization costs one numpy pass
+plus K-1 cheap Python callbacks, not one Python call per sphere and time step (see
+DESIGN.md, "Performance facts").
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
             if jacobian:
                 Jg = np.zeros((len(rg), width))
                 for j, slot in enumerate(m.slots):
-                    Jg[:, slot * d:(slot + 1) * d] += m.scale * J[m.group][:, j * d:(j + 1) * d]
+                    Jg[:, slot * d : (slot + 1) * d] += m.scale * J[m.group][:, j * d : (j + 1) * d]
                 nz = nz | np.any(Jg != 0, axis=1)
                 Js.append(Jg[nz])
             rs.append(rg[nz])
@@ -107,7 +108,7 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
         Jc[: len(A)] = A[:, :width]
         out[: len(A)] = A[:, width]
         for j in range(len(keys)):
-            H[j] = Jc[:, j * d:(j + 1) * d]
+            H[j] = Jc[:, j * d : (j + 1) * d]
         return out
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(dim), keys, error)

@@ -42,9 +42,13 @@ class IntervalFamily(FactorFamily):
         if not len(p_idx):
             return r, np.zeros((G, E, 2 * d))
         hv = h[p_idx, e_idx][:, None]
-        Jpt = np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])]) * hv
+        Jpt = (
+            np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])]) * hv
+        )
         flat = idx[p_idx] * E + e_idx
-        gather = sparse.csr_matrix((np.ones(len(flat)), (flat, np.arange(len(flat)))), shape=(G * E, len(flat)))
+        gather = sparse.csr_matrix(
+            (np.ones(len(flat)), (flat, np.arange(len(flat)))), shape=(G * E, len(flat))
+        )
         J = np.asarray(gather @ Jpt).reshape(G, E, 2 * d)
         nz = r > 0
         J[nz] /= r[nz][:, None]

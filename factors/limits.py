@@ -23,7 +23,7 @@ class _BoxHinge(IntervalFamily):
         """h (P, n) and the active terms' dh/dS (+1 above the upper bound, -1 below)."""
         n = self.ctx.n_joints
         off = self.offset * n
-        v = S[:, off:off + n]
+        v = S[:, off : off + n]
         over = np.maximum(0.0, v - self.upper)
         under = np.maximum(0.0, self.lower - v)
         h = over - under

@@ -60,7 +60,8 @@ class ObstacleClearance(IntervalFamily):
         groups = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
         _, self.group_of = np.unique(groups, return_inverse=True)
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
-            self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of)
+            self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of
+        )
         self.members = [np.where(self.group_of == g)[0] for g in range(len(self.group_joint))]
 
     def hinge(self, S: np.ndarray, jacobian: bool):

@@ -16,14 +16,15 @@ class BodyPointKinematics(Protocol):
 
     n_joints: int
 
-    def point_positions(
-        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray
-    ) -> np.ndarray:
+    def point_positions(self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray) -> np.ndarray:
         """(B, n) configurations, S points (joint id, point in that joint's frame) -> (B, S, 3)."""
         ...
 
     def point_positions_at(
-        self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray,
+        self,
+        Q: np.ndarray,
+        joint_ids: np.ndarray,
+        local_points: np.ndarray,
         pairs: tuple[np.ndarray, np.ndarray],
     ) -> np.ndarray:
         """Positions (P, 3) of point s at configuration b, for the (b, s) pairs only."""

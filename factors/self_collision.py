@@ -39,13 +39,16 @@ class SelfCollision(IntervalFamily):
         labels = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
         _, group_of = np.unique(labels, return_inverse=True)
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
-            self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of)
+            self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of
+        )
         gp = np.sort(group_of[self.pairs], axis=1)
         self.group_pairs, pair_group = np.unique(gp, axis=0, return_inverse=True)
         pair_group = pair_group.ravel()
         self.members = [np.where(pair_group == k)[0] for k in range(len(self.group_pairs))]
         self.member_count = np.array([len(m) for m in self.members], dtype=int)
-        self.group_eps = np.array([self.epsilon[m].max() for m in self.members]) if len(self.members) else np.zeros(0)
+        self.group_eps = (
+            np.array([self.epsilon[m].max() for m in self.members]) if len(self.members) else np.zeros(0)
+        )
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """h (P, pairs) and the active terms' dh/dS."""
@@ -58,7 +61,11 @@ class SelfCollision(IntervalFamily):
             return h, (None if not jacobian else empty)
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
         ga, gb = self.group_pairs[:, 0], self.group_pairs[:, 1]
-        ggap = np.sqrt(((gc[:, ga] - gc[:, gb]) ** 2).sum(axis=2)) - self.group_radius[ga] - self.group_radius[gb]
+        ggap = (
+            np.sqrt(((gc[:, ga] - gc[:, gb]) ** 2).sum(axis=2))
+            - self.group_radius[ga]
+            - self.group_radius[gb]
+        )
         p_g, k_g = np.nonzero(ggap < self.group_eps[None])
         if not len(p_g):
             return h, (None if not jacobian else empty)
@@ -77,8 +84,9 @@ class SelfCollision(IntervalFamily):
         dh = np.zeros((len(p_idx), 2 * n))
         if len(p_idx):
             _, Jab = self.kin.point_jacobians(
-                Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), np.concatenate([a, b])))
-            Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx):]
+                Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), np.concatenate([a, b]))
+            )
+            Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx) :]
             u = diff / np.maximum(dist, 1e-12)[:, None]
             dh[:, :n] = -np.einsum("ai,aij->aj", u, Ja - Jb)
         return h, (p_idx, k_idx, dh)

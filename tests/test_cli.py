@@ -17,21 +17,43 @@ runner = CliRunner()
 
 def test_plan_writes_trajectory_and_report(tmp_path):
     out = tmp_path / "plan"
-    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(out), "--steps", "300"])
+    res = runner.invoke(
+        app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(out), "--steps", "300"]
+    )
     assert res.exit_code == 0, res.output
     traj = np.load(out / "trajectory.npz")
     assert traj["q"].shape == (300, 10) and traj["t"].shape == (300,)
     assert list(traj["joint_names"])[:3] == ["torso_pitch", "torso_roll", "torso_yaw"]
     report = json.loads((out / "report.json").read_text())
-    for key in ("success", "solve_time_s", "iterations", "final_cost", "cost_by_family", "min_clearance_m",
-                "final_position_error_m", "max_joint_velocity", "torso_excursion_rad", "reason"):
+    for key in (
+        "success",
+        "solve_time_s",
+        "iterations",
+        "final_cost",
+        "cost_by_family",
+        "min_clearance_m",
+        "final_position_error_m",
+        "max_joint_velocity",
+        "torso_excursion_rad",
+        "reason",
+    ):
         assert key in report
     assert report["success"] is True and report["reason"] is None
 
 
 def test_no_obstacles_exits_1_naming_the_table(tmp_path):
-    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(tmp_path),
-                              "--no-obstacles", "--steps", "200"])
+    res = runner.invoke(
+        app,
+        [
+            "plan",
+            str(SCENES / "icub_table_reach.yaml"),
+            "--out",
+            str(tmp_path),
+            "--no-obstacles",
+            "--steps",
+            "200",
+        ],
+    )
     assert res.exit_code == 1
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["success"] is False and "table" in report["reason"]

@@ -8,15 +8,22 @@ import pytest
 from factorgraph_planner.distance_field import Primitive, PrimitiveField
 
 
-@pytest.mark.parametrize("kind,half", [("box", (0.2, 0.1, 0.05)), ("sphere", (0.1, 0.1, 0.1)),
-                                       ("cylinder", (0.08, 0.08, 0.15))])
+@pytest.mark.parametrize(
+    "kind,half", [("box", (0.2, 0.1, 0.05)), ("sphere", (0.1, 0.1, 0.1)), ("cylinder", (0.08, 0.08, 0.15))]
+)
 def test_gradient_matches_finite_differences(kind, half, rng):
     prim = Primitive.from_pose("p", kind, (0.1, -0.2, 0.3), (0.3, -0.2, 0.5), half)
     pts = prim.p + rng.normal(scale=0.25, size=(200, 3))
     d, g = prim.distance_and_gradient(pts)
     eps = 1e-6
-    num = np.stack([(prim.distance_and_gradient(pts + eps * e)[0]
-                     - prim.distance_and_gradient(pts - eps * e)[0]) / (2 * eps) for e in np.eye(3)], axis=1)
+    num = np.stack(
+        [
+            (prim.distance_and_gradient(pts + eps * e)[0] - prim.distance_and_gradient(pts - eps * e)[0])
+            / (2 * eps)
+            for e in np.eye(3)
+        ],
+        axis=1,
+    )
     ok = np.abs(np.linalg.norm(num, axis=1) - 1) < 1e-3  # away from the medial axis / edges
     assert ok.mean() > 0.9
     assert np.allclose(g[ok], num[ok], atol=1e-4)

@@ -14,7 +14,8 @@ EXAMPLES = sorted((REPO_ROOT / "examples").glob("*.py"))
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script):
-    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=600,
-                         cwd=REPO_ROOT)
+    res = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=600, cwd=REPO_ROOT
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     assert "success: True" in res.stdout

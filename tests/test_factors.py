@@ -14,8 +14,9 @@ from factors.gp import interpolate, interpolation, prior_whitener, process_covar
 def small_problem(seed_scene, robot, world):
     from factorgraph_planner.problem import TrajectoryProblem
 
-    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4,
-                                        interp_per_interval=4)
+    return TrajectoryProblem.from_scene(
+        seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4
+    )
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +25,7 @@ def states(small_problem):
     p = small_problem
     q_goal, _ = p.goal_configuration()
     X = p.straight_line(q_goal)
-    X[1:, p.robot.nq:] += np.random.default_rng(0).normal(scale=0.3, size=X[1:, p.robot.nq:].shape)
+    X[1:, p.robot.nq :] += np.random.default_rng(0).normal(scale=0.3, size=X[1:, p.robot.nq :].shape)
     return X
 
 
@@ -39,12 +40,25 @@ def _numerical(fam, X, eps=1e-6):
                 Xp, Xm = X.copy(), X.copy()
                 Xp[grp[j], k] += eps
                 Xm[grp[j], k] -= eps
-                J[g, :, j * d + k] = (fam.evaluate(Xp, False)[0][g] - fam.evaluate(Xm, False)[0][g]) / (2 * eps)
+                J[g, :, j * d + k] = (fam.evaluate(Xp, False)[0][g] - fam.evaluate(Xm, False)[0][g]) / (
+                    2 * eps
+                )
     return J
 
 
-@pytest.mark.parametrize("name", ["gp_prior", "start_state", "goal_velocity", "reach", "obstacle",
-                                  "self_collision", "joint_limits", "velocity_limits"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "gp_prior",
+        "start_state",
+        "goal_velocity",
+        "reach",
+        "obstacle",
+        "self_collision",
+        "joint_limits",
+        "velocity_limits",
+    ],
+)
 def test_jacobian_matches_numerical(small_problem, states, name):
     fam = small_problem.family(name)
     if name == "joint_limits":
@@ -68,8 +82,15 @@ def test_reach_with_approach_axis(small_problem, states):
 
     kin = small_problem.kinematics
     jid, pt = kin.frame_point("l_hand")
-    fam = Reach(kin, jid, pt, small_problem.target, approach_axis=[0, 0, 1],
-                approach_direction=[0, 0, -1], frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"))
+    fam = Reach(
+        kin,
+        jid,
+        pt,
+        small_problem.target,
+        approach_axis=[0, 0, 1],
+        approach_direction=[0, 0, -1],
+        frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"),
+    )
     ctx = small_problem.context
     fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
     r, J = fam.evaluate(states)

@@ -26,8 +26,14 @@ def test_seed_scene_plans_successfully(seed_plan, seed_scene, robot):
     assert rep["torso_excursion_rad"] > 0.05
     lower, upper = robot.lower.copy(), robot.upper.copy()
     lower[:3] = upper[:3] = 0.0
-    _, arm_only_error = solve_position_ik(robot, np.array(seed_scene.target.position),
-                                          np.asarray(seed_scene.robot.start), lower, upper, iterations=500)
+    _, arm_only_error = solve_position_ik(
+        robot,
+        np.array(seed_scene.target.position),
+        np.asarray(seed_scene.robot.start),
+        lower,
+        upper,
+        iterations=500,
+    )
     assert arm_only_error > seed_scene.target.tolerance
     assert set(rep["cost_by_family"]) >= {"gp_prior", "reach", "obstacle", "joint_limits", "velocity_limits"}
 
@@ -49,7 +55,9 @@ def test_board_scene_plans_successfully():
 
 
 def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
-    far = seed_scene.model_copy(update={"target": seed_scene.target.model_copy(update={"position": (-0.9, -0.1, 0.15)})})
+    far = seed_scene.model_copy(
+        update={"target": seed_scene.target.model_copy(update={"position": (-0.9, -0.1, 0.15)})}
+    )
     from factorgraph_planner.world import World
 
     result = TrajectoryProblem.from_scene(far, robot=robot, world=World(far, robot)).solve(max_attempts=1)

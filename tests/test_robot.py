@@ -29,10 +29,12 @@ def test_frame_jacobian_matches_finite_differences(robot, rng):
     q = rng.uniform(robot.lower, robot.upper)
     J = robot.frame_jacobian(q)[:3]
     eps = 1e-6
-    num = np.column_stack([
-        (robot.frame_position(q + eps * e) - robot.frame_position(q - eps * e)) / (2 * eps)
-        for e in np.eye(robot.nq)
-    ])
+    num = np.column_stack(
+        [
+            (robot.frame_position(q + eps * e) - robot.frame_position(q - eps * e)) / (2 * eps)
+            for e in np.eye(robot.nq)
+        ]
+    )
     assert np.allclose(J, num, atol=1e-6)
 
 

@@ -20,8 +20,10 @@ def test_spheres_cover_every_vertex_of_left_arm_and_torso(robot, tmp_path, monke
         d = np.linalg.norm(v[:, None] - spheres.centres[m][None], axis=2) - spheres.radii[m][None]
         assert d.min(axis=1).max() <= 1e-9, lk.name
     assert 0.0 < spheres.max_overshoot_m < 0.05
-    print(f"{len(spheres)} spheres, coverage {spheres.coverage:.3f}, "
-          f"largest overshoot {spheres.max_overshoot_m * 100:.1f} cm")
+    print(
+        f"{len(spheres)} spheres, coverage {spheres.coverage:.3f}, "
+        f"largest overshoot {spheres.max_overshoot_m * 100:.1f} cm"
+    )
 
 
 def test_spheres_are_cached_on_disk(robot, tmp_path, monkeypatch):

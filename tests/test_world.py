@@ -22,8 +22,9 @@ def test_fcl_distance_box_and_sphere_hand_computed():
     ball2 = obstacle_model(SphereObstacle(type="sphere", name="s2", radius=0.05, position=(0.2, 0.3, 0.15)))
     assert _dist(box, ball2) == pytest.approx(np.linalg.norm([0.1, 0.1, 0.1]) - 0.05, abs=1e-6)
     # a rotated box: 90 degrees about z swaps its x and y extents
-    rot = obstacle_model(BoxObstacle(type="box", name="r", size=(0.2, 0.4, 0.1), position=(0, 0, 0),
-                                     rpy=(0, 0, np.pi / 2)))
+    rot = obstacle_model(
+        BoxObstacle(type="box", name="r", size=(0.2, 0.4, 0.1), position=(0, 0, 0), rpy=(0, 0, np.pi / 2))
+    )
     assert _dist(rot, ball) == pytest.approx(0.3 - 0.2 - 0.05, abs=1e-6)
     # and the factor-side primitive agrees with fcl
     d, _ = rot.primitive.distance_and_gradient(np.array([[0.3, 0.0, 0.0]]))
@@ -42,7 +43,7 @@ def test_seed_start_is_clear_and_hand_under_tabletop(seed_scene, robot, world):
     assert hand[2] < cz - sz / 2  # below the tabletop's underside
     assert abs(hand[0] - cx) < sx / 2 and abs(hand[1] - cy) < sy / 2  # under its footprint
     # the exact distance is no larger than the vertex-based upper bound of the nearest link
-    lk = next(i for i, l in enumerate(world.links) if l.name == link)
+    lk = next(i for i, link_geom in enumerate(world.links) if link_geom.name == link)
     R, p = world.kin.joint_frames(q[None])
     j = world.links[lk].joint_id
     verts = np.asarray(world.links[lk].mesh.vertices) @ R[0, j].T + p[0, j]
