@@ -81,6 +81,43 @@ def plan_scene(
     return report
 
 
+def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
+    """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
+    the joint plot into `out`; return the simulation report."""
+    from factorgraph_planner import figures
+    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.sim import Simulation
+    from factorgraph_planner.trajectory import Trajectory
+
+    traj = Trajectory.load(trajectory_path)
+    robot = Robot.from_spec(scene.robot)
+    out.mkdir(parents=True, exist_ok=True)
+    with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
+        rec = sim.execute(traj)
+    report = rec.report(np.asarray(scene.target.position)) | {"scene": scene.name, "trajectory": str(trajectory_path)}
+    contacts = ", ".join(f"{k}: {v} steps" for k, v in report["contact_bodies"].items()) or "no contact"
+    title = (f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}")
+    files = {
+        "overlay": figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title),
+        "gif": figures.save_gif(out / "reach.gif", rec.frames),
+        "joints": figures.save_joint_plot(out / "joints.png", robot, traj, rec.q),
+    }
+    report["files"] = {k: str(v) for k, v in files.items()}
+    (out / "sim_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    return report
+
+
+def _print_sim(report: dict) -> None:
+    contacts = report["contact_bodies"] or "none"
+    console.print(
+        f"simulation: final hand error {report['final_hand_error_m'] * 100:.2f} cm, tracking error "
+        f"max {report['tracking_error_max_rad']:.4f} rad (RMS {report['tracking_error_rms_rad']:.4f}), "
+        f"contact steps {report['contact_steps']} ({contacts})"
+    )
+    for name, path in report["files"].items():
+        console.print(f"  {name}: {path}")
+
+
 def _print_report(report: dict, out: Path) -> None:
     ok = report["success"]
     console.print(
@@ -103,13 +140,29 @@ def plan(
     steps: Annotated[int | None, typer.Option(help="dense output steps")] = None,
     support_states: Annotated[int | None, typer.Option(help="support states of the graph")] = None,
     optimizer: Annotated[str | None, typer.Option(help="lm, dogleg or gn")] = None,
+    simulate: Annotated[bool, typer.Option("--simulate", help="then run it in PyBullet")] = False,
 ) -> None:
-    """Plan a reach; write DIR/trajectory.npz and DIR/report.json."""
+    """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
         report = plan_scene(sc, out, no_obstacles=no_obstacles)
-    _print_report(report, out)
+        _print_report(report, out)
+        if simulate:
+            _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out,
+                                           label="no obstacles" if no_obstacles else "plan"))
     raise typer.Exit(0 if report["success"] else 1)
+
+
+@app.command("simulate")
+def simulate_cmd(
+    scene: Annotated[Path, typer.Argument(help="scene YAML file")],
+    trajectory: Annotated[Path, typer.Option(help="trajectory.npz from `fgplan plan`")],
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("out/sim"),
+) -> None:
+    """Execute a planned trajectory in PyBullet; write the report and the pictures."""
+    with _bad_input_exits():
+        report = simulate_trajectory(_load(scene), trajectory, out)
+    _print_sim(report)
 
 
 @app.command()
@@ -135,15 +188,23 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None
 
 @app.command()
 def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out/demo")) -> None:
-    """The main job on the seed scene: show it, plan it, write the report."""
+    """The main job on the seed scene: plan it, simulate it, and the same without the
+    obstacle family (the seed's Fig. 6 ablation); reports and pictures into OUT."""
     from factorgraph_planner.paths import REPO_ROOT
 
     scene_path = REPO_ROOT / "scenes" / "icub_table_reach.yaml"
     t0 = time.perf_counter()
     show(scene_path)
     with _bad_input_exits():
-        report = plan_scene(_load(scene_path), out)
-    _print_report(report, out)
+        sc = _load(scene_path)
+        report = plan_scene(sc, out)
+        _print_report(report, out)
+        _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out, label="plan"))
+        ablation = out / "no_obstacles"
+        console.print("[bold]ablation[/bold]: the same reach without the obstacle family")
+        ab = plan_scene(sc, ablation, no_obstacles=True)
+        _print_report(ab, ablation)
+        _print_sim(simulate_trajectory(sc, ablation / "trajectory.npz", ablation, label="no obstacles"))
     console.print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out.resolve()}")
     raise typer.Exit(0 if report["success"] else 1)
 

@@ -1,0 +1,269 @@
+"""PyBullet runs the iCub: execute a dense trajectory, measure it, render it.
+
+A headless (DIRECT) world built from a scene: the iCub from its URDF with a fixed base, its
+root frame placed `root_height` metres above a floor (world frame = root frame shifted up,
+same axes), fixed links merged, the obstacles as static bodies and the target as a small
+red ball without collision. Planned joints follow the trajectory under position control
+(gains and force limits below, not teleporting), the other joints hold their fixed values.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+from scipy.spatial.transform import Rotation
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import (
+    BoxObstacle,
+    CylinderObstacle,
+    MeshObstacle,
+    Scene,
+    SphereObstacle,
+)
+from factorgraph_planner.trajectory import Trajectory
+
+PHYSICS_DT = 1.0 / 480.0  # s
+POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
+VELOCITY_GAIN = 1.0
+# torque limits (N m) by joint family: the iCub's URDF efforts are placeholders
+FORCE_LIMITS = {"torso": 60.0, "shoulder": 40.0, "elbow": 20.0, "wrist": 8.0}
+
+
+@contextmanager
+def _quiet():
+    """Silence PyBullet's C-level prints (URDF importer warnings) on stdout."""
+    fd = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            os.dup2(fd, 1)
+            os.close(fd)
+
+
+def _pybullet_urdf(robot: Robot) -> Path:
+    """A copy of the robot's URDF with package:// paths made absolute and a tiny inertia on
+    massless frame links (PyBullet would give each 1 kg)."""
+    tree = ET.parse(robot.urdf_path)
+    root = tree.getroot()
+    for link in root.iter("link"):
+        if link.find("inertial") is None:
+            inertial = ET.SubElement(link, "inertial")
+            ET.SubElement(inertial, "mass", value="1e-6")
+            ET.SubElement(inertial, "inertia", ixx="1e-9", iyy="1e-9", izz="1e-9", ixy="0", ixz="0", iyz="0")
+    for mesh in root.iter("mesh"):
+        fn = mesh.get("filename", "")
+        if fn.startswith("package://"):
+            rel = fn[len("package://"):]
+            for base in robot.package_dirs:
+                if (Path(base) / rel).is_file():
+                    mesh.set("filename", str(Path(base) / rel))
+                    break
+    out = Path(tempfile.gettempdir()) / f"fgp_{robot.fingerprint}_pybullet.urdf"
+    tree.write(out)
+    return out
+
+
+@dataclass
+class SimulationRecord:
+    """What happened: commanded and measured joints (rad), hand positions (root frame, m),
+    and every step with a robot-obstacle contact."""
+
+    t: np.ndarray
+    q_cmd: np.ndarray
+    q: np.ndarray
+    hand: np.ndarray
+    contact_steps: list[int] = field(default_factory=list)
+    contact_bodies: dict[str, int] = field(default_factory=dict)
+    frames: list[np.ndarray] = field(default_factory=list)
+    frame_steps: list[int] = field(default_factory=list)
+    masks: list[np.ndarray] = field(default_factory=list)
+
+    def report(self, target: np.ndarray) -> dict:
+        """Tracking errors (rad), final hand error (m), contacts."""
+        err = np.abs(self.q - self.q_cmd)
+        return {
+            "tracking_error_max_rad": float(err.max()),
+            "tracking_error_rms_rad": float(np.sqrt(np.mean(err**2))),
+            "final_hand_error_m": float(np.linalg.norm(self.hand[-1] - target)),
+            "contact_steps": len(self.contact_steps),
+            "contact_bodies": dict(self.contact_bodies),
+            "steps": len(self.t),
+        }
+
+
+class Simulation:
+    """A PyBullet world of one scene. Positions in and out are in the robot's root frame."""
+
+    def __init__(self, scene: Scene, robot: Robot, root_height: float | None = None,
+                 image_size: tuple[int, int] = (480, 360)):
+        self.scene = scene
+        self.robot = robot
+        self.h = float(scene.robot.root_height if root_height is None else root_height)
+        self.offset = np.array([0.0, 0.0, self.h])
+        self.client = pb.connect(pb.DIRECT)
+        c = self.client
+        pb.setGravity(0, 0, -9.81, physicsClientId=c)
+        pb.setTimeStep(PHYSICS_DT, physicsClientId=c)
+        floor = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        self.floor = pb.createMultiBody(0, floor, physicsClientId=c)
+        with _quiet():
+            self.body = pb.loadURDF(str(_pybullet_urdf(robot)), useFixedBase=True,
+                                    flags=pb.URDF_MERGE_FIXED_LINKS, physicsClientId=c)
+        # place root_link's frame (not its inertial frame) at the offset
+        inertial_pos, inertial_orn = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)[3:5]
+        pb.resetBasePositionAndOrientation(self.body, self.offset + np.asarray(inertial_pos), inertial_orn,
+                                           physicsClientId=c)
+        self.joint_index: dict[str, int] = {}
+        for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
+            info = pb.getJointInfo(self.body, j, physicsClientId=c)
+            if info[2] == pb.JOINT_REVOLUTE:
+                self.joint_index[info[1].decode()] = j
+        missing = [n for n in robot.joint_names if n not in self.joint_index]
+        if missing:
+            raise PlannerInputError(f"joints {missing} not movable in PyBullet's model", field="robot.joints")
+        self.planned = [self.joint_index[n] for n in robot.joint_names]
+        self.held = {j: scene.robot.fixed.get(n, 0.0) for n, j in self.joint_index.items()
+                     if n not in robot.joint_names}
+        self.forces = [next((v for k, v in FORCE_LIMITS.items() if k in n), 20.0) for n in robot.joint_names]
+        self.hand_link = next(
+            (j for j in range(pb.getNumJoints(self.body, physicsClientId=c))
+             if pb.getJointInfo(self.body, j, physicsClientId=c)[12].decode() == robot.end_effector), None)
+        self.obstacles = {self._add_obstacle(o): o.name for o in scene.obstacles}
+        ball = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.02, rgbaColor=[1, 0, 0, 1], physicsClientId=c)
+        self.target_body = pb.createMultiBody(0, -1, ball, basePosition=self.offset + np.asarray(scene.target.position),
+                                              physicsClientId=c)
+        self.image_size = image_size
+        self.set_configuration(np.asarray(scene.robot.start))
+
+    def close(self) -> None:
+        """Disconnect from PyBullet."""
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+    def __enter__(self) -> Simulation:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _add_obstacle(self, obs) -> int:
+        c = self.client
+        orn = Rotation.from_euler("xyz", obs.rpy).as_quat()
+        pos = self.offset + np.asarray(obs.position)
+        colour = [0.55, 0.4, 0.25, 1.0] if obs.name == "table" else [0.3, 0.5, 0.8, 1.0]
+        if isinstance(obs, BoxObstacle):
+            half = np.asarray(obs.size) / 2
+            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=colour, physicsClientId=c)
+        elif isinstance(obs, SphereObstacle):
+            col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=obs.radius, physicsClientId=c)
+            vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=obs.radius, rgbaColor=colour, physicsClientId=c)
+        elif isinstance(obs, CylinderObstacle):
+            col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=obs.radius, height=obs.length, physicsClientId=c)
+            vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=obs.radius, length=obs.length, rgbaColor=colour,
+                                       physicsClientId=c)
+        elif isinstance(obs, MeshObstacle):
+            scale = [obs.scale] * 3 if isinstance(obs.scale, float) else list(obs.scale)
+            col = pb.createCollisionShape(pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, physicsClientId=c)
+            vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, rgbaColor=colour,
+                                       physicsClientId=c)
+        else:
+            raise PlannerInputError(f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}")
+        return pb.createMultiBody(0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
+
+    # --- state ---------------------------------------------------------------------------
+    def set_configuration(self, q: np.ndarray) -> None:
+        """Teleport (for the initial state only): planned joints to q, others to fixed."""
+        for j, v in zip(self.planned, q):
+            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
+        for j, v in self.held.items():
+            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.client)
+
+    def joint_positions(self) -> np.ndarray:
+        """Measured planned-joint angles (rad)."""
+        states = pb.getJointStates(self.body, self.planned, physicsClientId=self.client)
+        return np.array([s[0] for s in states])
+
+    def hand_position(self) -> np.ndarray:
+        """The end effector's frame origin in the root frame (m)."""
+        if self.hand_link is None:
+            return self.robot.frame_position(self.joint_positions())
+        pos = pb.getLinkState(self.body, self.hand_link, computeForwardKinematics=True,
+                              physicsClientId=self.client)[4]
+        return np.asarray(pos) - self.offset
+
+    def contacts(self) -> list[str]:
+        """Names of the obstacles the robot touches now."""
+        out = []
+        for bid, name in self.obstacles.items():
+            pts = pb.getContactPoints(self.body, bid, physicsClientId=self.client)
+            if any(p[8] <= 0.0 for p in pts):
+                out.append(name)
+        return out
+
+    # --- rendering -----------------------------------------------------------------------
+    def render(self, yaw: float = -15.0, pitch: float = -10.0, distance: float = 1.1):
+        """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer."""
+        w, h = self.image_size
+        target = self.offset + np.array([-0.2, -0.1, 0.05])
+        view = pb.computeViewMatrixFromYawPitchRoll(target.tolist(), distance, yaw, pitch, 0, 2,
+                                                    physicsClientId=self.client)
+        proj = pb.computeProjectionMatrixFOV(50, w / h, 0.05, 5.0, physicsClientId=self.client)
+        _, _, rgb, _, seg = pb.getCameraImage(w, h, view, proj, renderer=pb.ER_TINY_RENDERER,
+                                              flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+                                              physicsClientId=self.client)
+        rgb = np.reshape(rgb, (h, w, 4))[:, :, :3].astype(np.uint8)
+        seg = np.reshape(seg, (h, w))
+        mask = (seg >= 0) & ((seg & ((1 << 24) - 1)) == self.body)
+        return rgb, mask
+
+    # --- execution -----------------------------------------------------------------------
+    def execute(self, traj: Trajectory, n_frames: int = 24) -> SimulationRecord:
+        """Run `traj` under position control at its own rate; record what happened."""
+        if list(traj.joint_names) != list(self.robot.joint_names):
+            raise PlannerInputError(
+                f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}")
+        c = self.client
+        self.set_configuration(traj.q[0])
+        dt = float(np.mean(np.diff(traj.t))) if len(traj.t) > 1 else PHYSICS_DT
+        sub = max(1, int(round(dt / PHYSICS_DT)))
+        pb.setTimeStep(dt / sub, physicsClientId=c)
+        held_j = list(self.held)
+        held_q = [self.held[j] for j in held_j]
+        frame_at = set(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int).tolist()) if n_frames else set()
+        rec = SimulationRecord(traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3)))
+        for k in range(len(traj.t)):
+            pb.setJointMotorControlArray(
+                self.body, self.planned, pb.POSITION_CONTROL, targetPositions=traj.q[k].tolist(),
+                targetVelocities=traj.qd[k].tolist(), positionGains=[POSITION_GAIN] * len(self.planned),
+                velocityGains=[VELOCITY_GAIN] * len(self.planned), forces=self.forces, physicsClientId=c)
+            if held_j:
+                pb.setJointMotorControlArray(self.body, held_j, pb.POSITION_CONTROL, targetPositions=held_q,
+                                             forces=[40.0] * len(held_j), physicsClientId=c)
+            touching = set()
+            for _ in range(sub):
+                pb.stepSimulation(physicsClientId=c)
+                touching.update(self.contacts())
+            if touching:
+                rec.contact_steps.append(k)
+                for name in touching:
+                    rec.contact_bodies[name] = rec.contact_bodies.get(name, 0) + 1
+            rec.q[k] = self.joint_positions()
+            rec.hand[k] = self.hand_position()
+            if k in frame_at:
+                img, mask = self.render()
+                rec.frames.append(img)
+                rec.masks.append(mask)
+                rec.frame_steps.append(k)
+        return rec

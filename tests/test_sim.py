@@ -1,0 +1,71 @@
+"""PyBullet executes plans: contacts, tracking, pictures that are not blank."""
+
+from __future__ import annotations
+
+import json
+
+import imageio.v2 as imageio
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from factorgraph_planner.cli import app, simulate_trajectory
+from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.sim import Simulation
+
+from .conftest import SCENES
+
+
+@pytest.fixture(scope="module")
+def sim(seed_scene, robot):
+    with Simulation(seed_scene, robot) as s:
+        yield s
+
+
+def test_pybullet_model_matches_pinocchio(sim, seed_scene, robot):
+    q = np.asarray(seed_scene.robot.start)
+    sim.set_configuration(q)
+    assert np.allclose(sim.hand_position(), robot.frame_position(q), atol=1e-6)
+    assert sim.contacts() == []
+
+
+def test_planned_reach_runs_without_contact(sim, seed_plan, seed_scene):
+    rec = sim.execute(seed_plan.trajectory, n_frames=4)
+    rep = rec.report(np.asarray(seed_scene.target.position))
+    assert rep["contact_steps"] == 0, rep["contact_bodies"]
+    assert rep["final_hand_error_m"] <= 0.02
+    assert rep["tracking_error_max_rad"] < 0.05  # position control follows, not teleports
+    assert rep["tracking_error_max_rad"] > 0.0
+
+
+def test_no_obstacle_plan_runs_into_the_table(sim, seed_scene, robot, world):
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, obstacles=False)
+    result = problem.solve(max_attempts=1)
+    rec = sim.execute(result.trajectory, n_frames=0)
+    rep = rec.report(np.asarray(seed_scene.target.position))
+    assert rep["contact_steps"] > 0 and "table" in rep["contact_bodies"]
+
+
+def _not_blank(path):
+    img = imageio.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert img[..., :3].std() > 20  # not a flat image
+    return img
+
+
+def test_simulate_writes_pictures(seed_scene, seed_plan, tmp_path):
+    seed_plan.trajectory.save(tmp_path / "trajectory.npz")
+    rep = simulate_trajectory(seed_scene, tmp_path / "trajectory.npz", tmp_path)
+    for name in ("overlay", "joints"):
+        _not_blank(rep["files"][name])
+    frames = imageio.mimread(rep["files"]["gif"])
+    assert len(frames) > 10
+    assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 1.0  # it moves
+    saved = json.loads((tmp_path / "sim_report.json").read_text())
+    assert saved["contact_steps"] == 0
+
+
+def test_simulate_cli_bad_trajectory(tmp_path):
+    res = CliRunner().invoke(app, ["simulate", str(SCENES / "icub_table_reach.yaml"),
+                                   "--trajectory", str(tmp_path / "none.npz"), "--out", str(tmp_path)])
+    assert res.exit_code == 2 and "no such trajectory file" in res.output
