@@ -38,7 +38,7 @@ def main(path: str) -> None:
             str(x.get("attempts", "")),
             str(x.get("success", "")),
         )
-    Console().print(table)
+    Console(width=160).print(table)
 
 
 if __name__ == "__main__":

@@ -94,9 +94,12 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     out.mkdir(parents=True, exist_ok=True)
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
         rec = sim.execute(traj)
-    report = rec.report(np.asarray(scene.target.position)) | {"scene": scene.name, "trajectory": str(trajectory_path)}
+    report = rec.report(np.asarray(scene.target.position)) | {
+        "scene": scene.name,
+        "trajectory": str(trajectory_path),
+    }
     contacts = ", ".join(f"{k}: {v} steps" for k, v in report["contact_bodies"].items()) or "no contact"
-    title = (f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}")
+    title = f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}"
     files = {
         "overlay": figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title),
         "gif": figures.save_gif(out / "reach.gif", rec.frames),
@@ -148,8 +151,11 @@ def plan(
         report = plan_scene(sc, out, no_obstacles=no_obstacles)
         _print_report(report, out)
         if simulate:
-            _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out,
-                                           label="no obstacles" if no_obstacles else "plan"))
+            _print_sim(
+                simulate_trajectory(
+                    sc, out / "trajectory.npz", out, label="no obstacles" if no_obstacles else "plan"
+                )
+            )
     raise typer.Exit(0 if report["success"] else 1)
 
 

@@ -50,7 +50,9 @@ def save_gif(path: Path, frames: list[np.ndarray], fps: float = 8.0) -> Path:
     return path
 
 
-def save_joint_plot(path: Path, robot: Robot, planned: Trajectory, measured: np.ndarray | None = None) -> Path:
+def save_joint_plot(
+    path: Path, robot: Robot, planned: Trajectory, measured: np.ndarray | None = None
+) -> Path:
     """Joint angles over time (rad) with their limits; the simulated ones dashed."""
     n = robot.nq
     cols = 2

@@ -64,7 +64,7 @@ def _pybullet_urdf(robot: Robot) -> Path:
     for mesh in root.iter("mesh"):
         fn = mesh.get("filename", "")
         if fn.startswith("package://"):
-            rel = fn[len("package://"):]
+            rel = fn[len("package://") :]
             for base in robot.package_dirs:
                 if (Path(base) / rel).is_file():
                     mesh.set("filename", str(Path(base) / rel))
@@ -105,8 +105,13 @@ class SimulationRecord:
 class Simulation:
     """A PyBullet world of one scene. Positions in and out are in the robot's root frame."""
 
-    def __init__(self, scene: Scene, robot: Robot, root_height: float | None = None,
-                 image_size: tuple[int, int] = (480, 360)):
+    def __init__(
+        self,
+        scene: Scene,
+        robot: Robot,
+        root_height: float | None = None,
+        image_size: tuple[int, int] = (480, 360),
+    ):
         self.scene = scene
         self.robot = robot
         self.h = float(scene.robot.root_height if root_height is None else root_height)
@@ -118,12 +123,17 @@ class Simulation:
         floor = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         self.floor = pb.createMultiBody(0, floor, physicsClientId=c)
         with _quiet():
-            self.body = pb.loadURDF(str(_pybullet_urdf(robot)), useFixedBase=True,
-                                    flags=pb.URDF_MERGE_FIXED_LINKS, physicsClientId=c)
+            self.body = pb.loadURDF(
+                str(_pybullet_urdf(robot)),
+                useFixedBase=True,
+                flags=pb.URDF_MERGE_FIXED_LINKS,
+                physicsClientId=c,
+            )
         # place root_link's frame (not its inertial frame) at the offset
         inertial_pos, inertial_orn = pb.getDynamicsInfo(self.body, -1, physicsClientId=c)[3:5]
-        pb.resetBasePositionAndOrientation(self.body, self.offset + np.asarray(inertial_pos), inertial_orn,
-                                           physicsClientId=c)
+        pb.resetBasePositionAndOrientation(
+            self.body, self.offset + np.asarray(inertial_pos), inertial_orn, physicsClientId=c
+        )
         self.joint_index: dict[str, int] = {}
         for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
             info = pb.getJointInfo(self.body, j, physicsClientId=c)
@@ -133,16 +143,25 @@ class Simulation:
         if missing:
             raise PlannerInputError(f"joints {missing} not movable in PyBullet's model", field="robot.joints")
         self.planned = [self.joint_index[n] for n in robot.joint_names]
-        self.held = {j: scene.robot.fixed.get(n, 0.0) for n, j in self.joint_index.items()
-                     if n not in robot.joint_names}
+        self.held = {
+            j: scene.robot.fixed.get(n, 0.0)
+            for n, j in self.joint_index.items()
+            if n not in robot.joint_names
+        }
         self.forces = [next((v for k, v in FORCE_LIMITS.items() if k in n), 20.0) for n in robot.joint_names]
         self.hand_link = next(
-            (j for j in range(pb.getNumJoints(self.body, physicsClientId=c))
-             if pb.getJointInfo(self.body, j, physicsClientId=c)[12].decode() == robot.end_effector), None)
+            (
+                j
+                for j in range(pb.getNumJoints(self.body, physicsClientId=c))
+                if pb.getJointInfo(self.body, j, physicsClientId=c)[12].decode() == robot.end_effector
+            ),
+            None,
+        )
         self.obstacles = {self._add_obstacle(o): o.name for o in scene.obstacles}
         ball = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.02, rgbaColor=[1, 0, 0, 1], physicsClientId=c)
-        self.target_body = pb.createMultiBody(0, -1, ball, basePosition=self.offset + np.asarray(scene.target.position),
-                                              physicsClientId=c)
+        self.target_body = pb.createMultiBody(
+            0, -1, ball, basePosition=self.offset + np.asarray(scene.target.position), physicsClientId=c
+        )
         self.image_size = image_size
         self.set_configuration(np.asarray(scene.robot.start))
 
@@ -170,16 +189,24 @@ class Simulation:
             col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=obs.radius, physicsClientId=c)
             vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=obs.radius, rgbaColor=colour, physicsClientId=c)
         elif isinstance(obs, CylinderObstacle):
-            col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=obs.radius, height=obs.length, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_CYLINDER, radius=obs.radius, length=obs.length, rgbaColor=colour,
-                                       physicsClientId=c)
+            col = pb.createCollisionShape(
+                pb.GEOM_CYLINDER, radius=obs.radius, height=obs.length, physicsClientId=c
+            )
+            vis = pb.createVisualShape(
+                pb.GEOM_CYLINDER, radius=obs.radius, length=obs.length, rgbaColor=colour, physicsClientId=c
+            )
         elif isinstance(obs, MeshObstacle):
             scale = [obs.scale] * 3 if isinstance(obs.scale, float) else list(obs.scale)
-            col = pb.createCollisionShape(pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, rgbaColor=colour,
-                                       physicsClientId=c)
+            col = pb.createCollisionShape(
+                pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, physicsClientId=c
+            )
+            vis = pb.createVisualShape(
+                pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, rgbaColor=colour, physicsClientId=c
+            )
         else:
-            raise PlannerInputError(f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}")
+            raise PlannerInputError(
+                f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}"
+            )
         return pb.createMultiBody(0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
 
     # --- state ---------------------------------------------------------------------------
@@ -199,8 +226,9 @@ class Simulation:
         """The end effector's frame origin in the root frame (m)."""
         if self.hand_link is None:
             return self.robot.frame_position(self.joint_positions())
-        pos = pb.getLinkState(self.body, self.hand_link, computeForwardKinematics=True,
-                              physicsClientId=self.client)[4]
+        pos = pb.getLinkState(
+            self.body, self.hand_link, computeForwardKinematics=True, physicsClientId=self.client
+        )[4]
         return np.asarray(pos) - self.offset
 
     def contacts(self) -> list[str]:
@@ -217,12 +245,19 @@ class Simulation:
         """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer."""
         w, h = self.image_size
         target = self.offset + np.array([-0.2, -0.1, 0.05])
-        view = pb.computeViewMatrixFromYawPitchRoll(target.tolist(), distance, yaw, pitch, 0, 2,
-                                                    physicsClientId=self.client)
+        view = pb.computeViewMatrixFromYawPitchRoll(
+            target.tolist(), distance, yaw, pitch, 0, 2, physicsClientId=self.client
+        )
         proj = pb.computeProjectionMatrixFOV(50, w / h, 0.05, 5.0, physicsClientId=self.client)
-        _, _, rgb, _, seg = pb.getCameraImage(w, h, view, proj, renderer=pb.ER_TINY_RENDERER,
-                                              flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
-                                              physicsClientId=self.client)
+        _, _, rgb, _, seg = pb.getCameraImage(
+            w,
+            h,
+            view,
+            proj,
+            renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+            physicsClientId=self.client,
+        )
         rgb = np.reshape(rgb, (h, w, 4))[:, :, :3].astype(np.uint8)
         seg = np.reshape(seg, (h, w))
         mask = (seg >= 0) & ((seg & ((1 << 24) - 1)) == self.body)
@@ -233,7 +268,8 @@ class Simulation:
         """Run `traj` under position control at its own rate; record what happened."""
         if list(traj.joint_names) != list(self.robot.joint_names):
             raise PlannerInputError(
-                f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}")
+                f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}"
+            )
         c = self.client
         self.set_configuration(traj.q[0])
         dt = float(np.mean(np.diff(traj.t))) if len(traj.t) > 1 else PHYSICS_DT
@@ -241,16 +277,33 @@ class Simulation:
         pb.setTimeStep(dt / sub, physicsClientId=c)
         held_j = list(self.held)
         held_q = [self.held[j] for j in held_j]
-        frame_at = set(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int).tolist()) if n_frames else set()
-        rec = SimulationRecord(traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3)))
+        frame_at = (
+            set(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int).tolist()) if n_frames else set()
+        )
+        rec = SimulationRecord(
+            traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3))
+        )
         for k in range(len(traj.t)):
             pb.setJointMotorControlArray(
-                self.body, self.planned, pb.POSITION_CONTROL, targetPositions=traj.q[k].tolist(),
-                targetVelocities=traj.qd[k].tolist(), positionGains=[POSITION_GAIN] * len(self.planned),
-                velocityGains=[VELOCITY_GAIN] * len(self.planned), forces=self.forces, physicsClientId=c)
+                self.body,
+                self.planned,
+                pb.POSITION_CONTROL,
+                targetPositions=traj.q[k].tolist(),
+                targetVelocities=traj.qd[k].tolist(),
+                positionGains=[POSITION_GAIN] * len(self.planned),
+                velocityGains=[VELOCITY_GAIN] * len(self.planned),
+                forces=self.forces,
+                physicsClientId=c,
+            )
             if held_j:
-                pb.setJointMotorControlArray(self.body, held_j, pb.POSITION_CONTROL, targetPositions=held_q,
-                                             forces=[40.0] * len(held_j), physicsClientId=c)
+                pb.setJointMotorControlArray(
+                    self.body,
+                    held_j,
+                    pb.POSITION_CONTROL,
+                    targetPositions=held_q,
+                    forces=[40.0] * len(held_j),
+                    physicsClientId=c,
+                )
             touching = set()
             for _ in range(sub):
                 pb.stepSimulation(physicsClientId=c)

@@ -10,6 +10,7 @@ Frames: the robot's root frame; units metres, radians, seconds.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import fcl
@@ -266,8 +267,20 @@ class World:
                 out.append((int(k), (self.links[ia].name, self.links[ib].name)))
         return out
 
-    def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None) -> CheckReport:
-        """Verify a dense trajectory (t (N,), q (N, n) in scene joint order) exactly."""
+    def with_scene(self, scene: Scene) -> World:
+        """The same robot geometry in a scene with other obstacles or target (cheap: the
+        link meshes and self-collision pairs are reused)."""
+        other = copy.copy(self)
+        other.scene = scene
+        other.obstacles = [obstacle_model(o) for o in scene.obstacles]
+        other.field = PrimitiveField([o.primitive for o in other.obstacles])
+        return other
+
+    def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None,
+              start: np.ndarray | None = None) -> CheckReport:
+        """Verify a dense trajectory (t (N,), q (N, n) in scene joint order) exactly.
+
+        It must begin at `start` (default: the scene's start configuration)."""
         scene, robot = self.scene, self.robot
         clearance = scene.planning.clearance if clearance is None else clearance
         q = np.asarray(q, float)
@@ -321,9 +334,10 @@ class World:
         vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
         if vel_ratio > 1.0 + 1e-3:
             reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
-        start_err = float(np.abs(q[0] - np.asarray(scene.robot.start)).max())
+        start = np.asarray(scene.robot.start if start is None else start, float)
+        start_err = float(np.abs(q[0] - start).max())
         if start_err > START_TOLERANCE_RAD:
-            reasons.append(f"trajectory does not begin at the scene's start (off by {start_err:.2e} rad)")
+            reasons.append(f"trajectory does not begin at the start (off by {start_err:.2e} rad)")
         hand = robot.frame_position(q[-1])
         final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
         if final_err > scene.target.tolerance:

@@ -8,7 +8,7 @@ from factors.context import TrajectoryContext
 from factors.custom import StateResidual
 from factors.family import FactorFamily, LinearFamily, numerical_jacobian
 from factors.gp_prior import GPPrior
-from factors.graph import BatchEvaluator, build_graph
+from factors.graph import BatchEvaluator, GraphBuilder, build_graph
 from factors.interval import IntervalFamily
 from factors.limits import JointLimits, VelocityLimits
 from factors.obstacle import ObstacleClearance

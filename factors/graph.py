@@ -49,6 +49,10 @@ class BatchEvaluator:
             return
         self.evaluate(self.states(values), jacobian)
 
+    def invalidate(self) -> None:
+        """Forget the cached pass (the families' data changed, e.g. a new obstacle)."""
+        self.X = None
+
     def evaluate(self, X: np.ndarray, jacobian: bool) -> None:
         """One vectorized pass of every family at X."""
         self.X = X.copy()
@@ -114,36 +118,59 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(dim), keys, error)
 
 
+class GraphBuilder:
+    """Builds the GTSAM factors of a set of families over support-state `keys`.
+
+    `native()` gives the linear families' factors; `interval_factor(i)` the fused Python
+    factor of interval (i, i+1) (None if no nonlinear group lives there). The evaluator is
+    shared, so factors built later (for iSAM2 updates) read the same vectorized pass.
+    """
+
+    def __init__(self, families: list[FactorFamily], keys: list[int], X0: np.ndarray):
+        self.families = [f for f in families if f.weight > 0]
+        self.keys = keys
+        self.linear = [f for f in self.families if f.linear]
+        nonlinear = [f for f in self.families if not f.linear]
+        self.evaluator = BatchEvaluator(nonlinear, keys, X0.shape[1])
+        self.evaluator.evaluate(X0, jacobian=False)
+        K = len(keys)
+        self.buckets: dict[int, list[_Member]] = {i: [] for i in range(K - 1)}
+        for fi, fam in enumerate(nonlinear):
+            scale = float(np.sqrt(fam.weight))
+            for gi, grp in enumerate(fam.groups()):
+                first = int(min(grp.min(), K - 2))
+                slots = tuple(int(s - first) for s in grp)
+                if max(slots) > 1:
+                    raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
+                self.buckets[first].append(_Member(fi, gi, slots, scale))
+
+    def native(self) -> list[gtsam.NonlinearFactor]:
+        """Native GTSAM factors of the linear families."""
+        out = []
+        for fam in self.linear:
+            out += fam.native_factors(self.keys)
+        return out
+
+    def interval_factor(self, i: int) -> gtsam.CustomFactor | None:
+        """The fused factor of interval (i, i+1)."""
+        members = self.buckets.get(i, [])
+        return _fused_factor(self.evaluator, (i, i + 1), members) if members else None
+
+    def graph(self) -> gtsam.NonlinearFactorGraph:
+        """Every factor in one graph."""
+        graph = gtsam.NonlinearFactorGraph()
+        for f in self.native():
+            graph.add(f)
+        for i in self.buckets:
+            f = self.interval_factor(i)
+            if f is not None:
+                graph.add(f)
+        return graph
+
+
 def build_graph(
     families: list[FactorFamily], keys: list[int], X0: np.ndarray
 ) -> tuple[gtsam.NonlinearFactorGraph, BatchEvaluator]:
     """The graph of all families over support-state `keys`; X0 (K, 2n) sizes the rows."""
-    graph = gtsam.NonlinearFactorGraph()
-    nonlinear = []
-    for fam in families:
-        if fam.weight == 0:
-            continue
-        native = fam.native_factors(keys)
-        if native is not None:
-            for f in native:
-                graph.add(f)
-        else:
-            nonlinear.append(fam)
-    K = len(keys)
-    ev = BatchEvaluator(nonlinear, keys, X0.shape[1])
-    if not nonlinear:
-        return graph, ev
-    ev.evaluate(X0, jacobian=False)
-    buckets: dict[int, list[_Member]] = {i: [] for i in range(K - 1)}
-    for fi, fam in enumerate(nonlinear):
-        scale = float(np.sqrt(fam.weight))
-        for gi, grp in enumerate(fam.groups()):
-            first = int(min(grp.min(), K - 2))
-            slots = tuple(int(s - first) for s in grp)
-            if max(slots) > 1:
-                raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
-            buckets[first].append(_Member(fi, gi, slots, scale))
-    for i, members in buckets.items():
-        if members:
-            graph.add(_fused_factor(ev, (i, i + 1), members))
-    return graph, ev
+    builder = GraphBuilder(families, keys, X0)
+    return builder.graph(), builder.evaluator

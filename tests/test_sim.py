@@ -66,6 +66,15 @@ def test_simulate_writes_pictures(seed_scene, seed_plan, tmp_path):
 
 
 def test_simulate_cli_bad_trajectory(tmp_path):
-    res = CliRunner().invoke(app, ["simulate", str(SCENES / "icub_table_reach.yaml"),
-                                   "--trajectory", str(tmp_path / "none.npz"), "--out", str(tmp_path)])
+    res = CliRunner().invoke(
+        app,
+        [
+            "simulate",
+            str(SCENES / "icub_table_reach.yaml"),
+            "--trajectory",
+            str(tmp_path / "none.npz"),
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 2 and "no such trajectory file" in res.output

@@ -66,7 +66,7 @@ def test_check_flags_each_violation(seed_scene, robot, world):
     out[10:12, 6] = np.linspace(q0[6], robot.upper[6] + 0.1, 2)
     assert any("joint limits" in r for r in world.check(np.linspace(0, 600, 50), out).reasons)
     shifted = still + 0.01
-    assert any("does not begin at the scene's start" in r for r in world.check(t, shifted).reasons)
+    assert any("does not begin at the start" in r for r in world.check(t, shifted).reasons)
     bad = still.copy()
     bad[3, 2] = np.nan
     rep = world.check(t, bad)

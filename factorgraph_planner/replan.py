@@ -1,0 +1,184 @@
+"""Incremental replanning with iSAM2: the world changes mid-reach, the plan follows.
+
+The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and the
+measured state (the support states already passed become fixed), new obstacles or a moved
+target; it swaps the affected interval factors, adds the fixing factors and lets iSAM2
+relinearize and re-eliminate only what they touch. Each update returns the dense
+trajectory from the current time on, verified on the exact geometry like a full plan.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from factorgraph_planner.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.scene import Scene
+from factorgraph_planner.trajectory import Trajectory
+from factorgraph_planner.world import CheckReport
+from factors import GraphBuilder, ObstacleClearance, Reach
+from factors.gp import interpolate, interpolation_blocks
+
+PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
+
+
+@dataclass
+class ReplanUpdate:
+    """The plan after an update: the dense trajectory from `t_now` on and its check."""
+
+    trajectory: Trajectory
+    check: CheckReport
+    support_states: np.ndarray
+    update_time_s: float
+    iterations: int
+
+    @property
+    def success(self) -> bool:
+        """True only if the exact check of the remaining trajectory passed."""
+        return self.check.success
+
+
+class Replanner:
+    """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
+
+    def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
+                 relinearize_threshold: float = 1e-3, max_iterations: int = 8):
+        self.problem = problem
+        self.max_iterations = max_iterations
+        result = initial or problem.solve()
+        self.initial = result
+        self.X = result.support_states.copy()
+        self.builder = GraphBuilder(problem.families, problem.keys, self.X)
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(relinearize_threshold)
+        params.relinearizeSkip = 1
+        params.setOptimizationParams(gtsam.ISAM2DoglegParams())
+        self.isam = gtsam.ISAM2(params)
+        graph = gtsam.NonlinearFactorGraph()
+        for f in self.builder.native():
+            graph.add(f)
+        intervals = []
+        for i in sorted(self.builder.buckets):
+            f = self.builder.interval_factor(i)
+            if f is not None:
+                graph.add(f)
+                intervals.append(i)
+        values = gtsam.Values()
+        for k, x in zip(problem.keys, self.X):
+            values.insert(k, x)
+        res = self.isam.update(graph, values)
+        idx = list(res.getNewFactorsIndices())
+        n_native = graph.size() - len(intervals)
+        self.interval_index = dict(zip(intervals, idx[n_native:]))
+        self.pinned: set[int] = {0}
+        self.measurement_index: int | None = None
+
+    # --- helpers -------------------------------------------------------------------------
+    @property
+    def scene(self) -> Scene:
+        """The scene as the replanner knows it now (with the obstacles added so far)."""
+        return self.problem.scene
+
+    def _family(self, cls):
+        return next((f for f in self.problem.families if isinstance(f, cls)), None)
+
+    def _state_at(self, t: float) -> np.ndarray:
+        ctx = self.problem.context
+        return interpolate(ctx.times, self.X, np.array([t]), ctx.qc)[0]
+
+    # --- the update ----------------------------------------------------------------------
+    def update(self, t_now: float, measured_state: np.ndarray | None = None, add_obstacles=(),
+               target: np.ndarray | None = None) -> ReplanUpdate:
+        """Fix the plan before `t_now` (s), hold the measured state [q; qd] there (default:
+        the planned one), add obstacles (scene obstacle models), move the target (m, root
+        frame); return the updated plan from t_now on."""
+        t0 = time.perf_counter()
+        p = self.problem
+        ctx = p.context
+        times = ctx.times
+        K = ctx.n_states
+        T = times[-1]
+        t_now = float(np.clip(t_now, 0.0, T))
+        k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
+        x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
+        new = gtsam.NonlinearFactorGraph()
+        remove: list[int] = []
+        pin = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, PIN_SIGMA)
+        for j in range(1, k + 1):
+            if j not in self.pinned:
+                new.add(gtsam.PriorFactorVector(p.keys[j], self.X[j], pin))
+                self.pinned.add(j)
+        # the measured state at t_now: Lambda x_k + Psi x_{k+1} = x_meas (a linear factor)
+        if self.measurement_index is not None:
+            remove.append(self.measurement_index)
+        lam, psi = interpolation_blocks(np.array([t_now - times[k]]), np.array([times[k + 1] - times[k]]))
+        eye = np.eye(ctx.n_joints)
+        A1, A2 = np.kron(lam[0], eye), np.kron(psi[0], eye)
+        jf = gtsam.JacobianFactor(p.keys[k], A1, p.keys[k + 1], A2, x_meas, pin)
+        zero = gtsam.Values()
+        zero.insert(p.keys[k], np.zeros(ctx.state_dim))
+        zero.insert(p.keys[k + 1], np.zeros(ctx.state_dim))
+        new.add(gtsam.LinearContainerFactor(jf, zero))
+        changed: set[int] = set()
+        if add_obstacles:
+            scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
+            p.scene = scene
+            p.world = p.world.with_scene(scene)
+            obstacle = self._family(ObstacleClearance)
+            if obstacle is not None:
+                obstacle.field = p.world.field
+            changed |= set(range(k, K - 1))
+        if target is not None:
+            target = np.asarray(target, float)
+            p.scene = p.scene.model_copy(update={"target": p.scene.target.model_copy(
+                update={"position": tuple(target.tolist())})})
+            p.world = p.world.with_scene(p.scene)
+            p.target = target
+            reach = self._family(Reach)
+            reach.target = target
+            changed.add(K - 2)
+        if changed:
+            self.builder.evaluator.invalidate()
+        changed_list = sorted(i for i in changed if i in self.interval_index)
+        for i in changed_list:
+            remove.append(self.interval_index[i])
+            new.add(self.builder.interval_factor(i))
+        res = self.isam.update(new, gtsam.Values(), remove)
+        idx = list(res.getNewFactorsIndices())
+        self.measurement_index = idx[new.size() - len(changed_list) - 1]
+        for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
+            self.interval_index[i] = fi
+        iterations = 1
+        X_prev = self._estimate()
+        for _ in range(self.max_iterations - 1):
+            self.isam.update()
+            iterations += 1
+            X_new = self._estimate()
+            if np.abs(X_new - X_prev).max() < 1e-4:
+                X_prev = X_new
+                break
+            X_prev = X_new
+        self.X = X_prev
+        traj = self._remaining(t_now)
+        elapsed = time.perf_counter() - t0
+        check = p.world.check(traj.t, traj.q, start=traj.q[0])
+        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations)
+
+    def _estimate(self) -> np.ndarray:
+        est = self.isam.calculateEstimate()
+        return np.array([est.atVector(k) for k in self.problem.keys])
+
+    def _remaining(self, t_now: float) -> Trajectory:
+        """The dense trajectory from t_now to the end, on the scene's output rate."""
+        full = self.problem.dense(self.X)
+        keep = full.t > t_now + 1e-9
+        ctx = self.problem.context
+        s0 = interpolate(ctx.times, self.X, np.array([t_now]), ctx.qc)[0]
+        n = ctx.n_joints
+        t = np.concatenate([[t_now], full.t[keep]])
+        q = np.vstack([s0[:n], full.q[keep]])
+        qd = np.vstack([s0[n:], full.qd[keep]])
+        return Trajectory(t, q, qd, full.joint_names)
