@@ -20,6 +20,7 @@ __all__ = [
     "BatchEvaluator",
     "FactorFamily",
     "GPPrior",
+    "GraphBuilder",
     "GoalConfiguration",
     "GoalVelocity",
     "IntervalFamily",
