@@ -29,6 +29,18 @@ class Primitive:
         R = Rotation.from_euler("xyz", rpy).as_matrix()
         return Primitive(name, kind, R, np.asarray(position, float), np.asarray(half_extents, float))
 
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (M,) of points (M, 3) in the root frame (no gradient: cheaper)."""
+        local = (points - self.p) @ self.R
+        h = self.half_extents
+        if self.kind == "sphere":
+            return np.sqrt((local**2).sum(axis=1)) - h[0]
+        if self.kind == "box":
+            q = np.abs(local) - h
+            outside = np.sqrt((np.maximum(q, 0.0) ** 2).sum(axis=1))
+            return outside + np.minimum(q.max(axis=1), 0.0)
+        return self.distance_and_gradient(points)[0]
+
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M,) and gradient (M, 3) of points (M, 3) in the root frame."""
         local = (points - self.p) @ self.R  # coordinates in the object frame
@@ -103,6 +115,16 @@ class PrimitiveField:
         k = D.argmin(axis=0)
         idx = np.arange(len(points))
         return D[k, idx], np.stack(gs)[k, idx]
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (M,) to the nearest primitive."""
+        points = np.asarray(points, float).reshape(-1, 3)
+        if not self.primitives:
+            return np.full(len(points), np.inf)
+        d = self.primitives[0].distance(points)
+        for prim in self.primitives[1:]:
+            d = np.minimum(d, prim.distance(points))
+        return d
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Distance to the nearest primitive and its name, per point."""

@@ -44,3 +44,40 @@ def solve_position_ik(
         step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
         q = np.clip(q + step * dq, lower, upper)
     return q, err
+
+
+def solve_position_ik_batch(
+    kin,
+    frame: str,
+    targets: np.ndarray,
+    q0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    iterations: int = 200,
+    damping: float = 1e-3,
+    tol: float = 1e-4,
+    posture_weight: float = 1e-3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The same damped least squares for B targets (B, 3) at once, from q0 (B, n) or (n,),
+    with the batched kinematics `kin`. Returns q (B, n) and the errors (B,) in metres."""
+    targets = np.atleast_2d(np.asarray(targets, float))
+    B = len(targets)
+    q0 = np.clip(np.broadcast_to(np.asarray(q0, float), (B, len(lower))), lower, upper)
+    q = q0.copy()
+    jid, pt = kin.frame_point(frame)
+    eye = np.eye(q.shape[1])
+    err = np.full(B, np.inf)
+    for _ in range(iterations):
+        c, J = kin.point_jacobians(q, np.array([jid]), pt[None])
+        e = targets - c[:, 0]
+        err = np.linalg.norm(e, axis=1)
+        todo = err >= tol
+        if not todo.any():
+            break
+        Jm = J[:, 0]
+        A = np.einsum("bki,bkj->bij", Jm, Jm) + (damping + posture_weight) * eye
+        rhs = np.einsum("bki,bk->bi", Jm, e) + posture_weight * (q0 - q)
+        dq = np.linalg.solve(A, rhs[..., None])[..., 0]
+        step = np.minimum(1.0, 0.3 / np.maximum(np.abs(dq).max(axis=1), 1e-12))
+        q = np.where(todo[:, None], np.clip(q + step[:, None] * dq, lower, upper), q)
+    return q, err

@@ -16,7 +16,7 @@ import gtsam
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.ik import solve_position_ik
+from factorgraph_planner.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.kinematics import BatchedKinematics
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import Scene
@@ -50,6 +50,11 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 }
 
 OPTIMIZERS = ("lm", "dogleg", "gn")
+
+# largest sphere radius (m) of the self-collision model: coarser than the obstacle model's,
+# since sphere pairs grow with the square of the count (pairs overlapping at the start are
+# held at their start distance, and the exact check verifies every step)
+SELF_COLLISION_SPHERE_RADIUS = 0.06
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(
@@ -164,7 +169,7 @@ class TrajectoryProblem:
         World checks. A sphere pair already closer than `epsilon` at the start (the sphere
         model overlaps there, the meshes do not) may not get more than 1 mm closer."""
         robot = self.robot
-        body = fit_body_spheres(robot, robot.links)
+        body = fit_body_spheres(robot, robot.links, max_radius=SELF_COLLISION_SPHERE_RADIUS)
         link_pairs = [(self.world.links[a].name, self.world.links[b].name) for a, b in self.world.self_pairs]
         pairs = self_collision_sphere_pairs(
             body,
@@ -245,18 +250,28 @@ class TrajectoryProblem:
         return self.states_from_waypoints(np.array([0.0, T]), np.stack([self.q_start, q_goal]))
 
     def initial_candidates(self) -> list[tuple[str, np.ndarray]]:
-        """Straight line and via-point initializations, cheapest (sphere-model cost) first."""
+        """Straight line and via-point initializations, cheapest first.
+
+        The via points are task-space detours around the midpoint of the hand's start and
+        the target (IK for all of them in one batched solve). Candidates are ranked by
+        their cost under every family but self-collision (the expensive one; the ranking
+        is a heuristic and the plan is verified anyway)."""
         q_goal, _ = self.goal_configuration()
         T = self.scene.planning.duration
         hand0 = self.robot.frame_position(self.q_start)
         mid = 0.5 * (hand0 + self.target)
+        r, kin = self.robot, self.kinematics
+        vias = mid + _VIA_OFFSETS[1:]
+        q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, self.q_start, r.lower, r.upper,
+                                           iterations=60)
+        q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
+                                           r.lower, r.upper, iterations=100)
         cands = [("straight line", self.straight_line(q_goal))]
-        for off in _VIA_OFFSETS[1:]:
-            q_via, _ = solve_position_ik(self.robot, mid + off, self.q_start)
-            q_end, _ = self.goal_configuration(q_via)
-            X = self.states_from_waypoints(np.array([0.0, T / 2, T]), np.stack([self.q_start, q_via, q_end]))
-            cands.append((f"via {np.round(mid + off, 3).tolist()}", X))
-        costs = [self.total_cost(X) for _, X in cands]
+        for v, qv, qe in zip(vias, q_via, q_end):
+            X = self.states_from_waypoints(np.array([0.0, T / 2, T]), np.stack([self.q_start, qv, qe]))
+            cands.append((f"via {np.round(v, 3).tolist()}", X))
+        ranking = [f for f in self.families if f.name != "self_collision"]
+        costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in cands]
         return [cands[i] for i in np.argsort(costs, kind="stable")]
 
     # --- inference -----------------------------------------------------------------------

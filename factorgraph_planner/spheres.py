@@ -167,8 +167,9 @@ def self_collision_sphere_pairs(
     Cached on disk under `cache_key` (with the link pairs) when one is given."""
     path = None
     if cache_key is not None:
+        digest = hashlib.sha1(spheres.centres.tobytes() + spheres.radii.tobytes()).hexdigest()
         key = hashlib.sha1(
-            json.dumps([_VERSION, cache_key, sorted(map(list, link_pairs)), margin, samples]).encode()
+            json.dumps([_VERSION, cache_key, digest, sorted(map(list, link_pairs)), margin, samples]).encode()
         ).hexdigest()[:20]
         path = cache_dir() / f"selfpairs-{key}.npy"
         if path.is_file():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
@@ -35,27 +34,31 @@ class TrajectoryContext:
         """Dimension of one support state: positions and velocities, 2 n."""
         return 2 * self.n_joints
 
-    def interval_taus(self, i: int) -> np.ndarray:
-        """Offsets (s) from t_i of the points checked in interval i."""
+    def interval_taus(self, i: int, m: int | None = None) -> np.ndarray:
+        """Offsets (s) from t_i of the m points (default `interp_per_interval`) checked in
+        interval i; the last interval also includes its end."""
         dt = self.times[i + 1] - self.times[i]
-        m = self.interp_per_interval
+        m = m or self.interp_per_interval
         last = i == self.n_states - 2
         return np.linspace(0.0, dt, m + 1)[: m + (1 if last else 0)]
 
-    @cached_property
-    def interval_operators(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(interval index (P,), Lambda (P, 2n, 2n), Psi (P, 2n, 2n)) of all checked points."""
-        idx, lam, psi = [], [], []
-        for i in range(self.n_states - 1):
-            dt = self.times[i + 1] - self.times[i]
-            for tau in self.interval_taus(i):
-                a, b = interpolation(tau, dt, self.qc)
-                idx.append(i)
-                lam.append(a)
-                psi.append(b)
-        return np.array(idx), np.array(lam), np.array(psi)
+    def interval_operators(self, m: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(interval index (P,), Lambda (P, 2n, 2n), Psi (P, 2n, 2n)) of all checked points,
+        m per interval (default `interp_per_interval`)."""
+        m = m or self.interp_per_interval
+        if m not in self._cache:
+            idx, lam, psi = [], [], []
+            for i in range(self.n_states - 1):
+                dt = self.times[i + 1] - self.times[i]
+                for tau in self.interval_taus(i, m):
+                    a, b = interpolation(tau, dt, self.qc)
+                    idx.append(i)
+                    lam.append(a)
+                    psi.append(b)
+            self._cache[m] = (np.array(idx), np.array(lam), np.array(psi))
+        return self._cache[m]
 
-    def interval_states(self, X: np.ndarray) -> np.ndarray:
+    def interval_states(self, X: np.ndarray, m: int | None = None) -> np.ndarray:
         """States (P, 2n) at all checked points, from support states X (K, 2n)."""
-        idx, lam, psi = self.interval_operators
+        idx, lam, psi = self.interval_operators(m)
         return np.einsum("pij,pj->pi", lam, X[idx]) + np.einsum("pij,pj->pi", psi, X[idx + 1])

@@ -15,7 +15,13 @@ from factors.family import FactorFamily
 
 
 class IntervalFamily(FactorFamily):
-    """Base: groups are the intervals (i, i+1); subclasses give hinge values per point."""
+    """Base: groups are the intervals (i, i+1); subclasses give hinge values per point.
+
+    `points_per_interval` (default: the problem's `interp_per_interval`) sets how many
+    GP-interpolated points of each interval the family checks.
+    """
+
+    points_per_interval: int | None = None
 
     def groups(self) -> np.ndarray:
         """Consecutive pairs (i, i+1)."""
@@ -30,9 +36,9 @@ class IntervalFamily(FactorFamily):
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
         """Aggregated rows (G, E) and Jacobians (G, E, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
         ctx = self.ctx
-        S = ctx.interval_states(X)
+        S = ctx.interval_states(X, self.points_per_interval)
         h, active = self.hinge(S, jacobian)
-        idx, lam, psi = ctx.interval_operators
+        idx, lam, psi = ctx.interval_operators(self.points_per_interval)
         G, E, d = ctx.n_states - 1, h.shape[1], ctx.state_dim
         starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])  # points are grouped by interval
         r = np.sqrt(np.add.reduceat(h**2, starts, axis=0))

@@ -62,32 +62,53 @@ class ObstacleClearance(IntervalFamily):
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
             self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of
         )
-        self.members = [np.where(self.group_of == g)[0] for g in range(len(self.group_joint))]
+        members = [np.where(self.group_of == g)[0] for g in range(len(self.group_joint))]
+        self.member_flat, self.member_start, self.member_count = member_index(members)
+
+    def _distance(self, points: np.ndarray) -> np.ndarray:
+        dist = getattr(self.field, "distance", None)
+        return dist(points) if dist is not None else self.field.distance_and_gradient(points)[0]
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """h (P, spheres) and the active terms' dh/dS."""
         n = self.ctx.n_joints
         Q = S[:, :n]
         P, Sn = len(Q), len(self.sphere_radii)
+        empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
-        gd, _ = self.field.distance_and_gradient(gc.reshape(-1, 3))
-        near = gd.reshape(P, -1) - self.group_radius[None] < self.epsilon
+        gd = self._distance(gc.reshape(-1, 3))
+        p_g, g_idx = np.nonzero(gd.reshape(P, -1) - self.group_radius[None] < self.epsilon)
         h = np.zeros((P, Sn))
-        p_g, g_idx = np.nonzero(near)
-        if len(p_g):
-            counts = np.array([len(self.members[g]) for g in g_idx])
-            p_idx = np.repeat(p_g, counts)
-            s_idx = np.concatenate([self.members[g] for g in g_idx])
-            c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-            dist, grad = self.field.distance_and_gradient(c)
-            h[p_idx, s_idx] = np.maximum(0.0, self.epsilon + self.sphere_radii[s_idx] - dist)
+        if not len(p_g):
+            return h, (empty if jacobian else None)
+        p_idx = np.repeat(p_g, self.member_count[g_idx])
+        s_idx = self.member_flat[_ranges(self.member_start[g_idx], self.member_count[g_idx])]
+        c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
+        hv = np.maximum(0.0, self.epsilon + self.sphere_radii[s_idx] - self._distance(c))
+        h[p_idx, s_idx] = hv
         if not jacobian:
             return h, None
-        if not len(p_g):
-            return h, (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
-        act = h[p_idx, s_idx] > 0
-        p_idx, s_idx, grad = p_idx[act], s_idx[act], grad[act]
+        act = hv > 0
+        if not act.any():
+            return h, empty
+        p_idx, s_idx = p_idx[act], s_idx[act]
+        _, grad = self.field.distance_and_gradient(c[act])
         _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
         dh = np.zeros((len(p_idx), 2 * n))
         dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
         return h, (p_idx, s_idx, dh)
+
+
+def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(s, s + c) for each (s, c), without a Python loop."""
+    total = int(counts.sum())
+    offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+    return np.arange(total) + offsets
+
+
+def member_index(members: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR form (flat, start, count) of a list of index arrays."""
+    count = np.array([len(m) for m in members], dtype=int)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(int)
+    flat = np.concatenate(members).astype(int) if members else np.zeros(0, int)
+    return flat, start, count

@@ -43,7 +43,9 @@ class BodyPointKinematics(Protocol):
 
 
 class DistanceField(Protocol):
-    """Signed distance to the obstacles (metres; negative inside) and its gradient."""
+    """Signed distance to the obstacles (metres; negative inside) and its gradient.
+
+    A field may also offer `distance(points) -> (M,)`, used when no gradient is needed."""
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, 3) points in the root frame -> distances (M,), gradients (M, 3)."""

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from factors.interval import IntervalFamily
-from factors.obstacle import bounding_groups
+from factors.obstacle import _ranges, bounding_groups, member_index
 from factors.protocols import BodyPointKinematics
 
 
@@ -44,11 +44,9 @@ class SelfCollision(IntervalFamily):
         gp = np.sort(group_of[self.pairs], axis=1)
         self.group_pairs, pair_group = np.unique(gp, axis=0, return_inverse=True)
         pair_group = pair_group.ravel()
-        self.members = [np.where(pair_group == k)[0] for k in range(len(self.group_pairs))]
-        self.member_count = np.array([len(m) for m in self.members], dtype=int)
-        self.group_eps = (
-            np.array([self.epsilon[m].max() for m in self.members]) if len(self.members) else np.zeros(0)
-        )
+        members = [np.where(pair_group == k)[0] for k in range(len(self.group_pairs))]
+        self.member_flat, self.member_start, self.member_count = member_index(members)
+        self.group_eps = np.array([self.epsilon[m].max() for m in members]) if members else np.zeros(0)
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """h (P, pairs) and the active terms' dh/dS."""
@@ -70,7 +68,7 @@ class SelfCollision(IntervalFamily):
         if not len(p_g):
             return h, (None if not jacobian else empty)
         p_idx = np.repeat(p_g, self.member_count[k_g])
-        k_idx = np.concatenate([self.members[k] for k in k_g])
+        k_idx = self.member_flat[_ranges(self.member_start[k_g], self.member_count[k_g])]
         a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
         c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
         diff = c[p_idx, a] - c[p_idx, b]
