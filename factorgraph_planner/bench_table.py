@@ -26,8 +26,12 @@ def main(path: str) -> None:
         "success",
     ):
         table.add_column(col)
+    others = []
     for b in sorted(data["benchmarks"], key=lambda b: (b["group"] or "", b["name"])):
         x = b["extra_info"]
+        if "solve_time_s" not in x:
+            others.append(b)
+            continue
         table.add_row(
             b["group"] or "",
             b["name"].removeprefix("test_"),
@@ -38,7 +42,11 @@ def main(path: str) -> None:
             str(x.get("attempts", "")),
             str(x.get("success", "")),
         )
-    Console(width=160).print(table)
+    console = Console(width=160)
+    console.print(table)
+    for b in others:
+        console.print(f"{b['group']} / {b['name']}: " + ", ".join(
+            f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}" for k, v in b["extra_info"].items()))
 
 
 if __name__ == "__main__":

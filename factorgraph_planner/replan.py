@@ -45,7 +45,8 @@ class Replanner:
     """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
-                 relinearize_threshold: float = 1e-3, max_iterations: int = 8):
+                 relinearize_threshold: float = 1e-3, max_iterations: int = 8, optimizer: str = "dogleg",
+                 anchor_sigma: float | None = 0.1):
         self.problem = problem
         self.max_iterations = max_iterations
         result = initial or problem.solve()
@@ -55,7 +56,8 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
-        params.setOptimizationParams(gtsam.ISAM2DoglegParams())
+        params.setOptimizationParams(
+            gtsam.ISAM2DoglegParams() if optimizer == "dogleg" else gtsam.ISAM2GaussNewtonParams())
         self.isam = gtsam.ISAM2(params)
         graph = gtsam.NonlinearFactorGraph()
         for f in self.builder.native():
@@ -71,8 +73,11 @@ class Replanner:
             values.insert(k, x)
         res = self.isam.update(graph, values)
         idx = list(res.getNewFactorsIndices())
-        n_native = graph.size() - len(intervals)
-        self.interval_index = dict(zip(intervals, idx[n_native:]))
+        self.interval_index = dict(zip(intervals, idx[graph.size() - len(intervals):]))
+        # a weak prior toward the current plan on every future state: it damps iSAM2's
+        # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
+        self.anchor_sigma = anchor_sigma
+        self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
         self.measurement_index: int | None = None
 
@@ -122,6 +127,13 @@ class Replanner:
         zero.insert(p.keys[k], np.zeros(ctx.state_dim))
         zero.insert(p.keys[k + 1], np.zeros(ctx.state_dim))
         new.add(gtsam.LinearContainerFactor(jf, zero))
+        if self.anchor_sigma:
+            anchor = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, self.anchor_sigma)
+            for j in range(k + 1, K):
+                if j in self.anchor_index:
+                    remove.append(self.anchor_index.pop(j))
+                new.add(gtsam.PriorFactorVector(p.keys[j], self.X[j], anchor))
+        n_anchor = new.size()
         changed: set[int] = set()
         if add_obstacles:
             scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
@@ -148,7 +160,10 @@ class Replanner:
             new.add(self.builder.interval_factor(i))
         res = self.isam.update(new, gtsam.Values(), remove)
         idx = list(res.getNewFactorsIndices())
-        self.measurement_index = idx[new.size() - len(changed_list) - 1]
+        if self.anchor_sigma:
+            for j, fi in zip(range(k + 1, K), idx[n_anchor - (K - k - 1):n_anchor]):
+                self.anchor_index[j] = fi
+        self.measurement_index = idx[n_anchor - (K - k - 1) - 1 if self.anchor_sigma else n_anchor - 1]
         for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
             self.interval_index[i] = fi
         iterations = 1

@@ -22,42 +22,50 @@ from factors.family import FactorFamily
 class BatchEvaluator:
     """Evaluates all nonlinear families at the states held in a gtsam.Values, with a cache.
 
-    The cache is valid for a factor when the states of its own keys equal those the last
-    pass used, since each group depends only on its own states.
+    The cache holds the last few passes (an optimizer alternates between a linearization
+    point and trial points); a factor's entry is valid when the states of its own keys
+    equal those the pass used, since each group depends only on its own states.
     """
 
-    def __init__(self, families: list[FactorFamily], keys: list[int], state_dim: int):
+    def __init__(self, families: list[FactorFamily], keys: list[int], state_dim: int, slots: int = 3):
         self.families = families
         self.keys = keys
         self.d = state_dim
-        self.X: np.ndarray | None = None
-        self.has_jacobian = False
+        self.slots = slots
+        self._passes: list[tuple[np.ndarray, bool, list]] = []  # (X, has_jacobian, results)
         self.results: list[tuple[np.ndarray, np.ndarray | None]] = []
         self.passes = 0
+
+    @property
+    def X(self) -> np.ndarray | None:
+        """States of the most recent pass (None before the first)."""
+        return self._passes[0][0] if self._passes else None
 
     def states(self, values: gtsam.Values) -> np.ndarray:
         """All support states (K, 2n) from a Values."""
         return np.array([values.atVector(k) for k in self.keys])
 
     def ensure(self, values: gtsam.Values, idx: tuple[int, ...], own: np.ndarray, jacobian: bool):
-        """Recompute every family unless the cached pass used `own` at states `idx`."""
-        if (
-            self.X is not None
-            and (self.has_jacobian or not jacobian)
-            and np.array_equal(self.X[list(idx)], own)
-        ):
-            return
+        """Make `results` those of a pass that used `own` at states `idx` (with Jacobians if
+        asked), reusing a cached pass when one matches."""
+        sel = list(idx)
+        for n, (X, has_j, results) in enumerate(self._passes):
+            if (has_j or not jacobian) and np.array_equal(X[sel], own):
+                if n:
+                    self._passes.insert(0, self._passes.pop(n))
+                self.results = results
+                return
         self.evaluate(self.states(values), jacobian)
 
     def invalidate(self) -> None:
-        """Forget the cached pass (the families' data changed, e.g. a new obstacle)."""
-        self.X = None
+        """Forget every cached pass (the families' data changed, e.g. a new obstacle)."""
+        self._passes.clear()
 
     def evaluate(self, X: np.ndarray, jacobian: bool) -> None:
         """One vectorized pass of every family at X."""
-        self.X = X.copy()
-        self.has_jacobian = jacobian
         self.results = [f.evaluate(X, jacobian) for f in self.families]
+        self._passes.insert(0, (X.copy(), jacobian, self.results))
+        del self._passes[self.slots:]
         self.passes += 1
 
 

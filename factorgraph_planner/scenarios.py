@@ -1,0 +1,65 @@
+"""Generated replanning scenarios: the seed plan with an obstacle dropped on its path.
+
+Used by the replanning benchmarks and tests. An event is a time (s) and a box placed on
+the planned hand path some time ahead of it, not touching the robot at the event time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from factorgraph_planner.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.scene import BoxObstacle, Scene
+
+
+@dataclass(frozen=True)
+class ReplanScenario:
+    """At `t_event` seconds `box` appears (root frame)."""
+
+    t_event: float
+    box: BoxObstacle
+
+
+def drop_scenarios(problem: TrajectoryProblem, plan: PlanResult, n: int = 20, size: float = 0.05,
+                   times=(0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0),
+                   leads=(0.6, 1.0, 1.4, 1.8, 2.2, 2.6)) -> list[ReplanScenario]:
+    """Up to n scenarios: for each event time and lead, a cube of `size` metres centred on
+    the hand's planned position `lead` seconds after the event; kept if the robot at the
+    event time is clear of it by the scene's clearance."""
+    traj = plan.trajectory
+    out = []
+    for t in times:
+        q_now = traj.q[int(np.searchsorted(traj.t, t))]
+        for lead in leads:
+            t_box = t + lead
+            if t_box >= traj.t[-1] - 0.3:
+                continue
+            centre = problem.robot.frame_position(traj.q[int(np.searchsorted(traj.t, t_box))])
+            box = BoxObstacle(type="box", name=f"drop_{t:.1f}_{lead:.1f}", size=(size,) * 3,
+                              position=tuple(np.round(centre, 4).tolist()))
+            scene = problem.scene.model_copy(update={"obstacles": list(problem.scene.obstacles) + [box]})
+            d, _, obs = problem.world.with_scene(scene).distance(q_now)
+            if d > problem.scene.planning.clearance + 0.01:
+                out.append(ReplanScenario(float(t), box))
+            if len(out) == n:
+                return out
+    return out
+
+
+def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
+                    extra_obstacles=()) -> TrajectoryProblem:
+    """The same changed problem planned from scratch: start at the measured state [q; qd]
+    at t_now, the remaining duration, the scene's obstacles plus `extra_obstacles`."""
+    n = problem.robot.nq
+    sc: Scene = problem.scene
+    scene = sc.model_copy(update={
+        "robot": sc.robot.model_copy(update={"start": [float(v) for v in state_now[:n]]}),
+        "obstacles": list(sc.obstacles) + list(extra_obstacles),
+        "planning": sc.planning.model_copy(update={"duration": sc.planning.duration - t_now}),
+    })
+    fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
+                                         spheres=problem.spheres)
+    fresh.family("start_state").qd_start = np.asarray(state_now[n:], float)
+    return fresh

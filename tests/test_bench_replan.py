@@ -1,0 +1,42 @@
+"""Replanning benchmark (`make bench`): on generated scenarios (the seed plan with a box
+dropped on its path), the iSAM2 update against planning the same changed problem from
+scratch, with the success rate of both. Figures go to extra_info and BENCHMARKS.md."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.replan import Replanner
+from factorgraph_planner.scenarios import drop_scenarios, scratch_problem
+from factors.gp import interpolate
+
+pytestmark = pytest.mark.benchmark
+
+
+def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
+    benchmark.group = "replanning"
+    scenarios = drop_scenarios(seed_problem, seed_plan, n=20)
+    rows = []
+
+    def run_all():
+        rows.clear()
+        for scn in scenarios:
+            p = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                             spheres=seed_problem.spheres)
+            update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
+            ctx = seed_problem.context
+            x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
+            fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+            rows.append((update.update_time_s, update.success, fresh.report["solve_time_s"], fresh.success))
+
+    benchmark.pedantic(run_all, rounds=1, iterations=1)
+    upd, scratch = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
+    benchmark.extra_info.update(
+        scenarios=len(rows), median_update_s=float(np.median(upd)), median_scratch_s=float(np.median(scratch)),
+        speedup=float(np.median(scratch) / np.median(upd)), update_successes=int(sum(r[1] for r in rows)),
+        scratch_successes=int(sum(r[3] for r in rows)),
+    )
+    print(benchmark.extra_info)
+    assert len(rows) == 20
