@@ -34,7 +34,9 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
     benchmark.pedantic(run_all, rounds=1, iterations=1)
     upd, scratch = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
     benchmark.extra_info.update(
-        scenarios=len(rows), median_update_s=float(np.median(upd)), median_scratch_s=float(np.median(scratch)),
+        scenarios=len(rows),
+        median_update_s=float(np.median(upd)),
+        median_scratch_s=float(np.median(scratch)),
         speedup=float(np.median(scratch) / np.median(upd)), update_successes=int(sum(r[1] for r in rows)),
         scratch_successes=int(sum(r[3] for r in rows)),
     )
