@@ -90,7 +90,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     from factorgraph_planner.trajectory import Trajectory
 
     traj = Trajectory.load(trajectory_path)
-    robot = Robot.from_spec(scene.robot)
+    robot = Robot.from_spec(scene.robot, scene.source)
     out.mkdir(parents=True, exist_ok=True)
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
         rec = sim.execute(traj)
@@ -179,7 +179,7 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None
 
     with _bad_input_exits():
         sc = _load(scene)
-        robot = Robot.from_spec(sc.robot)
+        robot = Robot.from_spec(sc.robot, sc.source)
         world = World(sc, robot)
         world.validate_start()
         d, link, obs = world.start_clearance()

@@ -15,3 +15,9 @@ class PlannerInputError(ValueError):
         self.field = field
         where = ": ".join(part for part in (file, field) if part)
         super().__init__(f"{where}: {reason}" if where else reason)
+
+    def in_file(self, file: str | None) -> PlannerInputError:
+        """The same error, naming `file` when it did not name one yet."""
+        if self.file or not file:
+            return self
+        return PlannerInputError(self.reason, file=file, field=self.field)

@@ -105,7 +105,7 @@ class TrajectoryProblem:
         interp_per_interval: int = 6,
     ):
         self.scene = scene
-        self.robot = robot or Robot.from_spec(scene.robot)
+        self.robot = robot or Robot.from_spec(scene.robot, scene.source)
         self.world = world or World(scene, self.robot)
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)

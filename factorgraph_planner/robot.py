@@ -115,16 +115,19 @@ class Robot:
         self._links: list[LinkGeometry] | None = None
 
     @classmethod
-    def from_spec(cls, spec: RobotSpec) -> Robot:
-        """The robot a scene's `robot:` section describes."""
-        return cls(
-            spec.joints,
-            model=None if spec.urdf else spec.model,
-            urdf=spec.urdf,
-            fixed=spec.fixed,
-            velocity_limits=spec.velocity_limits(),
-            end_effector=spec.end_effector,
-        )
+    def from_spec(cls, spec: RobotSpec, source: Path | None = None) -> Robot:
+        """The robot a scene's `robot:` section describes (errors name `source`, the file)."""
+        try:
+            return cls(
+                spec.joints,
+                model=None if spec.urdf else spec.model,
+                urdf=spec.urdf,
+                fixed=spec.fixed,
+                velocity_limits=spec.velocity_limits(),
+                end_effector=spec.end_effector,
+            )
+        except PlannerInputError as exc:
+            raise exc.in_file(str(source) if source else None) from None
 
     # --- configuration order -------------------------------------------------------------
     def to_model_q(self, q: np.ndarray) -> np.ndarray:

@@ -176,7 +176,7 @@ class PlanningSpec(_Strict):
     duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
     steps: int = Field(default=600, ge=2)
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
-    support_states: int = Field(default=12, ge=3)
+    support_states: int = Field(default=10, ge=3)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
 
 

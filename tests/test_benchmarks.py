@@ -17,7 +17,9 @@ from factorgraph_planner.scene import BoxObstacle
 pytestmark = pytest.mark.benchmark
 
 
-def _run(benchmark, problem, rounds=3):
+def _run(benchmark, problem, rounds=3, must_succeed=True):
+    """Time solve(); record the plan's figures. Sweeps record failures instead of stopping
+    (the table shows them); the seed-scene benchmarks must succeed."""
     result = benchmark.pedantic(problem.solve, rounds=rounds, iterations=1, warmup_rounds=0)
     benchmark.extra_info.update(
         success=result.success,
@@ -27,7 +29,9 @@ def _run(benchmark, problem, rounds=3):
         attempts=result.report["attempts"],
         min_clearance_m=result.report["min_clearance_m"],
     )
-    assert result.success, result.report["reason"]
+    benchmark.extra_info["reason"] = result.report["reason"]
+    if must_succeed:
+        assert result.success, result.report["reason"]
     return result
 
 
@@ -45,7 +49,7 @@ def test_support_states(benchmark, seed_scene, robot, world, support_states):
     problem = TrajectoryProblem.from_scene(
         seed_scene, robot=robot, world=world, support_states=support_states
     )
-    _run(benchmark, problem, rounds=1)
+    _run(benchmark, problem, rounds=1, must_succeed=False)
 
 
 @pytest.mark.parametrize("extra", [0, 2, 4, 8])
@@ -62,5 +66,5 @@ def test_obstacles(benchmark, seed_scene, robot, extra):
     ]
     scene = seed_scene.model_copy(update={"obstacles": list(seed_scene.obstacles) + boxes})
     problem = TrajectoryProblem.from_scene(scene, robot=robot, world=World(scene, robot))
-    _run(benchmark, problem, rounds=1)
+    _run(benchmark, problem, rounds=1, must_succeed=False)
     assert len(problem.world.obstacles) == 1 + extra and np.isfinite(problem.world.start_clearance()[0])

@@ -75,6 +75,13 @@ def test_bad_input_exits_2_with_the_field(tmp_path):
     assert res.exit_code == 2 and "robot.start" in res.output and "in collision" in res.output
     res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--optimizer", "adam"])
     assert res.exit_code == 2 and "optimizer" in res.output
+    raw = yaml.safe_load((SCENES / "icub_table_reach.yaml").read_text())
+    raw["robot"]["joints"][6] = "l_elbw"
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(yaml.safe_dump(raw))
+    res = runner.invoke(app, ["plan", str(typo), "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and "typo.yaml" in res.output and "robot.joints.6" in res.output
+    assert "unknown joint 'l_elbw'" in res.output
     res = runner.invoke(app, ["plan", str(tmp_path / "missing.yaml")])
     assert res.exit_code == 2 and "no such scene file" in res.output
 
