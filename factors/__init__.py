@@ -6,6 +6,7 @@ protocols of `factors.protocols`.
 
 from factors.context import TrajectoryContext
 from factors.custom import StateResidual
+from factors.demo_prior import JointSpaceDemoPrior, TaskSpaceDemoPrior
 from factors.family import FactorFamily, LinearFamily, numerical_jacobian
 from factors.gp_prior import GPPrior
 from factors.graph import BatchEvaluator, GraphBuilder, build_graph
@@ -25,12 +26,14 @@ __all__ = [
     "GoalVelocity",
     "IntervalFamily",
     "JointLimits",
+    "JointSpaceDemoPrior",
     "LinearFamily",
     "ObstacleClearance",
     "Reach",
     "SelfCollision",
     "StartState",
     "StateResidual",
+    "TaskSpaceDemoPrior",
     "TrajectoryContext",
     "VelocityLimits",
     "build_graph",

@@ -1,0 +1,99 @@
+"""Demonstrations (real shared data), DTW alignment, the ProMP and the demo-prior factor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.demos import Demonstration, load_demos, load_haptic_record, load_user_demo
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.imitation import ProMP, align, resample
+
+from .conftest import shared_data
+
+
+def test_haptic_and_kinesthetic_demos_load():
+    reach = shared_data("icub_reach_demos")
+    demos = load_demos(reach / "middle")
+    assert len(demos) == 30 and {d.subject for d in demos} == {"oriane", "rituraj", "thomas"}
+    for d in demos:
+        assert d.hand.shape == (len(d.t), 3) and d.t[0] == 0 and np.all(np.diff(d.t) > 0)
+        assert 0.5 < d.duration < 10
+    # the middle target is higher than the start (root frame z up)
+    assert np.mean([d.hand[-1, 2] - d.hand[0, 2] for d in demos]) > 0.1
+    kin = load_demos(shared_data("icub_kinesthetic_demos"))
+    assert len(kin) == 14 and kin[0].extra["axis_angle"].shape == (len(kin[0].t), 4)
+
+
+def test_malformed_files_name_file_and_line(tmp_path):
+    bad = tmp_path / "record0.txt"
+    bad.write_text("0 " * 13 + "\n" + "0.01 " * 12 + "\n")
+    with pytest.raises(PlannerInputError, match="line 2: 12 columns") as info:
+        load_haptic_record(bad)
+    assert str(bad) in str(info.value)
+    bad.write_text("0 " * 13 + "\n" + "0.01 " * 12 + "x\n")
+    with pytest.raises(PlannerInputError, match="line 2: not a number"):
+        load_haptic_record(bad)
+    bad.write_text("0 " * 13 + "\n" + "0 " * 13 + "\n")
+    with pytest.raises(PlannerInputError, match="time does not increase"):
+        load_haptic_record(bad)
+    csv = tmp_path / "mine.csv"
+    csv.write_text("t,x,y\n0,0,0\n")
+    with pytest.raises(PlannerInputError, match="line 1: the header lacks"):
+        load_user_demo(csv)
+    csv.write_text("t,x,y,z\n0,0,0,0\n0.1,0.1,0,0\n")
+    assert load_user_demo(csv).hand.shape == (2, 3)
+
+
+def _synthetic(shift: float, speed: float) -> Demonstration:
+    """A bump from (0,0,0) to (0.2,0,0) at a given timing profile."""
+    t = np.linspace(0, 1.0 / speed, 80)
+    s = (t / t[-1]) ** (1.0 + shift)  # a different timing of the same path
+    hand = np.stack([0.2 * s, 0.05 * np.sin(np.pi * s), np.zeros_like(s)], axis=1)
+    return Demonstration(t, hand)
+
+
+def test_dtw_alignment_removes_timing_differences():
+    demos = [_synthetic(shift, speed) for shift, speed in [(0.0, 1.0), (0.6, 0.7), (-0.4, 1.5)]]
+    raw = np.stack([resample(d, 60) for d in demos])
+    aligned = align(demos, 60, reference=0)
+    spread_raw = raw.std(axis=0).mean()
+    spread_aligned = aligned.std(axis=0).mean()
+    assert spread_aligned < 0.3 * spread_raw
+
+
+def test_promp_conditioning_passes_through_new_start_and_target():
+    demos = [_synthetic(0.0, 1.0), _synthetic(0.1, 1.0), _synthetic(-0.1, 1.0)]
+    pm = ProMP.fit(align(demos, 60), n_basis=10)
+    mean, cov = pm.distribution(np.linspace(0, 1, 60))
+    assert np.sqrt(np.mean((mean - align(demos, 60).mean(axis=0)) ** 2)) < 0.005
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+    start, target = np.array([0.0, 0.02, 0.01]), np.array([0.25, -0.01, 0.03])
+    cond = pm.for_reach(start, target, std=1e-4)
+    m, c = cond.distribution(np.array([0.0, 1.0]))
+    assert np.allclose(m[0], start, atol=1e-3) and np.allclose(m[1], target, atol=1e-3)
+    assert np.trace(c[1]) < np.trace(pm.distribution(np.array([1.0]))[1][0])
+
+
+def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
+    from factors import TaskSpaceDemoPrior, TrajectoryContext, numerical_jacobian
+
+    p = seed_problem
+    ctx = p.context
+    K = ctx.n_states
+    kin = p.kinematics
+    jid, pt = kin.frame_point("l_hand")
+    rng = np.random.default_rng(0)
+    means = rng.normal(scale=0.1, size=(K, 3)) + np.array([-0.3, -0.15, 0.1])
+    covs = np.array([np.diag(rng.uniform(1e-4, 4e-4, 3)) for _ in range(K)])
+    fam = TaskSpaceDemoPrior(kin, jid, pt, means, covs, weight=2.0)
+    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc))
+    X = p.straight_line(p.goal_configuration()[0])
+    r, J = fam.evaluate(X)
+    for g in (0, K // 2, K - 1):
+        num = numerical_jacobian(lambda x, g=g: fam.evaluate(np.vstack([X[:g], x[None], X[g + 1:]]), False)[0][g], X[g])
+        assert np.allclose(J[g], num, atol=1e-6)
+    # the cost is the Gaussian's Mahalanobis term
+    hand = kin.point_positions(X[:, :ctx.n_joints], np.array([jid]), pt[None])[:, 0]
+    maha = sum((hand[k] - means[k]) @ np.linalg.inv(covs[k]) @ (hand[k] - means[k]) for k in range(K))
+    assert fam.cost(X) == pytest.approx(0.5 * maha)
