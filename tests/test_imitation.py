@@ -91,8 +91,11 @@ def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
     X = p.straight_line(p.goal_configuration()[0])
     r, J = fam.evaluate(X)
     for g in (0, K // 2, K - 1):
-        num = numerical_jacobian(lambda x, g=g: fam.evaluate(np.vstack([X[:g], x[None], X[g + 1:]]), False)[0][g], X[g])
-        assert np.allclose(J[g], num, atol=1e-6)
+
+        def residual(x, g=g):
+            return fam.evaluate(np.vstack([X[:g], x[None], X[g + 1:]]), False)[0][g]
+
+        assert np.allclose(J[g], numerical_jacobian(residual, X[g]), atol=1e-6)
     # the cost is the Gaussian's Mahalanobis term
     hand = kin.point_positions(X[:, :ctx.n_joints], np.array([jid]), pt[None])[:, 0]
     maha = sum((hand[k] - means[k]) @ np.linalg.inv(covs[k]) @ (hand[k] - means[k]) for k in range(K))
