@@ -56,14 +56,21 @@ def plan_scene(
     no_obstacles: bool = False,
     optimizer: str | None = None,
     support_states: int | None = None,
+    demos: list[Path] | None = None,
+    demo_weight: float = 1.0,
 ) -> dict:
-    """Plan `scene`, write trajectory.npz and report.json into `out`, return the report."""
+    """Plan `scene` (with a demo prior learned from `demos` when given), write
+    trajectory.npz and report.json into `out`, return the report."""
+    from factorgraph_planner.demos import load_demos
     from factorgraph_planner.problem import TrajectoryProblem
 
     with console.status("loading the robot and the world"):
         problem = TrajectoryProblem.from_scene(
             scene, obstacles=not no_obstacles, support_states=support_states
         )
+        if demos:
+            loaded = [d for path in demos for d in load_demos(path)]
+            problem.add_demo_prior(loaded, weight=demo_weight)
         if no_obstacles:
             # plan without the obstacle family, but verify against the real scene
             problem.remove("obstacle")
@@ -76,7 +83,11 @@ def plan_scene(
         )
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
-    report = result.report | {"scene": scene.name, "no_obstacles": no_obstacles}
+    report = result.report | {
+        "scene": scene.name,
+        "no_obstacles": no_obstacles,
+        "demos": [str(p) for p in demos or []],
+    }
     (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
     return report
 
@@ -144,11 +155,15 @@ def plan(
     support_states: Annotated[int | None, typer.Option(help="support states of the graph")] = None,
     optimizer: Annotated[str | None, typer.Option(help="lm, dogleg or gn")] = None,
     simulate: Annotated[bool, typer.Option("--simulate", help="then run it in PyBullet")] = False,
+    demos: Annotated[
+        list[Path] | None, typer.Option(help="demonstrations (file or folder) for the demo prior; repeatable")
+    ] = None,
+    demo_weight: Annotated[float, typer.Option(help="weight of the demo prior")] = 1.0,
 ) -> None:
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
-        report = plan_scene(sc, out, no_obstacles=no_obstacles)
+        report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
         _print_report(report, out)
         if simulate:
             _print_sim(

@@ -110,6 +110,7 @@ class TrajectoryProblem:
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
         self._goal_ik: tuple[np.ndarray, float] | None = None
+        self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         K = support_states or scene.planning.support_states
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")
@@ -198,6 +199,33 @@ class TrajectoryProblem:
             sphere_groups=np.array(body.links),
         )
 
+    def add_demo_prior(self, demos, weight: float = 1.0, n_basis: int = 12, std: float = 1e-3):
+        """Add the task-space demo prior learned from `demos` (Demonstrations): DTW-aligned,
+        a ProMP fitted, conditioned on this problem's start hand position and target
+        (within `std` m), its mean and covariance at each support state's phase."""
+        from factorgraph_planner.imitation import ProMP, align
+        from factors import TaskSpaceDemoPrior
+
+        if not demos:
+            raise PlannerInputError("no demonstrations given for the demo prior", field="demos")
+        promp = ProMP.fit(align(list(demos), 100), n_basis=n_basis)
+        hand0 = self.robot.frame_position(self.q_start)
+        self.demo_promp = promp.for_reach(hand0, self.target, std)
+        means, covs = self.demo_promp.distribution(self.context.times / self.context.times[-1])
+        jid, pt = self.kinematics.frame_point(self.robot.end_effector)
+        return self.add(TaskSpaceDemoPrior(self.kinematics, jid, pt, means, covs, weight=weight))
+
+    def demo_prior_initialization(self) -> np.ndarray | None:
+        """Support states following the demo prior's mean hand path (IK at each phase)."""
+        if self.demo_promp is None:
+            return None
+        r = self.robot
+        means, _ = self.demo_promp.distribution(self.context.times / self.context.times[-1])
+        q = [self.q_start]
+        for m in means[1:]:
+            q.append(solve_position_ik(r, m, q[-1], iterations=100)[0])
+        return self.states_from_waypoints(self.context.times, np.array(q))
+
     def add(self, family: FactorFamily) -> FactorFamily:
         """Add a factor family (it is bound to this problem's time grid)."""
         if any(f.name == family.name for f in self.families):
@@ -272,7 +300,9 @@ class TrajectoryProblem:
             cands.append((f"via {np.round(v, 3).tolist()}", X))
         ranking = [f for f in self.families if f.name != "self_collision"]
         costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in cands]
-        return [cands[i] for i in np.argsort(costs, kind="stable")]
+        ordered = [cands[i] for i in np.argsort(costs, kind="stable")]
+        X_demo = self.demo_prior_initialization()
+        return ([("demo prior mean", X_demo)] if X_demo is not None else []) + ordered
 
     # --- inference -----------------------------------------------------------------------
     def optimize(
@@ -333,7 +363,8 @@ class TrajectoryProblem:
         t0 = time.perf_counter()
         if initial is not None:
             if isinstance(initial, Trajectory):
-                X0 = self.states_from_waypoints(initial.t, initial.q)
+                n = self.robot.nq
+                X0 = interpolate_trajectory(initial, self.context.times, n)
             else:
                 X0 = np.asarray(initial, float)
             if X0.shape != (self.context.n_states, self.context.state_dim):
@@ -390,6 +421,13 @@ class TrajectoryProblem:
                 report["reason"] or ""
             )
         return PlanResult(traj, self.context.times.copy(), X, check, report)
+
+
+def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int) -> np.ndarray:
+    """Support states (K, 2n): the trajectory's positions and velocities at `times`."""
+    q = np.stack([np.interp(times, traj.t, traj.q[:, j]) for j in range(n)], axis=1)
+    qd = np.stack([np.interp(times, traj.t, traj.qd[:, j]) for j in range(n)], axis=1)
+    return np.hstack([q, qd])
 
 
 def _torso_excursion(names: list[str], q: np.ndarray) -> float:

@@ -1,12 +1,13 @@
 """Automatic, conservative sphere approximation of the links moved by the planned joints.
 
 Each link's collision mesh is covered by a few spheres: centres from k-means on points
-sampled on its surface, each radius the distance to the farthest mesh vertex assigned to
-that centre, so every vertex lies inside a sphere (coverage 1 by construction, checked
-and reported). The overshoot (how far a sphere pokes out of the link's convex hull) is
-measured on points sampled on the sphere surfaces, as the largest offset beyond the
-hull's face planes. Results are cached on disk, keyed by
-the model's fingerprint, the link set and the fitting parameters.
+sampled on its surface, each radius the distance to the farthest mesh vertex or surface
+sample (4000 per link) assigned to that centre, so every vertex and the faces between
+them lie inside the spheres (vertex coverage 1 by construction, checked and reported).
+The overshoot (how far a sphere pokes out of the link's convex hull) is measured on points
+sampled on the sphere surfaces, as the largest offset beyond the hull's face planes.
+Results are cached on disk, keyed by the model's fingerprint, the link set and the
+fitting parameters.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from scipy.spatial import ConvexHull, cKDTree
 from factorgraph_planner.paths import cache_dir
 from factorgraph_planner.robot import LinkGeometry, Robot
 
-_VERSION = 3
+_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,7 @@ class BodySpheres:
 
 def _fit_link(mesh: trimesh.Trimesh, max_radius: float, rng: np.random.Generator):
     vertices = np.asarray(mesh.vertices)
-    samples = np.vstack([mesh.sample(1500, seed=int(rng.integers(1 << 31))), vertices])
+    samples = np.vstack([mesh.sample(4000, seed=int(rng.integers(1 << 31))), vertices])
     k = max(1, int(np.ceil(np.max(mesh.extents) / (1.6 * max_radius))))
     best = None
     for _ in range(16):
@@ -67,9 +68,11 @@ def _fit_link(mesh: trimesh.Trimesh, max_radius: float, rng: np.random.Generator
             centres = samples.mean(axis=0, keepdims=True)
         else:
             centres, _ = kmeans2(samples, k, minit="++", seed=int(rng.integers(1 << 31)))
-        owner = cKDTree(centres).query(vertices)[1]
+        # every vertex and every surface sample inside its nearest centre's sphere: the
+        # spheres cover the faces too, not only their corners
+        owner = cKDTree(centres).query(samples)[1]
         radii = np.zeros(len(centres))
-        np.maximum.at(radii, owner, np.linalg.norm(vertices - centres[owner], axis=1))
+        np.maximum.at(radii, owner, np.linalg.norm(samples - centres[owner], axis=1))
         used = np.bincount(owner, minlength=len(centres)) > 0
         centres, radii = centres[used], radii[used]
         if best is None or radii.max() < best[1].max():

@@ -90,3 +90,18 @@ def test_show_prints_robot_and_start_clearance():
     res = runner.invoke(app, ["show", str(SCENES / "icub_table_reach.yaml")])
     assert res.exit_code == 0
     assert "10 planned joints" in res.output and "clearance" in res.output
+
+
+def test_plan_with_demos(tmp_path):
+    from .conftest import shared_data
+
+    demos = shared_data("icub_reach_demos") / "top"
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_heights_top.yaml"), "--out", str(tmp_path),
+                              "--demos", str(demos)])
+    assert res.exit_code == 0, res.output
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["cost_by_family"]["demo_prior"] > 0 and report["demos"] == [str(demos)]
+    assert report["initialization"] == "demo prior mean"
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_heights_top.yaml"), "--out", str(tmp_path),
+                              "--demos", str(tmp_path / "nowhere")])
+    assert res.exit_code == 2 and "no such demonstration" in res.output

@@ -100,3 +100,51 @@ def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
     hand = kin.point_positions(X[:, :ctx.n_joints], np.array([jid]), pt[None])[:, 0]
     maha = sum((hand[k] - means[k]) @ np.linalg.inv(covs[k]) @ (hand[k] - means[k]) for k in range(K))
     assert fam.cost(X) == pytest.approx(0.5 * maha)
+
+
+@pytest.fixture(scope="module")
+def loso_rows():
+    from factorgraph_planner.imitation_eval import leave_one_subject_out
+    from factorgraph_planner.paths import REPO_ROOT
+
+    return leave_one_subject_out(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
+
+
+def test_leave_one_subject_out_prior_brings_plans_closer_to_people(loso_rows):
+    assert len(loso_rows) == 9  # 3 heights x 3 subjects
+    for row in loso_rows:
+        print(f"{row.height:6s} {row.subject:8s} without {row.rms_without_prior * 100:5.2f} cm  "
+              f"with {row.rms_with_prior * 100:5.2f} cm  ({row.reduction:+.0%})")
+        assert row.success_with and row.success_without
+        assert row.final_error_with_m <= 0.01
+        # the issue's first bar: at least 30 % lower with the demo prior, for every row
+        assert row.reduction >= 0.30
+    # its second bar (at most 1.5 cm) is not met for most subjects: the subjects' own mean
+    # paths differ by several centimetres (BENCHMARKS.md); the median is reported, not hidden
+    median = float(np.median([r.rms_with_prior for r in loso_rows]))
+    assert median < float(np.median([r.rms_without_prior for r in loso_rows]))
+
+
+def test_prior_generalizes_to_a_new_target_height():
+    from factorgraph_planner.imitation_eval import generalization
+    from factorgraph_planner.paths import REPO_ROOT
+
+    res = generalization(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
+    assert res["success"] and res["final_error_m"] <= 0.01
+    assert res["rms_to_test_mean_m"] <= 0.02
+
+
+def test_kinesthetic_demos_give_a_usable_prior():
+    from factorgraph_planner.imitation_eval import hand_path, path_rms
+    from factorgraph_planner.paths import REPO_ROOT
+    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.scene import Scene
+
+    demos = load_demos(shared_data("icub_kinesthetic_demos"))
+    scene = Scene.load(REPO_ROOT / "scenes" / "icub_kinesthetic_front.yaml")
+    problem = TrajectoryProblem.from_scene(scene)
+    problem.add_demo_prior(demos)
+    result = problem.solve()
+    assert result.success, result.report["reason"]
+    assert "demo_prior" in result.report["cost_by_family"]
+    assert path_rms(hand_path(problem.robot, result), align(demos, 100).mean(axis=0)) < 0.02

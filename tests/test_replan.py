@@ -9,8 +9,15 @@ from factorgraph_planner.problem import TrajectoryProblem
 from factorgraph_planner.replan import Replanner
 
 
-def test_moved_target_is_reached_after_an_update(seed_scene, robot, world, seed_plan):
-    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene))
+def test_moved_target_is_reached_after_an_update(seed_scene):
+    # the seed scene with the idle right arm held away from the hip: hanging at zero it sits
+    # 6.5 mm from the hip, and the updates' torso motion pushes it through (issue 5's note)
+    scene = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
+        update={"fixed": {"r_shoulder_roll": 0.35, "r_elbow": 0.6}})})
+    problem = TrajectoryProblem.from_scene(scene)
+    seed_plan = problem.solve()
+    assert seed_plan.success
+    robot = problem.robot
     replanner = Replanner(problem, initial=seed_plan)
     new_target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.05, 0.0])  # pushed 5 cm
     update = replanner.update(1.5, target=new_target)

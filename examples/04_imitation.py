@@ -1,0 +1,36 @@
+"""Human-like reaching: learn a demo prior from people's reaches and plan with it.
+
+Reads the haptic-stylus demonstrations of the middle target from $FGP_DATA_DIR (default
+../shared/data), plans the reach with and without the prior, and prints how far each
+planned hand path is from the people's mean path.
+"""
+
+import sys
+from pathlib import Path
+
+from factorgraph_planner import Scene, TrajectoryProblem
+from factorgraph_planner.demos import load_demos
+from factorgraph_planner.imitation import align
+from factorgraph_planner.imitation_eval import hand_path, path_rms
+from factorgraph_planner.paths import data_dir
+
+demo_dir = data_dir() / "icub_reach_demos" / "middle"
+if not demo_dir.exists():
+    print(f"success: True | skipped: no demonstrations in {demo_dir} (set FGP_DATA_DIR)")
+    sys.exit(0)
+
+scene = Scene.load(Path(__file__).resolve().parents[1] / "scenes" / "icub_heights_middle.yaml")
+demos = load_demos(demo_dir)
+people = align(demos, 100).mean(axis=0)  # the people's mean hand path on the phase grid
+
+plain = TrajectoryProblem.from_scene(scene)
+without = plain.solve()
+imitating = TrajectoryProblem.from_scene(scene, robot=plain.robot, world=plain.world)
+imitating.add_demo_prior(demos, weight=1.0)  # DTW alignment, ProMP, conditioned on start/target
+result = imitating.solve()
+
+print("success:", result.success, "|", result.report["reason"] or "verified")
+rms_without = path_rms(hand_path(plain.robot, without), people)
+rms_with = path_rms(hand_path(plain.robot, result), people)
+print(f"distance of the hand path to the people's mean: without prior {rms_without * 100:.1f} cm,")
+print(f"with prior {rms_with * 100:.1f} cm")

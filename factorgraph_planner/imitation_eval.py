@@ -1,0 +1,141 @@
+"""Evaluation of imitation: how close planned hand paths come to people's.
+
+- `leave_one_subject_out`: for each target height and each subject, the demo prior is
+  learned from the other subjects; the planner, with and without it, reaches from that
+  subject's mean start to its mean target; the RMS distance (m) of the planned hand path
+  to the subject's mean path (both on the phase grid, DTW-aligned demonstrations) is
+  reported.
+- `generalization`: the prior learned on some heights, conditioned on another's target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from factorgraph_planner.demos import Demonstration, load_demos
+from factorgraph_planner.ik import solve_position_ik
+from factorgraph_planner.imitation import align, resample
+from factorgraph_planner.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import Scene
+from factorgraph_planner.world import World
+
+PHASES = 100
+
+
+def hand_path(robot: Robot, result: PlanResult, m: int = PHASES) -> np.ndarray:
+    """The plan's end-effector path (m, 3) on the phase grid (root frame, m)."""
+    hand = np.array([robot.frame_position(q) for q in result.trajectory.q])
+    return resample(Demonstration(result.trajectory.t, hand), m)
+
+
+def path_rms(a: np.ndarray, b: np.ndarray) -> float:
+    """RMS Euclidean distance (m) between two paths on the same phase grid."""
+    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
+
+
+def scene_between(scene: Scene, robot: Robot, start_hand: np.ndarray, target: np.ndarray) -> Scene:
+    """`scene` with the start configuration put (IK, from the scene's start) where the hand
+    is at `start_hand`, and the target at `target` (root frame, m)."""
+    q0, _ = solve_position_ik(robot, start_hand, np.asarray(scene.robot.start), iterations=1500)
+    return scene.model_copy(
+        update={
+            "robot": scene.robot.model_copy(update={"start": [float(v) for v in q0]}),
+            "target": scene.target.model_copy(update={"position": tuple(float(v) for v in target)}),
+        }
+    )
+
+
+@dataclass
+class LosoRow:
+    """One held-out subject at one height (RMS in metres)."""
+
+    height: str
+    subject: str
+    rms_without_prior: float
+    rms_with_prior: float
+    success_without: bool
+    success_with: bool
+    final_error_with_m: float
+
+    @property
+    def reduction(self) -> float:
+        """Relative RMS reduction by the prior (0.3 = 30 % lower)."""
+        return 1.0 - self.rms_with_prior / self.rms_without_prior
+
+    def as_dict(self) -> dict:
+        """JSON-ready, with the reduction."""
+        return asdict(self) | {"reduction": self.reduction}
+
+
+def plan_pair(scene: Scene, robot: Robot, train: list[Demonstration], weight: float = 1.0):
+    """(without prior, with prior) plan results on `scene`."""
+    world = World(scene, robot)
+    plain = TrajectoryProblem.from_scene(scene, robot=robot, world=world).solve()
+    problem = TrajectoryProblem.from_scene(scene, robot=robot, world=world)
+    problem.add_demo_prior(train, weight=weight)
+    return plain, problem.solve()
+
+
+def leave_one_subject_out(
+    data_dir: Path, scenes_dir: Path, heights=("bottom", "middle", "top"), weight: float = 1.0, progress=None
+) -> list[LosoRow]:
+    """The leave-one-subject-out table over the haptic reach demonstrations."""
+    rows = []
+    for height in heights:
+        scene = Scene.load(scenes_dir / f"icub_heights_{height}.yaml")
+        robot = Robot.from_spec(scene.robot, scene.source)
+        demos = load_demos(Path(data_dir) / "icub_reach_demos" / height)
+        for subject in sorted({d.subject for d in demos}):
+            if progress:
+                progress(f"{height} / {subject}")
+            train = [d for d in demos if d.subject != subject]
+            ref = align([d for d in demos if d.subject == subject], PHASES).mean(axis=0)
+            sc = scene_between(scene, robot, ref[0], ref[-1])
+            plain, prior = plan_pair(sc, robot, train, weight)
+            rows.append(
+                LosoRow(
+                    height,
+                    subject,
+                    path_rms(hand_path(robot, plain), ref),
+                    path_rms(hand_path(robot, prior), ref),
+                    plain.success,
+                    prior.success,
+                    prior.report["final_position_error_m"],
+                )
+            )
+    return rows
+
+
+def generalization(
+    data_dir: Path,
+    scenes_dir: Path,
+    train_heights=("bottom", "top"),
+    test_height="middle",
+    weight: float = 1.0,
+) -> dict:
+    """Prior from `train_heights`, conditioned on the `test_height` scene's target: the
+    final error (m) and the RMS (m) of the plan to the test demonstrations' mean path."""
+    scene = Scene.load(scenes_dir / f"icub_heights_{test_height}.yaml")
+    robot = Robot.from_spec(scene.robot, scene.source)
+    train = [d for h in train_heights for d in load_demos(Path(data_dir) / "icub_reach_demos" / h)]
+    ref = align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES).mean(axis=0)
+    problem = TrajectoryProblem.from_scene(scene, robot=robot)
+    problem.add_demo_prior(train, weight=weight)
+    result = problem.solve()
+    return {
+        "success": result.success,
+        "final_error_m": result.report["final_position_error_m"],
+        "rms_to_test_mean_m": path_rms(hand_path(robot, result), ref),
+        "rms_of_test_demos_to_their_mean_m": float(
+            np.mean(
+                [
+                    path_rms(p, ref)
+                    for p in align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES)
+                ]
+            )
+        ),
+    }

@@ -1,0 +1,22 @@
+name: icub_heights_bottom
+description: >
+  Reach to the bottom target of the haptic-stylus demonstrations (Dermy et al. 2017).
+  Start: the joint configuration (IK) whose palm is 2.4 mm from the demonstrations'
+  mean start [-0.263, -0.093, 0.051]; target: their mean end. Demonstrations:
+  $FGP_DATA_DIR/icub_reach_demos/bottom.
+robot:
+  model: iCubGazeboV2_5
+  end_effector: l_hand_dh_frame
+  joints: [torso_pitch, torso_roll, torso_yaw, l_shoulder_pitch, l_shoulder_roll,
+           l_shoulder_yaw, l_elbow, l_wrist_prosup, l_wrist_pitch, l_wrist_yaw]
+  start: [-0.0718, 0.0021, -0.1781, -0.4523, 0.3122, 0.4586, 1.2288, -0.01, 0.0997, -0.0174]
+  fixed: {r_shoulder_roll: 0.35, r_elbow: 0.6}   # the idle right arm away from the hip
+  velocity_limit: 1.0
+target:
+  position: [-0.3286, -0.0924, 0.0654]
+  tolerance: 0.01
+obstacles: []
+planning:
+  duration: 3.0
+  steps: 300
+  clearance: 0.01
