@@ -1,8 +1,9 @@
 """A reach as MAP inference: support states, factor families, GTSAM optimization.
 
 `TrajectoryProblem.from_scene(scene)` builds the default families (GP prior, start and
-goal-velocity priors, reach, obstacle clearance, joint and velocity limits); `add` takes
-a family of the user's own; `solve` optimizes with GTSAM (Levenberg-Marquardt by default),
+goal-velocity priors, reach, obstacle clearance, self-collision, joint and velocity
+limits); `add` takes a family of the user's own, `add_demo_prior` one learned from
+demonstrations; `solve` optimizes with GTSAM (Levenberg-Marquardt by default),
 GP-interpolates the dense trajectory and verifies it on the exact geometry.
 """
 
@@ -59,7 +60,6 @@ SELF_COLLISION_SPHERE_RADIUS = 0.06
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(
     [
-        [0.0, 0.0, 0.0],
         [0.15, 0.0, 0.10],
         [0.0, 0.0, 0.15],
         [0.15, 0.0, 0.0],
@@ -289,7 +289,7 @@ class TrajectoryProblem:
         hand0 = self.robot.frame_position(self.q_start)
         mid = 0.5 * (hand0 + self.target)
         r, kin = self.robot, self.kinematics
-        vias = mid + _VIA_OFFSETS[1:]
+        vias = mid + _VIA_OFFSETS
         q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, self.q_start, r.lower, r.upper,
                                            iterations=60)
         q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
