@@ -82,7 +82,7 @@ class ObstacleClearance(IntervalFamily):
         if not len(p_g):
             return h, (empty if jacobian else None)
         p_idx = np.repeat(p_g, self.member_count[g_idx])
-        s_idx = self.member_flat[_ranges(self.member_start[g_idx], self.member_count[g_idx])]
+        s_idx = self.member_flat[index_ranges(self.member_start[g_idx], self.member_count[g_idx])]
         c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
         hv = np.maximum(0.0, self.epsilon + self.sphere_radii[s_idx] - self._distance(c))
         h[p_idx, s_idx] = hv
@@ -99,7 +99,7 @@ class ObstacleClearance(IntervalFamily):
         return h, (p_idx, s_idx, dh)
 
 
-def _ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+def index_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """Concatenation of arange(s, s + c) for each (s, c), without a Python loop."""
     total = int(counts.sum())
     offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)

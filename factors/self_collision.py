@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from factors.interval import IntervalFamily
-from factors.obstacle import _ranges, bounding_groups, member_index
+from factors.obstacle import bounding_groups, index_ranges, member_index
 from factors.protocols import BodyPointKinematics
 
 
@@ -68,7 +68,7 @@ class SelfCollision(IntervalFamily):
         if not len(p_g):
             return h, (None if not jacobian else empty)
         p_idx = np.repeat(p_g, self.member_count[k_g])
-        k_idx = self.member_flat[_ranges(self.member_start[k_g], self.member_count[k_g])]
+        k_idx = self.member_flat[index_ranges(self.member_start[k_g], self.member_count[k_g])]
         a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
         c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
         diff = c[p_idx, a] - c[p_idx, b]
