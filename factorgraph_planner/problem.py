@@ -109,7 +109,7 @@ class TrajectoryProblem:
         self.world = world or World(scene, self.robot)
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
-        self._goal_ik: tuple[np.ndarray, float] | None = None
+        self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         K = support_states or scene.planning.support_states
         if K < 3:
@@ -258,9 +258,11 @@ class TrajectoryProblem:
     def goal_configuration(self, q_seed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """IK configuration reaching the target from `q_seed` (default: the start)."""
         if q_seed is None:
-            if self._goal_ik is None:
-                self._goal_ik = solve_position_ik(self.robot, self.target, self.q_start)
-            return self._goal_ik
+            # cached for the target it was solved for (the replanner may move the target)
+            if self._goal_ik is None or not np.array_equal(self._goal_ik[0], self.target):
+                q, err = solve_position_ik(self.robot, self.target, self.q_start)
+                self._goal_ik = (self.target.copy(), q, err)
+            return self._goal_ik[1], self._goal_ik[2]
         return solve_position_ik(self.robot, self.target, q_seed)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
