@@ -71,9 +71,6 @@ def plan_scene(
         if demos:
             loaded = [d for path in demos for d in load_demos(path)]
             problem.add_demo_prior(loaded, weight=demo_weight)
-        if no_obstacles:
-            # plan without the obstacle family, but verify against the real scene
-            problem.remove("obstacle")
     with console.status("planning") as status:
         # restarts only help find a collision-free homotopy; without obstacles one is enough
         result = problem.solve(

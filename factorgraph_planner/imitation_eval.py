@@ -122,7 +122,8 @@ def generalization(
     scene = Scene.load(scenes_dir / f"icub_heights_{test_height}.yaml")
     robot = Robot.from_spec(scene.robot, scene.source)
     train = [d for h in train_heights for d in load_demos(Path(data_dir) / "icub_reach_demos" / h)]
-    ref = align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES).mean(axis=0)
+    test_paths = align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES)
+    ref = test_paths.mean(axis=0)
     problem = TrajectoryProblem.from_scene(scene, robot=robot)
     problem.add_demo_prior(train, weight=weight)
     result = problem.solve()
@@ -130,12 +131,5 @@ def generalization(
         "success": result.success,
         "final_error_m": result.report["final_position_error_m"],
         "rms_to_test_mean_m": path_rms(hand_path(robot, result), ref),
-        "rms_of_test_demos_to_their_mean_m": float(
-            np.mean(
-                [
-                    path_rms(p, ref)
-                    for p in align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES)
-                ]
-            )
-        ),
+        "rms_of_test_demos_to_their_mean_m": float(np.mean([path_rms(p, ref) for p in test_paths])),
     }

@@ -190,9 +190,8 @@ class Replanner:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         full = self.problem.dense(self.X)
         keep = full.t > t_now + 1e-9
-        ctx = self.problem.context
-        s0 = interpolate(ctx.times, self.X, np.array([t_now]), ctx.qc)[0]
-        n = ctx.n_joints
+        s0 = self._state_at(t_now)
+        n = self.problem.context.n_joints
         t = np.concatenate([[t_now], full.t[keep]])
         q = np.vstack([s0[:n], full.q[keep]])
         qd = np.vstack([s0[n:], full.qd[keep]])

@@ -45,18 +45,6 @@ class BodySpheres:
     def __len__(self) -> int:
         return len(self.radii)
 
-    def subset(self, links: set[str]) -> BodySpheres:
-        """Only the spheres of the named links."""
-        keep = np.array([lk in links for lk in self.links])
-        return BodySpheres(
-            self.joint_ids[keep],
-            self.centres[keep],
-            self.radii[keep],
-            tuple(lk for lk, k in zip(self.links, keep) if k),
-            self.coverage,
-            self.max_overshoot_m,
-        )
-
 
 def _fit_link(mesh: trimesh.Trimesh, max_radius: float, rng: np.random.Generator):
     vertices = np.asarray(mesh.vertices)

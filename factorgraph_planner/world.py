@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 
 import fcl
 import numpy as np
-import pinocchio as pin
 import trimesh
 from scipy.spatial.transform import Rotation
 
@@ -363,21 +362,12 @@ class World:
         )
 
     def _failed(self, reasons: list[str], n: int) -> CheckReport:
+        nan = float("nan")
         return CheckReport(
-            False,
-            reasons,
-            float("nan"),
-            ("", ""),
-            -1,
-            n,
-            [],
-            0,
-            [],
-            float("nan"),
-            float("nan"),
-            float("nan"),
-            float("nan"),
-            0,
+            success=False, reasons=reasons, min_clearance_m=nan, min_clearance_pair=("", ""),
+            min_clearance_step=-1, colliding_steps=n, colliding_obstacles=[], self_collision_steps=0,
+            self_collision_pairs=[], final_position_error_m=nan, max_joint_velocity=nan,
+            joint_limit_violation_rad=nan, velocity_limit_ratio=nan, checked_configurations=0,
         )
 
     def _densify(self, q: np.ndarray, max_step: float) -> np.ndarray:
@@ -423,8 +413,3 @@ class World:
                 file=src,
                 field="robot.start",
             )
-
-
-def pose_SE3(position, rpy) -> pin.SE3:
-    """SE3 from a position and roll-pitch-yaw (extrinsic xyz), root frame."""
-    return pin.SE3(Rotation.from_euler("xyz", rpy).as_matrix(), np.asarray(position, float))
