@@ -89,6 +89,33 @@ def plan_scene(
     return report
 
 
+def plan_perceived(scene, out: Path, **plan_options) -> dict:
+    """Perceive `scene` with its depth camera (files in out/perception), plan against the
+    perceived models, then verify the plan on the scene's true obstacles: `success` is
+    the true check's verdict; the check against the perceived models is kept beside it."""
+    from factorgraph_planner.perception import perceive_scene
+    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.trajectory import Trajectory
+    from factorgraph_planner.world import World
+
+    seen_robot = Robot.from_spec(scene.robot, scene.source)
+    with console.status("rendering and perceiving"):
+        _, perceived_scene, perception = perceive_scene(scene, seen_robot, out=out / "perception")
+    _print_perception(perception)
+    report = plan_scene(perceived_scene, out, **plan_options)
+    traj = Trajectory.load(out / "trajectory.npz")
+    truth = World(scene, seen_robot).check(traj.t, traj.q)
+    report |= {
+        "scene": scene.name,
+        "perceived": True,
+        "perceived_check": {k: report.get(k) for k in ("success", "reason", "min_clearance_m")},
+        "perception": perception,
+    }
+    report |= truth.as_dict()
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    return report
+
+
 def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
     """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
     the joint plot into `out`; return the simulation report."""
@@ -156,11 +183,17 @@ def plan(
         list[Path] | None, typer.Option(help="demonstrations (file or folder) for the demo prior; repeatable")
     ] = None,
     demo_weight: Annotated[float, typer.Option(help="weight of the demo prior")] = 1.0,
+    perceived: Annotated[
+        bool, typer.Option("--perceived", help="plan against what the depth camera sees; verify on the truth")
+    ] = False,
 ) -> None:
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
-        report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
+        if perceived:
+            report = plan_perceived(sc, out, demos=demos, demo_weight=demo_weight)
+        else:
+            report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
         _print_report(report, out)
         if simulate:
             _print_sim(
@@ -169,6 +202,32 @@ def plan(
                 )
             )
     raise typer.Exit(0 if report["success"] else 1)
+
+
+@app.command("perceive")
+def perceive_cmd(
+    scene: Annotated[Path, typer.Argument(help="scene YAML file (its `perception` section sets the camera)")],
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("out/perceive"),
+    no_noise: Annotated[bool, typer.Option("--no-noise", help="an ideal depth camera")] = False,
+) -> None:
+    """Render the scene's depth camera in PyBullet, build obstacle models from the cloud;
+    write DIR/cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
+    from factorgraph_planner.perception import perceive_scene
+
+    with _bad_input_exits(), console.status("rendering and perceiving"):
+        _, _, report = perceive_scene(_load(scene), out=out, noisy=not no_noise)
+    _print_perception(report)
+
+
+def _print_perception(report: dict) -> None:
+    err = report.get("sdf_error")
+    console.print(
+        f"perceived {report['objects']} objects and the table from {report['counts']['input']} points "
+        f"({report['dropped_invalid_points']} invalid dropped) in {report['seconds']['total'] * 1000:.0f} ms"
+        + (f"; SDF error near the true surfaces: max {err['max_m'] * 100:.2f} cm" if err else "")
+    )
+    for name, path in report.get("files", {}).items():
+        console.print(f"  {name}: {path}")
 
 
 @app.command("simulate")

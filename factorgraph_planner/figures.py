@@ -77,3 +77,46 @@ def save_joint_plot(
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:
+    """The perceived models over the cloud (root frame, metres): every point grey, the
+    table's inliers brown, each object's points in its own colour, the models' meshes
+    translucent. Two views: from the camera's side and from above."""
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    seg, models = perception.segmentation, perception.models
+    pts = perception.cloud.in_root()
+    lo, hi = seg.table_points.min(axis=0) - 0.25, seg.table_points.max(axis=0) + 0.25
+    pts = pts[np.all((pts >= lo) & (pts <= hi), axis=1)]
+    rng = np.random.default_rng(0)
+    if len(pts) > max_points:
+        pts = pts[rng.choice(len(pts), max_points, replace=False)]
+    cam = perception.cloud.root_T_camera[:3, 3]
+    azim = float(np.degrees(np.arctan2(cam[1] - pts[:, 1].mean(), cam[0] - pts[:, 0].mean())))
+    fig = plt.figure(figsize=(11, 5))
+    colours = plt.cm.tab10(np.arange(10))
+    for k, (elev, az) in enumerate([(25, azim), (85, azim)]):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.scatter(*pts.T, s=0.3, c="0.7")
+        ax.scatter(*seg.table_points[::3].T, s=0.5, c="#8c5a2b")
+        for i, obj in enumerate(seg.objects):
+            ax.scatter(*obj.T, s=2, color=colours[i % 10])
+        for i, mesh in enumerate(models.meshes):
+            colour = "#8c5a2b" if i == 0 else colours[(i - 1) % 10]
+            poly = Poly3DCollection(mesh.triangles, alpha=0.18, facecolor=colour, edgecolor="none")
+            ax.add_collection3d(poly)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_zlim(lo[2], hi[2])
+        ax.set_box_aspect(hi - lo)
+        ax.view_init(elev=elev, azim=az)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+    fig.suptitle(title or f"{len(seg.objects)} objects on the table; models: {', '.join(models.names)}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -55,7 +55,7 @@ OPTIMIZERS = ("lm", "dogleg", "gn")
 # largest sphere radius (m) of the self-collision model: coarser than the obstacle model's,
 # since sphere pairs grow with the square of the count (pairs overlapping at the start are
 # held at their start distance, and the exact check verifies every step)
-SELF_COLLISION_SPHERE_RADIUS = 0.06
+SELF_COLLISION_SPHERE_RADIUS = 0.035
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(

@@ -156,12 +156,25 @@ class MeshObstacle(_Placed):
 
 
 class PointCloudObstacle(_Placed):
-    """A point cloud file turned into obstacle models by the perception module."""
+    """A point cloud file (.pcd/.ply) turned into obstacle models by the perception module.
+
+    `camera_pose` is where the sensor was in the root frame, [x, y, z, roll, pitch, yaw]
+    (metres, radians; optical frame: z forward, x right, y down); without it the points
+    are taken as root-frame points. The scene's `perception` section sets the processing."""
 
     type: Literal["pointcloud"]
     file: Path
     position: Vec3 = (0.0, 0.0, 0.0)
     camera_pose: list[float] | None = None
+
+    @field_validator("camera_pose")
+    @classmethod
+    def _pose_shape(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None:
+            if len(v) != 6:
+                raise ValueError(f"camera_pose is [x, y, z, roll, pitch, yaw], got {len(v)} numbers")
+            _finite(v, "camera_pose")
+        return v
 
 
 Obstacle = Annotated[
@@ -180,6 +193,49 @@ class PlanningSpec(_Strict):
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
 
 
+class CameraSpec(_Strict):
+    """A depth camera in the root frame: where it is, what it looks at, its image. The
+    default stands in front of the robot, like a time-of-flight camera on a tripod."""
+
+    position: Vec3 = (-1.0, 0.0, 0.55)
+    look_at: Vec3 = (-0.35, 0.0, 0.0)
+    width: int = Field(default=320, ge=8)
+    height: int = Field(default=240, ge=8)
+    vertical_fov_deg: float = Field(default=60.0, gt=1, lt=170)
+    near: float = Field(default=0.1, gt=0)
+    far: float = Field(default=3.0, gt=0)
+
+
+class DepthNoiseSpec(_Strict):
+    """Time-of-flight-like noise: Gaussian depth noise sigma = sigma0 + sigma_per_m2 * z^2
+    (metres) and a fraction of pixels with no return."""
+
+    sigma0: float = Field(default=0.002, ge=0)
+    sigma_per_m2: float = Field(default=0.002, ge=0)
+    dropout: float = Field(default=0.02, ge=0, lt=1)
+    seed: int = 0
+
+
+class PerceptionSpec(_Strict):
+    """How point clouds become obstacles: the camera (for rendered depth), its noise, the
+    workspace box kept (root frame, metres), voxel and SDF resolution, table thickness."""
+
+    camera: CameraSpec = Field(default_factory=CameraSpec)
+    noise: DepthNoiseSpec = Field(default_factory=DepthNoiseSpec)
+    workspace: tuple[Vec3, Vec3] = ((-0.8, -0.6, -0.15), (0.15, 0.6, 0.6))
+    voxel: float = Field(default=0.01, gt=0)
+    sdf_spacing: float = Field(default=0.01, gt=0)
+    table_thickness: float = Field(default=0.03, gt=0)
+    robot_margin: float = Field(default=0.02, ge=0)
+
+    @model_validator(mode="after")
+    def _workspace_ordered(self) -> PerceptionSpec:
+        lo, hi = self.workspace
+        if any(a >= b for a, b in zip(lo, hi)):
+            raise ValueError(f"workspace lower corner {lo} must be below the upper corner {hi}")
+        return self
+
+
 class Scene(_Strict):
     """A reach scene: robot, target, obstacles and planning horizon (root frame, SI units)."""
 
@@ -189,6 +245,7 @@ class Scene(_Strict):
     target: TargetSpec
     obstacles: list[Obstacle] = Field(default_factory=list)
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
+    perception: PerceptionSpec = Field(default_factory=PerceptionSpec)
     source: Path | None = Field(default=None, exclude=True)
 
     @model_validator(mode="after")

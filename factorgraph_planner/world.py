@@ -20,6 +20,8 @@ from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.distance_field import Primitive, PrimitiveField
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.grid_field import ConvexPolytope, FieldUnion
+from factorgraph_planner.perceived import PerceivedModels
 from factorgraph_planner.kinematics import BatchedKinematics
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import (
@@ -51,8 +53,25 @@ class ObstacleModel:
     radius: float
 
 
+def perceived_obstacle_models(models: PerceivedModels) -> list[ObstacleModel]:
+    """fcl meshes and half-space bodies of perceived obstacles (root frame)."""
+    out = []
+    for name, mesh in zip(models.names, models.meshes):
+        sphere = mesh.bounding_sphere.primitive
+        obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+        out.append(ObstacleModel(name, obj, ConvexPolytope.from_mesh(name, mesh), sphere.center, sphere.radius))
+    return out
+
+
+def obstacle_field(scene: Scene, obstacles: list[ObstacleModel], perceived: list[PerceivedModels]) -> FieldUnion:
+    """The factors' distance field: analytic primitives plus the perceived obstacles' SDFs."""
+    analytic = [o.primitive for o in obstacles if isinstance(o.primitive, Primitive)]
+    return FieldUnion([PrimitiveField(analytic) if analytic else None, *(m.sdf for m in perceived)])
+
+
 def obstacle_model(obs) -> ObstacleModel:
-    """fcl geometry and factor primitive of one scene obstacle (root frame)."""
+    """fcl geometry and factor primitive of one scene obstacle (root frame); point-cloud
+    obstacles go through `perceived_obstacle_models`."""
     R = Rotation.from_euler("xyz", obs.rpy).as_matrix()
     p = np.asarray(obs.position, float)
     if isinstance(obs, BoxObstacle):
@@ -77,11 +96,6 @@ def obstacle_model(obs) -> ObstacleModel:
         prim = Primitive(obs.name, "box", R @ oR, p + R @ op, np.asarray(obb.primitive.extents) / 2)
         radius = float(np.linalg.norm(obb.primitive.extents) / 2)
         p = p + R @ op
-    elif isinstance(obs, PointCloudObstacle):
-        raise PlannerInputError(
-            "point-cloud obstacles need the perception module, not available yet",
-            field=f"obstacles.{obs.name}",
-        )
     else:  # pragma: no cover - the scene schema admits no other type
         raise PlannerInputError(f"unsupported obstacle type {type(obs).__name__}")
     if isinstance(obs, MeshObstacle):
@@ -141,8 +155,6 @@ class World:
         self.scene = scene
         self.robot = robot
         self.kin = BatchedKinematics(robot)
-        self.obstacles = [obstacle_model(o) for o in scene.obstacles]
-        self.field = PrimitiveField([o.primitive for o in self.obstacles])
         self.links = robot.links
         self._link_geoms = [_bvh(lk.mesh) for lk in self.links]
         self._link_objects = [fcl.CollisionObject(g) for g in self._link_geoms]
@@ -152,6 +164,28 @@ class World:
         self._link_radius = np.array([lk.mesh.bounding_sphere.primitive.radius for lk in self.links])
         self.moving = np.where(self._link_joint > 0)[0]
         self.self_pairs, self.excluded_pairs = self._self_collision_pairs()
+        self._set_obstacles(scene)
+
+    def _set_obstacles(self, scene: Scene) -> None:
+        """Build the exact obstacle models and the factors' field of `scene`; point-cloud
+        obstacles are perceived with the robot at the scene's start configuration."""
+        from factorgraph_planner.perception import perceive_obstacle
+
+        self.obstacles, self.perceptions = [], []
+        for i, obs in enumerate(scene.obstacles):
+            if isinstance(obs, PointCloudObstacle):
+                try:
+                    seen = perceive_obstacle(obs, scene.perception, self, np.asarray(scene.robot.start))
+                except PlannerInputError as exc:
+                    raise PlannerInputError(
+                        exc.reason, file=exc.file or (str(scene.source) if scene.source else None),
+                        field=exc.field or f"obstacles.{i}",
+                    ) from None
+                self.perceptions.append(seen)
+                self.obstacles.extend(perceived_obstacle_models(seen.models))
+            else:
+                self.obstacles.append(obstacle_model(obs))
+        self.field = obstacle_field(scene, self.obstacles, [p.models for p in self.perceptions])
 
     # --- placement of links --------------------------------------------------------------
     def _joint_frames(self, Q: np.ndarray):
@@ -271,8 +305,7 @@ class World:
         link meshes and self-collision pairs are reused)."""
         other = copy.copy(self)
         other.scene = scene
-        other.obstacles = [obstacle_model(o) for o in scene.obstacles]
-        other.field = PrimitiveField([o.primitive for o in other.obstacles])
+        other._set_obstacles(scene)
         return other
 
     def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None,

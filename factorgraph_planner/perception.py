@@ -1,0 +1,228 @@
+"""From a sensor to obstacle models: the PyBullet depth camera, the robot self-filter and
+the perception pipeline that scene point-cloud obstacles and `fgplan perceive` run.
+
+The camera's optical frame: z forward, x right, y down; its pose `root_T_camera` is in the
+robot's root frame. Depth is metres along the optical axis; no return is NaN.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pybullet as pb
+
+from factorgraph_planner.perceived import PerceivedModels, build_models
+from factorgraph_planner.pointcloud import Cloud, Intrinsics, depth_to_cloud, read_cloud
+from factorgraph_planner.scene import CameraSpec, DepthNoiseSpec, PerceptionSpec, PointCloudObstacle
+from factorgraph_planner.segmentation import SegmentationParams, TabletopSegmentation, segment_tabletop
+
+
+def camera_pose(spec: CameraSpec) -> np.ndarray:
+    """root_T_camera (4x4) of a camera at spec.position looking at spec.look_at, root z up."""
+    eye, at = np.asarray(spec.position, float), np.asarray(spec.look_at, float)
+    z = at - eye
+    z /= np.linalg.norm(z)
+    up = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.99 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(z, up)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
+def intrinsics(spec: CameraSpec) -> Intrinsics:
+    """The camera's pinhole intrinsics."""
+    return Intrinsics.from_fov(spec.width, spec.height, spec.vertical_fov_deg)
+
+
+def render_depth(client: int, spec: CameraSpec, world_offset: np.ndarray) -> np.ndarray:
+    """Depth image (H, W) metres, NaN where nothing is hit, from PyBullet's renderer.
+
+    `world_offset` is the root frame's origin in PyBullet's world frame."""
+    T = camera_pose(spec)
+    eye = T[:3, 3] + world_offset
+    view = pb.computeViewMatrix(
+        eye.tolist(), (eye + T[:3, 2]).tolist(), (-T[:3, 1]).tolist(), physicsClientId=client
+    )
+    proj = pb.computeProjectionMatrixFOV(
+        spec.vertical_fov_deg, spec.width / spec.height, spec.near, spec.far, physicsClientId=client
+    )
+    _, _, _, zbuf, _ = pb.getCameraImage(
+        spec.width, spec.height, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=client
+    )
+    zbuf = np.reshape(np.asarray(zbuf, float), (spec.height, spec.width))
+    depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * zbuf)
+    return np.where(zbuf >= 1.0 - 1e-7, np.nan, depth)
+
+
+def add_depth_noise(depth: np.ndarray, noise: DepthNoiseSpec) -> np.ndarray:
+    """Time-of-flight-like noise: Gaussian, sigma0 + sigma_per_m2 * z^2, and dropouts (NaN)."""
+    rng = np.random.default_rng(noise.seed)
+    sigma = noise.sigma0 + noise.sigma_per_m2 * np.nan_to_num(depth) ** 2
+    noisy = depth + rng.standard_normal(depth.shape) * sigma
+    noisy[rng.random(depth.shape) < noise.dropout] = np.nan
+    return noisy
+
+
+def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
+    """The cloud a depth camera sees in a running `Simulation` (root frame pose attached).
+    The target marker (a visual-only ball) is moved out of sight while rendering."""
+    pos, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
+    pb.resetBasePositionAndOrientation(sim.target_body, [0, 0, -100], orn, physicsClientId=sim.client)
+    try:
+        depth = render_depth(sim.client, spec.camera, sim.offset)
+    finally:
+        pb.resetBasePositionAndOrientation(sim.target_body, pos, orn, physicsClientId=sim.client)
+    if noisy:
+        depth = add_depth_noise(depth, spec.noise)
+    return depth_to_cloud(depth, intrinsics(spec.camera), camera_pose(spec.camera), source="PyBullet depth camera")
+
+
+def robot_filter(world, q: np.ndarray, margin: float):
+    """A mask function: root-frame points within `margin` metres of the robot's link meshes
+    at configuration q (Open3D raycasting distance to the posed meshes)."""
+    R, p = world.kin.joint_frames(np.atleast_2d(q))
+    scene = o3d.t.geometry.RaycastingScene()
+    for link in world.links:
+        j = link.joint_id
+        verts = np.asarray(link.mesh.vertices) @ R[0, j].T + p[0, j]
+        scene.add_triangles(
+            o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(np.asarray(link.mesh.faces, np.uint32))
+        )
+
+    def mask(points: np.ndarray) -> np.ndarray:
+        if len(points) == 0:
+            return np.zeros(0, bool)
+        d = scene.compute_distance(o3d.core.Tensor(np.asarray(points, np.float32))).numpy()
+        return d <= margin
+
+    return mask
+
+
+@dataclass
+class Perception:
+    """A perceived scene: the cloud (valid points), the segmentation and the models."""
+
+    cloud: Cloud
+    segmentation: TabletopSegmentation
+    models: PerceivedModels
+
+    def summary(self) -> dict:
+        """Counts and timings, JSON-ready."""
+        seg = self.segmentation
+        return {
+            "source": self.cloud.source,
+            "dropped_invalid_points": self.cloud.dropped_invalid,
+            "counts": seg.counts,
+            "seconds": {k: round(v, 4) for k, v in seg.seconds.items()},
+            "objects": len(seg.objects),
+            "models": self.models.names,
+            "plane": seg.plane.tolist(),
+        }
+
+
+def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
+    """Segment a cloud and build the obstacle models. With `world` and `q` the robot's own
+    points (at configuration q) are removed first."""
+    params = SegmentationParams(voxel=spec.voxel, workspace=spec.workspace)
+    mask = robot_filter(world, q, spec.robot_margin) if world is not None and q is not None else None
+    seg = segment_tabletop(cloud.in_root(), cloud.root_T_camera[:3, 3], params, mask, source=cloud.source)
+    models = build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing)
+    return Perception(cloud, seg, models)
+
+
+_CACHE: dict[tuple, Perception] = {}
+_CACHE_SIZE = 16
+
+
+def perceive_obstacle(obs: PointCloudObstacle, spec: PerceptionSpec, world=None, q=None) -> Perception:
+    """Perceive a scene's point-cloud obstacle (cached per file, pose, settings, robot and
+    configuration: replanning and repeated checks do not redo it). The robot's points are
+    removed at configuration q when `world` and `q` are given."""
+    file = Path(obs.file)
+    key = (
+        str(file),
+        file.stat().st_mtime if file.is_file() else 0.0,
+        None if obs.camera_pose is None else tuple(obs.camera_pose),
+        spec.model_dump_json(),
+        obs.name,
+        None if world is None else id(world.robot),
+        None if q is None else tuple(np.asarray(q, float).tolist()),
+    )
+    if key not in _CACHE:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        cloud = read_cloud(file, obs.camera_pose)
+        _CACHE[key] = perceive(cloud, spec, obs.name, world, q)
+    return _CACHE[key]
+
+
+def sdf_error(
+    sdf, true_field, lower: np.ndarray, upper: np.ndarray, band: float = 0.10, samples: int = 200_000, seed: int = 0
+) -> dict:
+    """Absolute error of a perceived SDF against the true distance at random free-space points
+    of the box [lower, upper] within `band` metres of the true surfaces (metres)."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(lower, upper, (samples, 3))
+    truth = true_field.distance(X)
+    near = (truth > 0) & (truth <= band)
+    err = np.abs(sdf.distance(X[near]) - truth[near])
+    return {
+        "points": int(near.sum()),
+        "band_m": band,
+        "median_m": float(np.median(err)),
+        "p95_m": float(np.percentile(err, 95)),
+        "max_m": float(err.max()),
+    }
+
+
+def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = True):
+    """See `scene` with its depth camera in PyBullet (robot at the start configuration),
+    perceive it, and return (perception, the scene with its obstacles replaced by the seen
+    cloud, a report with counts, timings and the SDF's error against the true obstacles).
+    With `out`, write cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
+    import yaml
+
+    from factorgraph_planner.figures import save_perception_plot
+    from factorgraph_planner.pointcloud import camera_pose_vector, write_cloud
+    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.sim import Simulation
+    from factorgraph_planner.world import World
+
+    robot = robot or Robot.from_spec(scene.robot, scene.source)
+    true_world = World(scene, robot)
+    t0 = time.perf_counter()
+    with Simulation(scene, robot) as sim:
+        cloud = capture(sim, scene.perception, noisy=noisy)
+    t1 = time.perf_counter()
+    seen = perceive(cloud, scene.perception, "camera", true_world, np.asarray(scene.robot.start))
+    t2 = time.perf_counter()
+    report = seen.summary() | {"render_s": t1 - t0, "perceive_s": t2 - t1, "noisy": noisy}
+    if true_world.obstacles:
+        lo, hi = (np.asarray(c, float) for c in scene.perception.workspace)
+        report["sdf_error"] = sdf_error(seen.models.sdf, true_world.field, lo, hi)
+    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="fgp_perceived_"))
+    cloud_file = write_cloud(cloud, out_dir / "cloud.pcd")
+    obstacle = PointCloudObstacle(
+        name="camera", type="pointcloud", file=cloud_file.resolve(), camera_pose=camera_pose_vector(cloud.root_T_camera)
+    )
+    perceived = scene.model_copy(update={"obstacles": [obstacle], "name": f"{scene.name}_perceived"})
+    if out is not None:
+        data = perceived.model_dump(mode="json", exclude={"source"})
+        data["obstacles"][0]["file"] = "cloud.pcd"
+        (out_dir / "perceived_scene.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+        report["files"] = {
+            "cloud": str(cloud_file),
+            "scene": str(out_dir / "perceived_scene.yaml"),
+            "picture": str(save_perception_plot(out_dir / "perceived.png", seen)),
+        }
+        (out_dir / "perception.json").write_text(json.dumps(report, indent=2))
+    return seen, perceived, report
+

@@ -1,0 +1,149 @@
+"""Perception: point clouds in, Open3D segmentation, grid SDF and hulls, planning on them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from factorgraph_planner.distance_field import Primitive
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.grid_field import ConvexPolytope, GridSDF
+from factorgraph_planner.pointcloud import Cloud, read_cloud
+from tests.conftest import SCENES, shared_data
+
+
+def test_grid_sdf_is_close_to_the_exact_box_distance_and_its_gradient_is_exact():
+    box = trimesh.creation.box(extents=[0.3, 0.2, 0.1])
+    sdf = GridSDF.from_meshes([box], [-0.3, -0.3, -0.25], [0.3, 0.3, 0.25], spacing=0.01)
+    exact = Primitive.from_pose("b", "box", [0, 0, 0], [0, 0, 0], [0.15, 0.1, 0.05])
+    rng = np.random.default_rng(0)
+    X = rng.uniform([-0.28, -0.28, -0.23], [0.28, 0.28, 0.23], (3000, 3))
+    d, g = sdf.distance_and_gradient(X)
+    # trilinear interpolation of exact node values: off only where the distance bends
+    assert np.abs(d - exact.distance(X)).max() < 0.01 * np.sqrt(3) / 2
+    h = 1e-6
+    numeric = np.stack([(sdf.distance(X + h * e) - sdf.distance(X - h * e)) / (2 * h) for e in np.eye(3)], 1)
+    assert np.abs(numeric - g).max() < 1e-5
+    # beyond the grid the value keeps growing (a lower bound of the true distance)
+    far = np.array([[1.0, 0.0, 0.0]])
+    assert 0.5 < sdf.distance(far)[0] <= exact.distance(far)[0] + 1e-6  # float32 node values
+
+
+def test_convex_polytope_is_exact_inside_and_a_lower_bound_outside():
+    box = trimesh.creation.box(extents=[0.2, 0.2, 0.2])
+    poly = ConvexPolytope.from_mesh("b", box)
+    exact = Primitive.from_pose("b", "box", [0, 0, 0], [0, 0, 0], [0.1, 0.1, 0.1])
+    X = np.random.default_rng(1).uniform(-0.3, 0.3, (2000, 3))
+    d, d_exact = poly.distance(X), exact.distance(X)
+    inside = d_exact < 0
+    assert np.allclose(d[inside], d_exact[inside])
+    assert np.all(d[~inside] <= d_exact[~inside] + 1e-12)
+
+
+def test_real_kinect_scans_table_and_objects():
+    from factorgraph_planner.perception_eval import evaluate_folder, markdown_table
+
+    rows = evaluate_folder(shared_data("pointclouds/mosd_learn"))
+    print("\n" + markdown_table(rows))
+    assert len(rows) == 10
+    assert min(r.table_iou for r in rows) >= 0.95
+    # the dataset's model-free ground truth: disjoint parts counted apart (see perception_eval)
+    assert sum(r.found == r.segments for r in rows) >= 9
+    # stacked boxes (learn17, learn21) are split at their concave crease, not merged
+    by_scan = {r.scan: r for r in rows}
+    assert by_scan["learn17"].found == 2 and by_scan["learn21"].found == 3
+
+
+@pytest.fixture(scope="module")
+def seen_seed(seed_scene, robot):
+    from factorgraph_planner.perception import perceive_scene
+
+    return perceive_scene(seed_scene, robot)
+
+
+def test_the_depth_camera_sees_the_table_and_not_the_robot(seen_seed, seed_scene):
+    seen, _, report = seen_seed
+    assert report["dropped_invalid_points"] > 0  # the noise model's dropouts, counted
+    assert report["counts"]["without_robot"] < report["counts"]["downsampled"]  # robot points removed
+    assert report["objects"] == 0  # nothing but the table: no robot part, no target marker
+    table = seed_scene.obstacles[0]
+    top = table.position[2] + table.size[2] / 2
+    assert abs(-seen.segmentation.plane[3] - top) < 0.005  # plane offset = tabletop height
+    assert report["sdf_error"]["points"] > 10_000
+    assert report["sdf_error"]["max_m"] <= 0.01
+
+
+def test_plan_against_the_perceived_table_is_verified_on_the_true_table(seen_seed, seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    _, perceived_scene, _ = seen_seed
+    problem = TrajectoryProblem.from_scene(perceived_scene, robot=robot)
+    assert [o.name for o in problem.world.obstacles] == ["camera/table"]
+    result = problem.solve()
+    truth = world.check(result.trajectory.t, result.trajectory.q)
+    assert truth.success, truth.reasons
+    assert truth.min_clearance_m >= seed_scene.planning.clearance
+
+
+def test_board_scene_object_is_found_and_enclosed(robot):
+    from factorgraph_planner.perception import perceive_scene
+    from factorgraph_planner.scene import Scene
+
+    scene = Scene.load(SCENES / "icub_board_reach.yaml")
+    seen, _, report = perceive_scene(scene, robot)
+    assert report["objects"] == 1
+    board = next(o for o in scene.obstacles if o.name != "table")
+    hull = ConvexPolytope.from_mesh("hull", seen.models.meshes[1])
+    assert hull.distance(np.array([board.position]))[0] < 0  # the board's centre is inside
+    # one view cannot see the board's far edge: the hull cuts that corner (up to ~1.6 cm
+    # too far behind the board, 0.7 % of the points); everywhere else within 1 cm
+    assert report["sdf_error"]["p95_m"] <= 0.01
+
+
+def _ascii_pcd(path, points):
+    header = (
+        "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+        f"WIDTH {len(points)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {len(points)}\nDATA ascii\n"
+    )
+    path.write_text(header + "".join(" ".join(str(v) for v in p) + "\n" for p in points))
+    return path
+
+
+def test_bad_clouds_give_clear_messages(tmp_path):
+    with pytest.raises(PlannerInputError, match="empty"):
+        read_cloud(_ascii_pcd(tmp_path / "empty.pcd", []))
+    with pytest.raises(PlannerInputError, match="no valid point") as err:
+        read_cloud(_ascii_pcd(tmp_path / "nan.pcd", [[np.nan, np.nan, np.nan]] * 5))
+    assert "nan.pcd" in str(err.value)
+    some_nan = read_cloud(_ascii_pcd(tmp_path / "some.pcd", [[0, 0, 1], [np.nan, 0, 1], [0.1, 0, 1]]))
+    assert len(some_nan) == 2 and some_nan.dropped_invalid == 1
+    with pytest.raises(PlannerInputError, match="unsupported"):
+        read_cloud(tmp_path / "cloud.xyz")
+    with pytest.raises(PlannerInputError, match="not found"):
+        read_cloud(tmp_path / "missing.ply")
+
+
+def test_a_camera_pose_that_sees_nothing_of_the_workspace_is_reported(tmp_path, seed_scene, robot):
+    from factorgraph_planner.perception import perceive
+    from factorgraph_planner.pointcloud import write_cloud
+    from factorgraph_planner.scene import Scene
+    from factorgraph_planner.world import World
+
+    plane = np.stack(np.meshgrid(np.linspace(-0.3, 0.3, 40), np.linspace(-0.3, 0.3, 40)), -1).reshape(-1, 2)
+    cloud = Cloud.from_points(np.column_stack([plane, np.full(len(plane), 1.0)]))
+    # a camera 5 m above the robot looking up: every point is far outside the workspace
+    up = np.eye(4)
+    up[:3, 3] = [0, 0, 5.0]
+    with pytest.raises(PlannerInputError, match="workspace"):
+        perceive(Cloud(cloud.points, up), seed_scene.perception)
+    file = write_cloud(cloud, tmp_path / "wall.pcd")
+    raw = seed_scene.model_dump(mode="json", exclude={"source"})
+    raw["obstacles"] = [{"name": "cam", "type": "pointcloud", "file": str(file), "camera_pose": [0, 0, 5, 0, 0, 0]}]
+    scene = Scene.from_dict(raw, source=tmp_path / "scene.yaml")
+    with pytest.raises(PlannerInputError, match="workspace") as err:
+        World(scene, robot)
+    assert "obstacles.0" in str(err.value)
+    raw["obstacles"][0]["camera_pose"] = [0, 0, 5]
+    with pytest.raises(PlannerInputError, match="camera_pose"):
+        Scene.from_dict(raw, source=tmp_path / "scene.yaml")
