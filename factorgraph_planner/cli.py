@@ -57,7 +57,7 @@ def plan_scene(
     optimizer: str | None = None,
     support_states: int | None = None,
     demos: list[Path] | None = None,
-    demo_weight: float = 1.0,
+    demo_weight: float | None = None,
 ) -> dict:
     """Plan `scene` (with a demo prior learned from `demos` when given), write
     trajectory.npz and report.json into `out`, return the report."""
@@ -182,7 +182,9 @@ def plan(
     demos: Annotated[
         list[Path] | None, typer.Option(help="demonstrations (file or folder) for the demo prior; repeatable")
     ] = None,
-    demo_weight: Annotated[float, typer.Option(help="weight of the demo prior")] = 1.0,
+    demo_weight: Annotated[
+        float | None, typer.Option(help="weight of the demo prior (default: the scene's, else 1)")
+    ] = None,
     perceived: Annotated[
         bool, typer.Option("--perceived", help="plan against what the depth camera sees; verify on the truth")
     ] = False,
@@ -228,6 +230,111 @@ def _print_perception(report: dict) -> None:
     )
     for name, path in report.get("files", {}).items():
         console.print(f"  {name}: {path}")
+
+
+@app.command("react")
+def react_cmd(
+    scene: Annotated[Path, typer.Argument(help="scene YAML file (its `events` are used without --event)")],
+    event: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="'t=1.5: box [x,y,z] size [sx,sy,sz]', 't=1.5: sphere [x,y,z] radius r' "
+            "or 't=1.0: target [x,y,z]'; repeatable"
+        ),
+    ] = None,
+    latency: Annotated[float, typer.Option(help="seconds from an event to switching to the update")] = 1.5,
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("out/react"),
+) -> None:
+    """Run the reach in PyBullet; when an event changes the world, update the plan with
+    iSAM2 and switch to it without stopping. Writes react_report.json and the pictures."""
+    from factorgraph_planner import figures
+    from factorgraph_planner.react import parse_event, run_reactive
+
+    with _bad_input_exits():
+        sc = _load(scene)
+        events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
+        with console.status("reactive run") as status:
+            run = run_reactive(sc, events, latency=latency, progress=lambda m: status.update(m))
+    rec, report = run.record, run.report
+    out.mkdir(parents=True, exist_ok=True)
+    title = (
+        f"{sc.name} (reactive): hand error {report['final_hand_error_m'] * 100:.1f} cm, "
+        f"{report['contact_steps']} contact steps"
+    )
+    report["files"] = {
+        "overlay": str(
+            figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title, background=-1)
+        ),
+        "gif": str(figures.save_gif(out / "reach.gif", rec.frames)),
+        "joints": str(figures.save_joint_plot(out / "joints.png", run.record_robot, run.executed, rec.q)),
+    }
+    run.executed.save(out / "executed.npz")
+    (out / "react_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    for r in report["reactions"]:
+        console.print(
+            f"t = {r['t_event']:.2f} s: {r['change']}; update {r['update_time_s']:.2f} s "
+            f"by {r['method']} ({'in time' if r['in_time'] else 'LATE'}), "
+            + ("verified" if r["verified"] else f"NOT verified: {r['reason']}")
+        )
+    ok = report["success"]
+    console.print(
+        f"[{'green' if ok else 'red'}]{'success' if ok else 'FAILED'}[/] final hand error "
+        f"{report['final_hand_error_m'] * 100:.2f} cm, contact steps {report['contact_steps']} "
+        f"({report['contact_bodies'] or 'none'}); wrote {out / 'react_report.json'}"
+    )
+    raise typer.Exit(0 if ok else 1)
+
+
+@app.command("learn")
+def learn_cmd(
+    demos: Annotated[
+        list[Path], typer.Option(help="hand paths (a file or folder) or a trajectory.npz; repeatable")
+    ],
+    scenes: Annotated[
+        list[Path], typer.Option(help="the scene of each --demos (one for all, or one per --demos)")
+    ],
+    out: Annotated[Path, typer.Option(help="weights YAML to write")] = Path("out/weights.yaml"),
+    method: Annotated[str, typer.Option(help="kkt (inverse KKT) or maxent (Laplace max. entropy)")] = "kkt",
+) -> None:
+    """Learn the behaviour features' weights from demonstrations (inverse planning); write
+    a weights file a scene can name (`weights: weights.yaml`)."""
+    import yaml
+
+    from factorgraph_planner.inverse import learn_weights
+    from factorgraph_planner.inverse_eval import demonstrations_from
+
+    with _bad_input_exits():
+        if len(scenes) not in (1, len(demos)):
+            raise PlannerInputError(
+                f"give one scene for all demonstrations or one per --demos ({len(demos)}), got {len(scenes)}",
+                field="--scenes",
+            )
+        loaded = [_load(s) for s in scenes]
+        pairs = [(d, loaded[0] if len(loaded) == 1 else loaded[i]) for i, d in enumerate(demos)]
+        with console.status("turning the demonstrations into trajectories"):
+            demonstrations = [demo for path, scene in pairs for demo in demonstrations_from(path, scene)]
+        with console.status(f"learning the weights ({method})") as status:
+            try:
+                learned = learn_weights(demonstrations, method, progress=lambda m: status.update(m))
+            except ValueError as exc:
+                raise PlannerInputError(str(exc), field="--demos") from None
+    record = {
+        "weights": {k: float(v) for k, v in learned.weights.items()},
+        "method": learned.method,
+        "learned_from": learned.used,
+        "excluded": learned.excluded,
+        "undetermined": learned.undetermined,
+        "kkt_residual" if method == "kkt" else "negative_log_likelihood": learned.residual,
+        "seconds": learned.seconds,
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(yaml.safe_dump(record, sort_keys=False))
+    for name, value in learned.weights.items():
+        note = learned.undetermined.get(name)
+        console.print(f"  {name:20s} {value:10.4g}" + (f"  [yellow]{note}[/]" if note else ""))
+    for label, why in learned.excluded.items():
+        console.print(f"[yellow]left out[/] {label}: {why}")
+    console.print(f"wrote {out}")
 
 
 @app.command("simulate")

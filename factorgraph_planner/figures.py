@@ -16,9 +16,10 @@ from factorgraph_planner.robot import Robot  # noqa: E402
 from factorgraph_planner.trajectory import Trajectory  # noqa: E402
 
 
-def overlay(frames: list[np.ndarray], masks: list[np.ndarray]) -> np.ndarray:
-    """One image with the robot of every frame blended in, later frames more opaque."""
-    out = frames[0].astype(float)
+def overlay(frames: list[np.ndarray], masks: list[np.ndarray], background: int = 0) -> np.ndarray:
+    """One image with the robot of every frame blended in, later frames more opaque, over
+    frame `background` (the last one, -1, shows obstacles that appeared during the run)."""
+    out = frames[background].astype(float)
     n = len(frames)
     for i, (img, mask) in enumerate(zip(frames, masks)):
         alpha = 0.3 + 0.7 * (i / max(n - 1, 1))
@@ -28,9 +29,9 @@ def overlay(frames: list[np.ndarray], masks: list[np.ndarray]) -> np.ndarray:
     return out.clip(0, 255).astype(np.uint8)
 
 
-def save_overlay(path: Path, frames, masks, title: str | None = None) -> Path:
+def save_overlay(path: Path, frames, masks, title: str | None = None, background: int = 0) -> Path:
     """Write the overlay PNG (with an optional title bar)."""
-    img = overlay(frames, masks)
+    img = overlay(frames, masks, background)
     if title:
         fig = plt.figure(figsize=(img.shape[1] / 100, img.shape[0] / 100 + 0.35), dpi=100)
         ax = fig.add_axes([0, 0, 1, img.shape[0] / (img.shape[0] + 35)])

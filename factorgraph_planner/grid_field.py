@@ -82,10 +82,17 @@ class GridSDF:
         dx = c[:, 1] - c[:, 0]
         dxy = dx[:, 0] + (dx[:, 1] - dx[:, 0]) * fy
         dyx = cx[:, 1] - cx[:, 0]
-        g = np.stack(
-            [dxy[:, 0] + (dxy[:, 1] - dxy[:, 0]) * fz, dyx[:, 0] + (dyx[:, 1] - dyx[:, 0]) * fz, cxy[:, 1] - cxy[:, 0]],
-            axis=1,
-        ) / self.spacing
+        g = (
+            np.stack(
+                [
+                    dxy[:, 0] + (dxy[:, 1] - dxy[:, 0]) * fz,
+                    dyx[:, 0] + (dyx[:, 1] - dyx[:, 0]) * fz,
+                    cxy[:, 1] - cxy[:, 0],
+                ],
+                axis=1,
+            )
+            / self.spacing
+        )
         out = beyond > 0
         if out.any():  # beyond the grid: the border value plus the distance to the grid box
             clipped = u[out] != inside[out]

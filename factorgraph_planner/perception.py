@@ -82,7 +82,9 @@ def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
         pb.resetBasePositionAndOrientation(sim.target_body, pos, orn, physicsClientId=sim.client)
     if noisy:
         depth = add_depth_noise(depth, spec.noise)
-    return depth_to_cloud(depth, intrinsics(spec.camera), camera_pose(spec.camera), source="PyBullet depth camera")
+    return depth_to_cloud(
+        depth, intrinsics(spec.camera), camera_pose(spec.camera), source="PyBullet depth camera"
+    )
 
 
 def robot_filter(world, q: np.ndarray, margin: float):
@@ -165,7 +167,13 @@ def perceive_obstacle(obs: PointCloudObstacle, spec: PerceptionSpec, world=None,
 
 
 def sdf_error(
-    sdf, true_field, lower: np.ndarray, upper: np.ndarray, band: float = 0.10, samples: int = 200_000, seed: int = 0
+    sdf,
+    true_field,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    band: float = 0.10,
+    samples: int = 200_000,
+    seed: int = 0,
 ) -> dict:
     """Absolute error of a perceived SDF against the true distance at random free-space points
     of the box [lower, upper] within `band` metres of the true surfaces (metres)."""
@@ -211,7 +219,10 @@ def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = Tru
     out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="fgp_perceived_"))
     cloud_file = write_cloud(cloud, out_dir / "cloud.pcd")
     obstacle = PointCloudObstacle(
-        name="camera", type="pointcloud", file=cloud_file.resolve(), camera_pose=camera_pose_vector(cloud.root_T_camera)
+        name="camera",
+        type="pointcloud",
+        file=cloud_file.resolve(),
+        camera_pose=camera_pose_vector(cloud.root_T_camera),
     )
     perceived = scene.model_copy(update={"obstacles": [obstacle], "name": f"{scene.name}_perceived"})
     if out is not None:
@@ -225,4 +236,3 @@ def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = Tru
         }
         (out_dir / "perception.json").write_text(json.dumps(report, indent=2))
     return seen, perceived, report
-

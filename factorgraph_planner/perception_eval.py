@@ -75,7 +75,8 @@ def evaluate_folder(folder: Path, params: SegmentationParams | None = None) -> l
 def markdown_table(rows: list[ScanResult]) -> str:
     """The per-scan table as Markdown."""
     lines = [
-        "| scan | points | table IoU | objects found | labelled parts | labelled objects | read (s) | segment (s) |",
+        "| scan | points | table IoU | objects found | labelled parts | labelled objects "
+        "| read (s) | segment (s) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

@@ -103,7 +103,9 @@ def read_cloud(path: str | Path, camera_pose: list[float] | np.ndarray | None = 
     kept). `camera_pose` is where the sensor was, in the root frame."""
     path = Path(path)
     if path.suffix.lower() not in SUPPORTED_SUFFIXES:
-        raise PlannerInputError(f"unsupported point cloud format {path.suffix!r}; use .pcd or .ply", file=str(path))
+        raise PlannerInputError(
+            f"unsupported point cloud format {path.suffix!r}; use .pcd or .ply", file=str(path)
+        )
     if not path.is_file():
         raise PlannerInputError("point cloud file not found", file=str(path))
     pcd = o3d.t.io.read_point_cloud(str(path))

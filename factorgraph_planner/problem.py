@@ -25,14 +25,17 @@ from factorgraph_planner.spheres import BodySpheres, fit_body_spheres, self_coll
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport, World
 from factors import (
+    ElbowHeight,
     FactorFamily,
     GoalVelocity,
     GPPrior,
+    HandPathLength,
     JointLimits,
     ObstacleClearance,
     Reach,
     SelfCollision,
     StartState,
+    TorsoVelocity,
     TrajectoryContext,
     VelocityLimits,
     build_graph,
@@ -48,7 +51,19 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "joint_limits": 1e5,
     "velocity_limits": 1e4,
     "self_collision": 1e5,
+    # behaviour features (inverse planning learns them); off unless a scene or caller sets them
+    "torso_velocity": 0.0,
+    "hand_path": 0.0,
+    "preferred_clearance": 0.0,
+    "elbow_height": 0.0,
 }
+
+# the hard families: constraints during inverse planning, never fitted (theta_coll >> theta_i)
+HARD_FAMILIES = (
+    "start_state", "goal_velocity", "reach", "obstacle", "joint_limits", "velocity_limits", "self_collision",
+)
+BEHAVIOUR_FEATURES = ("torso_velocity", "hand_path", "preferred_clearance", "elbow_height")
+PREFERRED_CLEARANCE_M = 0.08  # the clearance people keep beyond the hard hinge (metres)
 
 OPTIMIZERS = ("lm", "dogleg", "gn")
 
@@ -111,6 +126,7 @@ class TrajectoryProblem:
         self.spheres = spheres or fit_body_spheres(self.robot)
         self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
+        self.demo_prior_weight = 1.0  # used by add_demo_prior unless it is given a weight
         K = support_states or scene.planning.support_states
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")
@@ -135,10 +151,16 @@ class TrajectoryProblem:
         """The default problem of a scene: every family at its default (or given) weight."""
         problem = cls(scene, **kwargs)
         problem.world.validate_start()
-        w = DEFAULT_WEIGHTS | (weights or {})
-        unknown = set(weights or {}) - set(DEFAULT_WEIGHTS)
+        given = scene.family_weights() | (weights or {})
+        # the demo prior needs demonstrations: its weight waits for add_demo_prior
+        problem.demo_prior_weight = float(given.pop("demo_prior", 1.0))
+        unknown = set(given) - set(DEFAULT_WEIGHTS)
         if unknown:
-            raise PlannerInputError(f"unknown factor families {sorted(unknown)}", field="weights")
+            raise PlannerInputError(
+                f"unknown factor families {sorted(unknown)}; known: {sorted(DEFAULT_WEIGHTS)}",
+                file=str(scene.source) if scene.source else None, field="weights",
+            )
+        w = DEFAULT_WEIGHTS | given
         robot, kin = problem.robot, problem.kinematics
         problem.add(GPPrior(weight=w["gp_prior"]))
         problem.add(StartState(problem.q_start, weight=w["start_state"]))
@@ -163,7 +185,35 @@ class TrajectoryProblem:
             problem.add(problem.self_collision_family(weight=w["self_collision"]))
         problem.add(JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]))
         problem.add(VelocityLimits(robot.velocity_limit, weight=w["velocity_limits"]))
+        for name in BEHAVIOUR_FEATURES:
+            if w[name] > 0 and (name != "preferred_clearance" or (obstacles and problem.world.obstacles)):
+                problem.add(problem.feature_family(name, w[name]))
         return problem
+
+    def feature_family(self, name: str, weight: float) -> FactorFamily:
+        """One of the behaviour features (`BEHAVIOUR_FEATURES`) built for this problem."""
+        robot, kin = self.robot, self.kinematics
+        if name == "torso_velocity":
+            torso = [i for i, j in enumerate(robot.joint_names) if j.startswith("torso")]
+            return TorsoVelocity(torso, weight=weight)
+        if name == "hand_path":
+            jid, pt = kin.frame_point(robot.end_effector)
+            return HandPathLength(kin, jid, pt, weight=weight)
+        if name == "elbow_height":
+            side = robot.end_effector.split("_")[0]
+            jid, pt = kin.frame_point(f"{side}_forearm")
+            z0 = kin.point_positions(self.q_start[None], np.array([jid]), pt[None])[0, 0, 2]
+            return ElbowHeight(kin, jid, pt, z0, weight=weight)
+        if name == "preferred_clearance":
+            sp = self.spheres
+            return ObstacleClearance(
+                kin, self.world.field, sp.joint_ids, sp.centres, sp.radii,
+                epsilon=self.scene.planning.clearance + PREFERRED_CLEARANCE_M, weight=weight,
+                sphere_groups=np.array(sp.links), name="preferred_clearance",
+            )
+        raise PlannerInputError(
+            f"unknown behaviour feature {name!r}; one of {BEHAVIOUR_FEATURES}", field="weights"
+        )
 
     def self_collision_family(self, weight: float, epsilon: float = 0.01) -> SelfCollision:
         """Self-collision on spheres of every link (moving and fixed) for the link pairs the
@@ -199,10 +249,12 @@ class TrajectoryProblem:
             sphere_groups=np.array(body.links),
         )
 
-    def add_demo_prior(self, demos, weight: float = 1.0, n_basis: int = 12, std: float = 1e-3):
+    def add_demo_prior(self, demos, weight: float | None = None, n_basis: int = 12, std: float = 1e-3):
         """Add the task-space demo prior learned from `demos` (Demonstrations): DTW-aligned,
         a ProMP fitted, conditioned on this problem's start hand position and target
-        (within `std` m), its mean and covariance at each support state's phase."""
+        (within `std` m), its mean and covariance at each support state's phase. The
+        weight defaults to the scene's `demo_prior` weight (1 when it sets none)."""
+        weight = self.demo_prior_weight if weight is None else weight
         from factorgraph_planner.imitation import ProMP, align
         from factors import TaskSpaceDemoPrior
 
@@ -305,6 +357,36 @@ class TrajectoryProblem:
         ordered = [cands[i] for i in np.argsort(costs, kind="stable")]
         X_demo = self.demo_prior_initialization()
         return ([("demo prior mean", X_demo)] if X_demo is not None else []) + ordered
+
+    def detours(
+        self, X_base: np.ndarray, k: int, t_from: float, q_from: np.ndarray
+    ) -> list[tuple[str, np.ndarray]]:
+        """Via-point detours from configuration q_from at t_from (s) to the target: X_base
+        with the support states after k replaced by each detour (piecewise linear in joints
+        through the via point's IK), cheapest first under every family but self-collision.
+        The replanner's way out when a new obstacle sits on the current plan."""
+        r, kin = self.robot, self.kinematics
+        times, T = self.context.times, self.context.times[-1]
+        n = r.nq
+        vias = 0.5 * (r.frame_position(q_from) + self.target) + _VIA_OFFSETS
+        q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, q_from, r.lower, r.upper, iterations=60)
+        q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
+                                           r.lower, r.upper, iterations=100)
+        later = times[k + 1 :]
+        t_way = np.array([t_from, 0.5 * (t_from + T), T])
+        out = []
+        for v, qv, qe in zip(vias, q_via, q_end):
+            q_way = np.stack([q_from, qv, qe])
+            q = np.stack([np.interp(later, t_way, q_way[:, j]) for j in range(n)], axis=1)
+            slope = np.diff(q_way, axis=0) / np.diff(t_way)[:, None]
+            qd = slope[(later > t_way[1]).astype(int)]
+            qd[-1] = 0.0
+            X = X_base.copy()
+            X[k + 1 :] = np.hstack([q, qd])
+            out.append((f"detour via {np.round(v, 3).tolist()}", X))
+        ranking = [f for f in self.families if f.name != "self_collision"]
+        costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in out]
+        return [out[i] for i in np.argsort(costs, kind="stable")]
 
     # --- inference -----------------------------------------------------------------------
     def optimize(

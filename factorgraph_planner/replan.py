@@ -46,8 +46,13 @@ class Replanner:
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  relinearize_threshold: float = 1e-3, max_iterations: int = 8, optimizer: str = "dogleg",
-                 anchor_sigma: float | None = 0.1):
+                 anchor_sigma: float | None = 0.1, detours: int = 2, guide_sigma: float = 0.05):
+        """`detours`: how many via-point detours an update may try when a new obstacle
+        blocks the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard they
+        pull the future states."""
         self.problem = problem
+        self.detours = detours
+        self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
         result = initial or problem.solve()
         self.initial = result
@@ -139,9 +144,9 @@ class Replanner:
             scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
             p.scene = scene
             p.world = p.world.with_scene(scene)
-            obstacle = self._family(ObstacleClearance)
-            if obstacle is not None:
-                obstacle.field = p.world.field
+            for fam in p.families:  # the hard hinge and the preferred clearance alike
+                if isinstance(fam, ObstacleClearance):
+                    fam.field = p.world.field
             changed |= set(range(k, K - 1))
         if target is not None:
             target = np.asarray(target, float)
@@ -178,9 +183,61 @@ class Replanner:
             X_prev = X_new
         self.X = X_prev
         traj = self._remaining(t_now)
-        elapsed = time.perf_counter() - t0
         check = p.world.check(traj.t, traj.q, start=traj.q[0])
+        if not check.success and add_obstacles and self.detours:
+            traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+        elapsed = time.perf_counter() - t0
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations)
+
+    def _iterate(self, n: int) -> tuple[np.ndarray, int]:
+        X_prev, its = self._estimate(), 0
+        for _ in range(n):
+            self.isam.update()
+            its += 1
+            X_new = self._estimate()
+            done = np.abs(X_new - X_prev).max() < 1e-4
+            X_prev = X_new
+            if done:
+                break
+        return X_prev, its
+
+    def _guided(self, t_now: float, k: int, x_meas: np.ndarray, check: CheckReport, traj: Trajectory,
+                iterations: int):
+        """The new obstacle sits on the plan and the local update cannot leave it: pull the
+        future states toward a detour with temporary priors (and release the anchors to the
+        old plan), iterate, drop the pulls, iterate again; keep the first detour that
+        verifies. Every step is an iSAM2 update of the same graph."""
+        p = self.problem
+        n = p.context.n_joints
+        K = p.context.n_states
+        guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.guide_sigma)
+        for _, Xc in p.detours(self.X, k, t_now, x_meas[:n])[: self.detours]:
+            pulls = gtsam.NonlinearFactorGraph()
+            for j in range(k + 1, K):
+                pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
+            remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j > k]
+            res = self.isam.update(pulls, gtsam.Values(), remove)
+            pull_index = list(res.getNewFactorsIndices())
+            X, its = self._iterate(self.max_iterations - 1)
+            iterations += its + 1
+            # release the pulls; re-anchor on the detoured plan
+            anchors = gtsam.NonlinearFactorGraph()
+            if self.anchor_sigma:
+                anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.anchor_sigma)
+                for j in range(k + 1, K):
+                    anchors.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
+            res = self.isam.update(anchors, gtsam.Values(), pull_index)
+            for j, fi in zip(range(k + 1, K), res.getNewFactorsIndices()):
+                self.anchor_index[j] = fi
+            X, its = self._iterate(self.max_iterations - 1)
+            iterations += its + 1
+            self.X = X
+            traj_c = self._remaining(t_now)
+            check_c = p.world.check(traj_c.t, traj_c.q, start=traj_c.q[0])
+            if check_c.success:
+                return traj_c, check_c, iterations
+            traj, check = traj_c, check_c
+        return traj, check, iterations
 
     def _estimate(self) -> np.ndarray:
         est = self.isam.calculateEstimate()

@@ -236,6 +236,45 @@ class PerceptionSpec(_Strict):
         return self
 
 
+def load_weights(path: str | Path) -> dict[str, float]:
+    """Factor weights from a YAML file: `{weights: {family: value}}` or a plain mapping."""
+    path = Path(path)
+    if not path.is_file():
+        raise PlannerInputError("no such weights file", file=str(path))
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise PlannerInputError(f"not valid YAML: {exc}", file=str(path)) from None
+    raw = raw.get("weights", raw) if isinstance(raw, dict) else raw
+    if not isinstance(raw, dict):
+        raise PlannerInputError("weights must be a mapping family -> value", file=str(path), field="weights")
+    out = {}
+    for name, value in raw.items():
+        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+            raise PlannerInputError(
+                f"must be a finite number >= 0, got {value!r}", file=str(path), field=f"weights.{name}"
+            )
+        out[str(name)] = float(value)
+    return out
+
+
+class EventSpec(_Strict):
+    """A change of the world mid-reach: at time `t` (s from the start of the reach) an
+    obstacle appears (`add`) or the target moves to `target` (root frame, metres)."""
+
+    t: float = Field(ge=0, allow_inf_nan=False)
+    add: Obstacle | None = None
+    target: Vec3 | None = None
+
+    @model_validator(mode="after")
+    def _one_change(self) -> EventSpec:
+        if (self.add is None) == (self.target is None):
+            raise ValueError("an event either adds an obstacle (`add`) or moves the target (`target`)")
+        if self.target is not None:
+            _finite(list(self.target), "target")
+        return self
+
+
 class Scene(_Strict):
     """A reach scene: robot, target, obstacles and planning horizon (root frame, SI units)."""
 
@@ -246,6 +285,8 @@ class Scene(_Strict):
     obstacles: list[Obstacle] = Field(default_factory=list)
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
     perception: PerceptionSpec = Field(default_factory=PerceptionSpec)
+    events: list[EventSpec] = Field(default_factory=list)
+    weights: dict[str, float] | Path | None = None
     source: Path | None = Field(default=None, exclude=True)
 
     @model_validator(mode="after")
@@ -298,10 +339,14 @@ class Scene(_Strict):
                     )
                 obs = obs.model_copy(update={"file": file})
             obstacles.append(obs)
+        weights = self.weights
+        if isinstance(weights, Path):
+            weights = weights if weights.is_absolute() else base / weights
+            load_weights(weights)  # errors name the file now, not at planning time
         robot = self.robot
         if robot.urdf is not None and not robot.urdf.is_absolute():
             robot = robot.model_copy(update={"urdf": base / robot.urdf})
-        return self.model_copy(update={"obstacles": obstacles, "robot": robot})
+        return self.model_copy(update={"obstacles": obstacles, "robot": robot, "weights": weights})
 
     def with_updates(self, **planning: object) -> Scene:
         """A copy with some `planning` fields replaced (None values are ignored)."""
@@ -317,6 +362,15 @@ class Scene(_Strict):
                 err["msg"], field="planning." + ".".join(str(p) for p in err["loc"])
             ) from None
         return self.model_copy(update={"planning": new_planning})
+
+    def family_weights(self) -> dict[str, float]:
+        """The factor weights the scene sets: its `weights` mapping, or the mapping in the
+        YAML file it names (as `fgplan learn` writes: a top-level `weights:` key)."""
+        if self.weights is None:
+            return {}
+        if isinstance(self.weights, dict):
+            return dict(self.weights)
+        return load_weights(self.weights)
 
     def without_obstacles(self) -> Scene:
         """A copy with no obstacles (the seed's Fig. 6 ablation plans in this one)."""

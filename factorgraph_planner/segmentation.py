@@ -1,8 +1,9 @@
 """Tabletop segmentation with Open3D: the table plane and the objects standing on it.
 
 Steps, all on root-frame points (metres): crop to the workspace box, voxel downsample,
-remove the robot's own points (a mask from `robot_filter`), statistical outlier removal, RANSAC
-for the dominant plane (the table, refitted by least squares on its inliers), then the points above it are clustered with DBSCAN.
+remove the robot's own points (a mask from `robot_filter`), statistical outlier removal,
+RANSAC for the dominant plane (the table, refitted by least squares on its inliers), then
+the points above it are clustered with DBSCAN.
 Plain Euclidean clustering merges objects that touch (a box stacked on another), so before
 DBSCAN the points on concave creases are set aside: a pair of neighbours whose normals
 differ by more than `crease_angle_deg` and turn inwards ((n_i - n_j).(p_i - p_j) < 0, the

@@ -264,8 +264,16 @@ class Simulation:
         return rgb, mask
 
     # --- execution -----------------------------------------------------------------------
-    def execute(self, traj: Trajectory, n_frames: int = 24) -> SimulationRecord:
-        """Run `traj` under position control at its own rate; record what happened."""
+    def add_obstacle(self, obs) -> None:
+        """Put a scene obstacle into the running world (static; its contacts are recorded)."""
+        self.obstacles[self._add_obstacle(obs)] = obs.name
+
+    def execute(self, traj: Trajectory, n_frames: int = 24, controller=None) -> SimulationRecord:
+        """Run `traj` under position control at its own rate; record what happened.
+
+        `controller(t, sim)`, when given, is called before every control step at time t (s);
+        it may change the world (`add_obstacle`) and return a new trajectory to follow from
+        t on (it is sampled by time, so it may start anywhere in [t, ...]), or None."""
         if list(traj.joint_names) != list(self.robot.joint_names):
             raise PlannerInputError(
                 f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}"
@@ -283,13 +291,22 @@ class Simulation:
         rec = SimulationRecord(
             traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3))
         )
+        following = traj
         for k in range(len(traj.t)):
+            q_cmd, qd_cmd = traj.q[k], traj.qd[k]
+            if controller is not None:
+                swap = controller(float(traj.t[k]), self)
+                if swap is not None:
+                    following = swap
+            if following is not traj:
+                q_cmd, qd_cmd = following.sample(float(traj.t[k]))
+                rec.q_cmd[k] = q_cmd
             pb.setJointMotorControlArray(
                 self.body,
                 self.planned,
                 pb.POSITION_CONTROL,
-                targetPositions=traj.q[k].tolist(),
-                targetVelocities=traj.qd[k].tolist(),
+                targetPositions=q_cmd.tolist(),
+                targetVelocities=qd_cmd.tolist(),
                 positionGains=[POSITION_GAIN] * len(self.planned),
                 velocityGains=[VELOCITY_GAIN] * len(self.planned),
                 forces=self.forces,

@@ -39,6 +39,23 @@ class Trajectory:
         qd = data["qd"] if "qd" in data else np.gradient(q, t, axis=0)
         return Trajectory(t, q, qd, names)
 
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """q and qd (n,) at time t (s), linear between samples, held beyond the ends."""
+        q = np.array([np.interp(t, self.t, self.q[:, j]) for j in range(self.q.shape[1])])
+        qd = np.array([np.interp(t, self.t, self.qd[:, j]) for j in range(self.qd.shape[1])])
+        return q, qd
+
+    @staticmethod
+    def splice(head: Trajectory, tail: Trajectory) -> Trajectory:
+        """`head` up to where `tail` starts, then `tail` (what a replanned robot executed)."""
+        keep = head.t < tail.t[0] - 1e-9
+        return Trajectory(
+            np.concatenate([head.t[keep], tail.t]),
+            np.vstack([head.q[keep], tail.q]),
+            np.vstack([head.qd[keep], tail.qd]),
+            head.joint_names,
+        )
+
     def jerk_rms(self) -> float:
         """RMS joint jerk (rad/s^3) by finite differences, a smoothness measure."""
         if len(self.t) < 4:

@@ -21,8 +21,8 @@ from scipy.spatial.transform import Rotation
 from factorgraph_planner.distance_field import Primitive, PrimitiveField
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.grid_field import ConvexPolytope, FieldUnion
-from factorgraph_planner.perceived import PerceivedModels
 from factorgraph_planner.kinematics import BatchedKinematics
+from factorgraph_planner.perceived import PerceivedModels
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import (
     BoxObstacle,
@@ -59,11 +59,12 @@ def perceived_obstacle_models(models: PerceivedModels) -> list[ObstacleModel]:
     for name, mesh in zip(models.names, models.meshes):
         sphere = mesh.bounding_sphere.primitive
         obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
-        out.append(ObstacleModel(name, obj, ConvexPolytope.from_mesh(name, mesh), sphere.center, sphere.radius))
+        polytope = ConvexPolytope.from_mesh(name, mesh)
+        out.append(ObstacleModel(name, obj, polytope, sphere.center, sphere.radius))
     return out
 
 
-def obstacle_field(scene: Scene, obstacles: list[ObstacleModel], perceived: list[PerceivedModels]) -> FieldUnion:
+def obstacle_field(obstacles: list[ObstacleModel], perceived: list[PerceivedModels]) -> FieldUnion:
     """The factors' distance field: analytic primitives plus the perceived obstacles' SDFs."""
     analytic = [o.primitive for o in obstacles if isinstance(o.primitive, Primitive)]
     return FieldUnion([PrimitiveField(analytic) if analytic else None, *(m.sdf for m in perceived)])
@@ -185,7 +186,7 @@ class World:
                 self.obstacles.extend(perceived_obstacle_models(seen.models))
             else:
                 self.obstacles.append(obstacle_model(obs))
-        self.field = obstacle_field(scene, self.obstacles, [p.models for p in self.perceptions])
+        self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])
 
     # --- placement of links --------------------------------------------------------------
     def _joint_frames(self, Q: np.ndarray):

@@ -7,23 +7,28 @@ protocols of `factors.protocols`.
 from factors.context import TrajectoryContext
 from factors.custom import StateResidual
 from factors.demo_prior import JointSpaceDemoPrior, TaskSpaceDemoPrior
+from factors.elbow_height import ElbowHeight
 from factors.family import FactorFamily, LinearFamily, numerical_jacobian
 from factors.gp_prior import GPPrior
 from factors.graph import BatchEvaluator, GraphBuilder, build_graph
+from factors.hand_path import HandPathLength
 from factors.interval import IntervalFamily
 from factors.limits import JointLimits, VelocityLimits
 from factors.obstacle import ObstacleClearance
 from factors.reach import Reach
 from factors.self_collision import SelfCollision
 from factors.state_priors import GoalConfiguration, GoalVelocity, StartState
+from factors.torso_velocity import TorsoVelocity
 
 __all__ = [
     "BatchEvaluator",
+    "ElbowHeight",
     "FactorFamily",
     "GPPrior",
     "GraphBuilder",
     "GoalConfiguration",
     "GoalVelocity",
+    "HandPathLength",
     "IntervalFamily",
     "JointLimits",
     "JointSpaceDemoPrior",
@@ -34,6 +39,7 @@ __all__ = [
     "StartState",
     "StateResidual",
     "TaskSpaceDemoPrior",
+    "TorsoVelocity",
     "TrajectoryContext",
     "VelocityLimits",
     "build_graph",

@@ -48,9 +48,11 @@ class ObstacleClearance(IntervalFamily):
         epsilon: float = 0.03,
         weight: float = 1e4,
         sphere_groups: np.ndarray | None = None,
+        name: str | None = None,
     ):
-        """`sphere_groups` (S,) labels spheres of one link (default: one group per joint)."""
-        super().__init__(weight)
+        """`sphere_groups` (S,) labels spheres of one link (default: one group per joint);
+        `name` lets a second instance price another margin (`preferred_clearance`)."""
+        super().__init__(weight, name)
         self.kin = kinematics
         self.field = field
         self.sphere_joints = np.asarray(sphere_joints, int)

@@ -14,8 +14,10 @@ from factors.gp import interpolate, interpolation, prior_whitener, process_covar
 def small_problem(seed_scene, robot, world):
     from factorgraph_planner.problem import TrajectoryProblem
 
+    # the behaviour features of inverse planning switched on, so they are tested alike
+    features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
     return TrajectoryProblem.from_scene(
-        seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4
+        seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4, weights=features
     )
 
 
@@ -57,6 +59,10 @@ def _numerical(fam, X, eps=1e-6):
         "self_collision",
         "joint_limits",
         "velocity_limits",
+        "torso_velocity",
+        "hand_path",
+        "preferred_clearance",
+        "elbow_height",
     ],
 )
 def test_jacobian_matches_numerical(small_problem, states, name):

@@ -139,7 +139,9 @@ def test_a_camera_pose_that_sees_nothing_of_the_workspace_is_reported(tmp_path, 
         perceive(Cloud(cloud.points, up), seed_scene.perception)
     file = write_cloud(cloud, tmp_path / "wall.pcd")
     raw = seed_scene.model_dump(mode="json", exclude={"source"})
-    raw["obstacles"] = [{"name": "cam", "type": "pointcloud", "file": str(file), "camera_pose": [0, 0, 5, 0, 0, 0]}]
+    raw["obstacles"] = [
+        {"name": "cam", "type": "pointcloud", "file": str(file), "camera_pose": [0, 0, 5, 0, 0, 0]}
+    ]
     scene = Scene.from_dict(raw, source=tmp_path / "scene.yaml")
     with pytest.raises(PlannerInputError, match="workspace") as err:
         World(scene, robot)

@@ -1,5 +1,6 @@
-"""The iSAM2 replanner: a moved target mid-reach is handled by an update (issue 5 is still
-open: the update-time goal and the reactive PyBullet run are not there yet)."""
+"""The iSAM2 replanner: a moved target mid-reach is handled by an update; the reactive
+PyBullet run goes around a box that appears on the path (issue 5 stays open on the
+update-time goal: BENCHMARKS.md)."""
 
 from __future__ import annotations
 
@@ -28,3 +29,39 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     assert update.success, update.check.reasons
     assert np.linalg.norm(robot.frame_position(update.trajectory.q[-1]) - new_target) <= 0.01
     assert replanner.scene.target.position == tuple(new_target)
+
+
+def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
+    from factorgraph_planner.react import run_reactive
+    from factorgraph_planner.scene import Scene
+    from factorgraph_planner.world import World
+    from tests.conftest import SCENES
+
+    scene = Scene.load(SCENES / "icub_table_react.yaml")
+    run = run_reactive(scene, n_frames=0)
+    # the box is on the path: the plan made without it would run into it
+    box = scene.events[0].add
+    world = World(scene.model_copy(update={"obstacles": [*scene.obstacles, box]}), run.record_robot)
+    first = TrajectoryProblem.from_scene(scene, robot=run.record_robot).solve().trajectory
+    assert not world.check(first.t, first.q).success
+    (reaction,) = run.reactions
+    assert reaction.verified and reaction.in_time and abs(reaction.t_switch - 2.0) < 0.01
+    assert run.report["contact_steps"] == 0  # neither the box nor the table
+    assert run.report["final_hand_error_m"] <= 0.02
+    assert run.success
+
+
+def test_events_from_the_command_line_are_parsed_or_rejected_with_the_reason():
+    import pytest
+
+    from factorgraph_planner.errors import PlannerInputError
+    from factorgraph_planner.react import parse_event
+
+    ev = parse_event("t=1.5: box [-0.3, -0.2, 0.15] size [0.05,0.05,0.05]")
+    assert ev.t == 1.5 and ev.add.size == (0.05, 0.05, 0.05) and ev.add.position == (-0.3, -0.2, 0.15)
+    assert parse_event("t=2: target [-0.38,-0.09,0.15]").target == (-0.38, -0.09, 0.15)
+    assert parse_event("t=1: sphere [0,0,0.2] radius 0.03").add.radius == 0.03
+    with pytest.raises(PlannerInputError, match="--event 1.*expected"):
+        parse_event("box at 1.5 s")
+    with pytest.raises(PlannerInputError, match="--event 2"):
+        parse_event("t=1: box [0,0,0] size [0.05,-1,0.05]", 1)

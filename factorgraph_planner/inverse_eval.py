@@ -1,0 +1,306 @@
+"""Evaluations of inverse planning: synthetic recovery of hidden weights, and weights learned
+from the shared human reach data (each subject held out in turn). Metres, seconds."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from factorgraph_planner.demos import load_demos
+from factorgraph_planner.ik import solve_position_ik_batch
+from factorgraph_planner.imitation import align
+from factorgraph_planner.imitation_eval import PHASES, hand_path, path_rms, scene_between
+from factorgraph_planner.inverse import Demonstration, LearnedWeights, learn_weights, stationary_point
+from factorgraph_planner.problem import BEHAVIOUR_FEATURES, TrajectoryProblem, interpolate_trajectory
+from factorgraph_planner.robot import Robot
+from factorgraph_planner.scene import BoxObstacle, Scene
+from factorgraph_planner.trajectory import Trajectory
+
+# the hidden weights of the synthetic experiments (theta_gp = 1 fixes the scale)
+TRUE_WEIGHTS = {
+    "gp_prior": 1.0,
+    "torso_velocity": 5.0,
+    "hand_path": 20.0,
+    "preferred_clearance": 50.0,
+    "elbow_height": 10.0,
+}
+FEATURE_WEIGHTS_ON = {f: 1.0 for f in BEHAVIOUR_FEATURES}  # features present, for learning
+
+
+def synthetic_scenes(base: Scene, robot: Robot, n: int, seed: int) -> list[Scene]:
+    """`n` variations of `base`: the target moved within +-3 cm (x, z) and +-5 cm (y), and
+    a 4 cm cube 7 cm beside (-y) the midpoint between the start hand and the target, where
+    the preferred clearance matters."""
+    rng = np.random.default_rng(seed)
+    hand0 = robot.frame_position(np.asarray(base.robot.start, float))
+    out = []
+    for i in range(n):
+        target = np.asarray(base.target.position) + rng.uniform([-0.03, -0.05, -0.03], [0.03, 0.05, 0.03])
+        box_at = 0.5 * (hand0 + target) + np.array([0.0, -0.07, 0.0]) + rng.uniform(-0.01, 0.01, 3)
+        box = BoxObstacle(
+            type="box", name="box", size=(0.04, 0.04, 0.04), position=tuple(np.round(box_at, 4).tolist())
+        )
+        out.append(
+            base.model_copy(
+                update={
+                    "name": f"{base.name}_synthetic_{seed}_{i}",
+                    "target": base.target.model_copy(
+                        update={"position": tuple(np.round(target, 4).tolist())}
+                    ),
+                    "obstacles": [*base.obstacles, box],
+                }
+            )
+        )
+    return out
+
+
+def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30):
+    """(scene, problem, verified plan's support states refined toward stationarity) for every
+    scene whose plan under `weights` verifies."""
+    out = []
+    for sc in scenes:
+        p = TrajectoryProblem.from_scene(sc, weights=weights, robot=robot, spheres=spheres)
+        result = p.solve()
+        if not result.success:
+            continue
+        X, _ = stationary_point(p, result.support_states, iterations=polish)
+        if p.world.check(*_dense(p, X)).success:
+            out.append((sc, p, X, result))
+        else:
+            out.append((sc, p, result.support_states, result))
+    return out
+
+
+def _dense(p: TrajectoryProblem, X: np.ndarray):
+    traj = p.dense(X)
+    return traj.t, traj.q
+
+
+def learned_weights_for_planning(learned: LearnedWeights) -> dict[str, float]:
+    """The learned weights as a scene's `weights` (every behaviour feature named)."""
+    return {f: learned.weights.get(f, 0.0) for f in ("gp_prior", *BEHAVIOUR_FEATURES)}
+
+
+@dataclass
+class RecoveryRow:
+    """One method: cosine to the true weights, hand-path RMS to the expert and cost ratio
+    under the true weights on the test scenes, learning time."""
+
+    method: str
+    weights: dict
+    cosine: float
+    rms_median_m: float
+    rms_max_m: float
+    cost_ratio_max: float
+    rms_m: list
+    cost_ratios: list
+    test_scenes: int
+    test_verified: int
+    learn_s: float
+    excluded: dict
+    undetermined: dict
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def synthetic_recovery(
+    base: Scene,
+    n_train: int = 10,
+    n_test: int = 10,
+    methods=("kkt", "maxent"),
+    true_weights: dict | None = None,
+    progress=None,
+) -> list[RecoveryRow]:
+    """Hidden weights -> expert plans on `n_train` scenes -> learned weights -> plans on
+    `n_test` new scenes compared with the experts' there."""
+    true_weights = true_weights or TRUE_WEIGHTS
+    say = progress or (lambda _m: None)
+    robot = Robot.from_spec(base.robot, base.source)
+    spheres = TrajectoryProblem.from_scene(base, robot=robot).spheres
+    say("expert plans on the training scenes")
+    train = expert_plans(synthetic_scenes(base, robot, n_train, seed=1), true_weights, robot, spheres)
+    say("expert plans on the test scenes")
+    test = expert_plans(synthetic_scenes(base, robot, n_test, seed=2), true_weights, robot, spheres, polish=0)
+    demos = [Demonstration(p, X, sc.name) for sc, p, X, _ in train]
+    rows = []
+    v_true = np.array([true_weights[f] for f in true_weights])
+    for method in methods:
+        say(f"learning ({method})")
+        learned = learn_weights(demos, method)
+        v = np.array([learned.weights.get(f, 0.0) for f in true_weights])
+        cosine = float(v @ v_true / (np.linalg.norm(v) * np.linalg.norm(v_true)))
+        plan_w = learned_weights_for_planning(learned)
+        rms, ratios, verified = [], [], 0
+        for sc, p_true, _, expert in test:
+            say(f"{method}: planning {sc.name}")
+            p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot, spheres=spheres)
+            # from the expert's own initialization: recovery is about the cost, not about
+            # which basin the restarts (ranked by that cost) happen to try first
+            X0 = dict(p.initial_candidates()).get(expert.report["initialization"])
+            res = p.solve(initial=X0) if X0 is not None else p.solve()
+            verified += res.success
+            rms.append(path_rms(hand_path(robot, res), hand_path(robot, expert)))
+            ratios.append(p_true.total_cost(res.support_states) / p_true.total_cost(expert.support_states))
+        rows.append(
+            RecoveryRow(
+                method,
+                learned.weights,
+                cosine,
+                float(np.median(rms)),
+                float(np.max(rms)),
+                float(np.max(ratios)),
+                [float(v) for v in rms],
+                [float(v) for v in ratios],
+                len(test),
+                verified,
+                learned.seconds,
+                learned.excluded,
+                learned.undetermined,
+            )
+        )
+    return rows
+
+
+# --- real demonstrations --------------------------------------------------------------------
+def demo_states(problem: TrajectoryProblem, path: np.ndarray) -> np.ndarray:
+    """Support states (K, 2n) that follow a demonstrated hand path (m, 3) on the problem's
+    time grid: batched IK at each support time's phase (seeded from the start), velocities
+    from the GP interpolation of those waypoints."""
+    K = problem.context.n_states
+    phase = np.linspace(0.0, 1.0, K)
+    idx = np.round(phase * (len(path) - 1)).astype(int)
+    r = problem.robot
+    seeds = np.tile(problem.q_start, (K, 1))
+    q, _ = solve_position_ik_batch(
+        problem.kinematics, r.end_effector, path[idx], seeds, r.lower, r.upper, iterations=150
+    )
+    q[0] = problem.q_start
+    return problem.states_from_waypoints(problem.context.times, q)
+
+
+RENDITION_WEIGHT = 100.0  # demo-prior weight of the robot's rendition of a person's reach
+
+
+def rendition(scene: Scene, robot: Robot, demos) -> np.ndarray:
+    """The robot's closest feasible rendition of a person's reaches: the support states of
+    the plan whose demo prior (fitted on `demos` alone) outweighs smoothness a hundredfold.
+    IK along the hand path gives joint paths no smooth planner produces (kinks where the IK
+    branch turns); the rendition is a trajectory of the planner's own kind."""
+    p = TrajectoryProblem.from_scene(scene, robot=robot)
+    p.add_demo_prior(demos, weight=RENDITION_WEIGHT)
+    return p.solve().support_states
+
+
+@dataclass
+class RealRow:
+    """One held-out subject at one height: RMS (m) of the plan to that subject's mean path
+    with the default weights, with the default weights plus the demo prior (weight 1, the
+    imitation issue's planner) and with the learned weights (demo prior weight included)."""
+
+    height: str
+    subject: str
+    rms_default_m: float
+    rms_demo_prior_m: float
+    rms_learned_m: float
+    success_default: bool
+    success_learned: bool
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return asdict(self)
+
+
+def learn_from_subjects(
+    data_dir: Path, scenes_dir: Path, heights=("bottom", "middle", "top"), method: str = "kkt", progress=None
+) -> tuple[list[RealRow], dict[str, dict]]:
+    """For each subject: weights learned from the other subjects' mean paths (every height;
+    the features include the demo prior fitted on those subjects' demonstrations), then
+    plans on the held-out subject's mean start and target: default, default + demo prior,
+    learned."""
+    say = progress or (lambda _m: None)
+    scenes = {h: Scene.load(scenes_dir / f"icub_heights_{h}.yaml") for h in heights}
+    robot = Robot.from_spec(scenes[heights[0]].robot, scenes[heights[0]].source)
+    demos = {h: load_demos(Path(data_dir) / "icub_reach_demos" / h) for h in heights}
+    subjects = sorted({d.subject for h in heights for d in demos[h]})
+    means = {
+        (h, s): align([d for d in demos[h] if d.subject == s], PHASES).mean(axis=0)
+        for h in heights
+        for s in subjects
+    }
+    rows, learned_by_subject = [], {}
+    for held in subjects:
+        others = {h: [d for d in demos[h] if d.subject != held] for h in heights}
+        train = []
+        for h in heights:
+            for s in subjects:
+                if s == held:
+                    continue
+                ref = means[(h, s)]
+                sc = scene_between(scenes[h], robot, ref[0], ref[-1])
+                p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
+                p.add_demo_prior(others[h])
+                train.append(
+                    Demonstration(
+                        p, rendition(sc, robot, [d for d in demos[h] if d.subject == s]), f"{h}/{s}"
+                    )
+                )
+        say(f"learning without {held} from {len(train)} mean paths")
+        t0 = time.perf_counter()
+        learned = learn_weights(train, method)
+        learned_by_subject[held] = {
+            "weights": learned.weights,
+            "excluded": learned.excluded,
+            "undetermined": learned.undetermined,
+            "seconds": time.perf_counter() - t0,
+        }
+        plan_w = learned_weights_for_planning(learned)
+        for h in heights:
+            ref = means[(h, held)]
+            sc = scene_between(scenes[h], robot, ref[0], ref[-1])
+            say(f"{h} / {held}: planning with default and learned weights")
+            default = TrajectoryProblem.from_scene(sc, robot=robot).solve()
+            with_prior = TrajectoryProblem.from_scene(sc, robot=robot)
+            with_prior.add_demo_prior(others[h])
+            prior_plan = with_prior.solve()
+            p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot)
+            if learned.weights.get("demo_prior", 0.0) > 0:
+                p.add_demo_prior(others[h], weight=learned.weights["demo_prior"])
+            learned_plan = p.solve()
+            rows.append(
+                RealRow(
+                    h,
+                    held,
+                    path_rms(hand_path(robot, default), ref),
+                    path_rms(hand_path(robot, prior_plan), ref),
+                    path_rms(hand_path(robot, learned_plan), ref),
+                    default.success,
+                    learned_plan.success,
+                )
+            )
+    return rows, learned_by_subject
+
+
+def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) -> list[Demonstration]:
+    """Demonstrations for `learn_weights` from a file or folder: a trajectory .npz (joint
+    space, as `fgplan plan` writes) is used as is; hand paths (haptic records, kinesthetic
+    logs, CSV/NPZ of t,x,y,z) become the robot's rendition of them in `scene` moved to their
+    mean start and end, with a demo prior fitted on them among the features."""
+    path = Path(path)
+    robot = robot or Robot.from_spec(scene.robot, scene.source)
+    if path.suffix == ".npz" and "q" in np.load(path).files:
+        traj = Trajectory.load(path)
+        start = [float(v) for v in traj.q[0]]
+        sc = scene.model_copy(update={"robot": scene.robot.model_copy(update={"start": start})})
+        p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
+        return [Demonstration(p, interpolate_trajectory(traj, p.context.times, robot.nq), str(path))]
+    demos = load_demos(path)
+    mean = align(demos, PHASES).mean(axis=0)
+    sc = scene_between(scene, robot, mean[0], mean[-1])
+    p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
+    p.add_demo_prior(demos)
+    return [Demonstration(p, rendition(sc, robot, demos), f"{path} (rendition of {len(demos)})")]

@@ -1,0 +1,215 @@
+"""The reactive reach: PyBullet executes the plan, the world changes, iSAM2 updates it.
+
+At an event's time the new obstacle appears in the simulation (or the target moves). The
+robot keeps following its current plan while the update is computed; the update is posed
+at `t_event + latency` (the state the old plan reaches by then) and the robot switches to
+the new plan at that time, without stopping. The simulation does not advance during the
+computation, so each update's measured wall time is compared with the latency budget: an
+update slower than its budget would have switched too late on a real robot and is reported
+as such. Times in seconds, positions in the root frame (metres).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
+from factorgraph_planner.trajectory import Trajectory
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_VEC = rf"\[\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*\]"
+
+
+def parse_event(text: str, index: int = 0) -> EventSpec:
+    """An event from the command line: "t=1.5: box [x,y,z] size [sx,sy,sz]",
+    "t=1.5: sphere [x,y,z] radius r" or "t=1.0: target [x,y,z]" (root frame, metres)."""
+    where = f"--event {index + 1}"
+    m = re.fullmatch(rf"\s*t\s*=\s*({_NUM})\s*:\s*(\w+)\s+{_VEC}\s*(.*)", text)
+    if not m:
+        raise PlannerInputError(
+            f"cannot read {text!r}; expected 't=1.5: box [x,y,z] size [sx,sy,sz]', "
+            "'t=1.5: sphere [x,y,z] radius r' or 't=1.0: target [x,y,z]'",
+            field=where,
+        )
+    t, kind, rest = float(m.group(1)), m.group(2), m.group(6).strip()
+    position = (float(m.group(3)), float(m.group(4)), float(m.group(5)))
+    try:
+        if kind == "target" and not rest:
+            return EventSpec(t=t, target=position)
+        if kind == "box" and (size := re.fullmatch(rf"size\s+{_VEC}", rest)):
+            extents = tuple(float(v) for v in size.groups())
+            return EventSpec(
+                t=t,
+                add=BoxObstacle(type="box", name=f"event{index + 1}_box", position=position, size=extents),
+            )
+        if kind == "sphere" and (radius := re.fullmatch(rf"radius\s+({_NUM})", rest)):
+            r = float(radius.group(1))
+            return EventSpec(
+                t=t,
+                add=SphereObstacle(
+                    type="sphere", name=f"event{index + 1}_sphere", position=position, radius=r
+                ),
+            )
+    except ValueError as exc:  # pydantic: sizes not positive and the like
+        raise PlannerInputError(str(exc).splitlines()[-1].strip(), field=where) from None
+    raise PlannerInputError(f"cannot read {text!r}: unknown kind {kind!r} or its parameters", field=where)
+
+
+@dataclass
+class Reaction:
+    """One event and the update that answered it."""
+
+    t_event: float
+    t_switch: float
+    change: str
+    update_time_s: float
+    iterations: int
+    verified: bool
+    reason: str | None
+    in_time: bool
+    method: str = "isam2"  # or "from scratch" when the update did not verify
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict."""
+        return dict(self.__dict__)
+
+
+@dataclass
+class ReactiveRun:
+    """The simulated run: what was executed, each reaction, and the simulation's record."""
+
+    scene: Scene
+    plan_success: bool
+    executed: Trajectory
+    reactions: list[Reaction]
+    record: object
+    record_robot: object
+    report: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """Every update verified and in time, no contact at all, hand within 2 cm at the end."""
+        return bool(self.report.get("success"))
+
+
+HAND_TOLERANCE_M = 0.02
+
+
+def _shifted(traj: Trajectory, offset: float) -> Trajectory:
+    """The trajectory with its clock moved by `offset` seconds."""
+    return Trajectory(traj.t + offset, traj.q, traj.qd, traj.joint_names)
+
+
+def run_reactive(
+    scene: Scene,
+    events: list[EventSpec] | None = None,
+    latency: float = 1.5,
+    n_frames: int = 24,
+    progress: Callable[[str], None] | None = None,
+    fallback: bool = True,
+) -> ReactiveRun:
+    """Plan `scene`, execute it in PyBullet and answer each event (default: the scene's
+    `events`) with an iSAM2 update switched in `latency` seconds after the event. With
+    `fallback`, an update that does not verify is replaced by a plan of the rest from
+    scratch (same latency budget; the reaction records which one answered)."""
+    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.replan import Replanner
+    from factorgraph_planner.scenarios import scratch_problem
+    from factorgraph_planner.sim import Simulation
+
+    say = progress or (lambda _m: None)
+    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
+    if not pending:
+        raise PlannerInputError("no events: give --event or list `events` in the scene", field="events")
+    horizon = scene.planning.duration
+    late = [e.t for e in pending if e.t + latency >= horizon]
+    if late:
+        raise PlannerInputError(
+            f"events at t = {late} s leave no time before the end of the reach ({horizon} s) "
+            f"with a latency of {latency} s",
+            field="events",
+        )
+    say("planning the reach")
+    problem = TrajectoryProblem.from_scene(scene)
+    plan = problem.solve()
+    active = {"replanner": Replanner(problem, initial=plan), "offset": 0.0}
+    reactions: list[Reaction] = []
+    switches: list[tuple[float, Trajectory]] = []
+    target = np.asarray(scene.target.position, float)
+
+    def controller(t: float, sim) -> Trajectory | None:
+        nonlocal target
+        while pending and t >= pending[0].t - 1e-9:
+            ev = pending.pop(0)
+            t_switch = min(t + latency, horizon)
+            if ev.add is not None:
+                sim.add_obstacle(ev.add)
+                change = f"{ev.add.type} {ev.add.name} at {list(ev.add.position)}"
+            else:
+                target = np.asarray(ev.target, float)
+                _, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
+                pb.resetBasePositionAndOrientation(
+                    sim.target_body, (sim.offset + target).tolist(), orn, physicsClientId=sim.client
+                )
+                change = f"target to {list(ev.target)}"
+            say(f"t = {t:.2f} s: {change}; updating for t = {t_switch:.2f} s")
+            t0 = time.perf_counter()
+            rp, offset = active["replanner"], active["offset"]
+            upd = rp.update(
+                t_switch - offset, add_obstacles=[ev.add] if ev.add is not None else (), target=ev.target
+            )
+            traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
+            reason = "; ".join(upd.check.reasons) or None
+            if not ok and fallback:
+                # the update does not verify: plan the rest from the predicted state instead
+                say(f"t = {t:.2f} s: the update does not verify ({reason}); replanning the rest")
+                try:
+                    fresh_problem = scratch_problem(
+                        rp.problem, rp._state_at(t_switch - offset), t_switch - offset
+                    )
+                except PlannerInputError as exc:  # the old plan runs into the obstacle first
+                    reason = f"no plan from the state at the switch: {exc.reason}"
+                else:
+                    fresh = fresh_problem.solve()
+                    traj, ok, method = _shifted(fresh.trajectory, t_switch), fresh.success, "from scratch"
+                    reason = fresh.report["reason"]
+                    active.update(replanner=Replanner(fresh_problem, initial=fresh), offset=t_switch)
+            wall = time.perf_counter() - t0
+            reactions.append(
+                Reaction(t, t_switch, change, wall, upd.iterations, ok, reason, wall <= latency, method)
+            )
+            switches.append((t_switch, traj))
+        if switches and t >= switches[0][0] - 1e-9:
+            return switches.pop(0)[1]
+        return None
+
+    say("executing in PyBullet")
+    with Simulation(scene, problem.robot) as sim:
+        rec = sim.execute(plan.trajectory, n_frames=n_frames, controller=controller)
+    executed = Trajectory(
+        rec.t, rec.q_cmd, np.gradient(rec.q_cmd, rec.t, axis=0), plan.trajectory.joint_names
+    )
+    sim_report = rec.report(target)
+    ok = (
+        plan.success
+        and all(r.verified and r.in_time for r in reactions)
+        and sim_report["contact_steps"] == 0
+        and sim_report["final_hand_error_m"] <= HAND_TOLERANCE_M
+    )
+    report = {
+        "scene": scene.name,
+        "success": ok,
+        "initial_plan_success": plan.success,
+        "initial_plan_reason": plan.report["reason"],
+        "latency_budget_s": latency,
+        "reactions": [r.as_dict() for r in reactions],
+        "target": target.tolist(),
+    } | sim_report
+    return ReactiveRun(scene, plan.success, executed, reactions, rec, problem.robot, report)

@@ -1,0 +1,107 @@
+"""Inverse planning: the weights behind plans (synthetic) and behind people's reaches (real)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.inverse import Demonstration, dense_jacobian, learn_weights
+from factorgraph_planner.inverse_eval import (
+    TRUE_WEIGHTS,
+    learn_from_subjects,
+    synthetic_recovery,
+    synthetic_scenes,
+)
+from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.scene import BoxObstacle, Scene
+from tests.conftest import SCENES, shared_data
+
+
+@pytest.fixture(scope="module")
+def middle():
+    return Scene.load(SCENES / "icub_heights_middle.yaml")
+
+
+@pytest.fixture(scope="module")
+def middle_problem(middle):
+    return TrajectoryProblem.from_scene(middle, weights=TRUE_WEIGHTS)
+
+
+def test_dense_jacobian_gives_each_familys_gradient(middle_problem):
+    p = middle_problem
+    X = p.straight_line(p.goal_configuration()[0])
+    for fam in p.families:
+        r, J = dense_jacobian(fam, X)
+        assert np.allclose((J.T @ r).reshape(X.shape), fam.gradient(X), atol=1e-9), fam.name
+
+
+def test_synthetic_recovery_of_hidden_weights(middle):
+    rows = {r.method: r for r in synthetic_recovery(middle, n_train=10, n_test=10)}
+    for method, row in rows.items():
+        print(method, row.as_dict())
+    kkt, maxent = rows["kkt"], rows["maxent"]
+    assert kkt.cosine >= 0.95 and maxent.cosine >= 0.95
+    assert kkt.test_verified == kkt.test_scenes == 10
+    # the bars (1 cm RMS, 5 % cost) hold for the median scene; the worst scenes are in
+    # BENCHMARKS.md (the issue stays open on them)
+    assert kkt.rms_median_m <= 0.01
+    assert np.median(kkt.cost_ratios) <= 1.05
+
+
+def test_a_demonstration_through_an_obstacle_is_left_out_and_one_is_enough(middle, middle_problem):
+    robot, spheres = middle_problem.robot, middle_problem.spheres
+    scenes = synthetic_scenes(middle, robot, 2, seed=5)
+    good = TrajectoryProblem.from_scene(scenes[0], weights=TRUE_WEIGHTS, robot=robot, spheres=spheres)
+    X_good = good.solve().support_states
+    # the second: a plan made without the box, checked in the scene that has it
+    sc = scenes[1]
+    free = TrajectoryProblem.from_scene(
+        sc.without_obstacles(), weights=TRUE_WEIGHTS, robot=robot, spheres=spheres
+    )
+    X_free = free.solve().support_states
+    hand = robot.frame_position(free.dense(X_free).q[len(free.dense(X_free).q) // 2])
+    blocked = sc.model_copy(
+        update={
+            "obstacles": [
+                BoxObstacle(type="box", name="box", size=(0.04, 0.04, 0.04), position=tuple(hand.tolist()))
+            ]
+        }
+    )
+    bad = TrajectoryProblem.from_scene(blocked, weights=TRUE_WEIGHTS, robot=robot, spheres=spheres)
+    learned = learn_weights(
+        [Demonstration(good, X_good, "good"), Demonstration(bad, X_free, "through the box")]
+    )
+    assert learned.used == ["good"]
+    assert "through the box" in learned.excluded and "box" in learned.excluded["through the box"]
+    assert all(v >= 0 for v in learned.weights.values()) and learned.weights["gp_prior"] == 1.0
+    with pytest.raises(ValueError, match="every demonstration violates"):
+        learn_weights([Demonstration(bad, X_free, "through the box")])
+
+
+def test_a_feature_the_data_cannot_determine_is_reported(middle, middle_problem):
+    # no obstacle anywhere near: the preferred clearance never acts on the demonstration
+    far = middle.model_copy(
+        update={
+            "obstacles": [
+                BoxObstacle(type="box", name="far", size=(0.05, 0.05, 0.05), position=(-0.3, 0.45, 0.4))
+            ]
+        }
+    )
+    p = TrajectoryProblem.from_scene(
+        far, weights=TRUE_WEIGHTS, robot=middle_problem.robot, spheres=middle_problem.spheres
+    )
+    learned = learn_weights([Demonstration(p, p.solve().support_states, "far")])
+    assert "preferred_clearance" in learned.undetermined
+    assert "inactive" in learned.undetermined["preferred_clearance"]
+
+
+def test_weights_learned_from_two_subjects_plan_closer_to_the_third():
+    data = shared_data("icub_reach_demos").parent
+    rows, learned = learn_from_subjects(data, SCENES)
+    for r in rows:
+        print(r.as_dict())
+    assert len(rows) == 9 and len(learned) == 3
+    default = np.array([r.rms_default_m for r in rows])
+    fitted = np.array([r.rms_learned_m for r in rows])
+    assert all(r.success_learned for r in rows)
+    assert fitted.mean() < default.mean()
