@@ -243,14 +243,18 @@ def learn_weights(
             progress(f"linearizing demonstration {k + 1}/{len(used)}")
         terms.append(_terms(demo, features))
     ref = features.index("gp_prior")
-    others = [i for i in range(len(features)) if i != ref]
     # the KKT system: P (G theta) = 0 with theta_gp = 1, P removing the constraint directions
     A = np.vstack([_project_out(t.constraints, t.grads) for t in terms])
     scale = np.linalg.norm(A, axis=0)
     undetermined = _undetermined(A, features)
+    if scale[ref] <= 1e-12:
+        raise ValueError("the GP prior's gradient vanishes on every demonstration: nothing to learn against")
+    # an inactive feature (zero projected gradient) gets weight 0 and is reported
+    others = [i for i in range(len(features)) if i != ref and scale[i] > 1e-9 * scale.max()]
     if method == "kkt":
         theta_o, res = nnls(A[:, others] / scale[others], -A[:, ref])
-        theta = np.ones(len(features))
+        theta = np.zeros(len(features))
+        theta[ref] = 1.0
         theta[others] = theta_o / scale[others]
         residual = res / max(np.linalg.norm(A[:, ref]), 1e-300)
     else:
@@ -292,14 +296,15 @@ def _maxent(terms: list[_Terms], features, A, scale, ref, others):
     with g and H the features' gradient and Gauss-Newton Hessian restricted to the tangent
     space of the active constraints (a Laplace approximation of p(X | theta) on the
     constraint manifold: the hard families are constraints, as in the KKT method)."""
-    m = len(features)
+    active = [ref, *others]  # inactive features keep weight 0
+    m = len(active)
     reduced = []
     for t in terms:
         N = t.free
-        reduced.append((N.T @ t.grads, np.einsum("da,ide,eb->iab", N, t.hessians, N)))
+        reduced.append((N.T @ t.grads[:, active], np.einsum("da,ide,eb->iab", N, t.hessians[active], N)))
     t0, _ = nnls(A[:, others] / scale[others], -A[:, ref])  # start from the KKT solution
     start = np.ones(m)
-    start[others] = np.maximum(t0 / scale[others], 1e-6)
+    start[1:] = np.maximum(t0 / scale[others], 1e-6)
 
     def negative_log_likelihood(log_theta):
         theta = np.exp(log_theta)
@@ -325,4 +330,6 @@ def _maxent(terms: list[_Terms], features, A, scale, ref, others):
         bounds=[(-25, 25)] * m,
         options={"maxiter": 300},
     )
-    return np.exp(res.x), float(res.fun)
+    theta = np.zeros(len(features))
+    theta[active] = np.exp(res.x)
+    return theta, float(res.fun)

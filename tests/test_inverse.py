@@ -59,14 +59,13 @@ def test_a_demonstration_through_an_obstacle_is_left_out_and_one_is_enough(middl
         sc.without_obstacles(), weights=TRUE_WEIGHTS, robot=robot, spheres=spheres
     )
     X_free = free.solve().support_states
-    hand = robot.frame_position(free.dense(X_free).q[len(free.dense(X_free).q) // 2])
-    blocked = sc.model_copy(
-        update={
-            "obstacles": [
-                BoxObstacle(type="box", name="box", size=(0.04, 0.04, 0.04), position=tuple(hand.tolist()))
-            ]
-        }
-    )
+    # a 2.5 cm cube where the plan's hand is halfway (in distance) to the target
+    q = free.dense(X_free).q
+    hands = np.array([robot.frame_position(qi) for qi in q])
+    halfway = np.linalg.norm(hands - hands[0], axis=1) >= 0.5 * np.linalg.norm(hands[-1] - hands[0])
+    hand = hands[int(np.argmax(halfway))]
+    cube = BoxObstacle(type="box", name="box", size=(0.025,) * 3, position=tuple(hand.tolist()))
+    blocked = sc.model_copy(update={"obstacles": [cube]})
     bad = TrajectoryProblem.from_scene(blocked, weights=TRUE_WEIGHTS, robot=robot, spheres=spheres)
     learned = learn_weights(
         [Demonstration(good, X_good, "good"), Demonstration(bad, X_free, "through the box")]
