@@ -32,8 +32,9 @@ class ReplanUpdate:
     trajectory: Trajectory
     check: CheckReport
     support_states: np.ndarray
-    update_time_s: float
+    update_time_s: float  # optimization only; the exact check's time is verify_time_s
     iterations: int
+    verify_time_s: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -84,6 +85,7 @@ class Replanner:
         self.anchor_sigma = anchor_sigma
         self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
+        self._verify_time = 0.0
         self.measurement_index: int | None = None
 
     # --- helpers -------------------------------------------------------------------------
@@ -106,6 +108,7 @@ class Replanner:
         the planned one), add obstacles (scene obstacle models), move the target (m, root
         frame); return the updated plan from t_now on."""
         t0 = time.perf_counter()
+        self._verify_time = 0.0
         p = self.problem
         ctx = p.context
         times = ctx.times
@@ -183,11 +186,20 @@ class Replanner:
             X_prev = X_new
         self.X = X_prev
         traj = self._remaining(t_now)
-        check = p.world.check(traj.t, traj.q, start=traj.q[0])
+        check = self._check(traj)
         if not check.success and add_obstacles and self.detours:
             traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
-        elapsed = time.perf_counter() - t0
-        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations)
+        verify = self._verify_time
+        elapsed = time.perf_counter() - t0 - verify
+        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+
+    def _check(self, traj: Trajectory) -> CheckReport:
+        """The exact check of a remaining trajectory; its time is kept apart from the
+        update's (as a plan's solve_time_s leaves out its verification)."""
+        t0 = time.perf_counter()
+        check = self.problem.world.check(traj.t, traj.q, start=traj.q[0])
+        self._verify_time += time.perf_counter() - t0
+        return check
 
     def _iterate(self, n: int) -> tuple[np.ndarray, int]:
         X_prev, its = self._estimate(), 0
@@ -233,7 +245,7 @@ class Replanner:
             iterations += its + 1
             self.X = X
             traj_c = self._remaining(t_now)
-            check_c = p.world.check(traj_c.t, traj_c.q, start=traj_c.q[0])
+            check_c = self._check(traj_c)
             if check_c.success:
                 return traj_c, check_c, iterations
             traj, check = traj_c, check_c

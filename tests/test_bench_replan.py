@@ -23,22 +23,34 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
     def run_all():
         rows.clear()
         for scn in scenarios:
-            p = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                             spheres=seed_problem.spheres)
-            update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
+            row = {}
+            for detours in (0, 2):  # local updates only; with the guided detours (default)
+                p = TrajectoryProblem.from_scene(
+                    seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
+                )
+                update = Replanner(p, initial=seed_plan, detours=detours).update(
+                    scn.t_event, add_obstacles=[scn.box]
+                )
+                row[detours] = (update.update_time_s, update.success)
             ctx = seed_problem.context
             x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
             fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
-            rows.append((update.update_time_s, update.success, fresh.report["solve_time_s"], fresh.success))
+            rows.append((row, fresh.report["solve_time_s"], fresh.success))
 
     benchmark.pedantic(run_all, rounds=1, iterations=1)
-    upd, scratch = np.array([r[0] for r in rows]), np.array([r[2] for r in rows])
-    benchmark.extra_info.update(
-        scenarios=len(rows),
-        median_update_s=float(np.median(upd)),
-        median_scratch_s=float(np.median(scratch)),
-        speedup=float(np.median(scratch) / np.median(upd)), update_successes=int(sum(r[1] for r in rows)),
-        scratch_successes=int(sum(r[3] for r in rows)),
-    )
+    scratch = np.array([r[1] for r in rows])
+    info = {
+        "scenarios": len(rows),
+        "median_scratch_s": float(np.median(scratch)),
+        "scratch_successes": int(sum(r[2] for r in rows)),
+    }
+    for detours, tag in ((0, "local"), (2, "guided")):
+        upd = np.array([r[0][detours][0] for r in rows])
+        info |= {
+            f"median_update_{tag}_s": float(np.median(upd)),
+            f"speedup_{tag}": float(np.median(scratch) / np.median(upd)),
+            f"update_successes_{tag}": int(sum(r[0][detours][1] for r in rows)),
+        }
+    benchmark.extra_info.update(info)
     print(benchmark.extra_info)
     assert len(rows) == 20
