@@ -96,35 +96,40 @@ def _cylinder_sdf(x: np.ndarray, r: float, half_len: float) -> tuple[np.ndarray,
     return d, g
 
 
-class PrimitiveField:
-    """The union of primitives: minimum signed distance and the gradient of the closest."""
+class FieldUnion:
+    """The union of obstacle fields: minimum distance, gradient of the field attaining it."""
 
-    def __init__(self, primitives: list[Primitive]):
-        self.primitives = list(primitives)
-
-    def __len__(self) -> int:
-        return len(self.primitives)
+    def __init__(self, fields: list):
+        self.fields = [f for f in fields if f is not None]
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (M,) to the nearest primitive and its gradient (M, 3)."""
+        """Signed distance (M,) to the nearest obstacle of any field and its gradient (M, 3)."""
         points = np.asarray(points, float).reshape(-1, 3)
-        if not self.primitives:
+        if not self.fields:
             return np.full(len(points), np.inf), np.zeros_like(points)
-        ds, gs = zip(*(p.distance_and_gradient(points) for p in self.primitives))
+        ds, gs = zip(*(f.distance_and_gradient(points) for f in self.fields))
         D = np.stack(ds)
         k = D.argmin(axis=0)
         idx = np.arange(len(points))
         return D[k, idx], np.stack(gs)[k, idx]
 
     def distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (M,) to the nearest primitive."""
+        """Signed distance (M,) to the nearest obstacle of any field."""
         points = np.asarray(points, float).reshape(-1, 3)
-        if not self.primitives:
+        if not self.fields:
             return np.full(len(points), np.inf)
-        d = self.primitives[0].distance(points)
-        for prim in self.primitives[1:]:
-            d = np.minimum(d, prim.distance(points))
-        return d
+        return np.min([f.distance(points) for f in self.fields], axis=0)
+
+
+class PrimitiveField(FieldUnion):
+    """The union of primitives: minimum signed distance and the gradient of the closest."""
+
+    def __init__(self, primitives: list[Primitive]):
+        super().__init__(list(primitives))
+        self.primitives = self.fields
+
+    def __len__(self) -> int:
+        return len(self.primitives)
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Distance to the nearest primitive and its name, per point."""

@@ -5,7 +5,7 @@ at the nodes of a regular grid and interpolates trilinearly; its gradient is the
 derivative of that interpolant, so the obstacle factor's Jacobians stay consistent.
 `ConvexPolytope` is the half-space form of a convex hull: its value max_i(n_i.x + b_i) is
 the exact signed distance inside and a lower bound outside, which is what the exact check
-needs for pruning and penetration depth. `FieldUnion` is the minimum of several fields.
+needs for pruning and penetration depth.
 Frames: the robot's root frame; units metres.
 """
 
@@ -135,28 +135,3 @@ class ConvexPolytope:
     def distance(self, points: np.ndarray) -> np.ndarray:
         """max_i(n_i.x + b_i) (M,)."""
         return (np.asarray(points, float).reshape(-1, 3) @ self.normals.T + self.offsets).max(axis=1)
-
-
-class FieldUnion:
-    """The union of obstacle fields: minimum distance, gradient of the field attaining it."""
-
-    def __init__(self, fields: list):
-        self.fields = [f for f in fields if f is not None]
-
-    def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Signed distance (M,) to the nearest obstacle of any field and its gradient (M, 3)."""
-        points = np.asarray(points, float).reshape(-1, 3)
-        if not self.fields:
-            return np.full(len(points), np.inf), np.zeros_like(points)
-        ds, gs = zip(*(f.distance_and_gradient(points) for f in self.fields))
-        D = np.stack(ds)
-        k = D.argmin(axis=0)
-        idx = np.arange(len(points))
-        return D[k, idx], np.stack(gs)[k, idx]
-
-    def distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (M,) to the nearest obstacle of any field."""
-        points = np.asarray(points, float).reshape(-1, 3)
-        if not self.fields:
-            return np.full(len(points), np.inf)
-        return np.min([f.distance(points) for f in self.fields], axis=0)

@@ -236,15 +236,20 @@ class PerceptionSpec(_Strict):
         return self
 
 
-def load_weights(path: str | Path) -> dict[str, float]:
-    """Factor weights from a YAML file: `{weights: {family: value}}` or a plain mapping."""
+def read_yaml(path: str | Path, what: str):
+    """The parsed YAML of a file, or a PlannerInputError naming it (`what`: for the message)."""
     path = Path(path)
     if not path.is_file():
-        raise PlannerInputError("no such weights file", file=str(path))
+        raise PlannerInputError(f"no such {what} file", file=str(path))
     try:
-        raw = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise PlannerInputError(f"not valid YAML: {exc}", file=str(path)) from None
+
+
+def load_weights(path: str | Path) -> dict[str, float]:
+    """Factor weights from a YAML file: `{weights: {family: value}}` or a plain mapping."""
+    raw = read_yaml(path, "weights")
     raw = raw.get("weights", raw) if isinstance(raw, dict) else raw
     if not isinstance(raw, dict):
         raise PlannerInputError("weights must be a mapping family -> value", file=str(path), field="weights")
@@ -301,12 +306,7 @@ class Scene(_Strict):
     def load(cls, path: str | Path) -> Scene:
         """Read and validate a scene file; relative paths in it become relative to the file."""
         path = Path(path)
-        if not path.is_file():
-            raise PlannerInputError("no such scene file", file=str(path))
-        try:
-            raw = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise PlannerInputError(f"not valid YAML: {exc}", file=str(path)) from None
+        raw = read_yaml(path, "scene")
         if not isinstance(raw, dict):
             raise PlannerInputError("a scene must be a YAML mapping", file=str(path))
         return cls.from_dict(raw, source=path)

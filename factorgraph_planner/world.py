@@ -18,9 +18,9 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from factorgraph_planner.distance_field import Primitive, PrimitiveField
+from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.grid_field import ConvexPolytope, FieldUnion
+from factorgraph_planner.grid_field import ConvexPolytope
 from factorgraph_planner.kinematics import BatchedKinematics
 from factorgraph_planner.perceived import PerceivedModels
 from factorgraph_planner.robot import Robot
