@@ -96,12 +96,95 @@ def test_plan_with_demos(tmp_path):
     from .conftest import shared_data
 
     demos = shared_data("icub_reach_demos") / "top"
-    res = runner.invoke(app, ["plan", str(SCENES / "icub_heights_top.yaml"), "--out", str(tmp_path),
-                              "--demos", str(demos)])
+    res = runner.invoke(
+        app, ["plan", str(SCENES / "icub_heights_top.yaml"), "--out", str(tmp_path), "--demos", str(demos)]
+    )
     assert res.exit_code == 0, res.output
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["cost_by_family"]["demo_prior"] > 0 and report["demos"] == [str(demos)]
     assert report["initialization"] == "demo prior mean"
-    res = runner.invoke(app, ["plan", str(SCENES / "icub_heights_top.yaml"), "--out", str(tmp_path),
-                              "--demos", str(tmp_path / "nowhere")])
+    res = runner.invoke(
+        app,
+        [
+            "plan",
+            str(SCENES / "icub_heights_top.yaml"),
+            "--out",
+            str(tmp_path),
+            "--demos",
+            str(tmp_path / "nowhere"),
+        ],
+    )
     assert res.exit_code == 2 and "no such demonstration" in res.output
+
+
+def test_perceive_writes_the_cloud_the_scene_and_the_picture(tmp_path):
+    from PIL import Image
+
+    out = tmp_path / "perceive"
+    res = runner.invoke(app, ["perceive", str(SCENES / "icub_board_reach.yaml"), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    report = json.loads((out / "perception.json").read_text())
+    assert report["models"] == ["camera/table", "camera/object1"]
+    scene = yaml.safe_load((out / "perceived_scene.yaml").read_text())
+    assert scene["obstacles"][0]["type"] == "pointcloud" and scene["obstacles"][0]["file"] == "cloud.pcd"
+    assert len(scene["obstacles"][0]["camera_pose"]) == 6
+    picture = np.asarray(Image.open(out / "perceived.png").convert("L"), float)
+    assert picture.std() > 5  # not a blank image
+    # the written scene plans again from its files (the cloud is read back with its pose)
+    from factorgraph_planner.scene import Scene
+    from factorgraph_planner.world import World
+
+    perceived = Scene.load(out / "perceived_scene.yaml")
+    world = World(perceived, _robot())
+    assert [o.name for o in world.obstacles] == ["camera/table", "camera/object1"]
+
+
+def test_learn_writes_weights_a_scene_can_use(tmp_path):
+    from factorgraph_planner.scene import Scene
+
+    plan = tmp_path / "plan"
+    assert (
+        runner.invoke(app, ["plan", str(SCENES / "icub_heights_middle.yaml"), "--out", str(plan)]).exit_code
+        == 0
+    )
+    out = tmp_path / "weights.yaml"
+    res = runner.invoke(
+        app,
+        [
+            "learn",
+            "--demos",
+            str(plan / "trajectory.npz"),
+            "--scenes",
+            str(SCENES / "icub_heights_middle.yaml"),
+            "--out",
+            str(out),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    learned = yaml.safe_load(out.read_text())
+    assert learned["method"] == "kkt" and learned["weights"]["gp_prior"] == 1.0
+    raw = yaml.safe_load((SCENES / "icub_heights_middle.yaml").read_text()) | {"weights": str(out)}
+    scene = Scene.from_dict(raw, source=SCENES / "icub_heights_middle.yaml")
+    assert scene.family_weights() == learned["weights"]
+    bad = runner.invoke(
+        app,
+        [
+            "learn",
+            "--demos",
+            str(plan / "trajectory.npz"),
+            "--scenes",
+            "a.yaml",
+            "--scenes",
+            "b.yaml",
+            "--out",
+            str(out),
+        ],
+    )
+    assert bad.exit_code == 2 and "--scenes" in bad.output
+
+
+def _robot():
+    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.scene import Scene
+
+    return Robot.from_spec(Scene.load(SCENES / "icub_board_reach.yaml").robot)
