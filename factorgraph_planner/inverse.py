@@ -198,7 +198,7 @@ def check_demonstration(demo: Demonstration) -> str | None:
     p = demo.problem
     traj = p.dense(np.asarray(demo.X, float))
     check = p.world.check(traj.t, traj.q, start=traj.q[0])
-    hard = [r for r in check.reasons if not r.startswith("final position error")]
+    hard = [r for r in check.reasons if not r.startswith("final end-effector error")]
     return "; ".join(hard) or None
 
 
