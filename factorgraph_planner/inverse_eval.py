@@ -57,16 +57,30 @@ def synthetic_scenes(base: Scene, robot: Robot, n: int, seed: int) -> list[Scene
     return out
 
 
+CONVERGED_TOL = 1e-6  # relative cost decrease at which test plans count as converged
+
+
+def _hand_path(robot: Robot, p: TrajectoryProblem, X: np.ndarray, m: int = PHASES) -> np.ndarray:
+    """The end effector's path (m, 3) of support states X on the phase grid (root frame, m)."""
+    traj = p.dense(X)
+    hand = np.array([robot.frame_position(q) for q in traj.q])
+    return hand[np.round(np.linspace(0, len(hand) - 1, m)).astype(int)]
+
+
 def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30):
-    """(scene, problem, verified plan's support states refined toward stationarity) for every
-    scene whose plan under `weights` verifies."""
+    """(scene, problem, verified plan's support states refined toward stationarity, plan)
+    for every scene whose plan under `weights` verifies. polish = 0: converged by GTSAM's
+    LM to CONVERGED_TOL instead of the dense stationary-point refinement."""
     out = []
     for sc in scenes:
         p = TrajectoryProblem.from_scene(sc, weights=weights, robot=robot, spheres=spheres)
         result = p.solve()
         if not result.success:
             continue
-        X, _ = stationary_point(p, result.support_states, iterations=polish)
+        if polish:
+            X, _ = stationary_point(p, result.support_states, iterations=polish)
+        else:
+            X, _, _ = p.optimize(result.support_states, relative_tolerance=CONVERGED_TOL)
         if p.world.check(*_dense(p, X)).success:
             out.append((sc, p, X, result))
         else:
@@ -136,16 +150,19 @@ def synthetic_recovery(
         cosine = float(v @ v_true / (np.linalg.norm(v) * np.linalg.norm(v_true)))
         plan_w = learned_weights_for_planning(learned)
         rms, ratios, verified = [], [], 0
-        for sc, p_true, _, expert in test:
+        for sc, p_true, X_expert, expert in test:
             say(f"{method}: planning {sc.name}")
             p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot, spheres=spheres)
             # from the expert's own initialization: recovery is about the cost, not about
             # which basin the restarts (ranked by that cost) happen to try first
             X0 = dict(p.initial_candidates()).get(expert.report["initialization"])
             res = p.solve(initial=X0) if X0 is not None else p.solve()
-            verified += res.success
-            rms.append(path_rms(hand_path(robot, res), hand_path(robot, expert)))
-            ratios.append(p_true.total_cost(res.support_states) / p_true.total_cost(expert.support_states))
+            # both converged (the plans stop at a relative decrease of 1e-3)
+            X, _, _ = p.optimize(res.support_states, relative_tolerance=CONVERGED_TOL)
+            traj = p.dense(X)
+            verified += p.world.check(traj.t, traj.q).success
+            rms.append(path_rms(_hand_path(robot, p, X), _hand_path(robot, p_true, X_expert)))
+            ratios.append(p_true.total_cost(X) / p_true.total_cost(X_expert))
         rows.append(
             RecoveryRow(
                 method,

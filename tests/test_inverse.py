@@ -46,6 +46,7 @@ def test_synthetic_recovery_of_hidden_weights(middle):
     # BENCHMARKS.md (the issue stays open on them)
     assert kkt.rms_median_m <= 0.01
     assert np.median(kkt.cost_ratios) <= 1.05
+    assert sum(r <= 0.01 for r in kkt.rms_m) >= 8 and sum(c <= 1.05 for c in kkt.cost_ratios) >= 9
 
 
 def test_a_demonstration_through_an_obstacle_is_left_out_and_one_is_enough(middle, middle_problem):
