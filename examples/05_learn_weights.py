@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from factorgraph_planner import Scene, TrajectoryProblem
-from factorgraph_planner.inverse import Demonstration, learn_weights
+from factorgraph_planner.inverse import Demonstration, learn_weights, stationary_point
 from factorgraph_planner.inverse_eval import TRUE_WEIGHTS, synthetic_scenes
 
 scene = Scene.load(Path(__file__).resolve().parents[1] / "scenes" / "icub_heights_middle.yaml")
@@ -16,7 +16,8 @@ robot, spheres = problem.robot, problem.spheres
 demos = []
 for sc in synthetic_scenes(scene, robot, 2, seed=1):  # target moved, a box beside the path
     expert = TrajectoryProblem.from_scene(sc, weights=TRUE_WEIGHTS, robot=robot, spheres=spheres)
-    demos.append(Demonstration(expert, expert.solve().support_states, sc.name))
+    X, _ = stationary_point(expert, expert.solve().support_states)  # optimal, as KKT assumes
+    demos.append(Demonstration(expert, X, sc.name))
 
 learned = learn_weights(demos, method="kkt")  # inverse KKT; method="maxent" for max. entropy
 for name, value in learned.weights.items():
