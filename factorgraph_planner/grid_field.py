@@ -1,8 +1,9 @@
 """Distance fields for perceived obstacles: a voxel-grid SDF and convex polytopes.
 
-`GridSDF` samples the exact signed distance to triangle meshes (Open3D's RaycastingScene)
-at the nodes of a regular grid and interpolates trilinearly; its gradient is the exact
-derivative of that interpolant, so the obstacle factor's Jacobians stay consistent.
+`GridSDF` samples the exact signed distance to convex triangle meshes (distance from
+Open3D's RaycastingScene, sign from the half-spaces) at the nodes of a regular grid and
+interpolates trilinearly; its gradient is the exact derivative of that interpolant, so the
+obstacle factor's Jacobians stay consistent.
 `ConvexPolytope` is the half-space form of a convex hull: its value max_i(n_i.x + b_i) is
 the exact signed distance inside and a lower bound outside, which is what the exact check
 needs for pruning and penetration depth.
@@ -33,7 +34,8 @@ class GridSDF:
     def from_meshes(
         meshes: list[trimesh.Trimesh], lower: np.ndarray, upper: np.ndarray, spacing: float = 0.01
     ) -> GridSDF:
-        """Sample the signed distance to the union of closed `meshes` on the box [lower, upper]."""
+        """Sample the signed distance to the union of convex closed `meshes` (hulls, boxes)
+        on the box [lower, upper]."""
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         if not meshes:
             raise ValueError("no meshes to build a distance field from")
@@ -47,7 +49,11 @@ class GridSDF:
                 o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
                 o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
             )
-            d = scene.compute_signed_distance(o3d.core.Tensor(nodes.astype(np.float32))).numpy()
+            # unsigned distance from Open3D, the sign from the half-spaces: exact for convex
+            # meshes (the ray-parity sign of compute_signed_distance flips now and then
+            # where a ray grazes an edge)
+            d = scene.compute_distance(o3d.core.Tensor(nodes.astype(np.float32))).numpy().astype(float)
+            d = np.where(ConvexPolytope.from_mesh("", mesh).distance(nodes) < 0, -d, d)
             values = np.minimum(values, d.astype(float))
         return GridSDF(lower, float(spacing), values.reshape(shape))
 

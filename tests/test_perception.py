@@ -25,6 +25,12 @@ def test_grid_sdf_is_close_to_the_exact_box_distance_and_its_gradient_is_exact()
     h = 1e-6
     numeric = np.stack([(sdf.distance(X + h * e) - sdf.distance(X - h * e)) / (2 * h) for e in np.eye(3)], 1)
     assert np.abs(numeric - g).max() < 1e-5
+    # every node's sign is right (the ray-parity sign of Open3D's signed distance is not)
+    shape = np.array(sdf.values.shape)
+    nodes = sdf.origin + sdf.spacing * np.stack(np.indices(shape), -1).reshape(-1, 3)
+    truth = exact.distance(nodes)
+    clear = np.abs(truth) > 1e-6
+    assert np.all(np.sign(sdf.values.reshape(-1)[clear]) == np.sign(truth[clear]))
     # beyond the grid the value keeps growing (a lower bound of the true distance)
     far = np.array([[1.0, 0.0, 0.0]])
     assert 0.5 < sdf.distance(far)[0] <= exact.distance(far)[0] + 1e-6  # float32 node values
