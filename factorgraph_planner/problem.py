@@ -340,21 +340,11 @@ class TrajectoryProblem:
         is a heuristic and the plan is verified anyway)."""
         q_goal, _ = self.goal_configuration()
         T = self.scene.planning.duration
-        hand0 = self.robot.frame_position(self.q_start)
-        mid = 0.5 * (hand0 + self.target)
-        r, kin = self.robot, self.kinematics
-        vias = mid + _VIA_OFFSETS
-        q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, self.q_start, r.lower, r.upper,
-                                           iterations=60)
-        q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
-                                           r.lower, r.upper, iterations=100)
         cands = [("straight line", self.straight_line(q_goal))]
-        for v, qv, qe in zip(vias, q_via, q_end):
+        for v, qv, qe in zip(*self._via_configurations(self.q_start)):
             X = self.states_from_waypoints(np.array([0.0, T / 2, T]), np.stack([self.q_start, qv, qe]))
             cands.append((f"via {np.round(v, 3).tolist()}", X))
-        ranking = [f for f in self.families if f.name != "self_collision"]
-        costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in cands]
-        ordered = [cands[i] for i in np.argsort(costs, kind="stable")]
+        ordered = self._cheapest_first(cands)
         X_demo = self.demo_prior_initialization()
         return ([("demo prior mean", X_demo)] if X_demo is not None else []) + ordered
 
@@ -365,17 +355,12 @@ class TrajectoryProblem:
         with the support states after k replaced by each detour (piecewise linear in joints
         through the via point's IK), cheapest first under every family but self-collision.
         The replanner's way out when a new obstacle sits on the current plan."""
-        r, kin = self.robot, self.kinematics
         times, T = self.context.times, self.context.times[-1]
-        n = r.nq
-        vias = 0.5 * (r.frame_position(q_from) + self.target) + _VIA_OFFSETS
-        q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, q_from, r.lower, r.upper, iterations=60)
-        q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
-                                           r.lower, r.upper, iterations=100)
+        n = self.robot.nq
         later = times[k + 1 :]
         t_way = np.array([t_from, 0.5 * (t_from + T), T])
         out = []
-        for v, qv, qe in zip(vias, q_via, q_end):
+        for v, qv, qe in zip(*self._via_configurations(q_from)):
             q_way = np.stack([q_from, qv, qe])
             q = np.stack([np.interp(later, t_way, q_way[:, j]) for j in range(n)], axis=1)
             slope = np.diff(q_way, axis=0) / np.diff(t_way)[:, None]
@@ -384,9 +369,24 @@ class TrajectoryProblem:
             X = X_base.copy()
             X[k + 1 :] = np.hstack([q, qd])
             out.append((f"detour via {np.round(v, 3).tolist()}", X))
+        return self._cheapest_first(out)
+
+    def _via_configurations(self, q_from: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Via points (V, 3) around the midpoint of the hand at q_from and the target, their
+        IK from q_from and the IK of the target from each (one batched solve each)."""
+        r, kin = self.robot, self.kinematics
+        vias = 0.5 * (r.frame_position(q_from) + self.target) + _VIA_OFFSETS
+        q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, q_from, r.lower, r.upper, iterations=60)
+        q_end, _ = solve_position_ik_batch(kin, r.end_effector, np.tile(self.target, (len(vias), 1)), q_via,
+                                           r.lower, r.upper, iterations=100)
+        return vias, q_via, q_end
+
+    def _cheapest_first(self, cands: list[tuple[str, np.ndarray]]) -> list[tuple[str, np.ndarray]]:
+        """Candidates ordered by their cost under every family but self-collision (the
+        expensive one; a heuristic, the plan is verified anyway)."""
         ranking = [f for f in self.families if f.name != "self_collision"]
-        costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in out]
-        return [out[i] for i in np.argsort(costs, kind="stable")]
+        costs = [sum(f.weighted_cost(X) for f in ranking) for _, X in cands]
+        return [cands[i] for i in np.argsort(costs, kind="stable")]
 
     # --- inference -----------------------------------------------------------------------
     def optimize(
