@@ -21,15 +21,17 @@ from factorgraph_planner.imitation import align, resample
 from factorgraph_planner.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import Scene
+from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import World
 
 PHASES = 100
 
 
-def hand_path(robot: Robot, result: PlanResult, m: int = PHASES) -> np.ndarray:
-    """The plan's end-effector path (m, 3) on the phase grid (root frame, m)."""
-    hand = np.array([robot.frame_position(q) for q in result.trajectory.q])
-    return resample(Demonstration(result.trajectory.t, hand), m)
+def hand_path(robot: Robot, plan: PlanResult | Trajectory, m: int = PHASES) -> np.ndarray:
+    """The end-effector path (m, 3) of a plan or a trajectory on the phase grid (root frame, m)."""
+    traj = plan.trajectory if isinstance(plan, PlanResult) else plan
+    hand = np.array([robot.frame_position(q) for q in traj.q])
+    return resample(Demonstration(traj.t, hand), m)
 
 
 def path_rms(a: np.ndarray, b: np.ndarray) -> float:

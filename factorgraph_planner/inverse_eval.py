@@ -60,13 +60,6 @@ def synthetic_scenes(base: Scene, robot: Robot, n: int, seed: int) -> list[Scene
 CONVERGED_TOL = 1e-6  # relative cost decrease at which test plans count as converged
 
 
-def _hand_path(robot: Robot, p: TrajectoryProblem, X: np.ndarray, m: int = PHASES) -> np.ndarray:
-    """The end effector's path (m, 3) of support states X on the phase grid (root frame, m)."""
-    traj = p.dense(X)
-    hand = np.array([robot.frame_position(q) for q in traj.q])
-    return hand[np.round(np.linspace(0, len(hand) - 1, m)).astype(int)]
-
-
 def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30):
     """(scene, problem, verified plan's support states refined toward stationarity, plan)
     for every scene whose plan under `weights` verifies. polish = 0: converged by GTSAM's
@@ -81,16 +74,12 @@ def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, s
             X, _ = stationary_point(p, result.support_states, iterations=polish)
         else:
             X, _, _ = p.optimize(result.support_states, relative_tolerance=CONVERGED_TOL)
-        if p.world.check(*_dense(p, X)).success:
+        traj = p.dense(X)
+        if p.world.check(traj.t, traj.q).success:
             out.append((sc, p, X, result))
         else:
             out.append((sc, p, result.support_states, result))
     return out
-
-
-def _dense(p: TrajectoryProblem, X: np.ndarray):
-    traj = p.dense(X)
-    return traj.t, traj.q
 
 
 def learned_weights_for_planning(learned: LearnedWeights) -> dict[str, float]:
@@ -106,9 +95,6 @@ class RecoveryRow:
     method: str
     weights: dict
     cosine: float
-    rms_median_m: float
-    rms_max_m: float
-    cost_ratio_max: float
     rms_m: list
     cost_ratios: list
     test_scenes: int
@@ -117,9 +103,28 @@ class RecoveryRow:
     excluded: dict
     undetermined: dict
 
+    @property
+    def rms_median_m(self) -> float:
+        """Median hand-path RMS to the expert over the test scenes (m)."""
+        return float(np.median(self.rms_m))
+
+    @property
+    def rms_max_m(self) -> float:
+        """Worst hand-path RMS to the expert (m)."""
+        return float(np.max(self.rms_m))
+
+    @property
+    def cost_ratio_max(self) -> float:
+        """Worst cost ratio to the expert under the true weights."""
+        return float(np.max(self.cost_ratios))
+
     def as_dict(self) -> dict:
-        """JSON-ready dict."""
-        return asdict(self)
+        """JSON-ready dict, with the median and worst figures."""
+        return asdict(self) | {
+            "rms_median_m": self.rms_median_m,
+            "rms_max_m": self.rms_max_m,
+            "cost_ratio_max": self.cost_ratio_max,
+        }
 
 
 def synthetic_recovery(
@@ -161,16 +166,13 @@ def synthetic_recovery(
             X, _, _ = p.optimize(res.support_states, relative_tolerance=CONVERGED_TOL)
             traj = p.dense(X)
             verified += p.world.check(traj.t, traj.q).success
-            rms.append(path_rms(_hand_path(robot, p, X), _hand_path(robot, p_true, X_expert)))
+            rms.append(path_rms(hand_path(robot, traj), hand_path(robot, p_true.dense(X_expert))))
             ratios.append(p_true.total_cost(X) / p_true.total_cost(X_expert))
         rows.append(
             RecoveryRow(
                 method,
                 learned.weights,
                 cosine,
-                float(np.median(rms)),
-                float(np.max(rms)),
-                float(np.max(ratios)),
                 [float(v) for v in rms],
                 [float(v) for v in ratios],
                 len(test),
