@@ -7,6 +7,13 @@
   is y(z) = Psi(z) w with normalized Gaussian basis functions; the weights w of the
   demonstrations are Gaussian, N(mu_w, Sigma_w). It gives the mean and covariance of the
   hand position at any phase, and conditions on a new start or target (root frame, m).
+- `ReachPrimitive`: a ProMP learned in a reach frame. Each demonstration is first brought,
+  by the similarity (minimal rotation and uniform scale) that maps its start to the origin
+  and its start-to-end vector onto the demonstrations' mean one, into a common frame; a new
+  reach maps the primitive back by the similarity onto its own start and target. People's
+  paths differ mostly by where they start and end; Gaussian conditioning of a ProMP fitted
+  on absolute positions moves the path only as far as the few demonstrations' covariance
+  allows, while the reach frame carries their shape to any start and target.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from dtaidistance import dtw_ndim
+from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.demos import Demonstration
 
@@ -109,3 +117,54 @@ class ProMP:
     def for_reach(self, start: np.ndarray, target: np.ndarray, std: float = 1e-3) -> ProMP:
         """Conditioned on a new start (phase 0) and target (phase 1)."""
         return self.condition(0.0, start, std).condition(1.0, target, std)
+
+    def transformed(self, M: np.ndarray, t: np.ndarray) -> ProMP:
+        """The ProMP of the paths y' = M y + t (M 3x3 a similarity, t in m). The basis is a
+        partition of unity, so the offset is exact: it is added to every weight of its axis."""
+        B = self.n_basis
+        K = np.kron(np.asarray(M, float), np.eye(B))
+        mean = K @ self.mean_w + np.kron(np.asarray(t, float), np.ones(B))
+        scale = float(np.cbrt(abs(np.linalg.det(M))))
+        return ProMP(mean, K @ self.cov_w @ K.T, B, self.noise * scale)
+
+
+def reach_similarity(
+    a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(M, t) with x -> M x + t mapping a0 to b0 and a1 to b1: the minimal rotation of the
+    vector a1 - a0 onto b1 - b0 times the ratio of their lengths (any frame, m)."""
+    a = np.asarray(a1, float) - np.asarray(a0, float)
+    b = np.asarray(b1, float) - np.asarray(b0, float)
+    la, lb = np.linalg.norm(a), np.linalg.norm(b)
+    if la < 1e-6 or lb < 1e-6:
+        raise ValueError(f"a reach of length {min(la, lb) * 100:.2g} cm has no direction to map a path onto")
+    rot = Rotation.align_vectors(b[None] / lb, a[None] / la)[0].as_matrix()
+    M = (lb / la) * rot
+    return M, np.asarray(b0, float) - M @ np.asarray(a0, float)
+
+
+@dataclass
+class ReachPrimitive:
+    """A ProMP over hand paths expressed in a common reach frame: each path starts at the
+    origin and ends at `reach` (m; the demonstrations' mean start-to-end vector, so the
+    frame keeps the root frame's orientation up to a small rotation)."""
+
+    promp: ProMP
+    reach: np.ndarray  # (3,) m
+
+    @classmethod
+    def fit(cls, paths: np.ndarray, n_basis: int = 12, **fit_args) -> ReachPrimitive:
+        """Fit to aligned paths (D, m, 3) in the root frame (m)."""
+        paths = np.asarray(paths, float)
+        reach = (paths[:, -1] - paths[:, 0]).mean(axis=0)
+        canonical = []
+        for p in paths:
+            M, t = reach_similarity(p[0], p[-1], np.zeros(3), reach)
+            canonical.append(p @ M.T + t)
+        return cls(ProMP.fit(np.array(canonical), n_basis=n_basis, **fit_args), reach)
+
+    def for_reach(self, start: np.ndarray, target: np.ndarray, std: float = 1e-3) -> ProMP:
+        """The ProMP (root frame) for a reach from `start` to `target` (m): the primitive
+        mapped onto them, then conditioned on both (within `std` m)."""
+        M, t = reach_similarity(np.zeros(3), self.reach, start, target)
+        return self.promp.transformed(M, t).for_reach(start, target, std)

@@ -4,7 +4,8 @@
   learned from the other subjects; the planner, with and without it, reaches from that
   subject's mean start to its mean target; the RMS distance (m) of the planned hand path
   to the subject's mean path (both on the phase grid, DTW-aligned demonstrations) is
-  reported.
+  reported, with the RMS of the prior's own mean path: how close imitating the other
+  subjects could bring any plan.
 - `generalization`: the prior learned on some heights, conditioned on another's target.
 """
 
@@ -59,6 +60,7 @@ class LosoRow:
     subject: str
     rms_without_prior: float
     rms_with_prior: float
+    rms_prior_mean: float  # the prior's mean hand path (before planning) to the subject's
     success_without: bool
     success_with: bool
     final_error_with_m: float
@@ -74,12 +76,14 @@ class LosoRow:
 
 
 def plan_pair(scene: Scene, robot: Robot, train: list[Demonstration], weight: float = 1.0):
-    """(without prior, with prior) plan results on `scene`."""
+    """(without prior, with prior) plan results on `scene`, and the prior's mean hand path
+    (PHASES, 3) (root frame, m)."""
     world = World(scene, robot)
     plain = TrajectoryProblem.from_scene(scene, robot=robot, world=world).solve()
     problem = TrajectoryProblem.from_scene(scene, robot=robot, world=world)
     problem.add_demo_prior(train, weight=weight)
-    return plain, problem.solve()
+    prior_mean, _ = problem.demo_promp.distribution(np.linspace(0.0, 1.0, PHASES))
+    return plain, problem.solve(), prior_mean
 
 
 def leave_one_subject_out(
@@ -97,13 +101,14 @@ def leave_one_subject_out(
             train = [d for d in demos if d.subject != subject]
             ref = align([d for d in demos if d.subject == subject], PHASES).mean(axis=0)
             sc = scene_between(scene, robot, ref[0], ref[-1])
-            plain, prior = plan_pair(sc, robot, train, weight)
+            plain, prior, prior_mean = plan_pair(sc, robot, train, weight)
             rows.append(
                 LosoRow(
                     height,
                     subject,
                     path_rms(hand_path(robot, plain), ref),
                     path_rms(hand_path(robot, prior), ref),
+                    path_rms(prior_mean, ref),
                     plain.success,
                     prior.success,
                     prior.report["final_position_error_m"],

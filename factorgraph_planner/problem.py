@@ -251,16 +251,17 @@ class TrajectoryProblem:
 
     def add_demo_prior(self, demos, weight: float | None = None, n_basis: int = 12, std: float = 1e-3):
         """Add the task-space demo prior learned from `demos` (Demonstrations): DTW-aligned,
-        a ProMP fitted, conditioned on this problem's start hand position and target
-        (within `std` m), its mean and covariance at each support state's phase. The
+        a ProMP fitted in the reach frame (`imitation.ReachPrimitive`), mapped onto this
+        problem's start hand position and target and conditioned on them (within `std` m),
+        its mean and covariance at each support state's phase. The
         weight defaults to the scene's `demo_prior` weight (1 when it sets none)."""
         weight = self.demo_prior_weight if weight is None else weight
-        from factorgraph_planner.imitation import ProMP, align
+        from factorgraph_planner.imitation import ReachPrimitive, align
         from factors import TaskSpaceDemoPrior
 
         if not demos:
             raise PlannerInputError("no demonstrations given for the demo prior", field="demos")
-        promp = ProMP.fit(align(list(demos), 100), n_basis=n_basis)
+        promp = ReachPrimitive.fit(align(list(demos), 100), n_basis=n_basis)
         hand0 = self.robot.frame_position(self.q_start)
         self.demo_promp = promp.for_reach(hand0, self.target, std)
         means, covs = self.demo_promp.distribution(self.context.times / self.context.times[-1])

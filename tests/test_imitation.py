@@ -7,7 +7,7 @@ import pytest
 
 from factorgraph_planner.demos import Demonstration, load_demos, load_haptic_record, load_user_demo
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.imitation import ProMP, align, resample
+from factorgraph_planner.imitation import ProMP, ReachPrimitive, align, reach_similarity, resample
 
 from .conftest import shared_data
 
@@ -75,6 +75,53 @@ def test_promp_conditioning_passes_through_new_start_and_target():
     assert np.trace(c[1]) < np.trace(pm.distribution(np.array([1.0]))[1][0])
 
 
+def _bump_path(start: np.ndarray, end: np.ndarray, m: int = 60, height: float = 0.3) -> np.ndarray:
+    """A path from start to end bulging by `height` x its length along the axis most
+    orthogonal to the reach (what a similarity maps onto another reach's bulge)."""
+    z = np.linspace(0, 1, m)[:, None]
+    d = end - start
+    side = np.cross(d, [0.0, 0.0, 1.0])
+    side = side / np.linalg.norm(side)
+    return start + z * d + height * np.linalg.norm(d) * np.sin(np.pi * z) * side
+
+
+def test_reach_primitive_carries_the_demonstrated_shape_to_a_new_reach():
+    rng = np.random.default_rng(3)
+    paths = []
+    for _ in range(6):  # the same shape between different starts and ends (level reaches)
+        a = rng.normal(scale=0.03, size=3)
+        b = a + np.array([0.25, 0.05, 0.0]) + rng.normal(scale=0.03, size=3) * [1, 1, 0]
+        paths.append(_bump_path(a, b))
+    prim = ReachPrimitive.fit(np.array(paths), n_basis=12)
+    start, target = np.array([0.1, -0.2, 0.05]), np.array([0.3, 0.1, 0.05])  # longer, turned 45 deg
+    mean, cov = prim.for_reach(start, target).distribution(np.linspace(0, 1, 60))
+    expected = _bump_path(start, target)
+    assert np.allclose(mean[0], start, atol=1e-3) and np.allclose(mean[-1], target, atol=1e-3)
+    error = np.sqrt(np.mean(np.sum((mean - expected) ** 2, axis=1)))
+    assert error < 0.004
+    # conditioning on absolute positions cannot carry the bulge that far with this data
+    old_promp = ProMP.fit(np.array(paths), n_basis=12).for_reach(start, target)
+    old = old_promp.distribution(np.linspace(0, 1, 60))[0]
+    assert np.sqrt(np.mean(np.sum((old - expected) ** 2, axis=1))) > 3 * error
+    assert np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def test_reach_similarity_and_transformed_promp():
+    a0, a1 = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.0, 0.0])
+    b0, b1 = np.array([0.1, 0.1, 0.0]), np.array([0.1, 0.1, 0.4])
+    M, t = reach_similarity(a0, a1, b0, b1)
+    assert np.allclose(M @ a0 + t, b0) and np.allclose(M @ a1 + t, b1)
+    assert np.allclose(M.T @ M, 4.0 * np.eye(3))  # a rotation times the length ratio 2
+    pm = ProMP.fit(align([_synthetic(0.0, 1.0), _synthetic(0.2, 1.0)], 60), n_basis=10)
+    z = np.linspace(0, 1, 7)
+    m0, c0 = pm.distribution(z)
+    m1, c1 = pm.transformed(M, t).distribution(z)
+    assert np.allclose(m1, m0 @ M.T + t, atol=1e-9)
+    assert np.allclose(c1, M @ c0 @ M.T, atol=1e-9)
+    with pytest.raises(ValueError, match="no direction"):
+        reach_similarity(a0, a0, b0, b1)
+
+
 def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
     from factors import TaskSpaceDemoPrior, TrajectoryContext, numerical_jacobian
 
@@ -114,20 +161,23 @@ def test_leave_one_subject_out_prior_brings_plans_closer_to_people(loso_rows):
     assert len(loso_rows) == 9  # 3 heights x 3 subjects
     for row in loso_rows:
         print(f"{row.height:6s} {row.subject:8s} without {row.rms_without_prior * 100:5.2f} cm  "
-              f"with {row.rms_with_prior * 100:5.2f} cm  ({row.reduction:+.0%})")
+              f"with {row.rms_with_prior * 100:5.2f} cm  ({row.reduction:+.0%})  "
+              f"prior mean {row.rms_prior_mean * 100:5.2f} cm")
         assert row.success_with and row.success_without
         assert row.final_error_with_m <= 0.01
-    # The issue's bars (30 % lower in every row, at most 1.5 cm) are not met: since the
-    # self-collision spheres became finer (0.035 m) the plain planner itself comes within
-    # 1.7-4.5 cm of the people in 7 rows of 9, and a prior learned from two other people is
-    # 1-7 cm from the third one's path (BENCHMARKS.md). What holds, and is pinned here: the
-    # prior removes the large deviations (the plain planner's 8-10 cm at the top target) and
-    # brings the plans closer on average.
-    with_prior = np.array([r.rms_with_prior for r in loso_rows])
-    without = np.array([r.rms_without_prior for r in loso_rows])
-    assert with_prior.mean() < 0.8 * without.mean()
-    assert with_prior.max() < 0.75 * without.max()
-    assert sum(r.reduction >= 0.30 for r in loso_rows) >= 3
+        # the planner follows the prior: its hand path is no more than 1 cm further from
+        # the person than the prior's own mean path
+        assert row.rms_with_prior <= row.rms_prior_mean + 0.01
+    # The issue's bar (30 % lower than without the prior in every row) holds in 6 of 9
+    # rows. Where it does not, the other two subjects' demonstrations themselves are too far
+    # from the held-out one: the prior's mean path (what a plan following the prior exactly
+    # would give) is not 30 % below the plain planner either (middle/oriane, middle/rituraj,
+    # top/oriane: BENCHMARKS.md). That is the data's limit, and it is what this pins.
+    met = [r for r in loso_rows if r.reduction >= 0.30]
+    assert len(met) >= 6
+    for r in loso_rows:
+        if r not in met:
+            assert r.rms_prior_mean > 0.7 * r.rms_without_prior, (r.height, r.subject)
 
 
 def test_prior_generalizes_to_a_new_target_height():
