@@ -2,7 +2,9 @@
 
 Reads the haptic-stylus demonstrations of the middle target from $FGP_DATA_DIR (default
 ../shared/data), plans the reach with and without the prior, and prints how far each
-planned hand path is from the people's mean path.
+planned hand path is from the people's mean path. Then a ball of 2 cm radius is put across
+the people's mean path to the top target: the plan goes around it and comes back, and
+out/examples/04_imitation/detour.png shows the paths.
 """
 
 import sys
@@ -34,3 +36,22 @@ rms_without = path_rms(hand_path(plain.robot, without), people)
 rms_with = path_rms(hand_path(plain.robot, result), people)
 print(f"distance of the hand path to the people's mean: without prior {rms_without * 100:.1f} cm,")
 print(f"with prior {rms_with * 100:.1f} cm")
+
+# a ball across the people's path: the plan goes around it and comes back to the path
+from factorgraph_planner.figures import save_hand_paths_plot  # noqa: E402
+from factorgraph_planner.imitation_eval import obstacle_across_path  # noqa: E402
+from factorgraph_planner.paths import REPO_ROOT  # noqa: E402
+
+detour = obstacle_across_path(data_dir(), REPO_ROOT / "scenes")
+out = REPO_ROOT / "out" / "examples" / "04_imitation"
+out.mkdir(parents=True, exist_ok=True)
+picture = save_hand_paths_plot(
+    out / "detour.png",
+    {"prior mean": detour.prior_mean, "plan, no ball": detour.free_hand,
+     "plan around the ball": detour.plan_hand},
+    [(detour.ball_centre, detour.ball_radius)],
+    title="demo prior (top target) with a ball of 2 cm radius across the mean path",
+)
+print(f"ball across the path: success {detour.success} | departs up to {detour.deviation.max() * 100:.1f} cm,"
+      f" within {detour.deviation_from_free(0.7, 1.0) * 100:.1f} cm of the plan without the ball after 70 %"
+      f" of the reach; picture: {picture}")

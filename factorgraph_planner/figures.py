@@ -121,3 +121,32 @@ def save_perception_plot(path: Path, perception, title: str | None = None, max_p
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def save_hand_paths_plot(
+    path: Path,
+    paths: dict[str, np.ndarray],
+    balls: list[tuple[np.ndarray, float]] = (),
+    title: str | None = None,
+) -> Path:
+    """Hand paths (each (m, 3), root frame, m) seen from above (x-y) and from the side
+    (x-z), with spherical obstacles (centre, radius) drawn as circles."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    for ax, (i, j, names) in zip(axes, [(0, 1, "xy"), (0, 2, "xz")]):
+        for k, (label, p) in enumerate(paths.items()):
+            ax.plot(p[:, i], p[:, j], color=f"C{k}", label=label)
+            ax.plot(p[0, i], p[0, j], "o", color=f"C{k}", ms=4)
+            ax.plot(p[-1, i], p[-1, j], "*", color=f"C{k}", ms=8)
+        for centre, radius in balls:
+            ax.add_patch(plt.Circle((centre[i], centre[j]), radius, color="0.4", alpha=0.5))
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel(f"{names[0]} (m)")
+        ax.set_ylabel(f"{names[1]} (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

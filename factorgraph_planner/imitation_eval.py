@@ -7,6 +7,8 @@
   reported, with the RMS of the prior's own mean path: how close imitating the other
   subjects could bring any plan.
 - `generalization`: the prior learned on some heights, conditioned on another's target.
+- `obstacle_across_path`: a ball centred on the prior's mean hand path; how far the plan
+  departs from that path, where it comes back to it, and its exact clearance.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from factorgraph_planner.ik import solve_position_ik
 from factorgraph_planner.imitation import align, resample
 from factorgraph_planner.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.robot import Robot
-from factorgraph_planner.scene import Scene
+from factorgraph_planner.scene import Scene, SphereObstacle
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import World
 
@@ -140,3 +142,94 @@ def generalization(
         "rms_to_test_mean_m": path_rms(hand_path(robot, result), ref),
         "rms_of_test_demos_to_their_mean_m": float(np.mean([path_rms(p, ref) for p in test_paths])),
     }
+
+
+@dataclass
+class DetourReport:
+    """A plan with the demo prior around a ball centred on the prior's mean hand path."""
+
+    success: bool
+    reason: str | None
+    ball_centre: np.ndarray  # (3,) root frame, m
+    ball_radius: float  # m
+    ball_phase: float  # the phase of the mean path at the ball's centre (arc-length midpoint)
+    deviation: np.ndarray  # (PHASES,) m, plan hand path to the prior's mean, phase by phase
+    clearance: np.ndarray  # (steps,) m, exact clearance of each planned configuration
+    start_clearance: float  # m, of the scene's start configuration (fixed by the scene)
+    final_error_m: float
+    plan_hand: np.ndarray  # (PHASES, 3)
+    prior_mean: np.ndarray  # (PHASES, 3)
+    free_hand: np.ndarray  # (PHASES, 3) the plan with the prior and no ball
+    plan_q: np.ndarray  # (steps, n) rad, the plan around the ball
+    free_q: np.ndarray  # (steps, n) rad, the plan without it
+    world: World  # the scene with the ball (exact distances)
+
+    def deviation_from_free(self, lo: float, hi: float) -> float:
+        """Largest distance (m) of the hand from the plan without the ball over phases [lo, hi]."""
+        a, b = int(round(lo * (PHASES - 1))), int(round(hi * (PHASES - 1)))
+        return float(np.linalg.norm(self.plan_hand - self.free_hand, axis=1)[a:b + 1].max())
+
+    def shrunk_clearance(self, alpha: float) -> float:
+        """Exact clearance (m) of the detour shrunk toward the plan without the ball:
+        q_free + alpha (q_plan - q_free) at every step. If a detour shrunk a little is no
+        longer clear, the plan departs only about as far as it must."""
+        q = self.free_q + alpha * (self.plan_q - self.free_q)
+        return float(min(self.world.distance(x)[0] for x in q))
+
+
+def obstacle_across_path(
+    data_dir: Path, scenes_dir: Path, height: str = "top", radius: float = 0.02
+) -> DetourReport:
+    """The demo prior of all subjects at `height`; a ball of `radius` m centred on the
+    prior's mean hand path, at the phase (in the middle half of the path by arc length)
+    where it is farthest from both the start posture and the final posture of the plan
+    without the ball (exact distances), so neither end of the reach touches it; then the
+    plan with the prior and the ball."""
+    scene = Scene.load(scenes_dir / f"icub_heights_{height}.yaml")
+    robot = Robot.from_spec(scene.robot, scene.source)
+    demos = load_demos(Path(data_dir) / "icub_reach_demos" / height)
+    z = np.linspace(0.0, 1.0, PHASES)
+    free = TrajectoryProblem.from_scene(scene, robot=robot)
+    free.add_demo_prior(demos)
+    mean, _ = free.demo_promp.distribution(z)
+    free_plan = free.solve()
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(mean, axis=0), axis=1))])
+    arc = arc / arc[-1]
+    ends = free_plan.trajectory.q[[0, -1]]
+
+    def ball_at(k: int) -> SphereObstacle:
+        centre = tuple(float(v) for v in mean[k])
+        return SphereObstacle(type="sphere", name="ball", radius=radius, position=centre)
+
+    def scene_with(ball: SphereObstacle) -> Scene:
+        obstacles = list(scene.obstacles) + [ball]
+        return scene.model_copy(update={"obstacles": obstacles, "name": f"{scene.name}_ball"})
+
+    candidates = np.where((arc >= 0.25) & (arc <= 0.75))[0]
+    room = [min(free.world.with_scene(scene_with(ball_at(k))).distance(q)[0] for q in ends)
+            for k in candidates]
+    k = int(candidates[int(np.argmax(room))])
+    ball = ball_at(k)
+    sc = scene_with(ball)
+    problem = TrajectoryProblem.from_scene(sc, robot=robot)
+    problem.add_demo_prior(demos)
+    result = problem.solve()
+    plan_hand = hand_path(robot, result)
+    clearance = np.array([problem.world.distance(q)[0] for q in result.trajectory.q])
+    return DetourReport(
+        success=result.success,
+        reason=result.report["reason"],
+        ball_centre=mean[k].copy(),
+        ball_radius=radius,
+        ball_phase=float(z[k]),
+        deviation=np.linalg.norm(plan_hand - mean, axis=1),
+        clearance=clearance,
+        start_clearance=problem.world.start_clearance()[0],
+        final_error_m=result.report["final_position_error_m"],
+        plan_hand=plan_hand,
+        prior_mean=mean,
+        free_hand=hand_path(robot, free_plan),
+        plan_q=result.trajectory.q,
+        free_q=free_plan.trajectory.q,
+        world=problem.world,
+    )

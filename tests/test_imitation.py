@@ -203,3 +203,27 @@ def test_kinesthetic_demos_give_a_usable_prior():
     assert result.success, result.report["reason"]
     assert "demo_prior" in result.report["cost_by_family"]
     assert path_rms(hand_path(problem.robot, result), align(demos, 100).mean(axis=0)) < 0.02
+
+
+def test_plan_departs_from_the_demonstration_just_enough_around_a_ball_and_returns():
+    from factorgraph_planner.imitation_eval import obstacle_across_path
+    from factorgraph_planner.paths import REPO_ROOT
+
+    r = obstacle_across_path(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
+    clearance = 0.01  # the heights scenes' planning.clearance
+    print(f"ball r={r.ball_radius} m at phase {r.ball_phase:.2f}: success {r.success}, max departure "
+          f"{r.deviation.max() * 100:.1f} cm, closest approach {r.clearance.min() * 100:.1f} cm, "
+          f"from the plan without the ball: before 0.2 {r.deviation_from_free(0, 0.2) * 100:.2f} cm, "
+          f"after 0.7 {r.deviation_from_free(0.7, 1) * 100:.2f} cm; shrunk 30 % "
+          f"{r.shrunk_clearance(0.7) * 100:.2f} cm")
+    # the ball sits across the prior's mean path: following the mean would go through it
+    assert np.linalg.norm(r.prior_mean - r.ball_centre, axis=1).min() < r.ball_radius
+    assert r.success, r.reason  # the exact check: every step clear by >= 1 cm
+    assert r.final_error_m <= 0.01
+    assert r.clearance.min() >= clearance
+    # it leaves the prior's path only near the ball and comes back to it
+    assert r.deviation.max() > r.ball_radius
+    assert r.deviation_from_free(0.0, 0.2) <= 0.01
+    assert r.deviation_from_free(0.7, 1.0) <= 0.01
+    # just enough: the same detour shrunk by 30 % toward the plan without the ball is not clear
+    assert r.shrunk_clearance(0.7) < clearance
