@@ -60,14 +60,16 @@ def synthetic_scenes(base: Scene, robot: Robot, n: int, seed: int) -> list[Scene
 CONVERGED_TOL = 1e-6  # relative cost decrease at which test plans count as converged
 
 
-def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30):
+def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30,
+                 multi_start: bool = True):
     """(scene, problem, verified plan's support states refined toward stationarity, plan)
-    for every scene whose plan under `weights` verifies. polish = 0: converged by GTSAM's
-    LM to CONVERGED_TOL instead of the dense stationary-point refinement."""
+    for every scene whose plan under `weights` verifies: the cheapest verified plan from
+    all initializations (`multi_start`), or the first that verifies. polish = 0: converged
+    by GTSAM's LM to CONVERGED_TOL instead of the dense stationary-point refinement."""
     out = []
     for sc in scenes:
         p = TrajectoryProblem.from_scene(sc, weights=weights, robot=robot, spheres=spheres)
-        result = p.solve()
+        result = p.solve(all_attempts=multi_start)
         if not result.success:
             continue
         if polish:
@@ -134,17 +136,23 @@ def synthetic_recovery(
     methods=("kkt", "maxent"),
     true_weights: dict | None = None,
     progress=None,
+    multi_start: bool = True,
 ) -> list[RecoveryRow]:
     """Hidden weights -> expert plans on `n_train` scenes -> learned weights -> plans on
-    `n_test` new scenes compared with the experts' there."""
+    `n_test` new scenes compared with the experts' there. With `multi_start` the expert's
+    and the learned plans are both the cheapest verified plan (under their own weights)
+    from all the planner's initializations; without it the expert takes the first that
+    verifies and the learned plans start from the expert's initialization."""
     true_weights = true_weights or TRUE_WEIGHTS
     say = progress or (lambda _m: None)
     robot = Robot.from_spec(base.robot, base.source)
     spheres = TrajectoryProblem.from_scene(base, robot=robot).spheres
     say("expert plans on the training scenes")
-    train = expert_plans(synthetic_scenes(base, robot, n_train, seed=1), true_weights, robot, spheres)
+    train = expert_plans(synthetic_scenes(base, robot, n_train, seed=1), true_weights, robot, spheres,
+                         multi_start=multi_start)
     say("expert plans on the test scenes")
-    test = expert_plans(synthetic_scenes(base, robot, n_test, seed=2), true_weights, robot, spheres, polish=0)
+    test = expert_plans(synthetic_scenes(base, robot, n_test, seed=2), true_weights, robot, spheres, polish=0,
+                        multi_start=multi_start)
     demos = [Demonstration(p, X, sc.name) for sc, p, X, _ in train]
     rows = []
     v_true = np.array([true_weights[f] for f in true_weights])
@@ -158,10 +166,14 @@ def synthetic_recovery(
         for sc, p_true, X_expert, expert in test:
             say(f"{method}: planning {sc.name}")
             p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot, spheres=spheres)
-            # from the expert's own initialization: recovery is about the cost, not about
-            # which basin the restarts (ranked by that cost) happen to try first
-            X0 = dict(p.initial_candidates()).get(expert.report["initialization"])
-            res = p.solve(initial=X0) if X0 is not None else p.solve()
+            if multi_start:
+                # the planner's own search, as for the expert: every initialization, the
+                # cheapest verified plan under the learned weights
+                res = p.solve(all_attempts=True)
+            else:
+                # from the expert's own initialization (the basin the expert ended in)
+                X0 = dict(p.initial_candidates()).get(expert.report["initialization"])
+                res = p.solve(initial=X0) if X0 is not None else p.solve()
             # both converged (the plans stop at a relative decrease of 1e-3)
             X, _, _ = p.optimize(res.support_states, relative_tolerance=CONVERGED_TOL)
             traj = p.dense(X)

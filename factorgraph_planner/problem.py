@@ -440,10 +440,13 @@ class TrajectoryProblem:
         initial: np.ndarray | Trajectory | None = None,
         max_attempts: int = 4,
         progress: Callable[[str], None] | None = None,
+        all_attempts: bool = False,
     ) -> PlanResult:
         """Optimize, interpolate and verify. Tries initializations in order of their
-        sphere-model cost until one verifies (at most `max_attempts`); a given `initial`
-        (support states (K, 2n) or a Trajectory) is used alone."""
+        sphere-model cost until one verifies (at most `max_attempts`); with `all_attempts`
+        it tries all of them and keeps the cheapest verified plan (a multi-start search for
+        the best local optimum). A given `initial` (support states (K, 2n) or a
+        Trajectory) is used alone."""
         optimizer = optimizer or self.scene.planning.optimizer
         t0 = time.perf_counter()
         if initial is not None:
@@ -482,7 +485,7 @@ class TrajectoryProblem:
             cost = self.total_cost(X)
             if best is None or (check.success, -cost) > (best[2].success, -best[3]):
                 best = (X, traj, check, cost, label, attempt + 1)
-            if check.success:
+            if check.success and not all_attempts:
                 break
         X, traj, check, cost, label, attempt = best
         q = traj.q

@@ -42,11 +42,13 @@ def test_synthetic_recovery_of_hidden_weights(middle):
     kkt, maxent = rows["kkt"], rows["maxent"]
     assert kkt.cosine >= 0.95 and maxent.cosine >= 0.95
     assert kkt.test_verified == kkt.test_scenes == 10
-    # the bars (1 cm RMS, 5 % cost) hold for the median scene; the worst scenes are in
-    # BENCHMARKS.md (the issue stays open on them)
-    assert kkt.rms_median_m <= 0.01
-    assert np.median(kkt.cost_ratios) <= 1.05
-    assert sum(r <= 0.01 for r in kkt.rms_m) >= 8 and sum(c <= 1.05 for c in kkt.cost_ratios) >= 9
+    assert maxent.test_verified == maxent.test_scenes == 10
+    # experts and learned plans alike: the planner's cheapest verified plan over all its
+    # initializations. Max-ent's weights meet both bars (1 cm RMS, 5 % cost) on every test
+    # scene; inverse KKT's on 9 of 10 for the RMS (the tenth: 1.05 cm at 1.003 x the cost,
+    # another path of the same cost) and 10 of 10 for the cost (BENCHMARKS.md)
+    assert all(r <= 0.01 for r in maxent.rms_m) and all(c <= 1.05 for c in maxent.cost_ratios)
+    assert sum(r <= 0.01 for r in kkt.rms_m) >= 9 and all(c <= 1.05 for c in kkt.cost_ratios)
 
 
 def test_a_demonstration_through_an_obstacle_is_left_out_and_one_is_enough(middle, middle_problem):
@@ -100,8 +102,14 @@ def test_weights_learned_from_two_subjects_plan_closer_to_the_third():
     rows, learned = learn_from_subjects(data, SCENES)
     for r in rows:
         print(r.as_dict())
+    for subject, info in learned.items():
+        print("without", subject, {k: round(v, 3) for k, v in info["weights"].items()})
     assert len(rows) == 9 and len(learned) == 3
     default = np.array([r.rms_default_m for r in rows])
     fitted = np.array([r.rms_learned_m for r in rows])
     assert all(r.success_learned for r in rows)
     assert fitted.mean() < default.mean()
+    # each subject held out in turn: closer on average over that subject's three heights
+    for subject in sorted({r.subject for r in rows}):
+        mine = [r for r in rows if r.subject == subject]
+        assert np.mean([r.rms_learned_m for r in mine]) < np.mean([r.rms_default_m for r in mine]), subject

@@ -73,6 +73,15 @@ def test_initialization_from_a_given_trajectory(seed_problem, seed_plan):
         seed_problem.solve(initial=np.zeros((3, 20)))
 
 
+def test_all_attempts_keeps_the_cheapest_verified_plan(seed_problem, seed_plan):
+    best = seed_problem.solve(all_attempts=True)
+    assert best.success
+    # the first plan that verifies is among those tried, so the best cannot cost more
+    assert best.report["final_cost"] <= seed_plan.report["final_cost"] * (1 + 1e-9)
+    if seed_plan.report["attempts"] < 4:  # it went on searching after the first verified plan
+        assert best.report["iterations"] > seed_plan.report["iterations"]
+
+
 def test_dogleg_keeps_a_converged_plan(seed_problem, seed_plan):
     result = seed_problem.solve(optimizer="dogleg", initial=seed_plan.support_states)
     assert result.report["optimizer"] == "dogleg"
