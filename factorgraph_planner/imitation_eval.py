@@ -152,7 +152,7 @@ class DetourReport:
     reason: str | None
     ball_centre: np.ndarray  # (3,) root frame, m
     ball_radius: float  # m
-    ball_phase: float  # the phase of the mean path at the ball's centre (arc-length midpoint)
+    ball_phase: float  # the phase of the mean path at the ball's centre
     deviation: np.ndarray  # (PHASES,) m, plan hand path to the prior's mean, phase by phase
     clearance: np.ndarray  # (steps,) m, exact clearance of each planned configuration
     start_clearance: float  # m, of the scene's start configuration (fixed by the scene)

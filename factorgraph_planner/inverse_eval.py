@@ -63,8 +63,8 @@ CONVERGED_TOL = 1e-6  # relative cost decrease at which test plans count as conv
 def expert_plans(scenes: list[Scene], weights: dict[str, float], robot: Robot, spheres, polish: int = 30,
                  multi_start: bool = True):
     """(scene, problem, verified plan's support states refined toward stationarity, plan)
-    for every scene whose plan under `weights` verifies: the cheapest verified plan from
-    all initializations (`multi_start`), or the first that verifies. polish = 0: converged
+    for every scene whose plan under `weights` verifies: the cheapest verified plan of the
+    planner's attempts (`multi_start`), or the first that verifies. polish = 0: converged
     by GTSAM's LM to CONVERGED_TOL instead of the dense stationary-point refinement."""
     out = []
     for sc in scenes:
@@ -141,7 +141,7 @@ def synthetic_recovery(
     """Hidden weights -> expert plans on `n_train` scenes -> learned weights -> plans on
     `n_test` new scenes compared with the experts' there. With `multi_start` the expert's
     and the learned plans are both the cheapest verified plan (under their own weights)
-    from all the planner's initializations; without it the expert takes the first that
+    from the planner's attempts (`solve(all_attempts=True)`); without it the expert takes the first that
     verifies and the learned plans start from the expert's initialization."""
     true_weights = true_weights or TRUE_WEIGHTS
     say = progress or (lambda _m: None)
@@ -167,7 +167,7 @@ def synthetic_recovery(
             say(f"{method}: planning {sc.name}")
             p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot, spheres=spheres)
             if multi_start:
-                # the planner's own search, as for the expert: every initialization, the
+                # the planner's own search, as for the expert: every attempt, the
                 # cheapest verified plan under the learned weights
                 res = p.solve(all_attempts=True)
             else:
