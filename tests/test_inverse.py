@@ -43,8 +43,8 @@ def test_synthetic_recovery_of_hidden_weights(middle):
     assert kkt.cosine >= 0.95 and maxent.cosine >= 0.95
     assert kkt.test_verified == kkt.test_scenes == 10
     assert maxent.test_verified == maxent.test_scenes == 10
-    # experts and learned plans alike: the planner's cheapest verified plan over all its
-    # initializations. Max-ent's weights meet both bars (1 cm RMS, 5 % cost) on every test
+    # experts and learned plans alike: the planner's cheapest verified plan of its four
+    # attempts. Max-ent's weights meet both bars (1 cm RMS, 5 % cost) on every test
     # scene; inverse KKT's on 9 of 10 for the RMS (the tenth: 1.05 cm at 1.003 x the cost,
     # another path of the same cost) and 10 of 10 for the cost (BENCHMARKS.md)
     assert all(r <= 0.01 for r in maxent.rms_m) and all(c <= 1.05 for c in maxent.cost_ratios)
