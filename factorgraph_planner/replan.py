@@ -46,11 +46,13 @@ class Replanner:
     """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
-                 relinearize_threshold: float = 1e-3, max_iterations: int = 8, optimizer: str = "dogleg",
-                 anchor_sigma: float | None = 0.1, detours: int = 2, guide_sigma: float = 0.05):
+                 relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "dogleg",
+                 anchor_sigma: float | None = 0.03, detours: int = 2, guide_sigma: float = 0.05):
         """`detours`: how many via-point detours an update may try when a new obstacle
         blocks the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard they
-        pull the future states."""
+        pull the future states; `anchor_sigma` (rad, rad/s): the weak prior of every future
+        state toward the current plan (the damping of iSAM2's steps; 0.03 verified 13 of 20
+        local updates in 0.41 s against 10 in 0.69 s with 0.1, BENCHMARKS.md)."""
         self.problem = problem
         self.detours = detours
         self.guide_sigma = guide_sigma
