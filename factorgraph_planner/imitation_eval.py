@@ -153,9 +153,7 @@ class DetourReport:
     ball_centre: np.ndarray  # (3,) root frame, m
     ball_radius: float  # m
     ball_phase: float  # the phase of the mean path at the ball's centre
-    deviation: np.ndarray  # (PHASES,) m, plan hand path to the prior's mean, phase by phase
     clearance: np.ndarray  # (steps,) m, exact clearance of each planned configuration
-    start_clearance: float  # m, of the scene's start configuration (fixed by the scene)
     final_error_m: float
     plan_hand: np.ndarray  # (PHASES, 3)
     prior_mean: np.ndarray  # (PHASES, 3)
@@ -163,6 +161,11 @@ class DetourReport:
     plan_q: np.ndarray  # (steps, n) rad, the plan around the ball
     free_q: np.ndarray  # (steps, n) rad, the plan without it
     world: World  # the scene with the ball (exact distances)
+
+    @property
+    def deviation(self) -> np.ndarray:
+        """Distance (PHASES,) m of the plan's hand path from the prior's mean, phase by phase."""
+        return np.linalg.norm(self.plan_hand - self.prior_mean, axis=1)
 
     def deviation_from_free(self, lo: float, hi: float) -> float:
         """Largest distance (m) of the hand from the plan without the ball over phases [lo, hi]."""
@@ -222,9 +225,7 @@ def obstacle_across_path(
         ball_centre=mean[k].copy(),
         ball_radius=radius,
         ball_phase=float(z[k]),
-        deviation=np.linalg.norm(plan_hand - mean, axis=1),
         clearance=clearance,
-        start_clearance=problem.world.start_clearance()[0],
         final_error_m=result.report["final_position_error_m"],
         plan_hand=plan_hand,
         prior_mean=mean,

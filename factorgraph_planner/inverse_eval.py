@@ -141,8 +141,8 @@ def synthetic_recovery(
     """Hidden weights -> expert plans on `n_train` scenes -> learned weights -> plans on
     `n_test` new scenes compared with the experts' there. With `multi_start` the expert's
     and the learned plans are both the cheapest verified plan (under their own weights)
-    from the planner's attempts (`solve(all_attempts=True)`); without it the expert takes the first that
-    verifies and the learned plans start from the expert's initialization."""
+    of the planner's attempts (`solve(all_attempts=True)`); without it the expert takes
+    the first that verifies and the learned plans start from the expert's initialization."""
     true_weights = true_weights or TRUE_WEIGHTS
     say = progress or (lambda _m: None)
     robot = Robot.from_spec(base.robot, base.source)

@@ -445,8 +445,8 @@ class TrajectoryProblem:
         """Optimize, interpolate and verify. Tries initializations in order of their
         sphere-model cost until one verifies (at most `max_attempts`); with `all_attempts`
         it solves from all `max_attempts` of them and keeps the cheapest verified plan (a
-        multi-start search for the best local optimum). A given `initial` (support states (K, 2n) or a
-        Trajectory) is used alone."""
+        multi-start search for the best local optimum). A given `initial` (support states
+        (K, 2n) or a Trajectory) is used alone."""
         optimizer = optimizer or self.scene.planning.optimizer
         t0 = time.perf_counter()
         if initial is not None:
