@@ -22,7 +22,10 @@ from factorgraph_planner.world import CheckReport
 from factors import GraphBuilder, ObstacleClearance, Reach
 from factors.gp import interpolate, interpolation_blocks
 
+REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
+RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
+STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
 
 
 @dataclass
@@ -46,13 +49,24 @@ class Replanner:
     """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
-                 relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "dogleg",
-                 anchor_sigma: float | None = 0.03, detours: int = 2, guide_sigma: float = 0.05):
-        """`detours`: how many via-point detours an update may try when a new obstacle
-        blocks the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard they
-        pull the future states; `anchor_sigma` (rad, rad/s): the weak prior of every future
-        state toward the current plan (the damping of iSAM2's steps; 0.03 verified 13 of 20
-        local updates in 0.41 s against 10 in 0.69 s with 0.1, BENCHMARKS.md)."""
+                 relinearize_threshold: float = 1e-3, max_iterations: int = 12, optimizer: str = "proximal",
+                 anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05):
+        """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
+        prior of sigma `anchor_sigma` (rad, rad/s) on every future state centred on the
+        current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
+        evaluation pass per step and no trial points); "dogleg": iSAM2's Dogleg, with that
+        prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton with the
+        fixed prior (None: none). `max_iterations`: iSAM2 steps per update (and per detour).
+        `detours`: how many via-point detours an update may try when a new obstacle blocks
+        the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
+        and gn variants pull toward them (proximal steps restart on them instead).
+        Figures for each choice on 20 scenarios in BENCHMARKS.md."""
+        if optimizer not in REPLAN_OPTIMIZERS:
+            raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
+        if optimizer == "proximal" and not anchor_sigma:
+            raise ValueError("the proximal optimizer needs anchor_sigma > 0 (its damping)")
+        if max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         self.problem = problem
         self.detours = detours
         self.guide_sigma = guide_sigma
@@ -64,6 +78,7 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
+        self.optimizer = optimizer
         params.setOptimizationParams(
             gtsam.ISAM2DoglegParams() if optimizer == "dogleg" else gtsam.ISAM2GaussNewtonParams())
         self.isam = gtsam.ISAM2(params)
@@ -89,6 +104,7 @@ class Replanner:
         self.pinned: set[int] = {0}
         self._verify_time = 0.0
         self.measurement_index: int | None = None
+        self._k = 0
 
     # --- helpers -------------------------------------------------------------------------
     @property
@@ -177,39 +193,39 @@ class Replanner:
         for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
             self.interval_index[i] = fi
         iterations = 1
-        X_prev = self._estimate()
-        for _ in range(self.max_iterations - 1):
-            self.isam.update()
-            iterations += 1
-            X_new = self._estimate()
-            if np.abs(X_new - X_prev).max() < 1e-4:
-                X_prev = X_new
-                break
-            X_prev = X_new
+        self._k = k
+        X_prev, its = self._iterate(self.max_iterations - 1)
+        iterations += its
         self.X = X_prev
         traj = self._remaining(t_now)
         check = self._check(traj)
         if not check.success and add_obstacles and self.detours:
             traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+        if not check.success:  # the update's answer gets the full report of what is wrong
+            check = self._check(traj, fail_fast=False)
         verify = self._verify_time
         elapsed = time.perf_counter() - t0 - verify
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
 
-    def _check(self, traj: Trajectory) -> CheckReport:
+    def _check(self, traj: Trajectory, fail_fast: bool = True) -> CheckReport:
         """The exact check of a remaining trajectory; its time is kept apart from the
-        update's (as a plan's solve_time_s leaves out its verification)."""
+        update's (as a plan's solve_time_s leaves out its verification). Candidates are
+        checked fail-fast (a rejected one needs no full report)."""
         t0 = time.perf_counter()
-        check = self.problem.world.check(traj.t, traj.q, start=traj.q[0])
+        check = self.problem.world.check(traj.t, traj.q, start=traj.q[0], fail_fast=fail_fast)
         self._verify_time += time.perf_counter() - t0
         return check
 
     def _iterate(self, n: int) -> tuple[np.ndarray, int]:
         X_prev, its = self._estimate(), 0
         for _ in range(n):
-            self.isam.update()
+            if self.optimizer == "proximal":
+                self._reanchor(X_prev, self.anchor_sigma)
+            else:
+                self.isam.update()
             its += 1
             X_new = self._estimate()
-            done = np.abs(X_new - X_prev).max() < 1e-4
+            done = np.abs(X_new - X_prev).max() < STEP_TOL
             X_prev = X_new
             if done:
                 break
@@ -226,6 +242,19 @@ class Replanner:
         K = p.context.n_states
         guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.guide_sigma)
         for _, Xc in p.detours(self.X, k, t_now, x_meas[:n])[: self.detours]:
+            if self.optimizer == "proximal":
+                # one step with the anchors on the detour moves the estimate there (a warm
+                # restart inside the same iSAM2), then damped steps from it
+                self._reanchor(Xc, RESTART_SIGMA)
+                X, its = self._iterate(self.max_iterations)
+                iterations += its + 1
+                self.X = X
+                traj_c = self._remaining(t_now)
+                check_c = self._check(traj_c)
+                if check_c.success:
+                    return traj_c, check_c, iterations
+                traj, check = traj_c, check_c
+                continue
             pulls = gtsam.NonlinearFactorGraph()
             for j in range(k + 1, K):
                 pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
@@ -252,6 +281,20 @@ class Replanner:
                 return traj_c, check_c, iterations
             traj, check = traj_c, check_c
         return traj, check, iterations
+
+    def _reanchor(self, X: np.ndarray, sigma: float) -> None:
+        """Move the proximal anchors of the future states to X (one damped GN step)."""
+        p = self.problem
+        K = p.context.n_states
+        anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
+        g = gtsam.NonlinearFactorGraph()
+        js = list(range(self._k + 1, K))
+        remove = [self.anchor_index.pop(j) for j in js if j in self.anchor_index]
+        for j in js:
+            g.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
+        res = self.isam.update(g, gtsam.Values(), remove)
+        for j, fi in zip(js, res.getNewFactorsIndices()):
+            self.anchor_index[j] = fi
 
     def _estimate(self) -> np.ndarray:
         est = self.isam.calculateEstimate()

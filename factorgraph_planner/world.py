@@ -282,8 +282,10 @@ class World:
         R, p = self._joint_frames(q)
         return sorted({pair for _, pair in self._self_collisions(R, p)})
 
-    def _self_collisions(self, R: np.ndarray, p: np.ndarray) -> list[tuple[int, tuple[str, str]]]:
-        """(configuration index, link pair) of every self-contact among B configurations."""
+    def _self_collisions(self, R: np.ndarray, p: np.ndarray,
+                         first_only: bool = False) -> list[tuple[int, tuple[str, str]]]:
+        """(configuration index, link pair) of every self-contact among B configurations
+        (only the first found with `first_only`)."""
         if not len(self.self_pairs):
             return []
         c = self._link_centres(R, p)
@@ -299,6 +301,8 @@ class World:
                 fcl.CollisionResult(),
             ):
                 out.append((int(k), (self.links[ia].name, self.links[ib].name)))
+                if first_only:
+                    break
         return out
 
     def with_scene(self, scene: Scene) -> World:
@@ -310,10 +314,13 @@ class World:
         return other
 
     def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None,
-              start: np.ndarray | None = None) -> CheckReport:
+              start: np.ndarray | None = None, fail_fast: bool = False) -> CheckReport:
         """Verify a dense trajectory (t (N,), q (N, n) in scene joint order) exactly.
 
-        It must begin at `start` (default: the scene's start configuration)."""
+        It must begin at `start` (default: the scene's start configuration). With
+        `fail_fast` the collision checks stop at the first violation: `success` is the
+        same, but the counts and the minimum clearance of a failed report are only what
+        was found by then (`extra["fail_fast"]` says so)."""
         scene, robot = self.scene, self.robot
         clearance = scene.planning.clearance if clearance is None else clearance
         q = np.asarray(q, float)
@@ -347,13 +354,15 @@ class World:
                 if d < clearance:
                     colliding.add(step)
                     colliding_obs.add(self.obstacles[k].name)
+                    if fail_fast:
+                        break
         if colliding:
             reasons.append(
                 f"clearance below {clearance:.3f} m at {len(colliding)} steps "
                 f"(min {min_d:.4f} m, {min_pair[0]} vs {min_pair[1]}); "
                 f"obstacles: {', '.join(sorted(colliding_obs))}"
             )
-        hits = self._self_collisions(R, p)
+        hits = [] if fail_fast and colliding else self._self_collisions(R, p, first_only=fail_fast)
         self_steps = {int(step_of[b]) for b, _ in hits}
         self_pairs = {pair for _, pair in hits}
         if self_steps:
@@ -393,6 +402,7 @@ class World:
             joint_limit_violation_rad=limit_violation,
             velocity_limit_ratio=vel_ratio,
             checked_configurations=len(Q),
+            extra={"fail_fast": True} if fail_fast and reasons else {},
         )
 
     def _failed(self, reasons: list[str], n: int) -> CheckReport:

@@ -8,7 +8,7 @@ from factors.context import TrajectoryContext
 from factors.custom import StateResidual
 from factors.demo_prior import JointSpaceDemoPrior, TaskSpaceDemoPrior
 from factors.elbow_height import ElbowHeight
-from factors.family import FactorFamily, LinearFamily, numerical_jacobian
+from factors.family import FactorFamily, LinearFamily, RowJacobian, numerical_jacobian
 from factors.gp_prior import GPPrior
 from factors.graph import BatchEvaluator, GraphBuilder, build_graph
 from factors.hand_path import HandPathLength
@@ -24,6 +24,7 @@ __all__ = [
     "BatchEvaluator",
     "ElbowHeight",
     "FactorFamily",
+    "RowJacobian",
     "GPPrior",
     "GraphBuilder",
     "GoalConfiguration",

@@ -46,6 +46,16 @@ class FactorFamily(ABC):
     def evaluate(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Unweighted residuals (G, m) and Jacobians (G, m, arity * 2n) at states X (K, 2n)."""
 
+    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, RowJacobian | None]:
+        """Residuals (G, m) and, if asked, only the Jacobian rows that may be nonzero, as a
+        `RowJacobian` (the fused GTSAM factors read these; most hinge rows are inactive).
+        Default: from `evaluate`, keeping rows with a nonzero residual or Jacobian."""
+        r, J = self.evaluate(X, jacobian)
+        if not jacobian:
+            return r, None
+        g_idx, m_idx = np.nonzero((r != 0) | np.any(J != 0, axis=2))
+        return r, RowJacobian(g_idx, m_idx, J[g_idx, m_idx], len(r))
+
     # --- for inverse planning ------------------------------------------------------------
     def cost(self, X: np.ndarray) -> float:
         """Unweighted cost 0.5 * sum ||r||^2 at support states X (K, 2n)."""
@@ -70,6 +80,28 @@ class FactorFamily(ABC):
     def native_factors(self, keys: list[int]) -> list[gtsam.NonlinearFactor] | None:
         """Native GTSAM factors for linear families; None means: evaluate in Python."""
         return None
+
+
+class RowJacobian:
+    """The possibly nonzero Jacobian rows of a family's residuals: row `m_idx[a]` of group
+    `g_idx[a]` is `rows[a]` (w.r.t. the group's states, arity * 2n); every other row is 0.
+    `of(g)` gives group g's (m_idx, rows)."""
+
+    def __init__(self, g_idx: np.ndarray, m_idx: np.ndarray, rows: np.ndarray, n_groups: int):
+        order = np.argsort(g_idx, kind="stable")
+        self.g_idx, self.m_idx, self.rows = g_idx[order], m_idx[order], rows[order]
+        self.starts = np.searchsorted(self.g_idx, np.arange(n_groups + 1))
+
+    def of(self, g: int) -> tuple[np.ndarray, np.ndarray]:
+        """Row indices and Jacobian rows of group g."""
+        a, b = self.starts[g], self.starts[g + 1]
+        return self.m_idx[a:b], self.rows[a:b]
+
+    def dense(self, shape: tuple[int, int, int]) -> np.ndarray:
+        """The full (G, m, arity * 2n) Jacobian."""
+        J = np.zeros(shape)
+        J[self.g_idx, self.m_idx] = self.rows
+        return J
 
 
 class LinearFamily(FactorFamily):

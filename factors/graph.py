@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
-from factors.family import FactorFamily
+from factors.family import FactorFamily, RowJacobian
 
 
 class BatchEvaluator:
@@ -33,7 +33,7 @@ class BatchEvaluator:
         self.d = state_dim
         self.slots = slots
         self._passes: list[tuple[np.ndarray, bool, list]] = []  # (X, has_jacobian, results)
-        self.results: list[tuple[np.ndarray, np.ndarray | None]] = []
+        self.results: list[tuple[np.ndarray, RowJacobian | None]] = []
         self.passes = 0
 
     @property
@@ -63,7 +63,7 @@ class BatchEvaluator:
 
     def evaluate(self, X: np.ndarray, jacobian: bool) -> None:
         """One vectorized pass of every family at X."""
-        self.results = [f.evaluate(X, jacobian) for f in self.families]
+        self.results = [f.evaluate_rows(X, jacobian) for f in self.families]
         self._passes.insert(0, (X.copy(), jacobian, self.results))
         del self._passes[self.slots:]
         self.passes += 1
@@ -93,16 +93,17 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
     def stacked(jacobian: bool):
         rs, Js = [], []
         for m in members:
-            r, J = ev.results[m.family]
-            rg = m.scale * r[m.group]
-            nz = rg != 0
-            if jacobian:
-                Jg = np.zeros((len(rg), width))
-                for j, slot in enumerate(m.slots):
-                    Jg[:, slot * d : (slot + 1) * d] += m.scale * J[m.group][:, j * d : (j + 1) * d]
-                nz = nz | np.any(Jg != 0, axis=1)
-                Js.append(Jg[nz])
-            rs.append(rg[nz])
+            r, rows = ev.results[m.family]
+            rg = r[m.group]
+            if not jacobian:
+                rs.append(m.scale * rg[rg != 0])
+                continue
+            nz, Jraw = rows.of(m.group)  # the rows that may be nonzero (RowJacobian)
+            Jg = np.zeros((len(nz), width))
+            for j, slot in enumerate(m.slots):
+                Jg[:, slot * d : (slot + 1) * d] += m.scale * Jraw[:, j * d : (j + 1) * d]
+            Js.append(Jg)
+            rs.append(m.scale * rg[nz])
         return np.concatenate(rs), (np.vstack(Js) if jacobian else None)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H):

@@ -9,9 +9,8 @@ gets one row per interval, r = sqrt(sum_tau h^2), so the family's cost is exactl
 from __future__ import annotations
 
 import numpy as np
-from scipy import sparse
 
-from factors.family import FactorFamily
+from factors.family import FactorFamily, RowJacobian
 
 
 class IntervalFamily(FactorFamily):
@@ -35,6 +34,13 @@ class IntervalFamily(FactorFamily):
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
         """Aggregated rows (G, E) and Jacobians (G, E, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
+        r, rows = self.evaluate_rows(X, jacobian)
+        if not jacobian:
+            return r, None
+        return r, rows.dense((*r.shape, 4 * self.ctx.n_joints))
+
+    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, RowJacobian | None]:
+        """Aggregated rows (G, E) and the Jacobian rows of the active entities only."""
         ctx = self.ctx
         S = ctx.interval_states(X, self.points_per_interval)
         h, active = self.hinge(S, jacobian)
@@ -46,16 +52,16 @@ class IntervalFamily(FactorFamily):
             return r, None
         p_idx, e_idx, dh = active
         if not len(p_idx):
-            return r, np.zeros((G, E, 2 * d))
+            return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)), G)
         hv = h[p_idx, e_idx][:, None]
         Jpt = (
             np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])]) * hv
         )
-        flat = idx[p_idx] * E + e_idx
-        gather = sparse.csr_matrix(
-            (np.ones(len(flat)), (flat, np.arange(len(flat)))), shape=(G * E, len(flat))
-        )
-        J = np.asarray(gather @ Jpt).reshape(G, E, 2 * d)
-        nz = r > 0
-        J[nz] /= r[nz][:, None]
-        return r, J
+        # d r / d x = sum_tau h dh/dx / r over an entity's active points
+        flat, inverse = np.unique(idx[p_idx] * E + e_idx, return_inverse=True)
+        J = np.zeros((len(flat), 2 * d))
+        np.add.at(J, inverse.ravel(), Jpt)
+        g_idx, m_idx = flat // E, flat % E
+        rg = r[g_idx, m_idx]
+        J[rg > 0] /= rg[rg > 0][:, None]
+        return r, RowJacobian(g_idx, m_idx, J, G)

@@ -14,6 +14,14 @@ from factors.gp import interpolate
 
 pytestmark = pytest.mark.benchmark
 
+# the default replanner (proximal steps, detours), its local updates alone, and the
+# previous default (iSAM2's Dogleg, 6 steps, 2 guided detours) for comparison
+VARIANTS = {
+    "local": {"detours": 0},
+    "default": {},
+    "dogleg": {"optimizer": "dogleg", "max_iterations": 6, "detours": 2},
+}
+
 
 def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
     benchmark.group = "replanning"
@@ -24,14 +32,13 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
         rows.clear()
         for scn in scenarios:
             row = {}
-            for detours in (0, 2):  # local updates only; with the guided detours (default)
+            for tag, options in VARIANTS.items():
                 p = TrajectoryProblem.from_scene(
                     seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
                 )
-                update = Replanner(p, initial=seed_plan, detours=detours).update(
-                    scn.t_event, add_obstacles=[scn.box]
-                )
-                row[detours] = (update.update_time_s, update.success)
+                replanner = Replanner(p, initial=seed_plan, **options)
+                update = replanner.update(scn.t_event, add_obstacles=[scn.box])
+                row[tag] = (update.update_time_s, update.success)
             ctx = seed_problem.context
             x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
             fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
@@ -44,12 +51,12 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
         "median_scratch_s": float(np.median(scratch)),
         "scratch_successes": int(sum(r[2] for r in rows)),
     }
-    for detours, tag in ((0, "local"), (2, "guided")):
-        upd = np.array([r[0][detours][0] for r in rows])
+    for tag in VARIANTS:
+        upd = np.array([r[0][tag][0] for r in rows])
         info |= {
             f"median_update_{tag}_s": float(np.median(upd)),
             f"speedup_{tag}": float(np.median(scratch) / np.median(upd)),
-            f"update_successes_{tag}": int(sum(r[0][detours][1] for r in rows)),
+            f"update_successes_{tag}": int(sum(r[0][tag][1] for r in rows)),
         }
     benchmark.extra_info.update(info)
     print(benchmark.extra_info)

@@ -129,6 +129,42 @@ def test_gtsam_graph_error_equals_family_costs(small_problem, states):
     assert ev.passes == passes + 1
 
 
+def test_row_jacobians_hold_every_nonzero_row(small_problem, states):
+    # the fused factors read only these rows, so a row left out would be a silent error
+    for fam in small_problem.families:
+        if fam.linear or fam.weight == 0:
+            continue
+        r, J = fam.evaluate(states, jacobian=True)
+        r_rows, rows = fam.evaluate_rows(states, jacobian=True)
+        assert np.array_equal(r, r_rows), fam.name
+        assert np.array_equal(rows.dense(J.shape), J), fam.name
+        for g in range(len(r)):
+            m_idx, _ = rows.of(g)
+            nonzero = np.flatnonzero((r[g] != 0) | np.any(J[g] != 0, axis=1))
+            assert set(nonzero) <= set(m_idx.tolist()), fam.name
+
+
+def test_fused_factors_linearize_to_the_families_gauss_newton_system(small_problem, states):
+    p = small_problem
+    graph, _ = build_graph(p.families, p.keys, states)
+    values = gtsam.Values()
+    for k, x in zip(p.keys, states):
+        values.insert(k, x)
+    H, eta = graph.linearize(values).hessian(gtsam.Ordering(p.keys))
+    d = states.shape[1]
+    H_ref = np.zeros((len(p.keys) * d,) * 2)
+    g_ref = np.zeros(len(p.keys) * d)
+    for fam in p.families:
+        r, J = fam.evaluate(states, jacobian=True)
+        for grp, rg, Jg in zip(fam.groups(), r, J):
+            cols = np.concatenate([np.arange(s * d, (s + 1) * d) for s in grp])
+            H_ref[np.ix_(cols, cols)] += fam.weight * Jg.T @ Jg
+            g_ref[cols] += fam.weight * Jg.T @ rg
+    scale = np.abs(H_ref).max()
+    assert np.allclose(H, H_ref, atol=1e-9 * scale, rtol=1e-6)
+    assert np.allclose(-np.ravel(eta), g_ref, atol=1e-9 * np.abs(g_ref).max(), rtol=1e-6)
+
+
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
     from factors import TrajectoryContext
 

@@ -31,6 +31,33 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     assert replanner.scene.target.position == tuple(new_target)
 
 
+def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(seed_scene, robot, world, seed_problem,
+                                                                   seed_plan):
+    from factorgraph_planner.scenarios import drop_scenarios
+
+    scn = drop_scenarios(seed_problem, seed_plan, n=1)[0]
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                           spheres=seed_problem.spheres)
+    replanner = Replanner(problem, initial=seed_plan)
+    ev = replanner.builder.evaluator
+    passes = ev.passes
+    update = replanner.update(scn.t_event, add_obstacles=[scn.box])
+    assert not problem.world.check(seed_plan.trajectory.t, seed_plan.trajectory.q).success  # box in the way
+    assert update.success, update.check.reasons
+    assert update.check.min_clearance_m >= seed_scene.planning.clearance
+    # each damped Gauss-Newton step linearizes once and evaluates no trial points
+    assert ev.passes - passes <= update.iterations
+
+
+def test_replanner_options_are_checked(seed_problem, seed_plan):
+    import pytest
+
+    with pytest.raises(ValueError, match="optimizer"):
+        Replanner(seed_problem, initial=seed_plan, optimizer="lbfgs")
+    with pytest.raises(ValueError, match="anchor_sigma"):
+        Replanner(seed_problem, initial=seed_plan, anchor_sigma=None)
+
+
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
     from factorgraph_planner.react import run_reactive
     from factorgraph_planner.scene import Scene

@@ -83,6 +83,19 @@ def test_check_finds_the_table_through_the_hand(seed_scene, world):
     assert "table" in rep.as_dict()["reason"]
 
 
+def test_fail_fast_check_gives_the_same_verdict(seed_scene, world, seed_plan):
+    q0 = np.asarray(seed_scene.robot.start)
+    up = q0 + np.array([0.3, 0, 0, -0.5, 0, 0, 0.3, 0, 0, 0])
+    t = np.linspace(0, 6, 200)
+    q = np.linspace(q0, up, 200)
+    full, fast = world.check(t, q), world.check(t, q, fail_fast=True)
+    assert not full.success and not fast.success and fast.extra == {"fail_fast": True}
+    assert 1 <= fast.colliding_steps <= full.colliding_steps and "table" in fast.reasons[0]
+    traj = seed_plan.trajectory
+    ok, ok_fast = world.check(traj.t, traj.q), world.check(traj.t, traj.q, fail_fast=True)
+    assert ok.success and ok_fast.success and ok_fast.as_dict() == ok.as_dict()
+
+
 def test_self_collision_is_detected(world, robot):
     # left arm swung across the chest
     q = np.zeros(robot.nq)
