@@ -138,7 +138,10 @@ class Replanner:
         new = gtsam.NonlinearFactorGraph()
         remove: list[int] = []
         pin = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, PIN_SIGMA)
-        for j in range(1, k + 1):
+        # the support states before the interval of t_now are fixed; x_k stays free: with
+        # x_k fixed too, the measurement below would fix x_{k+1} as well (Psi is
+        # invertible), and the plan could not change before t_{k+1}
+        for j in range(1, k):
             if j not in self.pinned:
                 new.add(gtsam.PriorFactorVector(p.keys[j], self.X[j], pin))
                 self.pinned.add(j)
@@ -155,7 +158,7 @@ class Replanner:
         new.add(gtsam.LinearContainerFactor(jf, zero))
         if self.anchor_sigma:
             anchor = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, self.anchor_sigma)
-            for j in range(k + 1, K):
+            for j in range(k, K):
                 if j in self.anchor_index:
                     remove.append(self.anchor_index.pop(j))
                 new.add(gtsam.PriorFactorVector(p.keys[j], self.X[j], anchor))
@@ -187,9 +190,9 @@ class Replanner:
         res = self.isam.update(new, gtsam.Values(), remove)
         idx = list(res.getNewFactorsIndices())
         if self.anchor_sigma:
-            for j, fi in zip(range(k + 1, K), idx[n_anchor - (K - k - 1):n_anchor]):
+            for j, fi in zip(range(k, K), idx[n_anchor - (K - k):n_anchor]):
                 self.anchor_index[j] = fi
-        self.measurement_index = idx[n_anchor - (K - k - 1) - 1 if self.anchor_sigma else n_anchor - 1]
+        self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
         for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
             self.interval_index[i] = fi
         iterations = 1
@@ -258,7 +261,7 @@ class Replanner:
             pulls = gtsam.NonlinearFactorGraph()
             for j in range(k + 1, K):
                 pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
-            remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j > k]
+            remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j >= k]
             res = self.isam.update(pulls, gtsam.Values(), remove)
             pull_index = list(res.getNewFactorsIndices())
             X, its = self._iterate(self.max_iterations - 1)
@@ -267,10 +270,10 @@ class Replanner:
             anchors = gtsam.NonlinearFactorGraph()
             if self.anchor_sigma:
                 anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.anchor_sigma)
-                for j in range(k + 1, K):
+                for j in range(k, K):
                     anchors.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
             res = self.isam.update(anchors, gtsam.Values(), pull_index)
-            for j, fi in zip(range(k + 1, K), res.getNewFactorsIndices()):
+            for j, fi in zip(range(k, K), res.getNewFactorsIndices()):
                 self.anchor_index[j] = fi
             X, its = self._iterate(self.max_iterations - 1)
             iterations += its + 1
@@ -283,12 +286,12 @@ class Replanner:
         return traj, check, iterations
 
     def _reanchor(self, X: np.ndarray, sigma: float) -> None:
-        """Move the proximal anchors of the future states to X (one damped GN step)."""
+        """Move the proximal anchors of the free states (x_k on) to X (one damped GN step)."""
         p = self.problem
         K = p.context.n_states
         anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
         g = gtsam.NonlinearFactorGraph()
-        js = list(range(self._k + 1, K))
+        js = list(range(self._k, K))
         remove = [self.anchor_index.pop(j) for j in js if j in self.anchor_index]
         for j in js:
             g.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))

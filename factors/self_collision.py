@@ -71,8 +71,11 @@ class SelfCollision(IntervalFamily):
         k_idx = self.member_flat[index_ranges(self.member_start[k_g], self.member_count[k_g])]
         a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
         c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
-        diff = c[p_idx, a] - c[p_idx, b]
-        dist = np.sqrt((diff**2).sum(axis=1))
+        Sn = c.shape[1]
+        c_flat = c.reshape(-1, 3)
+        row = p_idx * Sn  # gathering rows of the flat array is faster than 2-D fancy indexing
+        diff = np.take(c_flat, row + a, axis=0) - np.take(c_flat, row + b, axis=0)
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         hv = np.maximum(0.0, self.epsilon[k_idx] + self.sphere_radii[a] + self.sphere_radii[b] - dist)
         h[p_idx, k_idx] = hv
         if not jacobian:

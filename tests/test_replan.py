@@ -49,6 +49,23 @@ def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(seed_scene, ro
     assert ev.passes - passes <= update.iterations
 
 
+def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, world, seed_problem, seed_plan):
+    # an event at 1.5 s lies inside the interval (1.33 s, 2.0 s) and the box is 1 s ahead: with
+    # the support state before the event fixed as well as the measured state, the state at
+    # 2.0 s would be fixed too (the GP interpolation is invertible) and no update verified
+    from factorgraph_planner.scenarios import drop_scenarios
+
+    scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.5_1.0")
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                           spheres=seed_problem.spheres)
+    replanner = Replanner(problem, initial=seed_plan, detours=0)
+    k = int(np.searchsorted(problem.context.times, scn.t_event)) - 1
+    update = replanner.update(scn.t_event, add_obstacles=[scn.box])
+    assert update.success, update.check.reasons
+    assert np.abs(update.support_states[k + 1] - seed_plan.support_states[k + 1]).max() > 0.01
+    assert np.allclose(update.support_states[:k], seed_plan.support_states[:k], atol=1e-6)  # executed
+
+
 def test_replanner_options_are_checked(seed_problem, seed_plan):
     import pytest
 
