@@ -1,10 +1,12 @@
 """Incremental replanning with iSAM2: the world changes mid-reach, the plan follows.
 
 The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and the
-measured state (the support states already passed become fixed), new obstacles or a moved
-target; it swaps the affected interval factors, adds the fixing factors and lets iSAM2
-relinearize and re-eliminate only what they touch. Each update returns the dense
-trajectory from the current time on, verified on the exact geometry like a full plan.
+measured state (the support states before its interval become fixed, the measured state is
+held at that time), new obstacles or a moved target; it swaps the affected interval
+factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
+touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate). Each
+update returns the dense trajectory from the current time on, verified on the exact
+geometry like a full plan.
 """
 
 from __future__ import annotations
@@ -124,7 +126,8 @@ class Replanner:
                target: np.ndarray | None = None) -> ReplanUpdate:
         """Fix the plan before `t_now` (s), hold the measured state [q; qd] there (default:
         the planned one), add obstacles (scene obstacle models), move the target (m, root
-        frame); return the updated plan from t_now on."""
+        frame); return the updated plan from t_now on. A failed update's check is the full
+        report of what is wrong."""
         t0 = time.perf_counter()
         self._verify_time = 0.0
         p = self.problem
