@@ -54,7 +54,7 @@ class Replanner:
                  relinearize_threshold: float = 1e-3, max_iterations: int = 12, optimizer: str = "proximal",
                  anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
-        prior of sigma `anchor_sigma` (rad, rad/s) on every future state centred on the
+        prior of sigma `anchor_sigma` (rad, rad/s) on every free state centred on the
         current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
         evaluation pass per step and no trial points); "dogleg": iSAM2's Dogleg, with that
         prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton with the
@@ -62,6 +62,8 @@ class Replanner:
         `detours`: how many via-point detours an update may try when a new obstacle blocks
         the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
         and gn variants pull toward them (proximal steps restart on them instead).
+        The support states before the interval of an update's `t_now` are fixed; the one
+        just before `t_now` stays free (the measured state holds the motion there).
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
         if optimizer not in REPLAN_OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
@@ -239,47 +241,14 @@ class Replanner:
 
     def _guided(self, t_now: float, k: int, x_meas: np.ndarray, check: CheckReport, traj: Trajectory,
                 iterations: int):
-        """The new obstacle sits on the plan and the local update cannot leave it: pull the
-        future states toward a detour with temporary priors (and release the anchors to the
-        old plan), iterate, drop the pulls, iterate again; keep the first detour that
+        """The new obstacle sits on the plan and the local update cannot leave it: move the
+        free states onto each via-point detour in turn (`_restart` for proximal steps,
+        `_pull` for the others), iterate from there and keep the first detour that
         verifies. Every step is an iSAM2 update of the same graph."""
-        p = self.problem
-        n = p.context.n_joints
-        K = p.context.n_states
-        guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.guide_sigma)
-        for _, Xc in p.detours(self.X, k, t_now, x_meas[:n])[: self.detours]:
-            if self.optimizer == "proximal":
-                # one step with the anchors on the detour moves the estimate there (a warm
-                # restart inside the same iSAM2), then damped steps from it
-                self._reanchor(Xc, RESTART_SIGMA)
-                X, its = self._iterate(self.max_iterations)
-                iterations += its + 1
-                self.X = X
-                traj_c = self._remaining(t_now)
-                check_c = self._check(traj_c)
-                if check_c.success:
-                    return traj_c, check_c, iterations
-                traj, check = traj_c, check_c
-                continue
-            pulls = gtsam.NonlinearFactorGraph()
-            for j in range(k + 1, K):
-                pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
-            remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j >= k]
-            res = self.isam.update(pulls, gtsam.Values(), remove)
-            pull_index = list(res.getNewFactorsIndices())
-            X, its = self._iterate(self.max_iterations - 1)
-            iterations += its + 1
-            # release the pulls; re-anchor on the detoured plan
-            anchors = gtsam.NonlinearFactorGraph()
-            if self.anchor_sigma:
-                anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.anchor_sigma)
-                for j in range(k, K):
-                    anchors.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
-            res = self.isam.update(anchors, gtsam.Values(), pull_index)
-            for j, fi in zip(range(k, K), res.getNewFactorsIndices()):
-                self.anchor_index[j] = fi
-            X, its = self._iterate(self.max_iterations - 1)
-            iterations += its + 1
+        n = self.problem.context.n_joints
+        for _, Xc in self.problem.detours(self.X, k, t_now, x_meas[:n])[: self.detours]:
+            X, its = self._restart(Xc) if self.optimizer == "proximal" else self._pull(Xc, k)
+            iterations += its
             self.X = X
             traj_c = self._remaining(t_now)
             check_c = self._check(traj_c)
@@ -287,6 +256,38 @@ class Replanner:
                 return traj_c, check_c, iterations
             traj, check = traj_c, check_c
         return traj, check, iterations
+
+    def _restart(self, Xc: np.ndarray) -> tuple[np.ndarray, int]:
+        """One step with the anchors on the detour Xc (sigma RESTART_SIGMA) moves the
+        estimate there, a warm restart inside the same iSAM2; then damped steps from it."""
+        self._reanchor(Xc, RESTART_SIGMA)
+        X, its = self._iterate(self.max_iterations)
+        return X, its + 1
+
+    def _pull(self, Xc: np.ndarray, k: int) -> tuple[np.ndarray, int]:
+        """Temporary priors (sigma guide_sigma) pull the states after k toward the detour
+        Xc while the anchors to the old plan are released; iterate, drop the pulls,
+        re-anchor on the detoured plan, iterate again."""
+        p = self.problem
+        K = p.context.n_states
+        guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.guide_sigma)
+        pulls = gtsam.NonlinearFactorGraph()
+        for j in range(k + 1, K):
+            pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
+        remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j >= k]
+        res = self.isam.update(pulls, gtsam.Values(), remove)
+        pull_index = list(res.getNewFactorsIndices())
+        X, its = self._iterate(self.max_iterations - 1)
+        anchors = gtsam.NonlinearFactorGraph()
+        if self.anchor_sigma:
+            anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.anchor_sigma)
+            for j in range(k, K):
+                anchors.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
+        res = self.isam.update(anchors, gtsam.Values(), pull_index)
+        for j, fi in zip(range(k, K), res.getNewFactorsIndices()):
+            self.anchor_index[j] = fi
+        X, its2 = self._iterate(self.max_iterations - 1)
+        return X, its + its2 + 2
 
     def _reanchor(self, X: np.ndarray, sigma: float) -> None:
         """Move the proximal anchors of the free states (x_k on) to X (one damped GN step)."""
