@@ -12,7 +12,7 @@ geometry like a full plan.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -27,6 +27,7 @@ from factors.gp import interpolate, interpolation_blocks
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
+DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
 STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
 
 
@@ -52,7 +53,8 @@ class Replanner:
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  relinearize_threshold: float = 1e-3, max_iterations: int = 12, optimizer: str = "proximal",
-                 anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05):
+                 anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05,
+                 dogleg_fallback: bool = True):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
         prior of sigma `anchor_sigma` (rad, rad/s) on every free state centred on the
         current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
@@ -62,6 +64,8 @@ class Replanner:
         `detours`: how many via-point detours an update may try when a new obstacle blocks
         the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
         and gn variants pull toward them (proximal steps restart on them instead).
+        `dogleg_fallback`: when a proximal update does not verify, make it again with a
+        Dogleg twin of this replanner before trying detours.
         The support states before the interval of an update's `t_now` are fixed; the one
         just before `t_now` stays free (the measured state holds the motion there).
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
@@ -72,6 +76,7 @@ class Replanner:
         if max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         self.problem = problem
+        self.dogleg_fallback = dogleg_fallback
         self.detours = detours
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
@@ -202,11 +207,17 @@ class Replanner:
             self.interval_index[i] = fi
         iterations = 1
         self._k = k
+        X_before = self.X.copy()
         X_prev, its = self._iterate(self.max_iterations - 1)
         iterations += its
         self.X = X_prev
         traj = self._remaining(t_now)
         check = self._check(traj)
+        if not check.success and self.optimizer == "proximal" and self.dogleg_fallback:
+            answer = self._dogleg_twin(X_before, t_now, x_meas)
+            if answer is not None:
+                traj, check, its = answer
+                iterations += its
         if not check.success and add_obstacles and self.detours:
             traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
         if not check.success:  # the update's answer gets the full report of what is wrong
@@ -214,6 +225,24 @@ class Replanner:
         verify = self._verify_time
         elapsed = time.perf_counter() - t0 - verify
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+
+    def _dogleg_twin(self, X_before: np.ndarray, t_now: float,
+                     x_meas: np.ndarray) -> tuple[Trajectory, CheckReport, int] | None:
+        """The proximal update did not verify: a Dogleg replanner of the same (changed)
+        problem, built on the plan before this update, makes the same update (its trust
+        region leaves some local optima the damped steps settle in). If it verifies, this
+        replanner becomes it (later updates are Dogleg updates); its time is the update's."""
+        start = replace(self.initial, support_states=X_before)
+        twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
+                         anchor_sigma=self.anchor_sigma, detours=0, dogleg_fallback=False)
+        upd = twin.update(t_now, measured_state=x_meas)
+        verify = self._verify_time + upd.verify_time_s
+        if not upd.success:
+            self._verify_time = verify
+            return None
+        self.__dict__.update(twin.__dict__)
+        self._verify_time = verify
+        return upd.trajectory, upd.check, upd.iterations
 
     def _check(self, traj: Trajectory, fail_fast: bool = True) -> CheckReport:
         """The exact check of a remaining trajectory; its time is kept apart from the

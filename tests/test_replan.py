@@ -66,6 +66,30 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
     assert np.allclose(update.support_states[:k], seed_plan.support_states[:k], atol=1e-6)  # executed
 
 
+def test_a_dogleg_twin_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
+                                                                 seed_plan):
+    # event at 1.0 s, box 2.2 s ahead: the proximal steps settle with the hand 7.6 mm from the
+    # box (10 mm demanded); a Dogleg replanner of the same changed problem gets clear
+    from factorgraph_planner.scenarios import drop_scenarios
+
+    scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.0_2.2")
+
+    def replanner(**options):
+        problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                               spheres=seed_problem.spheres)
+        return Replanner(problem, initial=seed_plan, detours=0, **options)
+
+    alone = replanner(dogleg_fallback=False).update(scn.t_event, add_obstacles=[scn.box])
+    assert not alone.success and "clearance" in alone.check.reasons[0]
+    helped = replanner()
+    update = helped.update(scn.t_event, add_obstacles=[scn.box])
+    assert update.success, update.check.reasons
+    assert helped.optimizer == "dogleg" and update.iterations > helped.max_iterations
+    # the twin carries on: a later update of the same replanner is an ordinary Dogleg update
+    later = helped.update(scn.t_event + 0.5)
+    assert later.success and later.trajectory.t[0] == scn.t_event + 0.5
+
+
 def test_replanner_options_are_checked(seed_problem, seed_plan):
     import pytest
 
