@@ -52,7 +52,7 @@ class Replanner:
     """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
-                 relinearize_threshold: float = 1e-3, max_iterations: int = 12, optimizer: str = "proximal",
+                 relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "proximal",
                  anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05,
                  dogleg_fallback: bool = True):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a

@@ -14,8 +14,8 @@ from factors.gp import interpolate
 
 pytestmark = pytest.mark.benchmark
 
-# the default replanner (proximal steps, detours), its local updates alone, and the
-# previous default (iSAM2's Dogleg, 6 steps, 2 guided detours) for comparison
+# the default replanner (proximal steps, Dogleg twin, detours), the same without detours,
+# and iSAM2's Dogleg alone (6 steps, 2 guided detours; the previous default) for comparison
 VARIANTS = {
     "local": {"detours": 0},
     "default": {},
@@ -49,12 +49,15 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
     info = {
         "scenarios": len(rows),
         "median_scratch_s": float(np.median(scratch)),
+        "mean_scratch_s": float(np.mean(scratch)),
         "scratch_successes": int(sum(r[2] for r in rows)),
     }
     for tag in VARIANTS:
         upd = np.array([r[0][tag][0] for r in rows])
         info |= {
             f"median_update_{tag}_s": float(np.median(upd)),
+            f"mean_update_{tag}_s": float(np.mean(upd)),
+            f"max_update_{tag}_s": float(np.max(upd)),
             f"speedup_{tag}": float(np.median(scratch) / np.median(upd)),
             f"update_successes_{tag}": int(sum(r[0][tag][1] for r in rows)),
         }

@@ -58,7 +58,7 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
     scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.5_1.0")
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
                                            spheres=seed_problem.spheres)
-    replanner = Replanner(problem, initial=seed_plan, detours=0)
+    replanner = Replanner(problem, initial=seed_plan, detours=0, dogleg_fallback=False)
     k = int(np.searchsorted(problem.context.times, scn.t_event)) - 1
     update = replanner.update(scn.t_event, add_obstacles=[scn.box])
     assert update.success, update.check.reasons
