@@ -307,25 +307,22 @@ class Replanner:
         res = self.isam.update(pulls, gtsam.Values(), remove)
         pull_index = list(res.getNewFactorsIndices())
         X, its = self._iterate(self.max_iterations - 1)
-        anchors = gtsam.NonlinearFactorGraph()
         if self.anchor_sigma:
-            anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.anchor_sigma)
-            for j in range(k, K):
-                anchors.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
-        res = self.isam.update(anchors, gtsam.Values(), pull_index)
-        for j, fi in zip(range(k, K), res.getNewFactorsIndices()):
-            self.anchor_index[j] = fi
+            self._reanchor(X, self.anchor_sigma, also_remove=pull_index)
+        else:
+            self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), pull_index)
         X, its2 = self._iterate(self.max_iterations - 1)
         return X, its + its2 + 2
 
-    def _reanchor(self, X: np.ndarray, sigma: float) -> None:
-        """Move the proximal anchors of the free states (x_k on) to X (one damped GN step)."""
+    def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = ()) -> None:
+        """Move the anchors of the free states (x_k on) to X, removing the factors
+        `also_remove` in the same iSAM2 update (one damped GN step)."""
         p = self.problem
         K = p.context.n_states
         anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
         g = gtsam.NonlinearFactorGraph()
         js = list(range(self._k, K))
-        remove = [self.anchor_index.pop(j) for j in js if j in self.anchor_index]
+        remove = [self.anchor_index.pop(j) for j in js if j in self.anchor_index] + list(also_remove)
         for j in js:
             g.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
         res = self.isam.update(g, gtsam.Values(), remove)

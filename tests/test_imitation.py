@@ -210,7 +210,7 @@ def test_plan_departs_from_the_demonstration_just_enough_around_a_ball_and_retur
     from factorgraph_planner.paths import REPO_ROOT
 
     r = obstacle_across_path(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
-    clearance = 0.01  # the heights scenes' planning.clearance
+    clearance = r.world.scene.planning.clearance  # 1 cm in the heights scenes
     print(f"ball r={r.ball_radius} m at phase {r.ball_phase:.2f}: success {r.success}, max departure "
           f"{r.deviation.max() * 100:.1f} cm, closest approach {r.clearance.min() * 100:.1f} cm, "
           f"from the plan without the ball: before 0.2 {r.deviation_from_free(0, 0.2) * 100:.2f} cm, "
