@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from factorgraph_planner.sdf_kernels import KIND_CODES, union_sdf
+
 
 @dataclass(frozen=True)
 class Primitive:
@@ -29,71 +31,18 @@ class Primitive:
         R = Rotation.from_euler("xyz", rpy).as_matrix()
         return Primitive(name, kind, R, np.asarray(position, float), np.asarray(half_extents, float))
 
+    def __post_init__(self):
+        if self.kind not in KIND_CODES:
+            raise ValueError(f"primitive {self.name!r}: unknown kind {self.kind!r}, expected one of "
+                             f"{sorted(KIND_CODES)}")
+
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (M,) of points (M, 3) in the root frame (no gradient: cheaper)."""
-        local = (points - self.p) @ self.R
-        h = self.half_extents
-        if self.kind == "sphere":
-            return np.sqrt((local**2).sum(axis=1)) - h[0]
-        if self.kind == "box":
-            q = np.abs(local) - h
-            outside = np.sqrt((np.maximum(q, 0.0) ** 2).sum(axis=1))
-            return outside + np.minimum(q.max(axis=1), 0.0)
-        return self.distance_and_gradient(points)[0]
+        return PrimitiveField([self]).distance(points)
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M,) and gradient (M, 3) of points (M, 3) in the root frame."""
-        local = (points - self.p) @ self.R  # coordinates in the object frame
-        h = self.half_extents
-        if self.kind == "sphere":
-            n = np.linalg.norm(local, axis=1)
-            safe = np.where(n > 1e-12, n, 1.0)
-            g = np.where(n[:, None] > 1e-12, local / safe[:, None], np.array([0, 0, 1.0]))
-            d = n - h[0]
-        elif self.kind == "box":
-            d, g = _box_sdf(local, h)
-        elif self.kind == "cylinder":
-            d, g = _cylinder_sdf(local, h[0], h[2])
-        else:
-            raise ValueError(f"unknown primitive kind {self.kind!r}")
-        return d, g @ self.R.T
-
-
-def _box_sdf(x: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    q = np.abs(x) - h
-    sign = np.where(x >= 0, 1.0, -1.0)
-    outside = np.maximum(q, 0.0)
-    n_out = np.linalg.norm(outside, axis=1)
-    inside = n_out <= 0.0
-    d = np.where(inside, q.max(axis=1), n_out)
-    g = np.zeros_like(x)
-    out_idx = ~inside
-    g[out_idx] = outside[out_idx] * sign[out_idx] / n_out[out_idx, None]
-    if inside.any():
-        axis = q[inside].argmax(axis=1)
-        gi = np.zeros((inside.sum(), 3))
-        gi[np.arange(len(axis)), axis] = sign[inside][np.arange(len(axis)), axis]
-        g[inside] = gi
-    return d, g
-
-
-def _cylinder_sdf(x: np.ndarray, r: float, half_len: float) -> tuple[np.ndarray, np.ndarray]:
-    rho = np.linalg.norm(x[:, :2], axis=1)
-    radial = np.where(rho[:, None] > 1e-12, x[:, :2] / np.maximum(rho, 1e-12)[:, None], [1.0, 0.0])
-    a = rho - r
-    b = np.abs(x[:, 2]) - half_len
-    sz = np.where(x[:, 2] >= 0, 1.0, -1.0)
-    out = np.stack([np.maximum(a, 0), np.maximum(b, 0)], axis=1)
-    n_out = np.linalg.norm(out, axis=1)
-    inside = n_out <= 0
-    d = np.where(inside, np.maximum(a, b), n_out)
-    g2 = np.where(
-        inside[:, None],
-        np.where((a > b)[:, None], [1.0, 0.0], [0.0, 1.0]),
-        out / np.maximum(n_out, 1e-300)[:, None],
-    )
-    g = np.concatenate([radial * g2[:, :1], (sz * g2[:, 1])[:, None]], axis=1)
-    return d, g
+        return PrimitiveField([self]).distance_and_gradient(points)
 
 
 class FieldUnion:
@@ -107,6 +56,8 @@ class FieldUnion:
         points = np.asarray(points, float).reshape(-1, 3)
         if not self.fields:
             return np.full(len(points), np.inf), np.zeros_like(points)
+        if len(self.fields) == 1:
+            return self.fields[0].distance_and_gradient(points)
         ds, gs = zip(*(f.distance_and_gradient(points) for f in self.fields))
         D = np.stack(ds)
         k = D.argmin(axis=0)
@@ -118,21 +69,38 @@ class FieldUnion:
         points = np.asarray(points, float).reshape(-1, 3)
         if not self.fields:
             return np.full(len(points), np.inf)
+        if len(self.fields) == 1:
+            return self.fields[0].distance(points)
         return np.min([f.distance(points) for f in self.fields], axis=0)
 
 
 class PrimitiveField(FieldUnion):
-    """The union of primitives: minimum signed distance and the gradient of the closest."""
+    """The union of primitives: minimum signed distance and the gradient of the closest
+    (one compiled loop over points and primitives, `sdf_kernels.union_sdf`)."""
 
     def __init__(self, primitives: list[Primitive]):
         super().__init__(list(primitives))
         self.primitives = self.fields
+        self._kinds = np.array([KIND_CODES[q.kind] for q in self.primitives], np.int64)
+        self._R = np.array([q.R for q in self.primitives], float).reshape(-1, 3, 3)
+        self._p = np.array([q.p for q in self.primitives], float).reshape(-1, 3)
+        self._half = np.array([q.half_extents for q in self.primitives], float).reshape(-1, 3)
 
     def __len__(self) -> int:
         return len(self.primitives)
 
+    def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distance (M,) to the nearest primitive and its gradient (M, 3)."""
+        pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return union_sdf(pts, self._kinds, self._R, self._p, self._half, True)
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed distance (M,) to the nearest primitive."""
+        pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
+        return union_sdf(pts, self._kinds, self._R, self._p, self._half, False)[0]
+
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Distance to the nearest primitive and its name, per point."""
-        ds = np.stack([p.distance_and_gradient(points)[0] for p in self.primitives])
+        ds = np.stack([p.distance(points) for p in self.primitives])
         k = ds.argmin(axis=0)
         return ds.min(axis=0), [self.primitives[i].name for i in k]

@@ -1,7 +1,7 @@
-"""Batched forward kinematics in numpy for many configurations at once.
+"""Batched forward kinematics for many configurations at once (compiled loops).
 
 The chain's joint placements and axes are read from the reduced pinocchio model once; the
-kinematics of B configurations is then a handful of vectorized numpy operations. Pinocchio
+kinematics of B configurations is then a few compiled loops (`kinematics_kernels`). Pinocchio
 stays the reference this is tested against (to 1e-12). Only revolute 1-dof joints.
 """
 
@@ -10,19 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.robot import Robot
-
-
-def _rotations(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rodrigues: rotations about unit `axes` (J, 3) by `angles` (B, J) -> (B, J, 3, 3)."""
-    K = np.zeros((axes.shape[0], 3, 3))
-    K[:, 0, 1], K[:, 0, 2] = -axes[:, 2], axes[:, 1]
-    K[:, 1, 0], K[:, 1, 2] = axes[:, 2], -axes[:, 0]
-    K[:, 2, 0], K[:, 2, 1] = -axes[:, 1], axes[:, 0]
-    K2 = K @ K
-    s = np.sin(angles)[..., None, None]
-    c = np.cos(angles)[..., None, None]
-    return np.eye(3) + s * K + (1.0 - c) * K2
 
 
 class BatchedKinematics:
@@ -60,6 +49,7 @@ class BatchedKinematics:
                 anc[j, k] = True
                 k = self.parents[k]
         self.ancestors = anc
+        self.planned = np.where(self.col_of_joint >= 0)[0]  # model joints that are planned
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def joint_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -74,25 +64,14 @@ class BatchedKinematics:
         return R, p
 
     def _joint_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        B, nj = Q.shape[0], len(self.parents)
-        angles = np.zeros((B, nj))
-        idx = np.where(self.col_of_joint >= 0)[0]
-        angles[:, idx] = Q[:, self.col_of_joint[idx]]
-        Rq = _rotations(self.axes, angles)
-        R = np.empty((B, nj, 3, 3))
-        p = np.empty((B, nj, 3))
-        R[:, 0], p[:, 0] = np.eye(3), 0.0
-        for j in range(1, nj):
-            par = self.parents[j]
-            Rp = R[:, par] @ self.placement_R[j]
-            p[:, j] = p[:, par] + R[:, par] @ self.placement_p[j]
-            R[:, j] = Rp @ Rq[:, j]
-        return R, p
+        angles = np.zeros((Q.shape[0], len(self.parents)))
+        angles[:, self.planned] = Q[:, self.col_of_joint[self.planned]]
+        return kk.joint_frames(angles, self.axes, self.parents, self.placement_R, self.placement_p)
 
     def point_positions(self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray) -> np.ndarray:
         """Root-frame positions (B, S, 3) of points given in their joint frames."""
         R, p = self.joint_frames(Q)
-        return p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
+        return kk.points(R, p, _ids(joint_ids), _pts(local_points))
 
     def point_positions_at(
         self,
@@ -104,8 +83,7 @@ class BatchedKinematics:
         """Root-frame positions (P, 3) of point s at configuration b for the (b, s) pairs."""
         R, p = self.joint_frames(Q)
         b, s = pairs
-        j = joint_ids[s]
-        return p[b, j] + np.einsum("pij,pj->pi", R[b, j], local_points[s])
+        return kk.points_at(R, p, _ids(joint_ids), _pts(local_points), _ids(b), _ids(s))
 
     def point_jacobians(
         self,
@@ -121,25 +99,18 @@ class BatchedKinematics:
         root and the point's joint, zero otherwise.
         """
         R, p = self.joint_frames(Q)
-        axis_w = np.einsum("bjik,jk->bji", R, self.axes)  # (B, nj, 3)
+        joint_ids, local_points = _ids(joint_ids), _pts(local_points)
         if pairs is None:
-            c = p[:, joint_ids] + np.einsum("bsij,sj->bsi", R[:, joint_ids], local_points)
-            b_idx = np.repeat(np.arange(c.shape[0]), c.shape[1])
-            s_idx = np.tile(np.arange(c.shape[1]), c.shape[0])
-            cp = c[b_idx, s_idx]
+            B, S = R.shape[0], len(joint_ids)
+            b_idx, s_idx = np.repeat(np.arange(B), S), np.tile(np.arange(S), B)
         else:
-            b_idx, s_idx = pairs
-            cp = self.point_positions_at(Q, joint_ids, local_points, pairs)
-            c = cp
-        cols = np.where(self.col_of_joint >= 0)[0]  # model joints that are planned
-        a = axis_w[b_idx][:, cols]  # (P, m, 3)
-        o = p[b_idx][:, cols]
-        Jm = np.cross(a, cp[:, None, :] - o) * self.ancestors[joint_ids[s_idx]][:, cols, None]
-        J = np.zeros((len(b_idx), 3, self.n_joints))
-        J[:, :, self.col_of_joint[cols]] = np.transpose(Jm, (0, 2, 1))
+            b_idx, s_idx = _ids(pairs[0]), _ids(pairs[1])
+        cp = kk.points_at(R, p, joint_ids, local_points, b_idx, s_idx)
+        J = kk.point_jacobians_at(R, p, self.axes, self.ancestors, self.planned, self.col_of_joint,
+                                  self.n_joints, joint_ids, cp, b_idx, s_idx)
         if pairs is None:
-            J = J.reshape(c.shape[0], c.shape[1], 3, self.n_joints)
-        return c, J
+            return cp.reshape(B, S, 3), J.reshape(B, S, 3, self.n_joints)
+        return cp, J
 
     def frame_point(self, frame: str, offset: np.ndarray | None = None) -> tuple[int, np.ndarray]:
         """(joint id, point in that joint's frame) of `frame`'s origin (plus an offset in it)."""
@@ -160,3 +131,11 @@ class BatchedKinematics:
         Jw = np.zeros((R.shape[0], 3, self.n_joints))
         Jw[:, :, self.col_of_joint[cols]] = np.transpose(axis_w[:, cols] * mask[None, :, None], (0, 2, 1))
         return Rf, Jw
+
+
+def _ids(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64).reshape(-1)
+
+
+def _pts(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float).reshape(-1, 3)

@@ -60,5 +60,11 @@ class TrajectoryContext:
 
     def interval_states(self, X: np.ndarray, m: int | None = None) -> np.ndarray:
         """States (P, 2n) at all checked points, from support states X (K, 2n)."""
+        last = self._cache.get("states")  # the families of one pass ask for the same X
+        if last is not None and last[0] == m and last[1].shape == X.shape and np.array_equal(last[1], X):
+            return last[2]
         idx, lam, psi = self.interval_operators(m)
-        return np.einsum("pij,pj->pi", lam, X[idx]) + np.einsum("pij,pj->pi", psi, X[idx + 1])
+        S = np.einsum("pij,pj->pi", lam, X[idx]) + np.einsum("pij,pj->pi", psi, X[idx + 1])
+        S.flags.writeable = False
+        self._cache["states"] = (m, X.copy(), S)
+        return S

@@ -29,8 +29,21 @@ class IntervalFamily(FactorFamily):
 
     def hinge(self, S: np.ndarray, jacobian: bool):
         """At interpolated states S (P, 2n): h (P, E) and, if asked, the active entries as
-        (p_idx, e_idx, dh/dS (A, 2n))."""
+        (p_idx, e_idx, dh/dS (A, 2n)); the active entries are every nonzero entry of h.
+        Override this or `hinge_terms`."""
         raise NotImplementedError
+
+    def hinge_terms(self, S: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                  np.ndarray | None, int]:
+        """The nonzero hinge terms at interpolated states S (P, 2n): point and entity indices,
+        values, dh/dS (A, 2n) if asked, and the number of entities E. By default from the
+        dense `hinge`; families with few nonzero terms among many override it."""
+        h, active = self.hinge(S, jacobian)
+        if jacobian:
+            p_idx, e_idx, dh = active
+        else:
+            (p_idx, e_idx), dh = np.nonzero(h), None
+        return p_idx, e_idx, h[p_idx, e_idx], dh, h.shape[1]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
         """Aggregated rows (G, E) and Jacobians (G, E, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
@@ -43,25 +56,24 @@ class IntervalFamily(FactorFamily):
         """Aggregated rows (G, E) and the Jacobian rows of the active entities only."""
         ctx = self.ctx
         S = ctx.interval_states(X, self.points_per_interval)
-        h, active = self.hinge(S, jacobian)
+        p_idx, e_idx, hv, dh, E = self.hinge_terms(S, jacobian)
         idx, lam, psi = ctx.interval_operators(self.points_per_interval)
-        G, E, d = ctx.n_states - 1, h.shape[1], ctx.state_dim
-        starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])  # points are grouped by interval
-        r = np.sqrt(np.add.reduceat(h**2, starts, axis=0))
+        G, d = ctx.n_states - 1, ctx.state_dim
+        flat = idx[p_idx] * E + e_idx  # points are grouped by interval
+        r = np.sqrt(np.bincount(flat, weights=hv**2, minlength=G * E)).reshape(G, E)
         if not jacobian:
             return r, None
-        p_idx, e_idx, dh = active
         if not len(p_idx):
             return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)), G)
-        hv = h[p_idx, e_idx][:, None]
         Jpt = (
-            np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])]) * hv
+            np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])])
+            * hv[:, None]
         )
         # d r / d x = sum_tau h dh/dx / r over an entity's active points
-        flat, inverse = np.unique(idx[p_idx] * E + e_idx, return_inverse=True)
-        J = np.zeros((len(flat), 2 * d))
+        uniq, inverse = np.unique(flat, return_inverse=True)
+        J = np.zeros((len(uniq), 2 * d))
         np.add.at(J, inverse.ravel(), Jpt)
-        g_idx, m_idx = flat // E, flat % E
+        g_idx, m_idx = uniq // E, uniq % E
         rg = r[g_idx, m_idx]
         J[rg > 0] /= rg[rg > 0][:, None]
         return r, RowJacobian(g_idx, m_idx, J, G)

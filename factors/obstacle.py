@@ -71,34 +71,31 @@ class ObstacleClearance(IntervalFamily):
         dist = getattr(self.field, "distance", None)
         return dist(points) if dist is not None else self.field.distance_and_gradient(points)[0]
 
-    def hinge(self, S: np.ndarray, jacobian: bool):
-        """h (P, spheres) and the active terms' dh/dS."""
+    def hinge_terms(self, S: np.ndarray, jacobian: bool):
+        """The active sphere terms at states S (P, 2n): (p_idx, sphere_idx, h, dh/dS, spheres)."""
         n = self.ctx.n_joints
         Q = S[:, :n]
         P, Sn = len(Q), len(self.sphere_radii)
-        empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
         gd = self._distance(gc.reshape(-1, 3))
         p_g, g_idx = np.nonzero(gd.reshape(P, -1) - self.group_radius[None] < self.epsilon)
-        h = np.zeros((P, Sn))
-        if not len(p_g):
-            return h, (empty if jacobian else None)
         p_idx = np.repeat(p_g, self.member_count[g_idx])
         s_idx = self.member_flat[index_ranges(self.member_start[g_idx], self.member_count[g_idx])]
         c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-        hv = np.maximum(0.0, self.epsilon + self.sphere_radii[s_idx] - self._distance(c))
-        h[p_idx, s_idx] = hv
-        if not jacobian:
-            return h, None
+        if jacobian:  # the gradient comes almost free with the distance
+            d, grad = self.field.distance_and_gradient(c)
+        else:
+            d, grad = self._distance(c), None
+        hv = self.epsilon + self.sphere_radii[s_idx] - d
         act = hv > 0
-        if not act.any():
-            return h, empty
-        p_idx, s_idx = p_idx[act], s_idx[act]
-        _, grad = self.field.distance_and_gradient(c[act])
-        _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
+        p_idx, s_idx, hv = p_idx[act], s_idx[act], hv[act]
+        if not jacobian:
+            return p_idx, s_idx, hv, None, Sn
         dh = np.zeros((len(p_idx), 2 * n))
-        dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
-        return h, (p_idx, s_idx, dh)
+        if len(p_idx):
+            _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
+            dh[:, :n] = -np.einsum("ai,aij->aj", grad[act], Jc)
+        return p_idx, s_idx, hv, dh, Sn
 
 
 def index_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:

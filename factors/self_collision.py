@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from factors.interval import IntervalFamily
-from factors.obstacle import bounding_groups, index_ranges, member_index
+from factors.obstacle import bounding_groups
 from factors.protocols import BodyPointKinematics
+from factors.sphere_pairs import PairRuns, penetrating_pairs
 
 
 class SelfCollision(IntervalFamily):
@@ -27,67 +28,41 @@ class SelfCollision(IntervalFamily):
         sphere_groups: np.ndarray | None = None,
     ):
         """`sphere_groups` (S,) labels the spheres of one link (default: one per joint); the
-        groups' bounding spheres are tested first, and only pairs of groups that may be
-        within epsilon have their sphere pairs evaluated."""
+        groups' bounding spheres are tested first, then each sphere against the other
+        group's bounding sphere, and only then the sphere pairs (`sphere_pairs.PairRuns`)."""
         super().__init__(weight)
         self.kin = kinematics
         self.sphere_joints = np.asarray(sphere_joints, int)
         self.sphere_centres = np.asarray(sphere_centres, float)
         self.sphere_radii = np.asarray(sphere_radii, float)
-        self.pairs = np.asarray(pairs, int).reshape(-1, 2)
+        self.pairs = np.ascontiguousarray(np.asarray(pairs, np.int64).reshape(-1, 2))
         self.epsilon = np.broadcast_to(np.asarray(epsilon, float), (len(self.pairs),)).copy()
         labels = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
         _, group_of = np.unique(labels, return_inverse=True)
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
             self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of
         )
-        gp = np.sort(group_of[self.pairs], axis=1)
-        self.group_pairs, pair_group = np.unique(gp, axis=0, return_inverse=True)
-        pair_group = pair_group.ravel()
-        members = [np.where(pair_group == k)[0] for k in range(len(self.group_pairs))]
-        self.member_flat, self.member_start, self.member_count = member_index(members)
-        self.group_eps = np.array([self.epsilon[m].max() for m in members]) if members else np.zeros(0)
+        self.runs = PairRuns.build(self.pairs, group_of, self.epsilon)
 
-    def hinge(self, S: np.ndarray, jacobian: bool):
-        """h (P, pairs) and the active terms' dh/dS."""
+    def hinge_terms(self, S: np.ndarray, jacobian: bool):
+        """The penetrating sphere pairs at states S (P, 2n): (p_idx, pair_idx, h, dh/dS, pairs)."""
         n = self.ctx.n_joints
         Q = S[:, :n]
-        P = len(Q)
-        h = np.zeros((P, len(self.pairs)))
-        empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * n)))
-        if not len(self.pairs):
-            return h, (None if not jacobian else empty)
+        E = len(self.pairs)
+        if not E:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 2 * n)), 0
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
-        ga, gb = self.group_pairs[:, 0], self.group_pairs[:, 1]
-        ggap = (
-            np.sqrt(((gc[:, ga] - gc[:, gb]) ** 2).sum(axis=2))
-            - self.group_radius[ga]
-            - self.group_radius[gb]
-        )
-        p_g, k_g = np.nonzero(ggap < self.group_eps[None])
-        if not len(p_g):
-            return h, (None if not jacobian else empty)
-        p_idx = np.repeat(p_g, self.member_count[k_g])
-        k_idx = self.member_flat[index_ranges(self.member_start[k_g], self.member_count[k_g])]
-        a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
         c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
-        Sn = c.shape[1]
-        c_flat = c.reshape(-1, 3)
-        row = p_idx * Sn  # gathering rows of the flat array is faster than 2-D fancy indexing
-        diff = np.take(c_flat, row + a, axis=0) - np.take(c_flat, row + b, axis=0)
-        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        hv = np.maximum(0.0, self.epsilon[k_idx] + self.sphere_radii[a] + self.sphere_radii[b] - dist)
-        h[p_idx, k_idx] = hv
+        p_idx, k_idx, hv, u = penetrating_pairs(c, gc, self.group_radius, self.sphere_radii, self.pairs,
+                                                self.epsilon, self.runs)
         if not jacobian:
-            return h, None
-        act = hv > 0
-        p_idx, k_idx, a, b, diff, dist = p_idx[act], k_idx[act], a[act], b[act], diff[act], dist[act]
+            return p_idx, k_idx, hv, None, E
         dh = np.zeros((len(p_idx), 2 * n))
         if len(p_idx):
+            a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
             _, Jab = self.kin.point_jacobians(
                 Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), np.concatenate([a, b]))
             )
             Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx) :]
-            u = diff / np.maximum(dist, 1e-12)[:, None]
             dh[:, :n] = -np.einsum("ai,aij->aj", u, Ja - Jb)
-        return h, (p_idx, k_idx, dh)
+        return p_idx, k_idx, hv, dh, E

@@ -43,3 +43,17 @@ def test_union_takes_the_nearest():
     d, g = field.distance_and_gradient(np.array([[0.8, 0, 0]]))
     assert d[0] == pytest.approx(0.1) and np.allclose(g[0], [-1, 0, 0])
     assert field.nearest(np.array([[0.8, 0, 0]]))[1] == ["b"]
+
+
+def test_sphere_and_cylinder_values():
+    ball = Primitive.from_pose("s", "sphere", (1, 0, 0), (0, 0, 0), (0.1,) * 3)
+    d, g = ball.distance_and_gradient(np.array([[1.5, 0, 0], [1, 0, 0.05]]))
+    assert d == pytest.approx([0.4, -0.05]) and np.allclose(g, [[1, 0, 0], [0, 0, 1]])
+    # a cylinder along z (radius 0.1, length 0.4): beside, above, inside nearer the side / the cap
+    cyl = Primitive.from_pose("c", "cylinder", (0, 0, 0), (0, 0, 0), (0.1, 0.1, 0.2))
+    pts = np.array([[0.3, 0, 0], [0, 0, 0.5], [0.08, 0, 0], [0, 0, 0.19], [0.2, 0, 0.3]])
+    d, g = cyl.distance_and_gradient(pts)
+    assert d == pytest.approx([0.2, 0.3, -0.02, -0.01, np.hypot(0.1, 0.1)])
+    assert np.allclose(g[:4], [[1, 0, 0], [0, 0, 1], [1, 0, 0], [0, 0, 1]])
+    with pytest.raises(ValueError, match="unknown kind 'cone'"):
+        Primitive.from_pose("x", "cone", (0, 0, 0), (0, 0, 0), (0.1,) * 3)

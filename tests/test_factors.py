@@ -205,3 +205,30 @@ def test_gp_interpolation_properties():
     S = interpolate(times, np.stack([x0, x1]), t, qc)
     assert np.allclose(S[:, :n], x0[:n] + t[:, None] * x0[n:])
     assert np.allclose(S[:, n:], x0[n:])
+
+
+def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
+    """The group and run tests of `sphere_pairs` only skip pairs whose hinge is zero: the
+    terms equal a brute-force pass over all pairs (margins raised so that many are active)."""
+    from factors.self_collision import SelfCollision
+    from factors.sphere_pairs import penetrating_pairs
+
+    fam = small_problem.family("self_collision")
+    eps = np.full(len(fam.pairs), 0.04)
+    wide = SelfCollision(fam.kin, fam.sphere_joints, fam.sphere_centres, fam.sphere_radii, fam.pairs, eps)
+    robot = small_problem.robot
+    Q = rng.uniform(robot.lower, robot.upper, size=(12, robot.nq))
+    c = wide.kin.point_positions(Q, wide.sphere_joints, wide.sphere_centres)
+    gc = wide.kin.point_positions(Q, wide.group_joint, wide.group_centre)
+    p_idx, k_idx, h, u = penetrating_pairs(c, gc, wide.group_radius, wide.sphere_radii, wide.pairs, eps,
+                                           wide.runs, capacity=8)  # also exercises the regrowth
+    a, b = fam.pairs[:, 0], fam.pairs[:, 1]
+    dist = np.linalg.norm(c[:, a] - c[:, b], axis=2)
+    brute = eps + fam.sphere_radii[a] + fam.sphere_radii[b] - dist
+    bp, bk = np.nonzero(brute > 0)
+    assert len(bp) > 100
+    assert sorted(zip(p_idx.tolist(), k_idx.tolist())) == sorted(zip(bp.tolist(), bk.tolist()))
+    order = np.lexsort((k_idx, p_idx))
+    assert np.allclose(h[order], brute[bp, bk])
+    diff = c[p_idx, a[k_idx]] - c[p_idx, b[k_idx]]
+    assert np.allclose(u, diff / np.linalg.norm(diff, axis=1, keepdims=True))

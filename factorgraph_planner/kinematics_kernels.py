@@ -1,0 +1,105 @@
+"""Compiled (numba) loops of the batched kinematics: joint frames, body points, Jacobians.
+
+Plain loops over configurations and points; numpy's fancy indexing of (B, S, 3, 3)
+gathers costs more than the arithmetic here (DESIGN.md, "Performance facts"). Frames: the
+robot's root frame; metres and radians. `BatchedKinematics` is the public interface.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def joint_frames(angles, axes, parents, placement_R, placement_p):
+    """root_R_joint (B, nj, 3, 3) and root_p_joint (B, nj, 3) of a revolute chain at joint
+    `angles` (B, nj) (rad; model joint order, joint 0 is the root)."""
+    B, nj = angles.shape
+    R = np.empty((B, nj, 3, 3))
+    p = np.empty((B, nj, 3))
+    Rq = np.empty((3, 3))
+    Rp = np.empty((3, 3))
+    for b in range(B):
+        for i in range(3):
+            p[b, 0, i] = 0.0
+            for k in range(3):
+                R[b, 0, i, k] = 1.0 if i == k else 0.0
+        for j in range(1, nj):
+            par = parents[j]
+            x, y, z = axes[j, 0], axes[j, 1], axes[j, 2]
+            s, c = np.sin(angles[b, j]), np.cos(angles[b, j])
+            v = 1.0 - c  # Rodrigues: I + s K + (1 - c) K^2, K = [axis]x
+            Rq[0, 0] = c + v * x * x
+            Rq[0, 1] = v * x * y - s * z
+            Rq[0, 2] = v * x * z + s * y
+            Rq[1, 0] = v * x * y + s * z
+            Rq[1, 1] = c + v * y * y
+            Rq[1, 2] = v * y * z - s * x
+            Rq[2, 0] = v * x * z - s * y
+            Rq[2, 1] = v * y * z + s * x
+            Rq[2, 2] = c + v * z * z
+            for i in range(3):
+                acc = p[b, par, i]
+                for k in range(3):
+                    acc += R[b, par, i, k] * placement_p[j, k]
+                    Rp[i, k] = (R[b, par, i, 0] * placement_R[j, 0, k]
+                                + R[b, par, i, 1] * placement_R[j, 1, k]
+                                + R[b, par, i, 2] * placement_R[j, 2, k])
+                p[b, j, i] = acc
+            for i in range(3):
+                for k in range(3):
+                    R[b, j, i, k] = Rp[i, 0] * Rq[0, k] + Rp[i, 1] * Rq[1, k] + Rp[i, 2] * Rq[2, k]
+    return R, p
+
+
+@numba.njit(cache=True)
+def points_at(R, p, joint_ids, local, b_idx, s_idx):
+    """Root-frame positions (M, 3) of point s_idx[m] at configuration b_idx[m]."""
+    M = len(b_idx)
+    out = np.empty((M, 3))
+    for m in range(M):
+        b, s = b_idx[m], s_idx[m]
+        j = joint_ids[s]
+        for i in range(3):
+            out[m, i] = p[b, j, i] + R[b, j, i, 0] * local[s, 0] + R[b, j, i, 1] * local[s, 1] \
+                + R[b, j, i, 2] * local[s, 2]
+    return out
+
+
+@numba.njit(cache=True)
+def points(R, p, joint_ids, local):
+    """Root-frame positions (B, S, 3) of every point at every configuration."""
+    B, S = R.shape[0], len(joint_ids)
+    out = np.empty((B, S, 3))
+    for b in range(B):
+        for s in range(S):
+            j = joint_ids[s]
+            for i in range(3):
+                out[b, s, i] = p[b, j, i] + R[b, j, i, 0] * local[s, 0] + R[b, j, i, 1] * local[s, 1] \
+                    + R[b, j, i, 2] * local[s, 2]
+    return out
+
+
+@numba.njit(cache=True)
+def point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n_cols, joint_ids, c, b_idx, s_idx):
+    """d c / d q (M, 3, n_cols) of the points c (M, 3) (point s_idx[m] at configuration
+    b_idx[m]): the column of joint k is (root_R_k axis_k) x (c - root_p_k) for the planned
+    joints k on the path from the root to the point's joint, zero otherwise."""
+    M = len(b_idx)
+    J = np.zeros((M, 3, n_cols))
+    for m in range(M):
+        b, s = b_idx[m], s_idx[m]
+        js = joint_ids[s]
+        for k in planned:
+            if not ancestors[js, k]:
+                continue
+            a0 = R[b, k, 0, 0] * axes[k, 0] + R[b, k, 0, 1] * axes[k, 1] + R[b, k, 0, 2] * axes[k, 2]
+            a1 = R[b, k, 1, 0] * axes[k, 0] + R[b, k, 1, 1] * axes[k, 1] + R[b, k, 1, 2] * axes[k, 2]
+            a2 = R[b, k, 2, 0] * axes[k, 0] + R[b, k, 2, 1] * axes[k, 1] + R[b, k, 2, 2] * axes[k, 2]
+            d0, d1, d2 = c[m, 0] - p[b, k, 0], c[m, 1] - p[b, k, 1], c[m, 2] - p[b, k, 2]
+            col = col_of_joint[k]
+            J[m, 0, col] = a1 * d2 - a2 * d1
+            J[m, 1, col] = a2 * d0 - a0 * d2
+            J[m, 2, col] = a0 * d1 - a1 * d0
+    return J
