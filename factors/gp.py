@@ -30,16 +30,23 @@ def interpolation_blocks(tau: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, n
     """
     tau = np.atleast_1d(np.asarray(tau, float))
     dt = np.broadcast_to(np.asarray(dt, float), tau.shape)
-
-    def q(x):
-        return np.stack([np.stack([x**3 / 3, x**2 / 2], -1), np.stack([x**2 / 2, x], -1)], -2)
-
-    def phi(x):
-        one, zero = np.ones_like(x), np.zeros_like(x)
-        return np.stack([np.stack([one, x], -1), np.stack([zero, one], -1)], -2)
-
-    psi = q(tau) @ np.swapaxes(phi(dt - tau), -1, -2) @ np.linalg.inv(q(dt))
-    lam = phi(tau) - psi @ phi(dt)
+    s = dt - tau
+    # Psi = Q(tau) Phi(s)^T Q(dt)^-1 with Q(dt)^-1 = [[12/dt^3, -6/dt^2], [-6/dt^2, 4/dt]],
+    # written out element by element (the same for every joint)
+    a11, a12 = tau**3 / 3 + s * tau**2 / 2, tau**2 / 2
+    a21, a22 = tau**2 / 2 + s * tau, tau
+    i11, i12, i22 = 12 / dt**3, -6 / dt**2, 4 / dt
+    psi = np.empty(tau.shape + (2, 2))
+    psi[..., 0, 0] = a11 * i11 + a12 * i12
+    psi[..., 0, 1] = a11 * i12 + a12 * i22
+    psi[..., 1, 0] = a21 * i11 + a22 * i12
+    psi[..., 1, 1] = a21 * i12 + a22 * i22
+    # Lambda = Phi(tau) - Psi Phi(dt)
+    lam = np.empty_like(psi)
+    lam[..., 0, 0] = 1 - psi[..., 0, 0]
+    lam[..., 0, 1] = tau - psi[..., 0, 0] * dt - psi[..., 0, 1]
+    lam[..., 1, 0] = -psi[..., 1, 0]
+    lam[..., 1, 1] = 1 - psi[..., 1, 0] * dt - psi[..., 1, 1]
     end = tau >= dt
     lam[end], psi[end] = 0.0, np.eye(2)
     start = tau <= 0

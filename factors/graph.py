@@ -90,20 +90,29 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
     width = len(keys) * d
     dim = width + 1
 
+    full = [m.slots == tuple(range(len(keys))) for m in members]  # rows span the factor's states
+
     def stacked(jacobian: bool):
         rs, Js = [], []
-        for m in members:
+        for m, spans in zip(members, full):
             r, rows = ev.results[m.family]
             rg = r[m.group]
             if not jacobian:
                 rs.append(m.scale * rg[rg != 0])
                 continue
             nz, Jraw = rows.of(m.group)  # the rows that may be nonzero (RowJacobian)
-            Jg = np.zeros((len(nz), width))
-            for j, slot in enumerate(m.slots):
-                Jg[:, slot * d : (slot + 1) * d] += m.scale * Jraw[:, j * d : (j + 1) * d]
-            Js.append(Jg)
+            if not len(nz):
+                continue
+            if spans:
+                Js.append(m.scale * Jraw)
+            else:
+                Jg = np.zeros((len(nz), width))
+                for j, slot in enumerate(m.slots):
+                    Jg[:, slot * d : (slot + 1) * d] += m.scale * Jraw[:, j * d : (j + 1) * d]
+                Js.append(Jg)
             rs.append(m.scale * rg[nz])
+        if not rs:
+            return np.zeros(0), (np.zeros((0, width)) if jacobian else None)
         return np.concatenate(rs), (np.vstack(Js) if jacobian else None)
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H):
@@ -117,11 +126,11 @@ def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Membe
         A = np.hstack([J, r[:, None]])
         if len(A) > dim:
             A = np.linalg.qr(A, mode="r")
-        Jc = np.zeros((dim, width))
-        Jc[: len(A)] = A[:, :width]
         out[: len(A)] = A[:, width]
         for j in range(len(keys)):
-            H[j] = Jc[:, j * d : (j + 1) * d]
+            Hj = np.zeros((dim, d))
+            Hj[: len(A)] = A[:, j * d : (j + 1) * d]
+            H[j] = Hj
         return out
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(dim), keys, error)

@@ -8,9 +8,38 @@ gets one row per interval, r = sqrt(sum_tau h^2), so the family's cost is exactl
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from factors.family import FactorFamily, RowJacobian
+
+
+@numba.njit(cache=True)
+def _pull_back(flat, hv, dh, lam, psi, p_idx):
+    """sum_tau h dh/dS [Lambda_tau, Psi_tau] per distinct row `flat` (sorted); (rows, J)."""
+    order = np.argsort(flat, kind="mergesort")
+    d = lam.shape[1]
+    n_rows = 0
+    for a in range(len(order)):
+        if a == 0 or flat[order[a]] != flat[order[a - 1]]:
+            n_rows += 1
+    rows = np.empty(n_rows, np.int64)
+    J = np.zeros((n_rows, 2 * d))
+    u = -1
+    for a in range(len(order)):
+        e = order[a]
+        if a == 0 or flat[e] != flat[order[a - 1]]:
+            u += 1
+            rows[u] = flat[e]
+        p = p_idx[e]
+        for k in range(d):
+            w = hv[e] * dh[e, k]
+            if w == 0.0:
+                continue
+            for col in range(d):
+                J[u, col] += w * lam[p, k, col]
+                J[u, d + col] += w * psi[p, k, col]
+    return rows, J
 
 
 class IntervalFamily(FactorFamily):
@@ -65,15 +94,10 @@ class IntervalFamily(FactorFamily):
             return r, None
         if not len(p_idx):
             return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)), G)
-        Jpt = (
-            np.hstack([np.einsum("ak,akl->al", dh, lam[p_idx]), np.einsum("ak,akl->al", dh, psi[p_idx])])
-            * hv[:, None]
-        )
         # d r / d x = sum_tau h dh/dx / r over an entity's active points
-        uniq, inverse = np.unique(flat, return_inverse=True)
-        J = np.zeros((len(uniq), 2 * d))
-        np.add.at(J, inverse.ravel(), Jpt)
-        g_idx, m_idx = uniq // E, uniq % E
+        rows, J = _pull_back(flat, np.ascontiguousarray(hv, float), np.ascontiguousarray(dh, float), lam, psi,
+                             np.ascontiguousarray(p_idx, np.int64))
+        g_idx, m_idx = rows // E, rows % E
         rg = r[g_idx, m_idx]
         J[rg > 0] /= rg[rg > 0][:, None]
         return r, RowJacobian(g_idx, m_idx, J, G)

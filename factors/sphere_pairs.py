@@ -53,12 +53,13 @@ class PairRuns:
         return PairRuns(gpairs, np.asarray(group_eps, float), *ints)
 
 
-@numba.njit(cache=True)
-def _dist(x, p, a, y, q, b):
+@numba.njit(cache=True, inline="always")
+def _within(x, p, a, y, q, b, reach):
+    """True when ||x[p, a] - y[q, b]|| < reach (squared distances: no square root)."""
     d0 = x[p, a, 0] - y[q, b, 0]
     d1 = x[p, a, 1] - y[q, b, 1]
     d2 = x[p, a, 2] - y[q, b, 2]
-    return d0, d1, d2, np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    return d0 * d0 + d1 * d1 + d2 * d2 < reach * reach
 
 
 @numba.njit(cache=True)
@@ -68,21 +69,22 @@ def _sweep(c, gc, group_radius, radii, pairs, eps, group_pairs, group_eps, run_s
     for p in range(c.shape[0]):
         for g in range(len(group_pairs)):
             ga, gb = group_pairs[g, 0], group_pairs[g, 1]
-            if _dist(gc, p, ga, gc, p, gb)[3] - group_radius[ga] - group_radius[gb] >= group_eps[g]:
+            if not _within(gc, p, ga, gc, p, gb, group_eps[g] + group_radius[ga] + group_radius[gb]):
                 continue
             for r in range(run_start[g], run_start[g + 1]):
                 s, og = run_lead[r], run_other[r]
-                if _dist(c, p, s, gc, p, og)[3] - radii[s] - group_radius[og] >= group_eps[g]:
+                if not _within(c, p, s, gc, p, og, group_eps[g] + radii[s] + group_radius[og]):
                     continue
                 for m in range(member_start[r], member_start[r + 1]):
                     k = members[m]
                     a, b = pairs[k, 0], pairs[k, 1]
-                    d0, d1, d2, dist = _dist(c, p, a, c, p, b)
-                    hv = eps[k] + radii[a] + radii[b] - dist
-                    if hv <= 0.0:
+                    reach = eps[k] + radii[a] + radii[b]
+                    if not _within(c, p, a, c, p, b, reach):
                         continue
                     if count < len(p_out):  # past the buffer: only count
-                        p_out[count], k_out[count], h_out[count] = p, k, hv
+                        d0, d1, d2 = c[p, a, 0] - c[p, b, 0], c[p, a, 1] - c[p, b, 1], c[p, a, 2] - c[p, b, 2]
+                        dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                        p_out[count], k_out[count], h_out[count] = p, k, reach - dist
                         inv = 1.0 / max(dist, 1e-12)
                         u_out[count, 0], u_out[count, 1], u_out[count, 2] = d0 * inv, d1 * inv, d2 * inv
                     count += 1

@@ -205,6 +205,12 @@ def test_gp_interpolation_properties():
     S = interpolate(times, np.stack([x0, x1]), t, qc)
     assert np.allclose(S[:, :n], x0[:n] + t[:, None] * x0[n:])
     assert np.allclose(S[:, n:], x0[n:])
+    # inside an interval the blocks are the definition's Psi = Q(tau) Phi(dt - tau)^T Q(dt)^-1,
+    # Lambda = Phi(tau) - Psi Phi(dt) (written out element by element in gp.py)
+    tau, qc2 = 0.2, np.array([0.5, 2.0, 3.0])
+    Psi = process_covariance(tau, qc2) @ transition(dt - tau, n).T @ np.linalg.inv(process_covariance(dt, qc2))
+    lam, psi = interpolation(tau, dt, qc2)
+    assert np.allclose(psi, Psi) and np.allclose(lam, transition(tau, n) - Psi @ transition(dt, n))
 
 
 def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
