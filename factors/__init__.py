@@ -1,7 +1,7 @@
 """factors: the factor library of factorgraph_planner, one module per family.
 
-It depends only on gtsam and numpy; kinematics and distance fields come in through the
-protocols of `factors.protocols`.
+It depends only on gtsam, numpy and numba (compiled inner loops); kinematics and distance
+fields come in through the protocols of `factors.protocols`.
 """
 
 from factors.context import TrajectoryContext

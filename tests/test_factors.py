@@ -208,7 +208,8 @@ def test_gp_interpolation_properties():
     # inside an interval the blocks are the definition's Psi = Q(tau) Phi(dt - tau)^T Q(dt)^-1,
     # Lambda = Phi(tau) - Psi Phi(dt) (written out element by element in gp.py)
     tau, qc2 = 0.2, np.array([0.5, 2.0, 3.0])
-    Psi = process_covariance(tau, qc2) @ transition(dt - tau, n).T @ np.linalg.inv(process_covariance(dt, qc2))
+    Q_dt_inv = np.linalg.inv(process_covariance(dt, qc2))
+    Psi = process_covariance(tau, qc2) @ transition(dt - tau, n).T @ Q_dt_inv
     lam, psi = interpolation(tau, dt, qc2)
     assert np.allclose(psi, Psi) and np.allclose(lam, transition(tau, n) - Psi @ transition(dt, n))
 
