@@ -11,8 +11,6 @@ DESIGN.md, "Performance facts").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import gtsam
 import numpy as np
 
@@ -24,7 +22,9 @@ class BatchEvaluator:
 
     The cache holds the last few passes (an optimizer alternates between a linearization
     point and trial points); a factor's entry is valid when the states of its own keys
-    equal those the pass used, since each group depends only on its own states.
+    equal those the pass used, since each group depends only on its own states. Each
+    pass's rows are compressed for all intervals at once (`interval_rows`), the first time
+    a factor asks.
     """
 
     def __init__(self, families: list[FactorFamily], keys: list[int], state_dim: int, slots: int = 3):
@@ -32,14 +32,16 @@ class BatchEvaluator:
         self.keys = keys
         self.d = state_dim
         self.slots = slots
-        self._passes: list[tuple[np.ndarray, bool, list]] = []  # (X, has_jacobian, results)
+        self._passes: list[dict] = []  # {"X", "jacobian", "results", and the compressed rows}
         self.results: list[tuple[np.ndarray, RowJacobian | None]] = []
+        self._current: dict | None = None
         self.passes = 0
+        self.layout: IntervalLayout | None = None
 
     @property
     def X(self) -> np.ndarray | None:
         """States of the most recent pass (None before the first)."""
-        return self._passes[0][0] if self._passes else None
+        return self._passes[0]["X"] if self._passes else None
 
     def states(self, values: gtsam.Values) -> np.ndarray:
         """All support states (K, 2n) from a Values."""
@@ -49,89 +51,123 @@ class BatchEvaluator:
         """Make `results` those of a pass that used `own` at states `idx` (with Jacobians if
         asked), reusing a cached pass when one matches."""
         sel = list(idx)
-        for n, (X, has_j, results) in enumerate(self._passes):
-            if (has_j or not jacobian) and np.array_equal(X[sel], own):
+        for n, entry in enumerate(self._passes):
+            if (entry["jacobian"] or not jacobian) and np.array_equal(entry["X"][sel], own):
                 if n:
                     self._passes.insert(0, self._passes.pop(n))
-                self.results = results
+                self.results, self._current = entry["results"], entry
                 return
         self.evaluate(self.states(values), jacobian)
 
     def invalidate(self) -> None:
         """Forget every cached pass (the families' data changed, e.g. a new obstacle)."""
         self._passes.clear()
+        self._current = None
 
     def evaluate(self, X: np.ndarray, jacobian: bool) -> None:
         """One vectorized pass of every family at X."""
         self.results = [f.evaluate_rows(X, jacobian) for f in self.families]
-        self._passes.insert(0, (X.copy(), jacobian, self.results))
+        self._current = {"X": X.copy(), "jacobian": jacobian, "results": self.results}
+        self._passes.insert(0, self._current)
         del self._passes[self.slots:]
         self.passes += 1
 
+    def interval_rows(self, jacobian: bool) -> np.ndarray:
+        """For the current pass, per interval i (rows of the groups `layout` puts there,
+        whitened by sqrt(weight)): with Jacobians, R (I, 2 * 2n + 1, 2 * 2n + 1) of the QR
+        of the stacked [J r]; without, the norms (I,) of the residuals."""
+        entry = self._current
+        key = "R" if jacobian else "norms"
+        if key not in entry:
+            entry[key] = self.layout.compress(self.results, jacobian)
+        return entry[key]
 
-@dataclass
-class _Member:
-    family: int
-    group: int
-    slots: tuple[int, ...]  # position of each of the group's states in the factor's keys
-    scale: float
+
+class IntervalLayout:
+    """Where each nonlinear family's groups go among the interval factors: group g of
+    family f lives in interval `bucket[f][g]` (a unary group at state k in min(k, K-2)), its
+    j-th state at slot `slot[f][g, j]` (0: x_i, 1: x_{i+1})."""
+
+    def __init__(self, families: list[FactorFamily], n_states: int, state_dim: int):
+        self.n_intervals = n_states - 1
+        self.d = state_dim
+        self.scale = [float(np.sqrt(f.weight)) for f in families]
+        self.bucket: list[np.ndarray] = []
+        self.slot: list[np.ndarray] = []
+        self.spans: list[bool] = []  # every group is (x_i, x_i+1) in that order: rows go whole
+        for fam in families:
+            groups = np.asarray(fam.groups())
+            first = np.minimum(groups.min(axis=1), n_states - 2)
+            slot = groups - first[:, None]
+            if slot.max(initial=0) > 1:
+                raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
+            self.bucket.append(first)
+            self.slot.append(slot)
+            self.spans.append(slot.shape[1] == 2 and bool((slot == [0, 1]).all()))
+
+    def compress(self, results: list, jacobian: bool) -> np.ndarray:
+        """The families' pass `results` as per-interval R factors or residual norms."""
+        d, n_int = self.d, self.n_intervals
+        width = 2 * d
+        if not jacobian:
+            sq = np.zeros(n_int)
+            for (r, _), b, s in zip(results, self.bucket, self.scale):
+                sq += np.bincount(b, weights=s**2 * (r**2).sum(axis=1), minlength=n_int)
+            return np.sqrt(sq)
+        buckets, Js, rs = [], [], []
+        for (r, rows), b, slot, spans, s in zip(results, self.bucket, self.slot, self.spans, self.scale):
+            g = rows.g_idx
+            if not len(g):
+                continue
+            if spans:
+                J = s * rows.rows
+            else:
+                J = np.zeros((len(g), width))
+                for j in range(slot.shape[1]):  # each of the group's states into its slot
+                    cols = slot[g, j][:, None] * d + np.arange(d)
+                    np.add.at(J, (np.arange(len(g))[:, None], cols), s * rows.rows[:, j * d : (j + 1) * d])
+            buckets.append(b[g])
+            Js.append(J)
+            rs.append(s * r[g, rows.m_idx])
+        if not buckets:
+            return np.zeros((n_int, width + 1, width + 1))
+        bk = np.concatenate(buckets)
+        order = np.argsort(bk, kind="stable")
+        bk = bk[order]
+        count = np.bincount(bk, minlength=n_int)
+        pos = np.arange(len(bk)) - np.repeat(np.cumsum(count) - count, count)
+        A = np.zeros((n_int, max(int(count.max()), width + 1), width + 1))  # zero rows pad
+        A[bk, pos, :width] = np.vstack(Js)[order]
+        A[bk, pos, width] = np.concatenate(rs)[order]
+        return np.linalg.qr(A, mode="r")  # R^T R = A^T A: the same Gauss-Newton system
 
 
-def _fused_factor(ev: BatchEvaluator, idx: tuple[int, int], members: list[_Member]):
-    """One CustomFactor on states idx = (i, i+1) holding the rows of `members`.
+def _fused_factor(ev: BatchEvaluator, i: int) -> gtsam.CustomFactor:
+    """One CustomFactor on states (i, i+1) holding the rows of every nonlinear group that
+    `ev.layout` puts in interval i.
 
     Its rows are compressed: with all nonzero rows stacked as [J r] (J over both states),
     the factor returns the triangular factor R of [J r] = Q R, so J'^T J' = J^T J,
     J'^T r' = J^T r and ||r'|| = ||r||: the Gauss-Newton system and the error are exactly
-    those of the full rows, in 2 * 2n + 1 rows however many spheres are active.
+    those of the full rows, in 2 * 2n + 1 rows however many spheres are active. The QR of
+    all intervals is one batched call per pass (`BatchEvaluator.interval_rows`).
     """
     d = ev.d
-    keys = [ev.keys[i] for i in idx]
-    width = len(keys) * d
-    dim = width + 1
-
-    full = [m.slots == tuple(range(len(keys))) for m in members]  # rows span the factor's states
-
-    def stacked(jacobian: bool):
-        rs, Js = [], []
-        for m, spans in zip(members, full):
-            r, rows = ev.results[m.family]
-            rg = r[m.group]
-            if not jacobian:
-                rs.append(m.scale * rg[rg != 0])
-                continue
-            nz, Jraw = rows.of(m.group)  # the rows that may be nonzero (RowJacobian)
-            if not len(nz):
-                continue
-            if spans:
-                Js.append(m.scale * Jraw)
-            else:
-                Jg = np.zeros((len(nz), width))
-                for j, slot in enumerate(m.slots):
-                    Jg[:, slot * d : (slot + 1) * d] += m.scale * Jraw[:, j * d : (j + 1) * d]
-                Js.append(Jg)
-            rs.append(m.scale * rg[nz])
-        if not rs:
-            return np.zeros(0), (np.zeros((0, width)) if jacobian else None)
-        return np.concatenate(rs), (np.vstack(Js) if jacobian else None)
+    keys = [ev.keys[i], ev.keys[i + 1]]
+    idx = (i, i + 1)
+    dim = 2 * d + 1
 
     def error(this: gtsam.CustomFactor, values: gtsam.Values, H):
         own = np.array([values.atVector(k) for k in keys])
         ev.ensure(values, idx, own, H is not None)
-        r, J = stacked(H is not None)
-        out = np.zeros(dim)
         if H is None:
-            out[0] = np.linalg.norm(r)
+            out = np.zeros(dim)
+            out[0] = ev.interval_rows(False)[i]
             return out
-        A = np.hstack([J, r[:, None]])
-        if len(A) > dim:
-            A = np.linalg.qr(A, mode="r")
-        out[: len(A)] = A[:, width]
-        for j in range(len(keys)):
-            Hj = np.zeros((dim, d))
-            Hj[: len(A)] = A[:, j * d : (j + 1) * d]
-            H[j] = Hj
-        return out
+        R = ev.interval_rows(True)[i]
+        H[0] = R[:, :d]
+        H[1] = R[:, d : 2 * d]
+        return R[:, 2 * d].copy()
 
     return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(dim), keys, error)
 
@@ -150,17 +186,13 @@ class GraphBuilder:
         self.linear = [f for f in self.families if f.linear]
         nonlinear = [f for f in self.families if not f.linear]
         self.evaluator = BatchEvaluator(nonlinear, keys, X0.shape[1])
-        self.evaluator.evaluate(X0, jacobian=False)
         K = len(keys)
-        self.buckets: dict[int, list[_Member]] = {i: [] for i in range(K - 1)}
-        for fi, fam in enumerate(nonlinear):
-            scale = float(np.sqrt(fam.weight))
-            for gi, grp in enumerate(fam.groups()):
-                first = int(min(grp.min(), K - 2))
-                slots = tuple(int(s - first) for s in grp)
-                if max(slots) > 1:
-                    raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
-                self.buckets[first].append(_Member(fi, gi, slots, scale))
+        self.evaluator.layout = IntervalLayout(nonlinear, K, X0.shape[1])
+        self.evaluator.evaluate(X0, jacobian=False)
+        # the intervals that hold at least one nonlinear group
+        self.buckets: set[int] = set()
+        for b in self.evaluator.layout.bucket:
+            self.buckets.update(int(i) for i in np.unique(b))
 
     def native(self) -> list[gtsam.NonlinearFactor]:
         """Native GTSAM factors of the linear families."""
@@ -171,15 +203,14 @@ class GraphBuilder:
 
     def interval_factor(self, i: int) -> gtsam.CustomFactor | None:
         """The fused factor of interval (i, i+1)."""
-        members = self.buckets.get(i, [])
-        return _fused_factor(self.evaluator, (i, i + 1), members) if members else None
+        return _fused_factor(self.evaluator, i) if i in self.buckets else None
 
     def graph(self) -> gtsam.NonlinearFactorGraph:
         """Every factor in one graph."""
         graph = gtsam.NonlinearFactorGraph()
         for f in self.native():
             graph.add(f)
-        for i in self.buckets:
+        for i in sorted(self.buckets):
             f = self.interval_factor(i)
             if f is not None:
                 graph.add(f)
