@@ -82,19 +82,16 @@ class ObstacleClearance(IntervalFamily):
         p_idx = np.repeat(p_g, self.member_count[g_idx])
         s_idx = self.member_flat[index_ranges(self.member_start[g_idx], self.member_count[g_idx])]
         c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-        if jacobian:  # the gradient comes almost free with the distance
-            d, grad = self.field.distance_and_gradient(c)
-        else:
-            d, grad = self._distance(c), None
-        hv = self.epsilon + self.sphere_radii[s_idx] - d
+        hv = self.epsilon + self.sphere_radii[s_idx] - self._distance(c)
         act = hv > 0
         p_idx, s_idx, hv = p_idx[act], s_idx[act], hv[act]
         if not jacobian:
             return p_idx, s_idx, hv, None, Sn
         dh = np.zeros((len(p_idx), 2 * n))
-        if len(p_idx):
+        if len(p_idx):  # gradients only where the hinge is active (a grid field's cost more)
+            _, grad = self.field.distance_and_gradient(c[act])
             _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-            dh[:, :n] = -np.einsum("ai,aij->aj", grad[act], Jc)
+            dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
         return p_idx, s_idx, hv, dh, Sn
 
 
