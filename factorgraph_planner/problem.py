@@ -18,6 +18,7 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.ik import solve_position_ik, solve_position_ik_batch
+from factorgraph_planner.kernel_warm_up import warm_up_kernels
 from factorgraph_planner.kinematics import BatchedKinematics
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import Scene
@@ -119,6 +120,7 @@ class TrajectoryProblem:
         qc: float = 1.0,
         interp_per_interval: int = 6,
     ):
+        warm_up_kernels()  # compiled once per process, never inside a timed solve
         self.scene = scene
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
         self.world = world or World(scene, self.robot)

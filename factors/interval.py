@@ -15,8 +15,11 @@ from factors.family import FactorFamily, RowJacobian
 
 
 @numba.njit(cache=True)
-def _pull_back(flat, hv, dh, lam, psi, p_idx):
-    """sum_tau h dh/dS [Lambda_tau, Psi_tau] per distinct row `flat` (sorted); (rows, J)."""
+def pull_back(flat, hv, dh, lam, psi, p_idx):
+    """Jacobian rows of the aggregated hinge rows before the 1/r scaling: for each distinct
+    row index in `flat` (interval * E + entity, one per term), the sum over its terms of
+    h dh/dS [Lambda_p, Psi_p] (terms: values hv (A,), dh/dS (A, 2n), points p_idx (A,);
+    Lambda, Psi (P, 2n, 2n)). Returns the sorted distinct rows and J (rows, 4n)."""
     order = np.argsort(flat, kind="mergesort")
     d = lam.shape[1]
     n_rows = 0
@@ -95,7 +98,7 @@ class IntervalFamily(FactorFamily):
         if not len(p_idx):
             return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)), G)
         # d r / d x = sum_tau h dh/dx / r over an entity's active points
-        rows, J = _pull_back(flat, np.ascontiguousarray(hv, float), np.ascontiguousarray(dh, float), lam, psi,
+        rows, J = pull_back(flat, np.ascontiguousarray(hv, float), np.ascontiguousarray(dh, float), lam, psi,
                              np.ascontiguousarray(p_idx, np.int64))
         g_idx, m_idx = rows // E, rows % E
         rg = r[g_idx, m_idx]

@@ -96,3 +96,20 @@ def test_gauss_newton_is_selectable(seed_problem, seed_plan):
     assert result.success == result.check.success
     with pytest.raises(ValueError, match="unknown optimizer"):
         seed_problem.optimize(seed_plan.support_states, "adam")
+
+
+def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
+    """`warm_up_kernels` (called when a problem is made) compiles each numba kernel for the
+    argument types the families pass, so a timed solve compiles nothing more."""
+    from factorgraph_planner import kinematics_kernels as kk
+    from factorgraph_planner import sdf_kernels
+    from factorgraph_planner.kernel_warm_up import warm_up_kernels
+    from factors import interval, sphere_pairs
+
+    warm_up_kernels()
+    kernels = [kk.joint_frames, kk.points, kk.points_at, kk.point_jacobians_at, sdf_kernels.union_sdf,
+               sphere_pairs._sweep, interval.pull_back]
+    before = [list(k.signatures) for k in kernels]
+    assert all(before)
+    TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4).solve()
+    assert [list(k.signatures) for k in kernels] == before

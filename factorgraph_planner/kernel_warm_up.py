@@ -1,0 +1,41 @@
+"""Compile (or load from numba's on-disk cache) the evaluation pass's kernels once per
+process, before anything is timed.
+
+The first run on a machine compiles them (about 4 s); later runs load them from the cache
+next to the sources in milliseconds. `TrajectoryProblem` calls `warm_up_kernels()` when it
+is made, so a plan's `solve_time_s` never includes compilation (as it leaves out imports).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from factorgraph_planner import kinematics_kernels as kk
+from factorgraph_planner.sdf_kernels import union_sdf
+from factors.interval import pull_back
+from factors.sphere_pairs import PairRuns, penetrating_pairs
+
+_warm = False
+
+
+def warm_up_kernels() -> None:
+    """Call every kernel once on tiny inputs of the types the families pass (idempotent)."""
+    global _warm
+    if _warm:
+        return
+    ids = np.zeros(1, np.int64)
+    R, p = kk.joint_frames(np.zeros((1, 2)), np.eye(3)[:2].copy(), np.zeros(2, np.int64), np.zeros((2, 3, 3)),
+                           np.zeros((2, 3)))
+    local = np.zeros((1, 3))
+    c = kk.points_at(R, p, ids, local, ids, ids)
+    kk.points(R, p, ids, local)
+    kk.point_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
+                          np.array([-1, 0], np.int64), 1, ids, c, ids, ids)
+    union_sdf(c, ids, np.eye(3)[None].copy(), np.zeros((1, 3)), np.ones((1, 3)), True)
+    pairs = np.array([[0, 1]], np.int64)
+    group_of = np.array([0, 1])
+    centres = np.zeros((1, 2, 3))
+    penetrating_pairs(centres, centres, np.ones(2), np.ones(2), pairs, np.ones(1),
+                      PairRuns.build(pairs, group_of, np.ones(1)))
+    pull_back(ids, np.ones(1), np.ones((1, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), ids)
+    _warm = True
