@@ -2,10 +2,11 @@
 
 Linear families give native factors. The nonlinear families are evaluated together, in
 one vectorized pass per linearization point, by a shared `BatchEvaluator`; the GTSAM side
-is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) are
-looked up from that pass and compressed to 2 * 2n + 1 rows by a QR of [J r]. A unary
-group at state k lives in interval min(k, K-2). So a linearization costs one numpy pass
-plus K-1 cheap Python callbacks, not one Python call per sphere and time step (see
+is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) come
+from that pass, compressed to 2 * 2n + 1 rows by a QR of [J r] (one batched QR of all
+intervals per pass, `IntervalLayout`). A unary group at state k lives in interval
+min(k, K-2). So a linearization costs one pass (compiled inner loops) plus K-1 Python
+callbacks that look their rows up, not one Python call per sphere and time step (see
 DESIGN.md, "Performance facts").
 """
 
@@ -36,7 +37,7 @@ class BatchEvaluator:
         self.results: list[tuple[np.ndarray, RowJacobian | None]] = []
         self._current: dict | None = None
         self.passes = 0
-        self.layout: IntervalLayout | None = None
+        self.layout = IntervalLayout(families, len(keys), state_dim)
 
     @property
     def X(self) -> np.ndarray | None:
@@ -186,8 +187,6 @@ class GraphBuilder:
         self.linear = [f for f in self.families if f.linear]
         nonlinear = [f for f in self.families if not f.linear]
         self.evaluator = BatchEvaluator(nonlinear, keys, X0.shape[1])
-        K = len(keys)
-        self.evaluator.layout = IntervalLayout(nonlinear, K, X0.shape[1])
         self.evaluator.evaluate(X0, jacobian=False)
         # the intervals that hold at least one nonlinear group
         self.buckets: set[int] = set()
