@@ -84,18 +84,12 @@ class FactorFamily(ABC):
 
 class RowJacobian:
     """The possibly nonzero Jacobian rows of a family's residuals: row `m_idx[a]` of group
-    `g_idx[a]` is `rows[a]` (w.r.t. the group's states, arity * 2n); every other row is 0.
-    `of(g)` gives group g's (m_idx, rows)."""
+    `g_idx[a]` (of `n_groups`) is `rows[a]` (w.r.t. the group's states, arity * 2n); every
+    other row is 0. The fused factors place them by group (`graph.IntervalLayout`)."""
 
     def __init__(self, g_idx: np.ndarray, m_idx: np.ndarray, rows: np.ndarray, n_groups: int):
-        order = np.argsort(g_idx, kind="stable")
-        self.g_idx, self.m_idx, self.rows = g_idx[order], m_idx[order], rows[order]
-        self.starts = np.searchsorted(self.g_idx, np.arange(n_groups + 1))
-
-    def of(self, g: int) -> tuple[np.ndarray, np.ndarray]:
-        """Row indices and Jacobian rows of group g."""
-        a, b = self.starts[g], self.starts[g + 1]
-        return self.m_idx[a:b], self.rows[a:b]
+        self.g_idx, self.m_idx, self.rows = g_idx, m_idx, rows
+        self.n_groups = n_groups
 
     def dense(self, shape: tuple[int, int, int]) -> np.ndarray:
         """The full (G, m, arity * 2n) Jacobian."""

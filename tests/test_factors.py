@@ -138,10 +138,10 @@ def test_row_jacobians_hold_every_nonzero_row(small_problem, states):
         r_rows, rows = fam.evaluate_rows(states, jacobian=True)
         assert np.array_equal(r, r_rows), fam.name
         assert np.array_equal(rows.dense(J.shape), J), fam.name
+        kept = set(zip(rows.g_idx.tolist(), rows.m_idx.tolist()))
         for g in range(len(r)):
-            m_idx, _ = rows.of(g)
             nonzero = np.flatnonzero((r[g] != 0) | np.any(J[g] != 0, axis=1))
-            assert set(nonzero) <= set(m_idx.tolist()), fam.name
+            assert {(g, int(m)) for m in nonzero} <= kept, fam.name
 
 
 def test_fused_factors_linearize_to_the_families_gauss_newton_system(small_problem, states):
