@@ -145,6 +145,7 @@ class Replanner:
         t_now = float(np.clip(t_now, 0.0, T))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
         x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
+        self._k = k
         new = gtsam.NonlinearFactorGraph()
         remove: list[int] = []
         pin = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, PIN_SIGMA)
@@ -167,11 +168,10 @@ class Replanner:
         zero.insert(p.keys[k + 1], np.zeros(ctx.state_dim))
         new.add(gtsam.LinearContainerFactor(jf, zero))
         if self.anchor_sigma:
-            anchor = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, self.anchor_sigma)
-            for j in range(k, K):
-                if j in self.anchor_index:
-                    remove.append(self.anchor_index.pop(j))
-                new.add(gtsam.PriorFactorVector(p.keys[j], self.X[j], anchor))
+            anchors, replaced = self._anchors(self.X, self.anchor_sigma)
+            remove += replaced
+            for f in anchors:
+                new.add(f)
         n_anchor = new.size()
         changed: set[int] = set()
         if add_obstacles:
@@ -200,13 +200,11 @@ class Replanner:
         res = self.isam.update(new, gtsam.Values(), remove)
         idx = list(res.getNewFactorsIndices())
         if self.anchor_sigma:
-            for j, fi in zip(range(k, K), idx[n_anchor - (K - k):n_anchor]):
-                self.anchor_index[j] = fi
+            self._keep_anchors(idx[n_anchor - (K - k):n_anchor])
         self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
         for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
             self.interval_index[i] = fi
         iterations = 1
-        self._k = k
         X_before = self.X.copy()
         X_prev, its = self._iterate(self.max_iterations - 1)
         iterations += its
@@ -314,20 +312,30 @@ class Replanner:
         X, its2 = self._iterate(self.max_iterations - 1)
         return X, its + its2 + 2
 
+    def _anchors(self, X: np.ndarray, sigma: float) -> tuple[list[gtsam.PriorFactorVector], list[int]]:
+        """Priors of `sigma` (rad, rad/s) centred on X for the free states (x_k on), and the
+        factor indices of the anchors they replace (forgotten here; `_keep_anchors` records
+        the new ones)."""
+        p = self.problem
+        anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
+        js = range(self._k, p.context.n_states)
+        replaced = [self.anchor_index.pop(j) for j in js if j in self.anchor_index]
+        return [gtsam.PriorFactorVector(p.keys[j], X[j], anchor) for j in js], replaced
+
+    def _keep_anchors(self, indices) -> None:
+        """The iSAM2 factor indices of the anchors `_anchors` made, in its order."""
+        for j, fi in zip(range(self._k, self.problem.context.n_states), indices):
+            self.anchor_index[j] = fi
+
     def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = ()) -> None:
         """Move the anchors of the free states (x_k on) to X, removing the factors
         `also_remove` in the same iSAM2 update (one damped GN step)."""
-        p = self.problem
-        K = p.context.n_states
-        anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
+        anchors, replaced = self._anchors(X, sigma)
         g = gtsam.NonlinearFactorGraph()
-        js = list(range(self._k, K))
-        remove = [self.anchor_index.pop(j) for j in js if j in self.anchor_index] + list(also_remove)
-        for j in js:
-            g.add(gtsam.PriorFactorVector(p.keys[j], X[j], anchor))
-        res = self.isam.update(g, gtsam.Values(), remove)
-        for j, fi in zip(js, res.getNewFactorsIndices()):
-            self.anchor_index[j] = fi
+        for f in anchors:
+            g.add(f)
+        res = self.isam.update(g, gtsam.Values(), replaced + list(also_remove))
+        self._keep_anchors(res.getNewFactorsIndices())
 
     def _estimate(self) -> np.ndarray:
         est = self.isam.calculateEstimate()
