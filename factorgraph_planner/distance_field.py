@@ -8,6 +8,7 @@ box (conservative). Implements `factors.protocols.DistanceField`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -36,13 +37,17 @@ class Primitive:
             raise ValueError(f"primitive {self.name!r}: unknown kind {self.kind!r}, expected one of "
                              f"{sorted(KIND_CODES)}")
 
+    @cached_property
+    def _field(self) -> PrimitiveField:
+        return PrimitiveField([self])  # the compiled loop with this primitive alone
+
     def distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (M,) of points (M, 3) in the root frame (no gradient: cheaper)."""
-        return PrimitiveField([self]).distance(points)
+        return self._field.distance(points)
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (M,) and gradient (M, 3) of points (M, 3) in the root frame."""
-        return PrimitiveField([self]).distance_and_gradient(points)
+        return self._field.distance_and_gradient(points)
 
 
 class FieldUnion:
