@@ -428,10 +428,13 @@ class TrajectoryProblem:
         X = np.array([result.atVector(k) for k in self.keys])
         return X, int(opt.iterations()), graph
 
+    def output_times(self, steps: int | None = None) -> np.ndarray:
+        """The `steps` (default: the scene's) evenly spaced times (s) of a dense trajectory."""
+        return np.linspace(0.0, self.scene.planning.duration, steps or self.scene.planning.steps)
+
     def dense(self, X: np.ndarray, steps: int | None = None) -> Trajectory:
         """GP interpolation of support states X to `steps` evenly spaced times."""
-        steps = steps or self.scene.planning.steps
-        t = np.linspace(0.0, self.scene.planning.duration, steps)
+        t = self.output_times(steps)
         S = interpolate(self.context.times, X, t, self.context.qc)
         n = self.robot.nq
         return Trajectory(t, S[:, :n], S[:, n:], tuple(self.robot.joint_names))

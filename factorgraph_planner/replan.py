@@ -343,11 +343,9 @@ class Replanner:
 
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
-        full = self.problem.dense(self.X)
-        keep = full.t > t_now + 1e-9
-        s0 = self._state_at(t_now)
-        n = self.problem.context.n_joints
-        t = np.concatenate([[t_now], full.t[keep]])
-        q = np.vstack([s0[:n], full.q[keep]])
-        qd = np.vstack([s0[n:], full.qd[keep]])
-        return Trajectory(t, q, qd, full.joint_names)
+        p = self.problem
+        grid = p.output_times()
+        t = np.concatenate([[t_now], grid[grid > t_now + 1e-9]])
+        S = interpolate(p.context.times, self.X, t, p.context.qc)
+        n = p.context.n_joints
+        return Trajectory(t, S[:, :n], S[:, n:], tuple(p.robot.joint_names))

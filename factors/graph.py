@@ -3,11 +3,12 @@
 Linear families give native factors. The nonlinear families are evaluated together, in
 one vectorized pass per linearization point, by a shared `BatchEvaluator`; the GTSAM side
 is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) come
-from that pass, compressed to 2 * 2n + 1 rows by a QR of [J r] (one batched QR of all
-intervals per pass, `IntervalLayout`). A unary group at state k lives in interval
-min(k, K-2). So a linearization costs one pass (compiled inner loops) plus K-1 Python
-callbacks that look their rows up, not one Python call per sphere and time step (see
-DESIGN.md, "Performance facts").
+from that pass, in 2 * 2n + 1 rows: the rows themselves where they fit, else the
+triangular factor of a QR of [J r] (batched over the intervals, once per pass,
+`IntervalLayout`). A unary group at state k lives in interval min(k, K-2). So a
+linearization costs one pass (compiled inner loops) plus K-1 Python callbacks that look
+their rows up, not one Python call per sphere and time step (see DESIGN.md, "Performance
+facts").
 """
 
 from __future__ import annotations
@@ -75,8 +76,9 @@ class BatchEvaluator:
 
     def interval_rows(self, jacobian: bool) -> np.ndarray:
         """For the current pass, per interval i (rows of the groups `layout` puts there,
-        whitened by sqrt(weight)): with Jacobians, R (I, 2 * 2n + 1, 2 * 2n + 1) of the QR
-        of the stacked [J r]; without, the norms (I,) of the residuals."""
+        whitened by sqrt(weight)): with Jacobians, R (I, 2 * 2n + 1, 2 * 2n + 1) with
+        R^T R = [J r]^T [J r] (`IntervalLayout.compress`); without, the norms (I,) of the
+        residuals."""
         entry = self._current
         key = "R" if jacobian else "norms"
         if key not in entry:
@@ -140,7 +142,14 @@ class IntervalLayout:
         A = np.zeros((n_int, max(int(count.max()), width + 1), width + 1))  # zero rows pad
         A[bk, pos, :width] = np.vstack(Js)[order]
         A[bk, pos, width] = np.concatenate(rs)[order]
-        return np.linalg.qr(A, mode="r")  # R^T R = A^T A: the same Gauss-Newton system
+        # R^T R = A^T A (the same Gauss-Newton system and error): the rows themselves where
+        # they fit in width + 1, the triangular factor of their QR where there are more
+        R = A[:, : width + 1]
+        many = count > width + 1
+        if many.any():
+            R = R.copy()
+            R[many] = np.linalg.qr(A[many], mode="r")
+        return R
 
 
 def _fused_factor(ev: BatchEvaluator, i: int) -> gtsam.CustomFactor:
@@ -148,10 +157,11 @@ def _fused_factor(ev: BatchEvaluator, i: int) -> gtsam.CustomFactor:
     `ev.layout` puts in interval i.
 
     Its rows are compressed: with all nonzero rows stacked as [J r] (J over both states),
-    the factor returns the triangular factor R of [J r] = Q R, so J'^T J' = J^T J,
-    J'^T r' = J^T r and ||r'|| = ||r||: the Gauss-Newton system and the error are exactly
-    those of the full rows, in 2 * 2n + 1 rows however many spheres are active. The QR of
-    all intervals is one batched call per pass (`BatchEvaluator.interval_rows`).
+    the factor returns [J' r'] = R with R^T R = [J r]^T [J r] (the rows padded with zeros
+    when there are at most 2 * 2n + 1, else the triangular factor of [J r] = Q R), so
+    J'^T J' = J^T J, J'^T r' = J^T r and ||r'|| = ||r||: the Gauss-Newton system and the
+    error are exactly those of the full rows, in 2 * 2n + 1 rows however many spheres are
+    active. All intervals are compressed at once per pass (`BatchEvaluator.interval_rows`).
     """
     d = ev.d
     keys = [ev.keys[i], ev.keys[i + 1]]

@@ -144,18 +144,48 @@ def test_row_jacobians_hold_every_nonzero_row(small_problem, states):
             assert {(g, int(m)) for m in nonzero} <= kept, fam.name
 
 
-def test_fused_factors_linearize_to_the_families_gauss_newton_system(small_problem, states):
-    p = small_problem
-    graph, _ = build_graph(p.families, p.keys, states)
+@pytest.fixture(scope="module")
+def plain_problem(seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    return TrajectoryProblem.from_scene(
+        seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4
+    )
+
+
+def _rows_per_interval(evaluator) -> np.ndarray:
+    lay = evaluator.layout
+    pairs = zip(evaluator.results, lay.bucket)
+    return sum(np.bincount(b[rows.g_idx], minlength=lay.n_intervals) for (_, rows), b in pairs)
+
+
+# the fused factor hands over an interval's rows as they are when they fit in 2 * 2n + 1,
+# else the triangular factor of their QR: through the table every interval needs the QR;
+# the plain problem's straight line has intervals of both kinds; held still, none needs it
+@pytest.mark.parametrize("case", ["through_table", "plain_line", "plain_still"])
+def test_fused_factors_linearize_to_the_families_gauss_newton_system(
+    small_problem, plain_problem, states, case
+):
+    if case == "through_table":
+        p, X = small_problem, states
+    else:
+        p = plain_problem
+        q_end = p.goal_configuration()[0] if case == "plain_line" else np.asarray(p.scene.robot.start, float)
+        X = p.straight_line(q_end)
+    graph, ev = build_graph(p.families, p.keys, X)
     values = gtsam.Values()
-    for k, x in zip(p.keys, states):
+    for k, x in zip(p.keys, X):
         values.insert(k, x)
-    H, eta = graph.linearize(values).hessian(gtsam.Ordering(p.keys))
-    d = states.shape[1]
+    linear = graph.linearize(values)
+    H, eta = linear.hessian(gtsam.Ordering(p.keys))
+    fits = _rows_per_interval(ev) <= 4 * p.robot.nq + 1
+    assert {"through_table": not fits.any(), "plain_line": 0 < fits.sum() < len(fits),
+            "plain_still": fits.all()}[case]
+    d = X.shape[1]
     H_ref = np.zeros((len(p.keys) * d,) * 2)
     g_ref = np.zeros(len(p.keys) * d)
     for fam in p.families:
-        r, J = fam.evaluate(states, jacobian=True)
+        r, J = fam.evaluate(X, jacobian=True)
         for grp, rg, Jg in zip(fam.groups(), r, J):
             cols = np.concatenate([np.arange(s * d, (s + 1) * d) for s in grp])
             H_ref[np.ix_(cols, cols)] += fam.weight * Jg.T @ Jg
@@ -163,6 +193,11 @@ def test_fused_factors_linearize_to_the_families_gauss_newton_system(small_probl
     scale = np.abs(H_ref).max()
     assert np.allclose(H, H_ref, atol=1e-9 * scale, rtol=1e-6)
     assert np.allclose(-np.ravel(eta), g_ref, atol=1e-9 * np.abs(g_ref).max(), rtol=1e-6)
+    # and the residual: the linearized rows at zero step cost what the families do
+    zero = gtsam.VectorValues()
+    for k in p.keys:
+        zero.insert(k, np.zeros(d))
+    assert linear.error(zero) == pytest.approx(p.total_cost(X), rel=1e-9)
 
 
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
