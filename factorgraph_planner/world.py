@@ -42,6 +42,17 @@ def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
     return model
 
 
+def _convex_hull(mesh: trimesh.Trimesh) -> fcl.Convex:
+    """The convex hull of a mesh as an fcl shape (GJK: far cheaper to query than the mesh)."""
+    hull = mesh.convex_hull
+    faces = np.asarray(hull.faces)
+    flat = np.hstack([np.full((len(faces), 1), 3), faces]).ravel()
+    return fcl.Convex(np.asarray(hull.vertices, float), len(faces), flat)
+
+
+HULL_TOLERANCE_M = 1e-5  # GJK's convergence slack: a hull distance minus this is a lower bound
+
+
 @dataclass
 class ObstacleModel:
     """One obstacle: exact fcl geometry, its primitive for the factors, a bounding sphere."""
@@ -159,6 +170,9 @@ class World:
         self.links = robot.links
         self._link_geoms = [_bvh(lk.mesh) for lk in self.links]
         self._link_objects = [fcl.CollisionObject(g) for g in self._link_geoms]
+        # each link's convex hull contains its mesh: its distance to an obstacle bounds the
+        # mesh's from below, and most exact queries of a check can be skipped on it
+        self._hull_objects = [fcl.CollisionObject(_convex_hull(lk.mesh)) for lk in self.links]
         self._link_joint = np.array([lk.joint_id for lk in self.links])
         # bounding sphere of each link in its joint frame
         self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links])
@@ -249,6 +263,15 @@ class World:
             out[:, :, k] = d.reshape(c.shape[:2]) - self._link_radius[None]
         return out
 
+    def _hull_bound(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
+        """A lower bound on the distance link i - obstacle k: that of the link's convex hull
+        (non-positive when the hull touches the obstacle)."""
+        j = self._link_joint[i]
+        o = self._hull_objects[i]
+        o.setTransform(fcl.Transform(R[j], p[j]))
+        d = fcl.distance(o, self.obstacles[k].obj, fcl.DistanceRequest(), fcl.DistanceResult())
+        return float(d) - HULL_TOLERANCE_M
+
     def _exact(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
         """Exact distance link i - obstacle k (fcl); when they intersect, minus the depth of
         the deepest mesh vertex inside the obstacle (fcl's BVH depth is no signed distance)."""
@@ -272,6 +295,8 @@ class World:
         for i, k in sorted(np.ndindex(bounds.shape), key=lambda ik: bounds[ik]):
             if bounds[i, k] >= best[0]:
                 break
+            if self._hull_bound(i, k, R[0], p[0]) >= best[0]:
+                continue
             d = self._exact(i, k, R[0], p[0])
             if d < best[0]:
                 best = (d, self.links[i].name, self.obstacles[k].name)
@@ -348,6 +373,9 @@ class World:
                 step = int(step_of[b])
                 if lb >= min_d and step in colliding and self.obstacles[k].name in colliding_obs:
                     continue
+                hull = self._hull_bound(i, k, R[b], p[b])
+                if hull >= clearance and hull >= min_d:
+                    continue  # this pair can neither collide nor lower the minimum
                 d = self._exact(i, k, R[b], p[b])
                 if d < min_d:
                     min_d, min_pair, min_step = d, (self.links[i].name, self.obstacles[k].name), step

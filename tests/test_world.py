@@ -96,6 +96,30 @@ def test_fail_fast_check_gives_the_same_verdict(seed_scene, world, seed_plan):
     assert ok.success and ok_fast.success and ok_fast.as_dict() == ok.as_dict()
 
 
+def test_hull_bounds_are_below_the_exact_distances(world, robot, rng):
+    # the check skips a link's exact query when its convex hull is far enough: that is only
+    # sound if the hull's distance never exceeds the mesh's
+    Q = np.vstack([rng.uniform(robot.lower, robot.upper, size=(6, robot.nq)), world.scene.robot.start])
+    R, p = world._joint_frames(Q)
+    for b in range(len(Q)):
+        for i in range(len(world.links)):
+            assert world._hull_bound(i, 0, R[b], p[b]) <= world._exact(i, 0, R[b], p[b])
+
+
+def test_check_reports_the_exact_minimum_clearance(world, seed_plan):
+    # the bounds only skip queries that cannot lower the minimum: it equals the brute-force
+    # minimum over every checked configuration, link and obstacle
+    traj = seed_plan.trajectory
+    idx = np.linspace(0, len(traj.t) - 1, 20).astype(int)
+    report = world.check(traj.t[idx], traj.q[idx])
+    Q = world._densify(traj.q[idx], max(world.scene.planning.clearance, 0.005) / 2)
+    assert report.checked_configurations == len(Q)
+    R, p = world._joint_frames(Q)
+    brute = min(world._exact(i, k, R[b], p[b]) for b in range(len(Q)) for i in range(len(world.links))
+                for k in range(len(world.obstacles)))
+    assert report.min_clearance_m == pytest.approx(brute, abs=1e-12)
+
+
 def test_self_collision_is_detected(world, robot):
     # left arm swung across the chest
     q = np.zeros(robot.nq)
