@@ -206,10 +206,11 @@ class World:
     def _joint_frames(self, Q: np.ndarray):
         return self.kin.joint_frames(np.atleast_2d(Q))
 
-    def _link_object(self, i: int, R: np.ndarray, p: np.ndarray) -> fcl.CollisionObject:
-        """Link i's fcl object placed at the joint frames (R, p) of one configuration."""
+    def _link_object(self, i: int, R: np.ndarray, p: np.ndarray, hull: bool = False) -> fcl.CollisionObject:
+        """Link i's fcl object (its mesh, or with `hull` its convex hull) placed at the joint
+        frames (R, p) of one configuration."""
         j = self._link_joint[i]
-        obj = self._link_objects[i]
+        obj = (self._hull_objects if hull else self._link_objects)[i]
         obj.setTransform(fcl.Transform(R[j], p[j]))
         return obj
 
@@ -266,9 +267,7 @@ class World:
     def _hull_bound(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
         """A lower bound on the distance link i - obstacle k: that of the link's convex hull
         (non-positive when the hull touches the obstacle)."""
-        j = self._link_joint[i]
-        o = self._hull_objects[i]
-        o.setTransform(fcl.Transform(R[j], p[j]))
+        o = self._link_object(i, R, p, hull=True)
         d = fcl.distance(o, self.obstacles[k].obj, fcl.DistanceRequest(), fcl.DistanceResult())
         return float(d) - HULL_TOLERANCE_M
 
