@@ -54,7 +54,7 @@ class FactorFamily(ABC):
         if not jacobian:
             return r, None
         g_idx, m_idx = np.nonzero((r != 0) | np.any(J != 0, axis=2))
-        return r, RowJacobian(g_idx, m_idx, J[g_idx, m_idx], len(r))
+        return r, RowJacobian(g_idx, m_idx, J[g_idx, m_idx])
 
     # --- for inverse planning ------------------------------------------------------------
     def cost(self, X: np.ndarray) -> float:
@@ -84,12 +84,11 @@ class FactorFamily(ABC):
 
 class RowJacobian:
     """The possibly nonzero Jacobian rows of a family's residuals: row `m_idx[a]` of group
-    `g_idx[a]` (of `n_groups`) is `rows[a]` (w.r.t. the group's states, arity * 2n); every
-    other row is 0. The fused factors place them by group (`graph.IntervalLayout`)."""
+    `g_idx[a]` is `rows[a]` (w.r.t. the group's states, arity * 2n); every other row is 0.
+    The fused factors place them by group (`graph.IntervalLayout`)."""
 
-    def __init__(self, g_idx: np.ndarray, m_idx: np.ndarray, rows: np.ndarray, n_groups: int):
+    def __init__(self, g_idx: np.ndarray, m_idx: np.ndarray, rows: np.ndarray):
         self.g_idx, self.m_idx, self.rows = g_idx, m_idx, rows
-        self.n_groups = n_groups
 
     def dense(self, shape: tuple[int, int, int]) -> np.ndarray:
         """The full (G, m, arity * 2n) Jacobian."""

@@ -96,11 +96,11 @@ class IntervalFamily(FactorFamily):
         if not jacobian:
             return r, None
         if not len(p_idx):
-            return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)), G)
+            return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)))
         # d r / d x = sum_tau h dh/dx / r over an entity's active points
         rows, J = pull_back(flat, np.ascontiguousarray(hv, float), np.ascontiguousarray(dh, float), lam, psi,
                              np.ascontiguousarray(p_idx, np.int64))
         g_idx, m_idx = rows // E, rows % E
         rg = r[g_idx, m_idx]
         J[rg > 0] /= rg[rg > 0][:, None]
-        return r, RowJacobian(g_idx, m_idx, J, G)
+        return r, RowJacobian(g_idx, m_idx, J)
