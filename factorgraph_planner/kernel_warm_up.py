@@ -12,6 +12,7 @@ import numpy as np
 
 from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.sdf_kernels import union_sdf
+from factors.graph import scatter_rows
 from factors.interval import pull_back
 from factors.sphere_pairs import PairRuns, penetrating_pairs
 
@@ -38,4 +39,6 @@ def warm_up_kernels() -> None:
     penetrating_pairs(centres, centres, np.ones(2), np.ones(2), pairs, np.ones(1),
                       PairRuns.build(pairs, group_of, np.ones(1)))
     pull_back(ids, np.ones(1), np.ones((1, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), ids)
+    scatter_rows(np.zeros((1, 1, 3)), np.zeros(1, np.int64), ids, np.zeros((1, 1), np.int64), ids, ids,
+                 np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
     _warm = True

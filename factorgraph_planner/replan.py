@@ -87,6 +87,9 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
+        # each damped step replaces one anchor per free state: reuse the removed factors'
+        # slots, so a long reactive run keeps a graph of constant size
+        params.findUnusedFactorSlots = True
         self.optimizer = optimizer
         params.setOptimizationParams(
             gtsam.ISAM2DoglegParams() if optimizer == "dogleg" else gtsam.ISAM2GaussNewtonParams())

@@ -14,6 +14,7 @@ facts").
 from __future__ import annotations
 
 import gtsam
+import numba
 import numpy as np
 
 from factors.family import FactorFamily, RowJacobian
@@ -86,6 +87,25 @@ class BatchEvaluator:
         return entry[key]
 
 
+@numba.njit(cache=True)
+def scatter_rows(A, fill, bucket, slot, g_idx, m_idx, rows, r, scale, d):
+    """Append one family's rows to their intervals' stacks A (I, rows, 2 * 2n + 1) of [J r]:
+    row a (group g = g_idx[a], residual m_idx[a]) goes to interval bucket[g] at its next free
+    row (`fill`, advanced here), the block of the group's j-th state into the columns of its
+    slot[g, j] (0: x_i, 1: x_{i+1}), everything times `scale` (sqrt of the weight)."""
+    width = A.shape[2] - 1
+    for a in range(len(g_idx)):
+        g = g_idx[a]
+        b = bucket[g]
+        pos = fill[b]
+        fill[b] += 1
+        for j in range(slot.shape[1]):
+            c0 = slot[g, j] * d
+            for c in range(d):
+                A[b, pos, c0 + c] += scale * rows[a, j * d + c]
+        A[b, pos, width] = scale * r[g, m_idx[a]]
+
+
 class IntervalLayout:
     """Where each nonlinear family's groups go among the interval factors: group g of
     family f lives in interval `bucket[f][g]` (a unary group at state k in min(k, K-2)), its
@@ -97,16 +117,14 @@ class IntervalLayout:
         self.scale = [float(np.sqrt(f.weight)) for f in families]
         self.bucket: list[np.ndarray] = []
         self.slot: list[np.ndarray] = []
-        self.spans: list[bool] = []  # every group is (x_i, x_i+1) in that order: rows go whole
         for fam in families:
             groups = np.asarray(fam.groups())
             first = np.minimum(groups.min(axis=1), n_states - 2)
             slot = groups - first[:, None]
             if slot.max(initial=0) > 1:
                 raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
-            self.bucket.append(first)
-            self.slot.append(slot)
-            self.spans.append(slot.shape[1] == 2 and bool((slot == [0, 1]).all()))
+            self.bucket.append(np.ascontiguousarray(first, np.int64))
+            self.slot.append(np.ascontiguousarray(slot, np.int64))
 
     def compress(self, results: list, jacobian: bool) -> np.ndarray:
         """The families' pass `results` as per-interval R factors or residual norms."""
@@ -117,31 +135,17 @@ class IntervalLayout:
             for (r, _), b, s in zip(results, self.bucket, self.scale):
                 sq += np.bincount(b, weights=s**2 * (r**2).sum(axis=1), minlength=n_int)
             return np.sqrt(sq)
-        buckets, Js, rs = [], [], []
-        for (r, rows), b, slot, spans, s in zip(results, self.bucket, self.slot, self.spans, self.scale):
-            g = rows.g_idx
-            if not len(g):
-                continue
-            if spans:
-                J = s * rows.rows
-            else:
-                J = np.zeros((len(g), width))
-                for j in range(slot.shape[1]):  # each of the group's states into its slot
-                    cols = slot[g, j][:, None] * d + np.arange(d)
-                    np.add.at(J, (np.arange(len(g))[:, None], cols), s * rows.rows[:, j * d : (j + 1) * d])
-            buckets.append(b[g])
-            Js.append(J)
-            rs.append(s * r[g, rows.m_idx])
-        if not buckets:
-            return np.zeros((n_int, width + 1, width + 1))
-        bk = np.concatenate(buckets)
-        order = np.argsort(bk, kind="stable")
-        bk = bk[order]
-        count = np.bincount(bk, minlength=n_int)
-        pos = np.arange(len(bk)) - np.repeat(np.cumsum(count) - count, count)
-        A = np.zeros((n_int, max(int(count.max()), width + 1), width + 1))  # zero rows pad
-        A[bk, pos, :width] = np.vstack(Js)[order]
-        A[bk, pos, width] = np.concatenate(rs)[order]
+        parts = [(r, rows, b, slot, sc) for (r, rows), b, slot, sc
+                 in zip(results, self.bucket, self.slot, self.scale) if len(rows.g_idx)]
+        count = np.zeros(n_int, np.int64)
+        for _, rows, b, _, _ in parts:
+            count += np.bincount(b[rows.g_idx], minlength=n_int)
+        A = np.zeros((n_int, max(int(count.max(initial=0)), width + 1), width + 1))  # zero rows pad
+        fill = np.zeros(n_int, np.int64)
+        for r, rows, b, slot, sc in parts:
+            g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
+            scatter_rows(A, fill, b, slot, g_idx, m_idx, np.ascontiguousarray(rows.rows, float),
+                         np.ascontiguousarray(r, float), sc, d)
         # R^T R = A^T A (the same Gauss-Newton system and error): the rows themselves where
         # they fit in width + 1, the triangular factor of their QR where there are more
         R = A[:, : width + 1]

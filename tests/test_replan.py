@@ -66,6 +66,24 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
     assert np.allclose(update.support_states[:k], seed_plan.support_states[:k], atol=1e-6)  # executed
 
 
+def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world, seed_problem, seed_plan):
+    # every damped step replaces one anchor per free state; the removed factors' slots are
+    # reused, so a long run's graph holds its initial factors, one anchor and at most one pin
+    # per state and the measurement, however many steps were made
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                           spheres=seed_problem.spheres)
+    replanner = Replanner(problem, initial=seed_plan)
+    initial = replanner.isam.getFactorsUnsafe().size()
+    K = problem.context.n_states
+    steps = 0
+    for t_now in (0.5, 1.0, 1.5, 2.0, 2.5):
+        update = replanner.update(t_now)
+        assert update.success, update.check.reasons
+        steps += update.iterations
+    assert steps >= 5
+    assert replanner.isam.getFactorsUnsafe().size() <= initial + 2 * K + 1
+
+
 def test_a_dogleg_twin_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
                                                                  seed_plan):
     # event at 1.0 s, box 2.2 s ahead: the proximal steps settle with the hand 7.6 mm from the
