@@ -242,7 +242,10 @@ def react_cmd(
             "or 't=1.0: target [x,y,z]'; repeatable"
         ),
     ] = None,
-    latency: Annotated[float, typer.Option(help="seconds from an event to switching to the update")] = 1.5,
+    latency: Annotated[
+        float | None,
+        typer.Option(help="seconds from an event to switching to the update", show_default="0.5"),
+    ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/react"),
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with
@@ -254,7 +257,8 @@ def react_cmd(
         sc = _load(scene)
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
         with console.status("reactive run") as status:
-            run = run_reactive(sc, events, latency=latency, progress=lambda m: status.update(m))
+            timing = {} if latency is None else {"latency": latency}  # None: run_reactive's default
+            run = run_reactive(sc, events, progress=lambda m: status.update(m), **timing)
     rec, report = run.record, run.report
     out.mkdir(parents=True, exist_ok=True)
     title = (

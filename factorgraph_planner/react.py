@@ -100,6 +100,9 @@ class ReactiveRun:
 
 
 HAND_TOLERANCE_M = 0.02
+# seconds from an event to the switch: 2.5x the wall time of the reactive scene's update
+# with its verification (0.19 s, BENCHMARKS.md); a plan from scratch may need more
+DEFAULT_LATENCY_S = 0.5
 
 
 def _shifted(traj: Trajectory, offset: float) -> Trajectory:
@@ -110,7 +113,7 @@ def _shifted(traj: Trajectory, offset: float) -> Trajectory:
 def run_reactive(
     scene: Scene,
     events: list[EventSpec] | None = None,
-    latency: float = 1.5,
+    latency: float = DEFAULT_LATENCY_S,
     n_frames: int = 24,
     progress: Callable[[str], None] | None = None,
     fallback: bool = True,

@@ -3,7 +3,7 @@ description: >
   The seed's table reach with something changing mid-reach: half a second in, a 5 cm box
   appears on the last part of the planned path (where the hand is planned to be at 5 s).
   `fgplan react scenes/icub_table_react.yaml` runs it in PyBullet: the iSAM2 update is
-  switched in 1.5 s after the event, and the robot goes around the box without stopping.
+  switched in 0.5 s after the event, and the robot goes around the box without stopping.
 robot:
   model: iCubGazeboV2_5
   end_effector: l_hand

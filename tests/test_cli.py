@@ -188,3 +188,22 @@ def _robot():
     from factorgraph_planner.scene import Scene
 
     return Robot.from_spec(Scene.load(SCENES / "icub_board_reach.yaml").robot)
+
+
+def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
+    from factorgraph_planner.react import DEFAULT_LATENCY_S
+
+    assert f"[default: ({DEFAULT_LATENCY_S})]" in runner.invoke(app, ["react", "--help"]).output
+    out = tmp_path / "react"
+    event = "t=0.5: box [-0.257, -0.265, 0.211] size [0.05, 0.05, 0.05]"  # on the seed plan's path
+    scene = str(SCENES / "icub_table_reach.yaml")
+    res = runner.invoke(app, ["react", scene, "--event", event, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    report = json.loads((out / "react_report.json").read_text())
+    (reaction,) = report["reactions"]
+    assert reaction["verified"] and reaction["in_time"] and reaction["method"] == "isam2"
+    assert abs(reaction["t_switch"] - reaction["t_event"] - DEFAULT_LATENCY_S) < 1e-9
+    assert report["contact_steps"] == 0 and report["final_hand_error_m"] <= 0.02
+    assert all((out / name).is_file() for name in ("overlay.png", "reach.gif", "joints.png", "executed.npz"))
+    res = runner.invoke(app, ["react", scene, "--out", str(out)])  # no --event, no `events` in the scene
+    assert res.exit_code == 2 and "events" in res.output

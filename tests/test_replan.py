@@ -118,7 +118,7 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
 
 
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
-    from factorgraph_planner.react import run_reactive
+    from factorgraph_planner.react import DEFAULT_LATENCY_S, run_reactive
     from factorgraph_planner.scene import Scene
     from factorgraph_planner.world import World
     from tests.conftest import SCENES
@@ -131,7 +131,7 @@ def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
     first = TrajectoryProblem.from_scene(scene, robot=run.record_robot).solve().trajectory
     assert not world.check(first.t, first.q).success
     (reaction,) = run.reactions
-    assert reaction.verified and reaction.in_time and abs(reaction.t_switch - 2.0) < 0.01
+    assert reaction.verified and reaction.in_time and abs(reaction.t_switch - 0.5 - DEFAULT_LATENCY_S) < 0.01
     assert run.report["contact_steps"] == 0  # neither the box nor the table
     assert run.report["final_hand_error_m"] <= 0.02
     assert run.success
