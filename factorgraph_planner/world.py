@@ -51,6 +51,7 @@ def _convex_hull(mesh: trimesh.Trimesh) -> fcl.Convex:
 
 
 HULL_TOLERANCE_M = 1e-5  # GJK's convergence slack: a hull distance minus this is a lower bound
+EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the hulls overlap
 
 
 @dataclass
@@ -309,25 +310,61 @@ class World:
     def _self_collisions(self, R: np.ndarray, p: np.ndarray,
                          first_only: bool = False) -> list[tuple[int, tuple[str, str]]]:
         """(configuration index, link pair) of every self-contact among B configurations
-        (only the first found with `first_only`)."""
+        (only the first found with `first_only`).
+
+        A pair is tested at the configurations where its links' bounding spheres overlap, in
+        order. Their convex hulls' distance h bounds the meshes' from below, and no point of
+        one link moves farther than `_relative_motion` relative to the other: the pair cannot
+        touch before that motion adds up to h, so those configurations are skipped. Where the
+        hulls overlap the meshes are tested (fcl.collide), and so are the next `EXACT_RUN`
+        configurations before the hulls again (links whose hulls stay interlocked)."""
         if not len(self.self_pairs):
             return []
         c = self._link_centres(R, p)
         a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
-        gap = np.linalg.norm(c[:, a] - c[:, b], axis=2) - self._link_radius[a] - self._link_radius[b]
+        d = c[:, a] - c[:, b]
+        reach = self._link_radius[a] + self._link_radius[b]
+        near = np.einsum("bmi,bmi->bm", d, d) < reach[None] ** 2
         out = []
-        for k, m in np.argwhere(gap < 0):
+        for m in np.flatnonzero(near.any(axis=0)):
             ia, ib = self.self_pairs[m]
-            if fcl.collide(
-                self._link_object(ia, R[k], p[k]),
-                self._link_object(ib, R[k], p[k]),
-                fcl.CollisionRequest(),
-                fcl.CollisionResult(),
-            ):
-                out.append((int(k), (self.links[ia].name, self.links[ib].name)))
-                if first_only:
-                    break
+            ks = np.flatnonzero(near[:, m])
+            moved = self._relative_motion(R, p, ia, ib)
+            i, exact_run = 0, 0
+            while i < len(ks):
+                k = int(ks[i])
+                if not exact_run:
+                    h = fcl.distance(self._link_object(ia, R[k], p[k], hull=True),
+                                     self._link_object(ib, R[k], p[k], hull=True),
+                                     fcl.DistanceRequest(), fcl.DistanceResult()) - HULL_TOLERANCE_M
+                    if h > 0:  # apart until the relative motion since k adds up to h
+                        clear_until = np.searchsorted(moved, moved[k] + h, side="left")
+                        i = int(np.searchsorted(ks, max(clear_until, k + 1), side="left"))
+                        continue
+                    exact_run = EXACT_RUN + 1
+                exact_run -= 1
+                if fcl.collide(self._link_object(ia, R[k], p[k]), self._link_object(ib, R[k], p[k]),
+                               fcl.CollisionRequest(), fcl.CollisionResult()):
+                    out.append((k, (self.links[ia].name, self.links[ib].name)))
+                    if first_only:
+                        return out
+                i += 1
         return out
+
+    def _relative_motion(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int) -> np.ndarray:
+        """(B,) an upper bound on how far any point of link ia has moved relative to link ib
+        from configuration 0 to each configuration (m): per step, the displacement of ia's
+        bounding-sphere centre in ib's frame plus the angle (rad) of ia's rotation relative
+        to ib times the sphere's radius (|(R' - R) v| <= angle * |v|)."""
+        ja, jb = self._link_joint[ia], self._link_joint[ib]
+        Ra, Rb = R[:, ja], R[:, jb]
+        b_R_a = np.einsum("bki,bkj->bij", Rb, Ra)
+        centre = p[:, ja] + Ra @ self._link_centre[ia]
+        b_centre = np.einsum("bki,bk->bi", Rb, centre - p[:, jb])
+        cos = (np.einsum("bij,bij->b", b_R_a[:-1], b_R_a[1:]) - 1.0) / 2.0
+        step = np.linalg.norm(np.diff(b_centre, axis=0), axis=1) + np.arccos(np.clip(cos, -1.0, 1.0)) \
+            * self._link_radius[ia]
+        return np.concatenate([[0.0], np.cumsum(step)])
 
     def with_scene(self, scene: Scene) -> World:
         """The same robot geometry in a scene with other obstacles or target (cheap: the

@@ -131,3 +131,45 @@ def test_self_collision_is_detected(world, robot):
     q = np.clip(q, robot.lower, robot.upper)
     assert world.self_collisions(q), "arm folded onto the chest must touch it"
     assert ("l_forearm", "l_hand") in world.excluded_pairs or ("l_hand", "l_forearm") in world.excluded_pairs
+
+
+def _every_mesh_test(world, R, p):
+    """Self-contacts by fcl.collide at every configuration where two links' bounding
+    spheres overlap: what the check's skipping must reproduce exactly."""
+    import fcl
+
+    c = world._link_centres(R, p)
+    a, b = world.self_pairs[:, 0], world.self_pairs[:, 1]
+    gap = np.linalg.norm(c[:, a] - c[:, b], axis=2) - world._link_radius[a] - world._link_radius[b]
+    hits = set()
+    for k, m in np.argwhere(gap < 0):
+        ia, ib = world.self_pairs[m]
+        if fcl.collide(world._link_object(ia, R[k], p[k]), world._link_object(ib, R[k], p[k]),
+                       fcl.CollisionRequest(), fcl.CollisionResult()):
+            hits.add((int(k), (world.links[ia].name, world.links[ib].name)))
+    return hits
+
+
+def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
+    # the seed plan (no contact), the arm folding onto the chest, the torso swinging the idle
+    # right arm into the hip: the hull bounds and relative-motion skipping find every contact
+    # that testing every candidate configuration finds, and nothing else
+    names = robot.joint_names
+    folded = np.zeros(robot.nq)
+    for joint, value in (("l_shoulder_pitch", -1.2), ("l_shoulder_yaw", 1.39), ("l_elbow", 1.85)):
+        folded[names.index(joint)] = value
+    twisted = np.asarray(world.scene.robot.start, float).copy()
+    twisted[names.index("torso_roll")], twisted[names.index("torso_yaw")] = -0.4, 0.6
+    s = np.linspace(0.0, 1.0, 150)[:, None]
+    start = np.asarray(world.scene.robot.start, float)
+    motions = [seed_plan.trajectory.q] + [np.clip(start + s * (goal - start), robot.lower, robot.upper)
+                                          for goal in (folded, twisted)]
+    contacts = 0
+    for q in motions:
+        R, p = world._joint_frames(world._densify(q, 0.005))
+        brute = _every_mesh_test(world, R, p)
+        assert set(world._self_collisions(R, p)) == brute
+        contacts += len(brute)
+        if brute:
+            assert world._self_collisions(R, p, first_only=True)[0] in brute
+    assert contacts > 20
