@@ -18,6 +18,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from factorgraph_planner import kinematics_kernels
 from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.grid_field import ConvexPolytope
@@ -174,9 +175,9 @@ class World:
         # each link's convex hull contains its mesh: its distance to an obstacle bounds the
         # mesh's from below, and most exact queries of a check can be skipped on it
         self._hull_objects = [fcl.CollisionObject(_convex_hull(lk.mesh)) for lk in self.links]
-        self._link_joint = np.array([lk.joint_id for lk in self.links])
+        self._link_joint = np.array([lk.joint_id for lk in self.links], np.int64)
         # bounding sphere of each link in its joint frame
-        self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links])
+        self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links], float)
         self._link_radius = np.array([lk.mesh.bounding_sphere.primitive.radius for lk in self.links])
         self.moving = np.where(self._link_joint > 0)[0]
         self.self_pairs, self.excluded_pairs = self._self_collision_pairs()
@@ -253,7 +254,7 @@ class World:
 
     def _link_centres(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Bounding-sphere centres of every link (B, L, 3) in the root frame."""
-        return p[:, self._link_joint] + np.einsum("blij,lj->bli", R[:, self._link_joint], self._link_centre)
+        return kinematics_kernels.points(R, p, self._link_joint, self._link_centre)
 
     # --- queries -------------------------------------------------------------------------
     def _bounds(self, R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -329,7 +330,8 @@ class World:
         for m in np.flatnonzero(near.any(axis=0)):
             ia, ib = self.self_pairs[m]
             ks = np.flatnonzero(near[:, m])
-            moved = self._relative_motion(R, p, ia, ib)
+            span = slice(ks[0], ks[-1] + 1)  # the motion is needed over the candidates' span only
+            moved = np.concatenate([np.zeros(ks[0]), self._relative_motion(R[span], p[span], ia, ib)])
             i, exact_run = 0, 0
             while i < len(ks):
                 k = int(ks[i])
@@ -353,7 +355,7 @@ class World:
 
     def _relative_motion(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int) -> np.ndarray:
         """(B,) an upper bound on how far any point of link ia has moved relative to link ib
-        from configuration 0 to each configuration (m): per step, the displacement of ia's
+        from the first configuration to each (m): per step, the displacement of ia's
         bounding-sphere centre in ib's frame plus the angle (rad) of ia's rotation relative
         to ib times the sphere's radius (|(R' - R) v| <= angle * |v|)."""
         ja, jb = self._link_joint[ia], self._link_joint[ib]
@@ -479,16 +481,17 @@ class World:
         )
 
     def _densify(self, q: np.ndarray, max_step: float) -> np.ndarray:
+        """q (N, n) with configurations added between consecutive ones, so that no point of
+        any link moves more than about `max_step` metres from one to the next."""
         c = self._link_centres(*self._joint_frames(q))
         move = np.linalg.norm(np.diff(c, axis=0), axis=2).max(axis=1) if len(q) > 1 else np.zeros(0)
         # a link rotating moves its surface farther than its centre: add radius x angle bound
         move = move + np.abs(np.diff(q, axis=0)).sum(axis=1) * self._link_radius.max()
-        out = [q[:1]]
-        for k, m in enumerate(move):
-            n = max(1, int(np.ceil(m / max_step)))
-            s = np.linspace(0, 1, n + 1)[1:, None]
-            out.append(q[k] + s * (q[k + 1] - q[k]))
-        return np.vstack(out)
+        # step k becomes n_k configurations at fractions 1/n_k, 2/n_k, ..., 1 of the way
+        n = np.maximum(1, np.ceil(move / max_step)).astype(int)
+        seg = np.repeat(np.arange(len(n)), n)
+        frac = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n) + 1) / n[seg]
+        return np.vstack([q[:1], q[seg] + frac[:, None] * (q[seg + 1] - q[seg])])
 
     def start_clearance(self) -> tuple[float, str, str]:
         """Exact clearance of the scene's start configuration."""
