@@ -68,6 +68,11 @@ class BatchedKinematics:
         angles[:, self.planned] = Q[:, self.col_of_joint[self.planned]]
         return kk.joint_frames(angles, self.axes, self.parents, self.placement_R, self.placement_p)
 
+    def fixed_to_root(self, joint_ids: np.ndarray) -> np.ndarray:
+        """(S,) True where no planned joint lies between the root and joint joint_ids[s]:
+        points attached there keep their root-frame position whatever the configuration."""
+        return ~self.ancestors[np.asarray(joint_ids, int)][:, self.planned].any(axis=1)
+
     def point_positions(self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray) -> np.ndarray:
         """Root-frame positions (B, S, 3) of points given in their joint frames."""
         R, p = self.joint_frames(Q)

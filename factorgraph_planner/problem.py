@@ -249,6 +249,7 @@ class TrajectoryProblem:
             epsilon=eps,
             weight=weight,
             sphere_groups=np.array(body.links),
+            fixed=self.kinematics.fixed_to_root(body.joint_ids),
         )
 
     def add_demo_prior(self, demos, weight: float | None = None, n_basis: int = 12, std: float = 1e-3):

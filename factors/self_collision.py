@@ -26,23 +26,48 @@ class SelfCollision(IntervalFamily):
         epsilon: float | np.ndarray = 0.01,
         weight: float = 1e5,
         sphere_groups: np.ndarray | None = None,
+        fixed: np.ndarray | None = None,
     ):
         """`sphere_groups` (S,) labels the spheres of one link (default: one per joint); the
         groups' bounding spheres are tested first, then each sphere against the other
-        group's bounding sphere, and only then the sphere pairs (`sphere_pairs.PairRuns`)."""
+        group's bounding sphere, and only then the sphere pairs (`sphere_pairs.PairRuns`).
+        `fixed` (S,) marks spheres that no planned joint moves (on links rigidly attached to
+        the root): their centres are placed once, not at every pass. The family keeps the
+        spheres of at least one pair only, those that move first (`sphere_*` and `pairs`
+        are in that order)."""
         super().__init__(weight)
         self.kin = kinematics
-        self.sphere_joints = np.asarray(sphere_joints, int)
-        self.sphere_centres = np.asarray(sphere_centres, float)
-        self.sphere_radii = np.asarray(sphere_radii, float)
-        self.pairs = np.ascontiguousarray(np.asarray(pairs, np.int64).reshape(-1, 2))
+        pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+        fixed = np.zeros(len(sphere_radii), bool) if fixed is None else np.asarray(fixed, bool)
+        used = np.unique(pairs)
+        keep = used[np.argsort(fixed[used], kind="stable")]  # moving, then fixed
+        new_index = np.full(len(sphere_radii), -1, np.int64)
+        new_index[keep] = np.arange(len(keep))
+        self.sphere_joints = np.asarray(sphere_joints, int)[keep]
+        self.sphere_centres = np.asarray(sphere_centres, float)[keep]
+        self.sphere_radii = np.asarray(sphere_radii, float)[keep]
+        self.n_moving = int((~fixed[keep]).sum())
+        self.pairs = np.ascontiguousarray(new_index[pairs])
         self.epsilon = np.broadcast_to(np.asarray(epsilon, float), (len(self.pairs),)).copy()
-        labels = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
+        labels = (np.asarray(sphere_joints) if sphere_groups is None else np.asarray(sphere_groups))[keep]
         _, group_of = np.unique(labels, return_inverse=True)
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
             self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of
         )
         self.runs = PairRuns.build(self.pairs, group_of, self.epsilon)
+        self._centres_buffer: np.ndarray | None = None  # (P, S, 3), the fixed spheres filled in
+
+    def centres(self, Q: np.ndarray) -> np.ndarray:
+        """Root-frame centres (P, S, 3) of the family's spheres at configurations Q (P, n): the
+        moving ones placed now, the fixed ones once (the array is reused by the next call)."""
+        buf = self._centres_buffer
+        m = self.n_moving
+        if buf is None or buf.shape[0] != len(Q):
+            buf = np.empty((len(Q), len(self.sphere_radii), 3))
+            buf[:, m:] = self.kin.point_positions(Q[:1], self.sphere_joints[m:], self.sphere_centres[m:])
+            self._centres_buffer = buf
+        buf[:, :m] = self.kin.point_positions(Q, self.sphere_joints[:m], self.sphere_centres[:m])
+        return buf
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
         """The penetrating sphere pairs at states S (P, 2n): (p_idx, pair_idx, h, dh/dS, pairs)."""
@@ -52,7 +77,7 @@ class SelfCollision(IntervalFamily):
         if not E:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 2 * n)), 0
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
-        c = self.kin.point_positions(Q, self.sphere_joints, self.sphere_centres)
+        c = self.centres(Q)
         p_idx, k_idx, hv, u = penetrating_pairs(c, gc, self.group_radius, self.sphere_radii, self.pairs,
                                                 self.epsilon, self.runs)
         if not jacobian:

@@ -274,3 +274,35 @@ def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
     assert np.allclose(h[order], brute[bp, bk])
     diff = c[p_idx, a[k_idx]] - c[p_idx, b[k_idx]]
     assert np.allclose(u, diff / np.linalg.norm(diff, axis=1, keepdims=True))
+
+
+def test_self_collision_places_the_fixed_spheres_once(small_problem, rng):
+    """Spheres no planned joint moves keep their root-frame centres (`fixed_to_root`), so the
+    family places them once; its residuals and Jacobian rows are those of the same family
+    placing every sphere at every pass, at any states and any number of points."""
+    from factors.self_collision import SelfCollision
+
+    fam = small_problem.family("self_collision")
+    kin, robot = fam.kin, small_problem.robot
+    fixed = kin.fixed_to_root(fam.sphere_joints)
+    assert 0 < fam.n_moving < len(fixed) and not fixed[: fam.n_moving].any() and fixed[fam.n_moving :].all()
+    Q = rng.uniform(robot.lower, robot.upper, size=(2, robot.nq))
+    c = kin.point_positions(Q, fam.sphere_joints, fam.sphere_centres)
+    assert np.allclose(c[0, fixed], c[1, fixed]) and not np.allclose(c[0, ~fixed], c[1, ~fixed])
+    eps = np.full(len(fam.pairs), 0.04)  # many active pairs
+    args = (kin, fam.sphere_joints, fam.sphere_centres, fam.sphere_radii, fam.pairs, eps)
+    once, every = SelfCollision(*args, fixed=fixed), SelfCollision(*args)
+    assert once.n_moving == fam.n_moving and every.n_moving == len(fixed)
+    for f in (once, every):
+        f.bind(small_problem.context)
+    K, d = small_problem.context.n_states, small_problem.context.state_dim
+    for _ in range(3):  # the buffer is reused across calls
+        q = rng.uniform(robot.lower, robot.upper, size=(K, robot.nq))
+        X = np.hstack([q, rng.normal(0, 0.3, (K, d // 2))])
+        (r1, rows1), (r2, rows2) = once.evaluate_rows(X, True), every.evaluate_rows(X, True)
+        assert np.count_nonzero(r1) > 10
+        assert np.array_equal(r1, r2) and np.array_equal(rows1.g_idx, rows2.g_idx)
+        assert np.allclose(rows1.rows, rows2.rows, atol=1e-12)
+        S = X[: 2 + _]  # another number of points: the buffer is remade
+        for a, b in zip(once.hinge_terms(S, True), every.hinge_terms(S, True)):
+            assert np.allclose(a, b, atol=1e-12)
