@@ -100,8 +100,8 @@ class ReactiveRun:
 
 
 HAND_TOLERANCE_M = 0.02
-# seconds from an event to the switch: 2.5x the wall time of the reactive scene's update
-# with its verification (0.19 s, BENCHMARKS.md); a plan from scratch may need more
+# seconds from an event to the switch: about 4x the wall time of the reactive scene's
+# update with its verification (0.13 s, BENCHMARKS.md); a plan from scratch may need more
 DEFAULT_LATENCY_S = 0.5
 
 
