@@ -3,8 +3,9 @@ states and at GP-interpolated points between them (GPMP2's obstacle factor with
 interpolation). d is a signed distance field (metres), c_s the sphere centre (root frame).
 
 Distances first, Jacobians only for active hinges: spheres are grouped (one group per
-link); a group's bounding sphere is tested first and only groups that may be within
-epsilon of an obstacle have their spheres evaluated.
+link) and each group is cut into sub-groups of a few neighbouring spheres; a group's
+bounding sphere is tested first, then those of its sub-groups, and only the spheres of
+sub-groups that may be within epsilon of an obstacle are evaluated.
 """
 
 from __future__ import annotations
@@ -13,6 +14,23 @@ import numpy as np
 
 from factors.interval import IntervalFamily
 from factors.protocols import BodyPointKinematics, DistanceField
+
+SUBGROUP_SIZE = 4  # spheres per sub-group (the bounding test between a link's and a sphere's)
+
+
+def split_groups(centres: np.ndarray, group_of: np.ndarray, size: int = SUBGROUP_SIZE) -> np.ndarray:
+    """A sub-group label per sphere: each group's spheres ordered along the principal axis of
+    their centres and cut into runs of at most `size` (deterministic, labels 0..)."""
+    sub_of = np.empty(len(group_of), int)
+    label = 0
+    for g in np.unique(group_of):
+        m = np.flatnonzero(group_of == g)
+        c = centres[m] - centres[m].mean(axis=0)
+        axis = np.linalg.svd(c, full_matrices=False)[2][0] if len(m) > 1 else np.zeros(3)
+        for run in np.array_split(m[np.argsort(c @ axis, kind="stable")], int(np.ceil(len(m) / size))):
+            sub_of[run] = label
+            label += 1
+    return sub_of
 
 
 def bounding_groups(
@@ -64,8 +82,17 @@ class ObstacleClearance(IntervalFamily):
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
             self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of
         )
-        members = [np.where(self.group_of == g)[0] for g in range(len(self.group_joint))]
-        self.member_flat, self.member_start, self.member_count = member_index(members)
+        sub_of = split_groups(self.sphere_centres, self.group_of)
+        self.sub_joint, self.sub_centre, self.sub_radius = bounding_groups(
+            self.sphere_joints, self.sphere_centres, self.sphere_radii, sub_of
+        )
+        sub_group = np.array([self.group_of[np.argmax(sub_of == k)] for k in range(len(self.sub_joint))])
+        self.sub_flat, self.sub_start, self.sub_count = member_index(
+            [np.flatnonzero(sub_group == g) for g in range(len(self.group_joint))]
+        )
+        self.member_flat, self.member_start, self.member_count = member_index(
+            [np.flatnonzero(sub_of == k) for k in range(len(self.sub_joint))]
+        )
 
     def _distance(self, points: np.ndarray) -> np.ndarray:
         dist = getattr(self.field, "distance", None)
@@ -79,8 +106,13 @@ class ObstacleClearance(IntervalFamily):
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
         gd = self._distance(gc.reshape(-1, 3))
         p_g, g_idx = np.nonzero(gd.reshape(P, -1) - self.group_radius[None] < self.epsilon)
-        p_idx = np.repeat(p_g, self.member_count[g_idx])
-        s_idx = self.member_flat[index_ranges(self.member_start[g_idx], self.member_count[g_idx])]
+        p_k = np.repeat(p_g, self.sub_count[g_idx])  # the sub-groups of the groups within reach
+        k_idx = self.sub_flat[index_ranges(self.sub_start[g_idx], self.sub_count[g_idx])]
+        kc = self.kin.point_positions_at(Q, self.sub_joint, self.sub_centre, (p_k, k_idx))
+        near = self._distance(kc) - self.sub_radius[k_idx] < self.epsilon
+        p_k, k_idx = p_k[near], k_idx[near]
+        p_idx = np.repeat(p_k, self.member_count[k_idx])
+        s_idx = self.member_flat[index_ranges(self.member_start[k_idx], self.member_count[k_idx])]
         c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
         hv = self.epsilon + self.sphere_radii[s_idx] - self._distance(c)
         act = hv > 0

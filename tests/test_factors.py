@@ -306,3 +306,27 @@ def test_self_collision_places_the_fixed_spheres_once(small_problem, rng):
         S = X[: 2 + _]  # another number of points: the buffer is remade
         for a, b in zip(once.hinge_terms(S, True), every.hinge_terms(S, True)):
             assert np.allclose(a, b, atol=1e-12)
+
+
+def test_obstacle_prefilter_keeps_every_active_sphere(small_problem, rng):
+    """The link and sub-group bounding tests only skip spheres whose hinge is zero: the
+    active terms equal those of every sphere at every point (a wide margin, many active)."""
+    from factors.obstacle import ObstacleClearance, split_groups
+
+    fam = small_problem.family("obstacle")
+    assert len(fam.sub_joint) > len(fam.group_joint)  # sub-groups of at most 4 spheres
+    assert np.bincount(split_groups(fam.sphere_centres, fam.group_of)).max() <= 4
+    wide = ObstacleClearance(fam.kin, fam.field, fam.sphere_joints, fam.sphere_centres, fam.sphere_radii,
+                             epsilon=0.15, sphere_groups=fam.group_of)
+    wide.bind(small_problem.context)
+    robot = small_problem.robot
+    Q = rng.uniform(robot.lower, robot.upper, size=(12, robot.nq))
+    S = np.hstack([Q, np.zeros_like(Q)])
+    p_idx, s_idx, h, _, _ = wide.hinge_terms(S, False)
+    c = wide.kin.point_positions(Q, wide.sphere_joints, wide.sphere_centres)
+    brute = 0.15 + wide.sphere_radii[None] - wide._distance(c.reshape(-1, 3)).reshape(c.shape[:2])
+    bp, bs = np.nonzero(brute > 0)
+    assert 100 < len(bp) < brute.size
+    assert sorted(zip(p_idx.tolist(), s_idx.tolist())) == sorted(zip(bp.tolist(), bs.tolist()))
+    order = np.lexsort((s_idx, p_idx))
+    assert np.allclose(h[order], brute[bp, bs])
