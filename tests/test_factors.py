@@ -296,14 +296,14 @@ def test_self_collision_places_the_fixed_spheres_once(small_problem, rng):
     for f in (once, every):
         f.bind(small_problem.context)
     K, d = small_problem.context.n_states, small_problem.context.state_dim
-    for _ in range(3):  # the buffer is reused across calls
+    for n_points in (2, 3, 4):  # the buffer is reused across calls
         q = rng.uniform(robot.lower, robot.upper, size=(K, robot.nq))
         X = np.hstack([q, rng.normal(0, 0.3, (K, d // 2))])
         (r1, rows1), (r2, rows2) = once.evaluate_rows(X, True), every.evaluate_rows(X, True)
         assert np.count_nonzero(r1) > 10
         assert np.array_equal(r1, r2) and np.array_equal(rows1.g_idx, rows2.g_idx)
         assert np.allclose(rows1.rows, rows2.rows, atol=1e-12)
-        S = X[: 2 + _]  # another number of points: the buffer is remade
+        S = X[:n_points]  # another number of points: the buffer is remade
         for a, b in zip(once.hinge_terms(S, True), every.hinge_terms(S, True)):
             assert np.allclose(a, b, atol=1e-12)
 
