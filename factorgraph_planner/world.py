@@ -52,6 +52,12 @@ def _convex_hull(mesh: trimesh.Trimesh) -> fcl.Convex:
 
 
 HULL_TOLERANCE_M = 1e-5  # GJK's convergence slack: a hull distance minus this is a lower bound
+
+
+def _hull_lower_bound(hull: fcl.CollisionObject, other: fcl.CollisionObject) -> float:
+    """A lower bound (m) on the distance between a convex hull and another placed object
+    (non-positive when they touch): GJK's distance less its convergence slack."""
+    return float(fcl.distance(hull, other, fcl.DistanceRequest(), fcl.DistanceResult())) - HULL_TOLERANCE_M
 EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the hulls overlap
 
 
@@ -269,9 +275,7 @@ class World:
     def _hull_bound(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
         """A lower bound on the distance link i - obstacle k: that of the link's convex hull
         (non-positive when the hull touches the obstacle)."""
-        o = self._link_object(i, R, p, hull=True)
-        d = fcl.distance(o, self.obstacles[k].obj, fcl.DistanceRequest(), fcl.DistanceResult())
-        return float(d) - HULL_TOLERANCE_M
+        return _hull_lower_bound(self._link_object(i, R, p, hull=True), self.obstacles[k].obj)
 
     def _exact(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
         """Exact distance link i - obstacle k (fcl); when they intersect, minus the depth of
@@ -336,9 +340,8 @@ class World:
             while i < len(ks):
                 k = int(ks[i])
                 if not exact_run:
-                    h = fcl.distance(self._link_object(ia, R[k], p[k], hull=True),
-                                     self._link_object(ib, R[k], p[k], hull=True),
-                                     fcl.DistanceRequest(), fcl.DistanceResult()) - HULL_TOLERANCE_M
+                    h = _hull_lower_bound(self._link_object(ia, R[k], p[k], hull=True),
+                                          self._link_object(ib, R[k], p[k], hull=True))
                     if h > 0:  # apart until the relative motion since k adds up to h
                         clear_until = np.searchsorted(moved, moved[k] + h, side="left")
                         i = int(np.searchsorted(ks, max(clear_until, k + 1), side="left"))

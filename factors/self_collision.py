@@ -55,6 +55,9 @@ class SelfCollision(IntervalFamily):
             self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of
         )
         self.runs = PairRuns.build(self.pairs, group_of, self.epsilon)
+        m = self.n_moving  # the fixed spheres' root-frame centres, the same at any configuration
+        self._fixed_centres = kinematics.point_positions(
+            np.zeros((1, kinematics.n_joints)), self.sphere_joints[m:], self.sphere_centres[m:])[0]
         self._centres_buffer: np.ndarray | None = None  # (P, S, 3), the fixed spheres filled in
 
     def centres(self, Q: np.ndarray) -> np.ndarray:
@@ -64,7 +67,7 @@ class SelfCollision(IntervalFamily):
         m = self.n_moving
         if buf is None or buf.shape[0] != len(Q):
             buf = np.empty((len(Q), len(self.sphere_radii), 3))
-            buf[:, m:] = self.kin.point_positions(Q[:1], self.sphere_joints[m:], self.sphere_centres[m:])
+            buf[:, m:] = self._fixed_centres
             self._centres_buffer = buf
         buf[:, :m] = self.kin.point_positions(Q, self.sphere_joints[:m], self.sphere_centres[:m])
         return buf
