@@ -4,7 +4,10 @@ The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and 
 measured state (the support states before its interval become fixed, the measured state is
 held at that time), new obstacles or a moved target; it swaps the affected interval
 factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
-touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate). Each
+touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate). In
+those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
+current estimate (one evaluation pass, `GraphBuilder.linearized_factors`), so iSAM2 calls
+no Python and re-eliminates the part of its Bayes tree from the first free state on. Each
 update returns the dense trajectory from the current time on, verified on the exact
 geometry like a full plan.
 """
@@ -28,6 +31,8 @@ REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
 DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
+WIDE_FIRST_CHECK = 10  # the wide steps' first check, then one every WIDE_CHECK_EVERY steps
+WIDE_CHECK_EVERY = 5
 STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
 
 
@@ -54,7 +59,7 @@ class Replanner:
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "proximal",
                  anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05,
-                 dogleg_fallback: bool = True):
+                 dogleg_fallback: bool = True, wide_sigma: float = 0.1, wide_steps: int = 40):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
         prior of sigma `anchor_sigma` (rad, rad/s) on every free state centred on the
         current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
@@ -68,15 +73,22 @@ class Replanner:
         Dogleg twin of this replanner before trying detours.
         The support states before the interval of an update's `t_now` are fixed; the one
         just before `t_now` stays free (the measured state holds the motion there).
+        `wide_steps`, `wide_sigma`: when the damped steps do not verify, the update starts
+        again from the plan before it with up to `wide_steps` steps of the weaker damping
+        `wide_sigma` (checked every few steps, `_wide`), before the Dogleg twin and the
+        detours (0: no such stage).
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
         if optimizer not in REPLAN_OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
         if optimizer == "proximal" and not anchor_sigma:
             raise ValueError("the proximal optimizer needs anchor_sigma > 0 (its damping)")
+        if wide_steps < 0 or (wide_steps > 0 and not (wide_sigma and wide_sigma > 0)):
+            raise ValueError(f"wide_steps must be >= 0 and wide_sigma > 0, got {wide_steps}, {wide_sigma}")
         if max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         self.problem = problem
         self.dogleg_fallback = dogleg_fallback
+        self.wide_sigma, self.wide_steps = wide_sigma, wide_steps
         self.detours = detours
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
@@ -117,6 +129,10 @@ class Replanner:
         self._verify_time = 0.0
         self.measurement_index: int | None = None
         self._k = 0
+        # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
+        # the seed plan, whose hinges make that model poor): the first update keeps every
+        # linearization point on the plan instead of relinearizing there
+        self._hold_theta = True
 
     # --- helpers -------------------------------------------------------------------------
     @property
@@ -148,7 +164,7 @@ class Replanner:
         t_now = float(np.clip(t_now, 0.0, T))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
         x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
-        self._k = k
+        k_before, self._k = self._k, k
         new = gtsam.NonlinearFactorGraph()
         remove: list[int] = []
         pin = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, PIN_SIGMA)
@@ -196,11 +212,24 @@ class Replanner:
             changed.add(K - 2)
         if changed:
             self.builder.evaluator.invalidate()
-        changed_list = sorted(i for i in changed if i in self.interval_index)
-        for i in changed_list:
+        if self.optimizer == "proximal":
+            # every interval that was free before this update, linearized at the plan now
+            # (the last step's factors were linearized one step before it)
+            changed_list = sorted(i for i in self.interval_index if i >= max(k_before - 1, 0))
+            swapped = self.builder.linearized_factors(self.X, changed_list)
+        else:
+            changed_list = sorted(i for i in changed if i in self.interval_index)
+            swapped = [self.builder.interval_factor(i) for i in changed_list]
+        for i, f in zip(changed_list, swapped):
             remove.append(self.interval_index[i])
-            new.add(self.builder.interval_factor(i))
-        res = self.isam.update(new, gtsam.Values(), remove)
+            new.add(f)
+        hold = None
+        if self._hold_theta:
+            hold = gtsam.KeyList()
+            for key in p.keys:
+                hold.push_back(key)
+            self._hold_theta = False
+        res = self.isam.update(new, gtsam.Values(), remove, None, hold)
         idx = list(res.getNewFactorsIndices())
         if self.anchor_sigma:
             self._keep_anchors(idx[n_anchor - (K - k):n_anchor])
@@ -214,6 +243,9 @@ class Replanner:
         self.X = X_prev
         traj = self._remaining(t_now)
         check = self._check(traj)
+        if not check.success and self.optimizer == "proximal" and self.wide_steps:
+            traj, check, its = self._wide(X_before, t_now)
+            iterations += its
         if not check.success and self.optimizer == "proximal" and self.dogleg_fallback:
             answer = self._dogleg_twin(X_before, t_now, x_meas)
             if answer is not None:
@@ -226,6 +258,28 @@ class Replanner:
         verify = self._verify_time
         elapsed = time.perf_counter() - t0 - verify
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+
+    def _wide(self, X_before: np.ndarray, t_now: float) -> tuple[Trajectory, CheckReport, int]:
+        """The damped steps did not verify: back to the plan before the update, then up to
+        `wide_steps` steps of the weaker damping `wide_sigma` (longer steps, which leave
+        the local optima the short ones settle in), checked every WIDE_CHECK_EVERY steps
+        from the WIDE_FIRST_CHECK-th on; the first iterate that verifies is the answer (the
+        long steps do not settle either, so a later iterate may fail again)."""
+        self._reanchor(X_before, RESTART_SIGMA)
+        iterations, done = 1, 0
+        while True:
+            chunk = WIDE_CHECK_EVERY if done >= WIDE_FIRST_CHECK else WIDE_FIRST_CHECK
+            n = min(chunk, self.wide_steps - done)
+            X, its = self._iterate(n, self.wide_sigma)
+            done += n
+            iterations += its
+            self.X = X
+            converged = its < n
+            if done >= WIDE_FIRST_CHECK or converged or done >= self.wide_steps:
+                traj = self._remaining(t_now)
+                check = self._check(traj)
+                if check.success or converged or done >= self.wide_steps:
+                    return traj, check, iterations
 
     def _dogleg_twin(self, X_before: np.ndarray, t_now: float,
                      x_meas: np.ndarray) -> tuple[Trajectory, CheckReport, int] | None:
@@ -254,11 +308,11 @@ class Replanner:
         self._verify_time += time.perf_counter() - t0
         return check
 
-    def _iterate(self, n: int) -> tuple[np.ndarray, int]:
+    def _iterate(self, n: int, sigma: float | None = None) -> tuple[np.ndarray, int]:
         X_prev, its = self._estimate(), 0
         for _ in range(n):
             if self.optimizer == "proximal":
-                self._reanchor(X_prev, self.anchor_sigma)
+                self._reanchor(X_prev, sigma or self.anchor_sigma)
             else:
                 self.isam.update()
             its += 1
@@ -337,8 +391,17 @@ class Replanner:
         g = gtsam.NonlinearFactorGraph()
         for f in anchors:
             g.add(f)
+        swapped: list[int] = []
+        if self.optimizer == "proximal":  # the free intervals' Gauss-Newton models at X
+            swapped = sorted(i for i in self.interval_index if i >= max(self._k - 1, 0))
+            for f in self.builder.linearized_factors(X, swapped):
+                g.add(f)
+            replaced += [self.interval_index[i] for i in swapped]
         res = self.isam.update(g, gtsam.Values(), replaced + list(also_remove))
-        self._keep_anchors(res.getNewFactorsIndices())
+        idx = list(res.getNewFactorsIndices())
+        self._keep_anchors(idx[: len(anchors)])
+        for i, fi in zip(swapped, idx[len(anchors):]):
+            self.interval_index[i] = fi
 
     def _estimate(self) -> np.ndarray:
         est = self.isam.calculateEstimate()

@@ -48,6 +48,20 @@ def drop_scenarios(problem: TrajectoryProblem, plan: PlanResult, n: int = 20, si
     return out
 
 
+HELD_OUT_SETS = {
+    # not the 20 benchmark scenarios the replanner's settings were chosen on: other leads,
+    # a larger and a smaller box at other event times
+    "other_leads": {"size": 0.05, "leads": (0.8, 1.2, 1.6, 2.0, 2.4)},
+    "larger_box": {"size": 0.07, "times": (0.75, 1.25, 1.75, 2.25, 2.75), "leads": (0.7, 1.1, 1.5, 1.9, 2.3)},
+    "smaller_box": {"size": 0.035, "times": (0.75, 1.25, 1.75, 2.25, 2.75), "leads": (0.9, 1.3, 1.7, 2.1)},
+}
+
+
+def held_out_scenarios(problem: TrajectoryProblem, plan: PlanResult) -> dict[str, list[ReplanScenario]]:
+    """Every scenario of each `HELD_OUT_SETS` entry (53 on the seed plan), by set name."""
+    return {name: drop_scenarios(problem, plan, n=1000, **kw) for name, kw in HELD_OUT_SETS.items()}
+
+
 def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
                     extra_obstacles=()) -> TrajectoryProblem:
     """The same changed problem planned from scratch: start at the measured state [q; qd]

@@ -62,6 +62,18 @@ class BatchEvaluator:
                 return
         self.evaluate(self.states(values), jacobian)
 
+    def rows_at(self, X: np.ndarray) -> np.ndarray:
+        """The compressed rows R (I, 2 * 2n + 1, 2 * 2n + 1) of every interval at states X
+        (K, 2n): the Gauss-Newton model of the fused factors there (a cached pass is reused)."""
+        for n, entry in enumerate(self._passes):
+            if entry["jacobian"] and np.array_equal(entry["X"], X):
+                if n:
+                    self._passes.insert(0, self._passes.pop(n))
+                self.results, self._current = entry["results"], entry
+                return self.interval_rows(True)
+        self.evaluate(X, jacobian=True)
+        return self.interval_rows(True)
+
     def invalidate(self) -> None:
         """Forget every cached pass (the families' data changed, e.g. a new obstacle)."""
         self._passes.clear()
@@ -217,6 +229,25 @@ class GraphBuilder:
     def interval_factor(self, i: int) -> gtsam.CustomFactor | None:
         """The fused factor of interval (i, i+1)."""
         return _fused_factor(self.evaluator, i) if i in self.buckets else None
+
+    def linearized_factors(self, X: np.ndarray, intervals) -> list[gtsam.LinearContainerFactor]:
+        """The fused factors of `intervals` linearized at states X (K, 2n): each a
+        JacobianFactor of its compressed rows [J' r'] (the Gauss-Newton model at X, exactly
+        that of all its rows) held at X in a LinearContainerFactor, so iSAM2 relinearizes it
+        without calling back into Python. One evaluation pass at X for all of them."""
+        R = self.evaluator.rows_at(X)
+        d = X.shape[1]
+        noise = gtsam.noiseModel.Unit.Create(2 * d + 1)
+        out = []
+        for i in intervals:
+            Ri = R[i]
+            jf = gtsam.JacobianFactor(self.keys[i], Ri[:, :d], self.keys[i + 1], Ri[:, d : 2 * d],
+                                      -Ri[:, 2 * d], noise)
+            at = gtsam.Values()
+            at.insert(self.keys[i], X[i])
+            at.insert(self.keys[i + 1], X[i + 1])
+            out.append(gtsam.LinearContainerFactor(jf, at))
+        return out
 
     def graph(self) -> gtsam.NonlinearFactorGraph:
         """Every factor in one graph."""

@@ -9,7 +9,7 @@ import pytest
 
 from factorgraph_planner.problem import TrajectoryProblem
 from factorgraph_planner.replan import Replanner
-from factorgraph_planner.scenarios import drop_scenarios, scratch_problem
+from factorgraph_planner.scenarios import drop_scenarios, held_out_scenarios, scratch_problem
 from factors.gp import interpolate
 
 pytestmark = pytest.mark.benchmark
@@ -38,7 +38,7 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
                 )
                 replanner = Replanner(p, initial=seed_plan, **options)
                 update = replanner.update(scn.t_event, add_obstacles=[scn.box])
-                row[tag] = (update.update_time_s, update.success)
+                row[tag] = (update.update_time_s, update.success, update.update_time_s + update.verify_time_s)
             ctx = seed_problem.context
             x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
             fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
@@ -60,7 +60,47 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
             f"max_update_{tag}_s": float(np.max(upd)),
             f"speedup_{tag}": float(np.median(scratch) / np.median(upd)),
             f"update_successes_{tag}": int(sum(r[0][tag][1] for r in rows)),
+            f"median_wall_{tag}_s": float(np.median([r[0][tag][2] for r in rows])),  # with the check
         }
     benchmark.extra_info.update(info)
     print(benchmark.extra_info)
     assert len(rows) == 20
+
+
+def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
+    # the default replanner and planning from scratch on the scenarios its settings were not
+    # chosen on (`scenarios.HELD_OUT_SETS`): success per set, update and scratch medians
+    benchmark.group = "replanning"
+    sets = held_out_scenarios(seed_problem, seed_plan)
+    ctx = seed_problem.context
+    rows: dict[str, list] = {}
+
+    def run_all():
+        rows.clear()
+        for name, scenarios in sets.items():
+            for scn in scenarios:
+                p = TrajectoryProblem.from_scene(
+                    seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
+                )
+                update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
+                x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
+                fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+                rows.setdefault(name, []).append((update.update_time_s, update.success,
+                                                  update.update_time_s + update.verify_time_s,
+                                                  fresh.report["solve_time_s"], fresh.success))
+
+    benchmark.pedantic(run_all, rounds=1, iterations=1)
+    info = {}
+    for name, r in rows.items():
+        a = np.array(r, float)
+        info |= {
+            f"{name}_scenarios": len(r),
+            f"{name}_update_successes": int(a[:, 1].sum()),
+            f"{name}_scratch_successes": int(a[:, 4].sum()),
+            f"{name}_median_update_s": float(np.median(a[:, 0])),
+            f"{name}_median_update_wall_s": float(np.median(a[:, 2])),
+            f"{name}_median_scratch_s": float(np.median(a[:, 3])),
+        }
+    benchmark.extra_info.update(info)
+    print(benchmark.extra_info)
+    assert sum(len(r) for r in rows.values()) == sum(len(s) for s in sets.values()) >= 50

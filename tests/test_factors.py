@@ -200,6 +200,35 @@ def test_fused_factors_linearize_to_the_families_gauss_newton_system(
     assert linear.error(zero) == pytest.approx(p.total_cost(X), rel=1e-9)
 
 
+def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_problem, states):
+    # the replanner's steps hand iSAM2 these linear factors instead of the Python ones: at
+    # their point they linearize exactly like the fused factors, and elsewhere they keep the
+    # model of that point (b moves by -A dx), one pass for all intervals
+    from factors.graph import GraphBuilder
+
+    p, X = small_problem, states
+    builder = GraphBuilder(p.families, p.keys, X)
+    intervals = sorted(builder.buckets)
+    passes = builder.evaluator.passes
+    models = builder.linearized_factors(X, intervals)
+    assert builder.evaluator.passes == passes + 1
+    builder.linearized_factors(X, intervals[:2])  # the same point: the cached pass
+    assert builder.evaluator.passes == passes + 1
+    values, moved = gtsam.Values(), gtsam.Values()
+    dX = 1e-3 * np.random.default_rng(3).standard_normal(X.shape)
+    for k, x, dx in zip(p.keys, X, dX):
+        values.insert(k, x)
+        moved.insert(k, x + dx)
+    for i, model in zip(intervals, models):
+        A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
+        A, b = model.linearize(values).jacobian()
+        assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
+        A2, b2 = model.linearize(moved).jacobian()
+        step = np.concatenate([dX[i], dX[i + 1]])
+        assert np.array_equal(A2, A_ref)
+        assert np.allclose(b2, b_ref - A_ref @ step, atol=1e-12 * np.abs(b_ref).max())
+
+
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
     from factors import TrajectoryContext
 

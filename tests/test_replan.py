@@ -67,45 +67,86 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
 
 
 def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world, seed_problem, seed_plan):
-    # every damped step replaces one anchor per free state; the removed factors' slots are
-    # reused, so a long run's graph holds its initial factors, one anchor and at most one pin
-    # per state and the measurement, however many steps were made
+    # every damped step replaces one anchor per free state and the free intervals' linear
+    # models; the removed factors' slots are reused, so a long run's graph holds its initial
+    # factors, one anchor and at most one pin per state, the measurement and one step's
+    # replacements, however many steps were made (without the reuse: 273 slots here)
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
                                            spheres=seed_problem.spheres)
     replanner = Replanner(problem, initial=seed_plan)
     initial = replanner.isam.getFactorsUnsafe().size()
     K = problem.context.n_states
-    steps = 0
+    steps, sizes = 0, []
     for t_now in (0.5, 1.0, 1.5, 2.0, 2.5):
         update = replanner.update(t_now)
         assert update.success, update.check.reasons
         steps += update.iterations
+        sizes.append(replanner.isam.getFactorsUnsafe().size())
     assert steps >= 5
-    assert replanner.isam.getFactorsUnsafe().size() <= initial + 2 * K + 1
+    assert max(sizes) <= initial + 3 * K
+    assert sizes[-1] <= sizes[0]  # no growth after the first update
+
+
+def _bench_scenario(seed_problem, seed_plan, name):
+    from factorgraph_planner.scenarios import drop_scenarios
+
+    return next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == name)
+
+
+def _fresh_replanner(seed_scene, robot, world, seed_problem, seed_plan, **options) -> Replanner:
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                           spheres=seed_problem.spheres)
+    return Replanner(problem, initial=seed_plan, detours=0, **options)
+
+
+def test_wider_steps_make_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
+                                                             seed_plan):
+    # event at 0.5 s, box 1.4 s ahead: the damped steps squeeze the hand between the box and
+    # the table (and the Dogleg twin does no better); longer steps from the plan get clear
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_0.5_1.4")
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    alone = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False).update(
+        scn.t_event, add_obstacles=[scn.box])
+    assert not alone.success and "clearance" in alone.check.reasons[0]
+    twin = _fresh_replanner(*args, wide_steps=0).update(scn.t_event, add_obstacles=[scn.box])
+    assert not twin.success
+    helped = _fresh_replanner(*args, dogleg_fallback=False)
+    update = helped.update(scn.t_event, add_obstacles=[scn.box])
+    assert update.success, update.check.reasons
+    assert helped.optimizer == "proximal" and update.iterations > helped.max_iterations
+    assert update.check.min_clearance_m >= seed_scene.planning.clearance
 
 
 def test_a_dogleg_twin_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
                                                                  seed_plan):
-    # event at 1.0 s, box 2.2 s ahead: the proximal steps settle with the hand 7.6 mm from the
-    # box (10 mm demanded); a Dogleg replanner of the same changed problem gets clear
-    from factorgraph_planner.scenarios import drop_scenarios
-
-    scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.0_2.2")
-
-    def replanner(**options):
-        problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                               spheres=seed_problem.spheres)
-        return Replanner(problem, initial=seed_plan, detours=0, **options)
-
-    alone = replanner(dogleg_fallback=False).update(scn.t_event, add_obstacles=[scn.box])
-    assert not alone.success and "clearance" in alone.check.reasons[0]
-    helped = replanner()
+    # event at 1.5 s, box 1.8 s ahead: the damped steps go round the box but end 1.07 times
+    # over a joint speed limit; a Dogleg replanner of the same changed problem verifies (the
+    # wide steps, which come first by default, would too: switched off here)
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.5_1.8")
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    alone = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False).update(
+        scn.t_event, add_obstacles=[scn.box])
+    assert not alone.success and "velocity" in alone.check.reasons[0]
+    helped = _fresh_replanner(*args, wide_steps=0)
     update = helped.update(scn.t_event, add_obstacles=[scn.box])
     assert update.success, update.check.reasons
     assert helped.optimizer == "dogleg" and update.iterations > helped.max_iterations
     # the twin carries on: a later update of the same replanner is an ordinary Dogleg update
     later = helped.update(scn.t_event + 0.5)
     assert later.success and later.trajectory.t[0] == scn.t_event + 0.5
+
+
+def test_an_update_that_changes_nothing_keeps_the_plan(seed_scene, robot, world, seed_problem, seed_plan):
+    # iSAM2 leaves its construction with the undamped Gauss-Newton step from the plan as its
+    # delta (0.3-0.9 rad here); the first update linearizes at the plan, not there, so an
+    # update with nothing new stays on the plan (0.6 rad away when it relinearized there,
+    # 0.1 rad with iSAM2's plain Gauss-Newton)
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    for optimizer, tol in (("proximal", 0.05), ("gn", 0.01)):
+        replanner = _fresh_replanner(*args, optimizer=optimizer)
+        update = replanner.update(0.5)
+        assert update.success, update.check.reasons
+        assert np.abs(update.support_states - seed_plan.support_states).max() < tol, optimizer
 
 
 def test_replanner_options_are_checked(seed_problem, seed_plan):
@@ -115,6 +156,10 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
         Replanner(seed_problem, initial=seed_plan, optimizer="lbfgs")
     with pytest.raises(ValueError, match="anchor_sigma"):
         Replanner(seed_problem, initial=seed_plan, anchor_sigma=None)
+    with pytest.raises(ValueError, match="wide_steps"):
+        Replanner(seed_problem, initial=seed_plan, wide_steps=-1)
+    with pytest.raises(ValueError, match="wide_sigma"):
+        Replanner(seed_problem, initial=seed_plan, wide_sigma=0.0)
 
 
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
