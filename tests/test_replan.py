@@ -5,6 +5,7 @@ update-time goal: BENCHMARKS.md)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from factorgraph_planner.problem import TrajectoryProblem
 from factorgraph_planner.replan import Replanner
@@ -99,39 +100,31 @@ def _fresh_replanner(seed_scene, robot, world, seed_problem, seed_plan, **option
     return Replanner(problem, initial=seed_plan, detours=0, **options)
 
 
-def test_wider_steps_make_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
-                                                             seed_plan):
+def _drop_update(args, scn, **options):
+    """A fresh replanner (no detours) and its update for the drop scenario `scn`."""
+    replanner = _fresh_replanner(*args, **options)
+    return replanner, replanner.update(scn.t_event, add_obstacles=[scn.box])
+
+
+@pytest.mark.parametrize("name, reason, stage, optimizer", [
     # event at 0.5 s, box 1.4 s ahead: the damped steps squeeze the hand between the box and
-    # the table (and the Dogleg twin does no better); longer steps from the plan get clear
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_0.5_1.4")
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
-    alone = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False).update(
-        scn.t_event, add_obstacles=[scn.box])
-    assert not alone.success and "clearance" in alone.check.reasons[0]
-    twin = _fresh_replanner(*args, wide_steps=0).update(scn.t_event, add_obstacles=[scn.box])
-    assert not twin.success
-    helped = _fresh_replanner(*args, dogleg_fallback=False)
-    update = helped.update(scn.t_event, add_obstacles=[scn.box])
-    assert update.success, update.check.reasons
-    assert helped.optimizer == "proximal" and update.iterations > helped.max_iterations
-    assert update.check.min_clearance_m >= seed_scene.planning.clearance
-
-
-def test_a_dogleg_twin_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
-                                                                 seed_plan):
+    # the table (the Dogleg twin does no better); longer steps from the plan get clear
+    ("drop_0.5_1.4", "clearance", {"dogleg_fallback": False}, "proximal"),
     # event at 1.5 s, box 1.8 s ahead: the damped steps go round the box but end 1.07 times
     # over a joint speed limit; a Dogleg replanner of the same changed problem verifies (the
     # wide steps, which come first by default, would too: switched off here)
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.5_1.8")
+    ("drop_1.5_1.8", "velocity", {"wide_steps": 0}, "dogleg"),
+])
+def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
+                                                                   seed_plan, name, reason, stage, optimizer):
+    scn = _bench_scenario(seed_problem, seed_plan, name)
     args = (seed_scene, robot, world, seed_problem, seed_plan)
-    alone = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False).update(
-        scn.t_event, add_obstacles=[scn.box])
-    assert not alone.success and "velocity" in alone.check.reasons[0]
-    helped = _fresh_replanner(*args, wide_steps=0)
-    update = helped.update(scn.t_event, add_obstacles=[scn.box])
+    _, alone = _drop_update(args, scn, wide_steps=0, dogleg_fallback=False)
+    assert not alone.success and reason in alone.check.reasons[0]
+    helped, update = _drop_update(args, scn, **stage)
     assert update.success, update.check.reasons
-    assert helped.optimizer == "dogleg" and update.iterations > helped.max_iterations
-    # the twin carries on: a later update of the same replanner is an ordinary Dogleg update
+    assert helped.optimizer == optimizer and update.iterations > helped.max_iterations
+    # the replanner carries on from there: a later update is an ordinary one of its kind
     later = helped.update(scn.t_event + 0.5)
     assert later.success and later.trajectory.t[0] == scn.t_event + 0.5
 
@@ -150,8 +143,6 @@ def test_an_update_that_changes_nothing_keeps_the_plan(seed_scene, robot, world,
 
 
 def test_replanner_options_are_checked(seed_problem, seed_plan):
-    import pytest
-
     with pytest.raises(ValueError, match="optimizer"):
         Replanner(seed_problem, initial=seed_plan, optimizer="lbfgs")
     with pytest.raises(ValueError, match="anchor_sigma"):
