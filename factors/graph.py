@@ -54,25 +54,25 @@ class BatchEvaluator:
         """Make `results` those of a pass that used `own` at states `idx` (with Jacobians if
         asked), reusing a cached pass when one matches."""
         sel = list(idx)
-        for n, entry in enumerate(self._passes):
-            if (entry["jacobian"] or not jacobian) and np.array_equal(entry["X"][sel], own):
-                if n:
-                    self._passes.insert(0, self._passes.pop(n))
-                self.results, self._current = entry["results"], entry
-                return
-        self.evaluate(self.states(values), jacobian)
+        if not self._reuse(lambda e: (e["jacobian"] or not jacobian) and np.array_equal(e["X"][sel], own)):
+            self.evaluate(self.states(values), jacobian)
 
     def rows_at(self, X: np.ndarray) -> np.ndarray:
         """The compressed rows R (I, 2 * 2n + 1, 2 * 2n + 1) of every interval at states X
         (K, 2n): the Gauss-Newton model of the fused factors there (a cached pass is reused)."""
+        if not self._reuse(lambda e: e["jacobian"] and np.array_equal(e["X"], X)):
+            self.evaluate(X, jacobian=True)
+        return self.interval_rows(True)
+
+    def _reuse(self, matches) -> bool:
+        """Make the first cached pass for which `matches(entry)` holds the current one."""
         for n, entry in enumerate(self._passes):
-            if entry["jacobian"] and np.array_equal(entry["X"], X):
+            if matches(entry):
                 if n:
                     self._passes.insert(0, self._passes.pop(n))
                 self.results, self._current = entry["results"], entry
-                return self.interval_rows(True)
-        self.evaluate(X, jacobian=True)
-        return self.interval_rows(True)
+                return True
+        return False
 
     def invalidate(self) -> None:
         """Forget every cached pass (the families' data changed, e.g. a new obstacle)."""
