@@ -215,7 +215,7 @@ class Replanner:
         if self.optimizer == "proximal":
             # every interval that was free before this update, linearized at the plan now
             # (the last step's factors were linearized one step before it)
-            changed_list = sorted(i for i in self.interval_index if i >= max(k_before - 1, 0))
+            changed_list = self._intervals_from(k_before)
             swapped = self.builder.linearized_factors(self.X, changed_list)
         else:
             changed_list = sorted(i for i in changed if i in self.interval_index)
@@ -268,18 +268,14 @@ class Replanner:
         self._reanchor(X_before, RESTART_SIGMA)
         iterations, done = 1, 0
         while True:
-            chunk = WIDE_CHECK_EVERY if done >= WIDE_FIRST_CHECK else WIDE_FIRST_CHECK
-            n = min(chunk, self.wide_steps - done)
-            X, its = self._iterate(n, self.wide_sigma)
+            n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.wide_steps - done)
+            self.X, its = self._iterate(n, self.wide_sigma)
             done += n
             iterations += its
-            self.X = X
-            converged = its < n
-            if done >= WIDE_FIRST_CHECK or converged or done >= self.wide_steps:
-                traj = self._remaining(t_now)
-                check = self._check(traj)
-                if check.success or converged or done >= self.wide_steps:
-                    return traj, check, iterations
+            traj = self._remaining(t_now)
+            check = self._check(traj)
+            if check.success or its < n or done >= self.wide_steps:  # verified, settled or out of steps
+                return traj, check, iterations
 
     def _dogleg_twin(self, X_before: np.ndarray, t_now: float,
                      x_meas: np.ndarray) -> tuple[Trajectory, CheckReport, int] | None:
@@ -393,7 +389,7 @@ class Replanner:
             g.add(f)
         swapped: list[int] = []
         if self.optimizer == "proximal":  # the free intervals' Gauss-Newton models at X
-            swapped = sorted(i for i in self.interval_index if i >= max(self._k - 1, 0))
+            swapped = self._intervals_from(self._k)
             for f in self.builder.linearized_factors(X, swapped):
                 g.add(f)
             replaced += [self.interval_index[i] for i in swapped]
@@ -402,6 +398,11 @@ class Replanner:
         self._keep_anchors(idx[: len(anchors)])
         for i, fi in zip(swapped, idx[len(anchors):]):
             self.interval_index[i] = fi
+
+    def _intervals_from(self, k: int) -> list[int]:
+        """The intervals with an interval factor that touch a free state when the support
+        states before k are fixed (k - 1 on: interval k - 1 ends at the free x_k)."""
+        return sorted(i for i in self.interval_index if i >= max(k - 1, 0))
 
     def _estimate(self) -> np.ndarray:
         est = self.isam.calculateEstimate()

@@ -58,6 +58,8 @@ def _hull_lower_bound(hull: fcl.CollisionObject, other: fcl.CollisionObject) -> 
     """A lower bound (m) on the distance between a convex hull and another placed object
     (non-positive when they touch): GJK's distance less its convergence slack."""
     return float(fcl.distance(hull, other, fcl.DistanceRequest(), fcl.DistanceResult())) - HULL_TOLERANCE_M
+
+
 EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the hulls overlap
 
 

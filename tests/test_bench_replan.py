@@ -23,6 +23,13 @@ VARIANTS = {
 }
 
 
+def _from_scratch(seed_problem, seed_plan, scn):
+    """The scenario's changed problem planned from scratch at the planned state of its event."""
+    ctx = seed_problem.context
+    x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
+    return scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+
+
 def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
     benchmark.group = "replanning"
     scenarios = drop_scenarios(seed_problem, seed_plan, n=20)
@@ -39,9 +46,7 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
                 replanner = Replanner(p, initial=seed_plan, **options)
                 update = replanner.update(scn.t_event, add_obstacles=[scn.box])
                 row[tag] = (update.update_time_s, update.success, update.update_time_s + update.verify_time_s)
-            ctx = seed_problem.context
-            x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
-            fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+            fresh = _from_scratch(seed_problem, seed_plan, scn)
             rows.append((row, fresh.report["solve_time_s"], fresh.success))
 
     benchmark.pedantic(run_all, rounds=1, iterations=1)
@@ -72,7 +77,6 @@ def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_
     # chosen on (`scenarios.HELD_OUT_SETS`): success per set, update and scratch medians
     benchmark.group = "replanning"
     sets = held_out_scenarios(seed_problem, seed_plan)
-    ctx = seed_problem.context
     rows: dict[str, list] = {}
 
     def run_all():
@@ -83,8 +87,7 @@ def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_
                     seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
                 )
                 update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
-                x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
-                fresh = scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+                fresh = _from_scratch(seed_problem, seed_plan, scn)
                 rows.setdefault(name, []).append((update.update_time_s, update.success,
                                                   update.update_time_s + update.verify_time_s,
                                                   fresh.report["solve_time_s"], fresh.success))
