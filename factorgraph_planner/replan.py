@@ -24,15 +24,17 @@ from factorgraph_planner.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport
-from factors import GraphBuilder, ObstacleClearance, Reach
+from factors import GPPrior, GraphBuilder, ObstacleClearance, Reach
 from factors.gp import interpolate, interpolation_blocks
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
 DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
+DOGLEG_ANCHOR_SIGMA = 0.03  # rad, rad/s: the twin's prior on the plan before the update
 WIDE_FIRST_CHECK = 10  # the wide steps' first check, then one every WIDE_CHECK_EVERY steps
 WIDE_CHECK_EVERY = 5
+PRIOR_DAMPING = 300.0  # the proximal term's multiple of the GP prior's metric (`Replanner`)
 STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
 
 
@@ -58,14 +60,20 @@ class Replanner:
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "proximal",
-                 anchor_sigma: float | None = 0.03, detours: int = 3, guide_sigma: float = 0.05,
-                 dogleg_fallback: bool = True, wide_sigma: float = 0.1, wide_steps: int = 40):
+                 anchor_sigma: float | None = 0.1, detours: int = 3, guide_sigma: float = 0.05,
+                 dogleg_fallback: bool = True, wide_sigma: float = 0.1, wide_steps: int = 40,
+                 prior_damping: float = PRIOR_DAMPING, early_check: int | None = 3):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
         prior of sigma `anchor_sigma` (rad, rad/s) on every free state centred on the
         current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
-        evaluation pass per step and no trial points); "dogleg": iSAM2's Dogleg, with that
-        prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton with the
-        fixed prior (None: none). `max_iterations`: iSAM2 steps per update (and per detour).
+        evaluation pass per step and no trial points), plus `prior_damping` times the GP
+        prior's own cost of the step (the prior's metric, as in CHOMP's covariant update: a
+        step that bends the motion costs more than one that moves a stretch of it smoothly,
+        so a new obstacle moves the whole stretch near it and fewer steps reach a plan that
+        verifies; 0: the isotropic damping only); "dogleg": iSAM2's Dogleg, with the
+        isotropic prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton
+        with that fixed prior (None: none; both were measured with anchor_sigma=0.03, the
+        Dogleg twin's). `max_iterations`: iSAM2 steps per update (and per detour).
         `detours`: how many via-point detours an update may try when a new obstacle blocks
         the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
         and gn variants pull toward them (proximal steps restart on them instead).
@@ -77,6 +85,8 @@ class Replanner:
         again from the plan before it with up to `wide_steps` steps of the weaker damping
         `wide_sigma` (checked every few steps, `_wide`), before the Dogleg twin and the
         detours (0: no such stage).
+        `early_check`: the damped steps' iterate is also checked after this many steps (of
+        `max_iterations`); if it verifies, it is the update's answer (None: only the last).
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
         if optimizer not in REPLAN_OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
@@ -86,12 +96,18 @@ class Replanner:
             raise ValueError(f"wide_steps must be >= 0 and wide_sigma > 0, got {wide_steps}, {wide_sigma}")
         if max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
+        if early_check is not None and early_check < 1:
+            raise ValueError(f"early_check must be None or >= 1, got {early_check}")
+        self.early_check = early_check
+        if not (np.isfinite(prior_damping) and prior_damping >= 0):
+            raise ValueError(f"prior_damping must be finite and >= 0, got {prior_damping}")
         self.problem = problem
         self.dogleg_fallback = dogleg_fallback
         self.wide_sigma, self.wide_steps = wide_sigma, wide_steps
         self.detours = detours
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
+        self._prior_rows = self._prior_metric(problem, prior_damping)
         result = initial or problem.solve()
         self.initial = result
         self.X = result.support_states.copy()
@@ -216,7 +232,7 @@ class Replanner:
             # every interval that was free before this update, linearized at the plan now
             # (the last step's factors were linearized one step before it)
             changed_list = self._intervals_from(k_before)
-            swapped = self.builder.linearized_factors(self.X, changed_list)
+            swapped = self.builder.linearized_factors(self.X, changed_list, self._prior_rows)
         else:
             changed_list = sorted(i for i in changed if i in self.interval_index)
             swapped = [self.builder.interval_factor(i) for i in changed_list]
@@ -236,13 +252,8 @@ class Replanner:
         self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
         for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
             self.interval_index[i] = fi
-        iterations = 1
         X_before = self.X.copy()
-        X_prev, its = self._iterate(self.max_iterations - 1)
-        iterations += its
-        self.X = X_prev
-        traj = self._remaining(t_now)
-        check = self._check(traj)
+        traj, check, iterations = self._damped(t_now)
         if not check.success and self.optimizer == "proximal" and self.wide_steps:
             traj, check, its = self._wide(X_before, t_now)
             iterations += its
@@ -259,17 +270,33 @@ class Replanner:
         elapsed = time.perf_counter() - t0 - verify
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
 
+    def _damped(self, t_now: float) -> tuple[Trajectory, CheckReport, int]:
+        """The update's damped steps (the first is made): up to `max_iterations`, the
+        iterate checked after `early_check` steps and after the last; the first that
+        verifies (or the last) is the answer."""
+        stops = sorted({self.max_iterations} | ({self.early_check} if self.early_check else set()))
+        done = 1
+        for n in (n for n in stops if n <= self.max_iterations):
+            want = n - done
+            self.X, its = self._iterate(want)
+            done += its
+            traj = self._remaining(t_now)
+            check = self._check(traj)
+            if check.success or its < want:  # verified, or the steps settled
+                break
+        return traj, check, done
+
     def _wide(self, X_before: np.ndarray, t_now: float) -> tuple[Trajectory, CheckReport, int]:
         """The damped steps did not verify: back to the plan before the update, then up to
         `wide_steps` steps of the weaker damping `wide_sigma` (longer steps, which leave
         the local optima the short ones settle in), checked every WIDE_CHECK_EVERY steps
         from the WIDE_FIRST_CHECK-th on; the first iterate that verifies is the answer (the
         long steps do not settle either, so a later iterate may fail again)."""
-        self._reanchor(X_before, RESTART_SIGMA)
+        self._reanchor(X_before, RESTART_SIGMA, smooth=False)
         iterations, done = 1, 0
         while True:
             n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.wide_steps - done)
-            self.X, its = self._iterate(n, self.wide_sigma)
+            self.X, its = self._iterate(n, self.wide_sigma, smooth=False)
             done += n
             iterations += its
             traj = self._remaining(t_now)
@@ -285,7 +312,7 @@ class Replanner:
         replanner becomes it (later updates are Dogleg updates); its time is the update's."""
         start = replace(self.initial, support_states=X_before)
         twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
-                         anchor_sigma=self.anchor_sigma, detours=0, dogleg_fallback=False)
+                         anchor_sigma=DOGLEG_ANCHOR_SIGMA, detours=0, dogleg_fallback=False)
         upd = twin.update(t_now, measured_state=x_meas)
         verify = self._verify_time + upd.verify_time_s
         if not upd.success:
@@ -304,11 +331,14 @@ class Replanner:
         self._verify_time += time.perf_counter() - t0
         return check
 
-    def _iterate(self, n: int, sigma: float | None = None) -> tuple[np.ndarray, int]:
+    def _iterate(self, n: int, sigma: float | None = None, smooth: bool = True) -> tuple[np.ndarray, int]:
+        """Up to n steps (fewer when one moves no state by STEP_TOL): proximal ones of
+        damping `sigma` (default `anchor_sigma`; `smooth`: with the prior-metric term too),
+        or iSAM2 steps of the other optimizers. The estimate and the steps made."""
         X_prev, its = self._estimate(), 0
         for _ in range(n):
             if self.optimizer == "proximal":
-                self._reanchor(X_prev, sigma or self.anchor_sigma)
+                self._reanchor(X_prev, sigma or self.anchor_sigma, smooth=smooth)
             else:
                 self.isam.update()
             its += 1
@@ -380,9 +410,11 @@ class Replanner:
         for j, fi in zip(range(self._k, self.problem.context.n_states), indices):
             self.anchor_index[j] = fi
 
-    def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = ()) -> None:
+    def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = (),
+                  smooth: bool = True) -> None:
         """Move the anchors of the free states (x_k on) to X, removing the factors
-        `also_remove` in the same iSAM2 update (one damped GN step)."""
+        `also_remove` in the same iSAM2 update (one damped GN step; proximal steps also swap
+        the free intervals' models at X, with `smooth` the prior-metric rows in them)."""
         anchors, replaced = self._anchors(X, sigma)
         g = gtsam.NonlinearFactorGraph()
         for f in anchors:
@@ -390,7 +422,7 @@ class Replanner:
         swapped: list[int] = []
         if self.optimizer == "proximal":  # the free intervals' Gauss-Newton models at X
             swapped = self._intervals_from(self._k)
-            for f in self.builder.linearized_factors(X, swapped):
+            for f in self.builder.linearized_factors(X, swapped, self._prior_rows if smooth else None):
                 g.add(f)
             replaced += [self.interval_index[i] for i in swapped]
         res = self.isam.update(g, gtsam.Values(), replaced + list(also_remove))
@@ -398,6 +430,17 @@ class Replanner:
         self._keep_anchors(idx[: len(anchors)])
         for i, fi in zip(swapped, idx[len(anchors):]):
             self.interval_index[i] = fi
+
+    @staticmethod
+    def _prior_metric(problem: TrajectoryProblem, damping: float) -> np.ndarray | None:
+        """Rows (K-1, 2n, 2 * 2n) of `damping` times the GP prior's cost on a step
+        (dx_i, dx_{i+1}): sqrt(damping * weight) W (Phi dx_i - dx_{i+1}) per interval (None
+        without a GP prior or damping)."""
+        prior = next((f for f in problem.families if isinstance(f, GPPrior)), None)
+        if not damping or prior is None or not prior.weight:
+            return None
+        A, _ = prior.blocks()
+        return np.sqrt(damping * prior.weight) * A
 
     def _intervals_from(self, k: int) -> list[int]:
         """The intervals with an interval factor that touch a free state when the support

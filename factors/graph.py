@@ -230,22 +230,28 @@ class GraphBuilder:
         """The fused factor of interval (i, i+1)."""
         return _fused_factor(self.evaluator, i) if i in self.buckets else None
 
-    def linearized_factors(self, X: np.ndarray, intervals) -> list[gtsam.LinearContainerFactor]:
+    def linearized_factors(self, X: np.ndarray, intervals,
+                           extra: np.ndarray | None = None) -> list[gtsam.LinearContainerFactor]:
         """The fused factors of `intervals` linearized at states X (K, 2n): each a
         JacobianFactor of its compressed rows [J' r'] (the Gauss-Newton model at X, exactly
         that of all its rows) held at X in a LinearContainerFactor, so iSAM2 relinearizes it
-        without calling back into Python. One evaluation pass at X for all of them."""
-        R = self.evaluator.rows_at(X)
+        without calling back into Python. One evaluation pass at X for all of them.
+        `extra` (K-1, m, 2 * 2n): rows on (x_i - X_i, x_{i+1} - X_{i+1}) appended to interval
+        i's model with a zero right-hand side (a proximal term centred at X)."""
         d = X.shape[1]
-        noise = gtsam.noiseModel.Unit.Create(2 * d + 1)
+        idx = list(intervals)
+        R = self.evaluator.rows_at(X)[idx]
+        if extra is not None:  # [J' r'; E 0] (a QR back to 2 * 2n + 1 rows costs more than it saves)
+            E = extra[idx]
+            R = np.concatenate([R, np.concatenate([E, np.zeros((*E.shape[:2], 1))], axis=2)], axis=1)
+        at = gtsam.Values()
+        for j in sorted({j for i in idx for j in (i, i + 1)}):
+            at.insert(self.keys[j], X[j])
+        noise = gtsam.noiseModel.Unit.Create(R.shape[1])
         out = []
-        for i in intervals:
-            Ri = R[i]
+        for i, Ri in zip(idx, R):
             jf = gtsam.JacobianFactor(self.keys[i], Ri[:, :d], self.keys[i + 1], Ri[:, d : 2 * d],
                                       -Ri[:, 2 * d], noise)
-            at = gtsam.Values()
-            at.insert(self.keys[i], X[i])
-            at.insert(self.keys[i + 1], X[i + 1])
             out.append(gtsam.LinearContainerFactor(jf, at))
         return out
 

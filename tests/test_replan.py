@@ -110,10 +110,10 @@ def _drop_update(args, scn, **options):
     # event at 0.5 s, box 1.4 s ahead: the damped steps squeeze the hand between the box and
     # the table (the Dogleg twin does no better); longer steps from the plan get clear
     ("drop_0.5_1.4", "clearance", {"dogleg_fallback": False}, "proximal"),
-    # event at 1.5 s, box 1.8 s ahead: the damped steps go round the box but end 1.07 times
-    # over a joint speed limit; a Dogleg replanner of the same changed problem verifies (the
-    # wide steps, which come first by default, would too: switched off here)
-    ("drop_1.5_1.8", "velocity", {"wide_steps": 0}, "dogleg"),
+    # event at 2.0 s, box 2.6 s ahead: the damped steps leave the forearm 5 mm from the box;
+    # a Dogleg replanner of the same changed problem verifies (the wide steps, which come
+    # first by default, would too: switched off here)
+    ("drop_2.0_2.6", "clearance", {"wide_steps": 0}, "dogleg"),
 ])
 def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
                                                                    seed_plan, name, reason, stage, optimizer):
@@ -135,8 +135,8 @@ def test_an_update_that_changes_nothing_keeps_the_plan(seed_scene, robot, world,
     # update with nothing new stays on the plan (0.6 rad away when it relinearized there,
     # 0.1 rad with iSAM2's plain Gauss-Newton)
     args = (seed_scene, robot, world, seed_problem, seed_plan)
-    for optimizer, tol in (("proximal", 0.05), ("gn", 0.01)):
-        replanner = _fresh_replanner(*args, optimizer=optimizer)
+    for optimizer, tol, sigma in (("proximal", 0.05, 0.1), ("gn", 0.01, 0.03)):
+        replanner = _fresh_replanner(*args, optimizer=optimizer, anchor_sigma=sigma)
         update = replanner.update(0.5)
         assert update.success, update.check.reasons
         assert np.abs(update.support_states - seed_plan.support_states).max() < tol, optimizer
@@ -151,6 +151,35 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
         Replanner(seed_problem, initial=seed_plan, wide_steps=-1)
     with pytest.raises(ValueError, match="wide_sigma"):
         Replanner(seed_problem, initial=seed_plan, wide_sigma=0.0)
+    with pytest.raises(ValueError, match="prior_damping"):
+        Replanner(seed_problem, initial=seed_plan, prior_damping=-1.0)
+    with pytest.raises(ValueError, match="early_check"):
+        Replanner(seed_problem, initial=seed_plan, early_check=0)
+
+
+@pytest.mark.parametrize("name", ["drop_0.5_2.6", "drop_1.5_2.2"])
+def test_damping_in_the_priors_metric_verifies_in_three_steps(seed_scene, robot, world, seed_problem,
+                                                               seed_plan, name):
+    # three damped steps, no fallback: with the GP prior's metric in the damping the plan
+    # around the box verifies; with the isotropic damping alone (either sigma) it does not
+    scn = _bench_scenario(seed_problem, seed_plan, name)
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    alone = {"max_iterations": 3, "early_check": None, "wide_steps": 0, "dogleg_fallback": False}
+    _, smooth = _drop_update(args, scn, **alone)
+    assert smooth.success and smooth.iterations == 3, smooth.check.reasons
+    for sigma in (0.1, 0.03):
+        _, isotropic = _drop_update(args, scn, prior_damping=0.0, anchor_sigma=sigma, **alone)
+        assert not isotropic.success
+
+
+def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robot, world, seed_problem,
+                                                                seed_plan):
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.5_1.4")
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    replanner, early = _drop_update(args, scn)
+    assert early.success and early.iterations == replanner.early_check == 3
+    _, late = _drop_update(args, scn, early_check=None)
+    assert late.success and late.iterations == replanner.max_iterations
 
 
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
