@@ -4,7 +4,8 @@ The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and 
 measured state (the support states before its interval become fixed, the measured state is
 held at that time), new obstacles or a moved target; it swaps the affected interval
 factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
-touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate). In
+touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate, the
+damping partly in the GP prior's metric, checked after 3 steps and after the last). In
 those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
 current estimate (one evaluation pass, `GraphBuilder.linearized_factors`), so iSAM2 calls
 no Python and re-eliminates the part of its Bayes tree from the first free state on. Each
