@@ -99,7 +99,6 @@ class Replanner:
             raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
         if early_check is not None and early_check < 1:
             raise ValueError(f"early_check must be None or >= 1, got {early_check}")
-        self.early_check = early_check
         if not (np.isfinite(prior_damping) and prior_damping >= 0):
             raise ValueError(f"prior_damping must be finite and >= 0, got {prior_damping}")
         self.problem = problem
@@ -108,6 +107,7 @@ class Replanner:
         self.detours = detours
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
+        self.early_check = early_check
         self._prior_rows = self._prior_metric(problem, prior_damping)
         result = initial or problem.solve()
         self.initial = result
