@@ -32,7 +32,9 @@ REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
 DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
-DOGLEG_ANCHOR_SIGMA = 0.03  # rad, rad/s: the twin's prior on the plan before the update
+# rad, rad/s: the default anchor sigma per optimizer (the damping of the proximal steps; the
+# fixed prior on the plan before the update of the others, the Dogleg twin's too)
+ANCHOR_SIGMA = {"proximal": 0.1, "dogleg": 0.03, "gn": 0.03}
 WIDE_FIRST_CHECK = 10  # the wide steps' first check, then one every WIDE_CHECK_EVERY steps
 WIDE_CHECK_EVERY = 5
 PRIOR_DAMPING = 300.0  # the proximal term's multiple of the GP prior's metric (`Replanner`)
@@ -61,20 +63,21 @@ class Replanner:
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "proximal",
-                 anchor_sigma: float | None = 0.1, detours: int = 3, guide_sigma: float = 0.05,
+                 anchor_sigma: float | None = None, detours: int = 3, guide_sigma: float = 0.05,
                  dogleg_fallback: bool = True, wide_sigma: float = 0.1, wide_steps: int = 40,
                  prior_damping: float = PRIOR_DAMPING, early_check: int | None = 3):
         """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
-        prior of sigma `anchor_sigma` (rad, rad/s) on every free state centred on the
-        current estimate (a proximal-point / fixed-lambda Levenberg-Marquardt step, one
-        evaluation pass per step and no trial points), plus `prior_damping` times the GP
+        prior of sigma `anchor_sigma` (rad, rad/s; None: `ANCHOR_SIGMA` of the optimizer) on
+        every free state centred on the current estimate (a proximal-point /
+        fixed-lambda Levenberg-Marquardt step, one evaluation pass per step and no trial
+        points), plus `prior_damping` times the GP
         prior's own cost of the step (the prior's metric, as in CHOMP's covariant update: a
         step that bends the motion costs more than one that moves a stretch of it smoothly,
         so a new obstacle moves the whole stretch near it and fewer steps reach a plan that
         verifies; 0: the isotropic damping only); "dogleg": iSAM2's Dogleg, with the
         isotropic prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton
-        with that fixed prior (None: none; both were measured with anchor_sigma=0.03, the
-        Dogleg twin's). `max_iterations`: iSAM2 steps per update (and per detour).
+        with that fixed prior (0: none). `max_iterations`: iSAM2 steps per update (and per
+        detour).
         `detours`: how many via-point detours an update may try when a new obstacle blocks
         the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
         and gn variants pull toward them (proximal steps restart on them instead).
@@ -91,6 +94,10 @@ class Replanner:
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
         if optimizer not in REPLAN_OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
+        if anchor_sigma is None:
+            anchor_sigma = ANCHOR_SIGMA[optimizer]
+        if not (np.isfinite(anchor_sigma) and anchor_sigma >= 0):
+            raise ValueError(f"anchor_sigma must be finite and >= 0, got {anchor_sigma}")
         if optimizer == "proximal" and not anchor_sigma:
             raise ValueError("the proximal optimizer needs anchor_sigma > 0 (its damping)")
         if wide_steps < 0 or (wide_steps > 0 and not (wide_sigma and wide_sigma > 0)):
@@ -313,7 +320,7 @@ class Replanner:
         replanner becomes it (later updates are Dogleg updates); its time is the update's."""
         start = replace(self.initial, support_states=X_before)
         twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
-                         anchor_sigma=DOGLEG_ANCHOR_SIGMA, detours=0, dogleg_fallback=False)
+                         detours=0, dogleg_fallback=False)
         upd = twin.update(t_now, measured_state=x_meas)
         verify = self._verify_time + upd.verify_time_s
         if not upd.success:

@@ -19,7 +19,7 @@ pytestmark = pytest.mark.benchmark
 VARIANTS = {
     "local": {"detours": 0},
     "default": {},
-    "dogleg": {"optimizer": "dogleg", "max_iterations": 6, "detours": 2, "anchor_sigma": 0.03},
+    "dogleg": {"optimizer": "dogleg", "max_iterations": 6, "detours": 2},
 }
 
 

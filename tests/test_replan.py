@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.replan import Replanner
+from factorgraph_planner.replan import ANCHOR_SIGMA, Replanner
 
 
 def test_moved_target_is_reached_after_an_update(seed_scene):
@@ -135,8 +135,8 @@ def test_an_update_that_changes_nothing_keeps_the_plan(seed_scene, robot, world,
     # update with nothing new stays on the plan (0.6 rad away when it relinearized there,
     # 0.1 rad with iSAM2's plain Gauss-Newton)
     args = (seed_scene, robot, world, seed_problem, seed_plan)
-    for optimizer, tol, sigma in (("proximal", 0.05, 0.1), ("gn", 0.01, 0.03)):
-        replanner = _fresh_replanner(*args, optimizer=optimizer, anchor_sigma=sigma)
+    for optimizer, tol in (("proximal", 0.05), ("gn", 0.01)):
+        replanner = _fresh_replanner(*args, optimizer=optimizer)
         update = replanner.update(0.5)
         assert update.success, update.check.reasons
         assert np.abs(update.support_states - seed_plan.support_states).max() < tol, optimizer
@@ -146,7 +146,12 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
     with pytest.raises(ValueError, match="optimizer"):
         Replanner(seed_problem, initial=seed_plan, optimizer="lbfgs")
     with pytest.raises(ValueError, match="anchor_sigma"):
-        Replanner(seed_problem, initial=seed_plan, anchor_sigma=None)
+        Replanner(seed_problem, initial=seed_plan, anchor_sigma=0.0)
+    with pytest.raises(ValueError, match="anchor_sigma"):
+        Replanner(seed_problem, initial=seed_plan, optimizer="gn", anchor_sigma=float("nan"))
+    # each optimizer's own default: the damping of the proximal steps, the others' fixed prior
+    for optimizer, sigma in ANCHOR_SIGMA.items():
+        assert Replanner(seed_problem, initial=seed_plan, optimizer=optimizer).anchor_sigma == sigma
     with pytest.raises(ValueError, match="wide_steps"):
         Replanner(seed_problem, initial=seed_plan, wide_steps=-1)
     with pytest.raises(ValueError, match="wide_sigma"):
