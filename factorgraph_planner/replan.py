@@ -115,7 +115,7 @@ class Replanner:
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
         self.early_check = early_check
-        self._prior_rows = self._prior_metric(problem, prior_damping)
+        self._prior_rows = self._prior_metric(prior_damping)
         result = initial or problem.solve()
         self.initial = result
         self.X = result.support_states.copy()
@@ -282,14 +282,13 @@ class Replanner:
         """The update's damped steps (the first is made): up to `max_iterations`, the
         iterate checked after `early_check` steps and after the last; the first that
         verifies (or the last) is the answer."""
-        stops = sorted({self.max_iterations} | ({self.early_check} if self.early_check else set()))
+        last = self.max_iterations
+        stops = sorted({min(self.early_check or last, last), last})
         done = 1
-        for n in (n for n in stops if n <= self.max_iterations):
+        for n in stops:
             want = n - done
-            self.X, its = self._iterate(want)
+            traj, check, its = self._steps_then_check(t_now, want)
             done += its
-            traj = self._remaining(t_now)
-            check = self._check(traj)
             if check.success or its < want:  # verified, or the steps settled
                 break
         return traj, check, done
@@ -304,13 +303,19 @@ class Replanner:
         iterations, done = 1, 0
         while True:
             n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.wide_steps - done)
-            self.X, its = self._iterate(n, self.wide_sigma, smooth=False)
+            traj, check, its = self._steps_then_check(t_now, n, self.wide_sigma, smooth=False)
             done += n
             iterations += its
-            traj = self._remaining(t_now)
-            check = self._check(traj)
             if check.success or its < n or done >= self.wide_steps:  # verified, settled or out of steps
                 return traj, check, iterations
+
+    def _steps_then_check(self, t_now: float, n: int, sigma: float | None = None,
+                          smooth: bool = True) -> tuple[Trajectory, CheckReport, int]:
+        """Up to n steps (`_iterate`), then the exact check of the plan from t_now on: the
+        remaining trajectory, its check and the steps made."""
+        self.X, its = self._iterate(n, sigma, smooth)
+        traj = self._remaining(t_now)
+        return traj, self._check(traj), its
 
     def _dogleg_twin(self, X_before: np.ndarray, t_now: float,
                      x_meas: np.ndarray) -> tuple[Trajectory, CheckReport, int] | None:
@@ -439,12 +444,11 @@ class Replanner:
         for i, fi in zip(swapped, idx[len(anchors):]):
             self.interval_index[i] = fi
 
-    @staticmethod
-    def _prior_metric(problem: TrajectoryProblem, damping: float) -> np.ndarray | None:
+    def _prior_metric(self, damping: float) -> np.ndarray | None:
         """Rows (K-1, 2n, 2 * 2n) of `damping` times the GP prior's cost on a step
         (dx_i, dx_{i+1}): sqrt(damping * weight) W (Phi dx_i - dx_{i+1}) per interval (None
         without a GP prior or damping)."""
-        prior = next((f for f in problem.families if isinstance(f, GPPrior)), None)
+        prior = self._family(GPPrior)
         if not damping or prior is None or not prior.weight:
             return None
         A, _ = prior.blocks()

@@ -50,7 +50,8 @@ def drop_scenarios(problem: TrajectoryProblem, plan: PlanResult, n: int = 20, si
 
 HELD_OUT_SETS = {
     # not the 20 benchmark scenarios the replanner's settings were chosen on: other leads,
-    # a larger and a smaller box at other event times
+    # a larger and a smaller box at other event times (other_leads was also looked at while
+    # choosing run 12's damping, BENCHMARKS.md: it is the less held out of the three)
     "other_leads": {"size": 0.05, "leads": (0.8, 1.2, 1.6, 2.0, 2.4)},
     "larger_box": {"size": 0.07, "times": (0.75, 1.25, 1.75, 2.25, 2.75), "leads": (0.7, 1.1, 1.5, 1.9, 2.3)},
     "smaller_box": {"size": 0.035, "times": (0.75, 1.25, 1.75, 2.25, 2.75), "leads": (0.9, 1.3, 1.7, 2.1)},

@@ -23,6 +23,12 @@ VARIANTS = {
 }
 
 
+def _fresh_problem(seed_scene, robot, world, seed_problem) -> TrajectoryProblem:
+    """The seed problem again, with its own world (the replanner adds obstacles to it)."""
+    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                        spheres=seed_problem.spheres)
+
+
 def _from_scratch(seed_problem, seed_plan, scn):
     """The scenario's changed problem planned from scratch at the planned state of its event."""
     ctx = seed_problem.context
@@ -40,9 +46,7 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
         for scn in scenarios:
             row = {}
             for tag, options in VARIANTS.items():
-                p = TrajectoryProblem.from_scene(
-                    seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
-                )
+                p = _fresh_problem(seed_scene, robot, world, seed_problem)
                 replanner = Replanner(p, initial=seed_plan, **options)
                 update = replanner.update(scn.t_event, add_obstacles=[scn.box])
                 row[tag] = (update.update_time_s, update.success, update.update_time_s + update.verify_time_s)
@@ -83,9 +87,7 @@ def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_
         rows.clear()
         for name, scenarios in sets.items():
             for scn in scenarios:
-                p = TrajectoryProblem.from_scene(
-                    seed_scene, robot=robot, world=world.with_scene(seed_scene), spheres=seed_problem.spheres
-                )
+                p = _fresh_problem(seed_scene, robot, world, seed_problem)
                 update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
                 fresh = _from_scratch(seed_problem, seed_plan, scn)
                 rows.setdefault(name, []).append((update.update_time_s, update.success,
