@@ -7,8 +7,11 @@ factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate onl
 touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate, the
 damping partly in the GP prior's metric, checked after 3 steps and after the last). In
 those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
-current estimate (one evaluation pass, `GraphBuilder.linearized_factors`), so iSAM2 calls
-no Python and re-eliminates the part of its Bayes tree from the first free state on. Each
+current estimate (one evaluation pass of the free intervals only,
+`GraphBuilder.linearized_factors`), so iSAM2 calls no Python and re-eliminates the part of
+its Bayes tree from the first free state on. A new obstacle or target invalidates only the
+families it changes: the first update's pass at the plan (cached when the replanner was
+built) evaluates only those again. Each
 update returns the dense trajectory from the current time on, verified on the exact
 geometry like a full plan.
 """
@@ -26,7 +29,7 @@ from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport
 from factors import GPPrior, GraphBuilder, ObstacleClearance, Reach
-from factors.gp import interpolate, interpolation_blocks
+from factors.gp import apply_interpolation, interpolate, interpolation_blocks, interpolation_operator
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
@@ -116,6 +119,10 @@ class Replanner:
         self.max_iterations = max_iterations
         self.early_check = early_check
         self._prior_rows = self._prior_metric(prior_damping)
+        # the dense output grid's interpolation operator, once (`_remaining`)
+        self._grid = problem.output_times()
+        self._grid_operator = interpolation_operator(problem.context.times, self._grid)
+        self._now_operator: tuple[float, np.ndarray] | None = None
         result = initial or problem.solve()
         self.initial = result
         self.X = result.support_states.copy()
@@ -217,6 +224,7 @@ class Replanner:
                 new.add(f)
         n_anchor = new.size()
         changed: set[int] = set()
+        stale: list = []  # the families whose data change (their cached rows are forgotten)
         if add_obstacles:
             scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
             p.scene = scene
@@ -224,6 +232,7 @@ class Replanner:
             for fam in p.families:  # the hard hinge and the preferred clearance alike
                 if isinstance(fam, ObstacleClearance):
                     fam.field = p.world.field
+                    stale.append(fam)
             changed |= set(range(k, K - 1))
         if target is not None:
             target = np.asarray(target, float)
@@ -233,9 +242,10 @@ class Replanner:
             p.target = target
             reach = self._family(Reach)
             reach.target = target
+            stale.append(reach)
             changed.add(K - 2)
-        if changed:
-            self.builder.evaluator.invalidate()
+        if stale:  # the other families' rows at the plan stay cached
+            self.builder.evaluator.invalidate(stale)
         if self.optimizer == "proximal":
             # every interval that was free before this update, linearized at the plan now
             # (the last step's factors were linearized one step before it)
@@ -466,8 +476,13 @@ class Replanner:
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         p = self.problem
-        grid = p.output_times()
-        t = np.concatenate([[t_now], grid[grid > t_now + 1e-9]])
-        S = interpolate(p.context.times, self.X, t, p.context.qc)
+        grid, W = self._grid, self._grid_operator
+        if self._now_operator is None or self._now_operator[0] != t_now:
+            self._now_operator = (t_now, interpolation_operator(p.context.times, [t_now]))
+        now = self._now_operator[1]
+        later = np.flatnonzero(grid > t_now + 1e-9)
+        t = np.concatenate([[t_now], grid[later]])
+        # rows [q(t); qd(t)]: the state at t_now, then the grid's rows after it
+        S = apply_interpolation(np.concatenate([now[:1], W[later], now[1:], W[len(grid) + later]]), self.X)
         n = p.context.n_joints
         return Trajectory(t, S[:, :n], S[:, n:], tuple(p.robot.joint_names))

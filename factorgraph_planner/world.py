@@ -196,6 +196,10 @@ class World:
         obstacles are perceived with the robot at the scene's start configuration."""
         from factorgraph_planner.perception import perceive_obstacle
 
+        # the models of the world this one was copied from (`with_scene`), by obstacle spec:
+        # an obstacle that did not change keeps its model (they are never moved)
+        known = getattr(self, "_models_by_spec", [])
+        self._models_by_spec: list[tuple[object, ObstacleModel]] = []
         self.obstacles, self.perceptions = [], []
         for i, obs in enumerate(scene.obstacles):
             if isinstance(obs, PointCloudObstacle):
@@ -209,7 +213,9 @@ class World:
                 self.perceptions.append(seen)
                 self.obstacles.extend(perceived_obstacle_models(seen.models))
             else:
-                self.obstacles.append(obstacle_model(obs))
+                model = next((m for spec, m in known if spec == obs), None) or obstacle_model(obs)
+                self._models_by_spec.append((obs, model))
+                self.obstacles.append(model)
         self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])
 
     # --- placement of links --------------------------------------------------------------

@@ -46,10 +46,13 @@ class FactorFamily(ABC):
     def evaluate(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """Unweighted residuals (G, m) and Jacobians (G, m, arity * 2n) at states X (K, 2n)."""
 
-    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, RowJacobian | None]:
+    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
+                      first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
         """Residuals (G, m) and, if asked, only the Jacobian rows that may be nonzero, as a
         `RowJacobian` (the fused GTSAM factors read these; most hinge rows are inactive).
-        Default: from `evaluate`, keeping rows with a nonzero residual or Jacobian."""
+        `first`: only the groups the layout puts in intervals `first` on are needed (a family
+        may leave the others' rows out; this default evaluates all). Default: from
+        `evaluate`, keeping rows with a nonzero residual or Jacobian."""
         r, J = self.evaluate(X, jacobian)
         if not jacobian:
             return r, None

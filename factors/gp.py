@@ -67,19 +67,37 @@ def prior_whitener(dt: float, qc: np.ndarray) -> np.ndarray:
     return np.linalg.cholesky(info).T
 
 
-def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray) -> np.ndarray:
-    """GP posterior mean of the state at times t (M,), from support states X (K, 2n)."""
-    t = np.clip(np.asarray(t, float), times[0], times[-1])
-    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+def interpolation_operator(times: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """W (2M, 2K) of the GP posterior mean at times t (M,) (s, clipped to the support
+    times (K,)): [q(t); qd(t)] (2M, n) = W [q_1..q_K; qd_1..qd_K] (2K, n), the support
+    positions stacked over their velocities. Linear in the states, so a fixed time grid's W
+    is computed once and every trajectory on it is one matrix product (`interpolate`)."""
+    times = np.asarray(times, float)
+    t = np.clip(np.atleast_1d(np.asarray(t, float)), times[0], times[-1])
+    K, M = len(times), len(t)
+    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, K - 2)
     lam, psi = interpolation_blocks(t - times[seg], times[seg + 1] - times[seg])
+    W = np.zeros((2 * M, 2 * K))
+    m = np.arange(M)
+    for row in (0, 1):  # 0: positions, 1: velocities
+        r = row * M + m
+        W[r, seg] = lam[:, row, 0]
+        W[r, K + seg] = lam[:, row, 1]
+        W[r, seg + 1] = psi[:, row, 0]
+        W[r, K + seg + 1] = psi[:, row, 1]
+    return W
+
+
+def apply_interpolation(W: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """States (M, 2n) = [q | qd] at the times of an `interpolation_operator` W (2M, 2K),
+    from support states X (K, 2n)."""
     n = X.shape[1] // 2
-    a, b = X[seg], X[seg + 1]
-    out = np.empty((len(t), 2 * n))
-    for row in (0, 1):
-        out[:, row * n : (row + 1) * n] = (
-            lam[:, row, 0, None] * a[:, :n]
-            + lam[:, row, 1, None] * a[:, n:]
-            + psi[:, row, 0, None] * b[:, :n]
-            + psi[:, row, 1, None] * b[:, n:]
-        )
-    return out
+    Y = W @ np.concatenate([X[:, :n], X[:, n:]])
+    M = len(Y) // 2
+    return np.concatenate([Y[:M], Y[M:]], axis=1)
+
+
+def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray) -> np.ndarray:
+    """GP posterior mean of the state at times t (M,), from support states X (K, 2n) (Qc
+    cancels in the constant-velocity prior's mean: `interpolation_blocks`)."""
+    return apply_interpolation(interpolation_operator(times, t), X)

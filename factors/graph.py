@@ -27,7 +27,11 @@ class BatchEvaluator:
     point and trial points); a factor's entry is valid when the states of its own keys
     equal those the pass used, since each group depends only on its own states. Each
     pass's rows are compressed for all intervals at once (`interval_rows`), the first time
-    a factor asks.
+    a factor asks. When some families' data change (a new obstacle, a moved target),
+    `invalidate(those)` forgets only their results: a cached pass at the same states then
+    evaluates only those families again. A pass may cover only the intervals from `first`
+    on (`rows_at`: the intervals an update leaves free); the fused factors' own reads
+    (`ensure`) need a pass over all of them.
     """
 
     def __init__(self, families: list[FactorFamily], keys: list[int], state_dim: int, slots: int = 3):
@@ -35,7 +39,7 @@ class BatchEvaluator:
         self.keys = keys
         self.d = state_dim
         self.slots = slots
-        self._passes: list[dict] = []  # {"X", "jacobian", "results", and the compressed rows}
+        self._passes: list[dict] = []  # {"X", "jacobian", "first", "results", compressed rows}
         self.results: list[tuple[np.ndarray, RowJacobian | None]] = []
         self._current: dict | None = None
         self.passes = 0
@@ -54,35 +58,55 @@ class BatchEvaluator:
         """Make `results` those of a pass that used `own` at states `idx` (with Jacobians if
         asked), reusing a cached pass when one matches."""
         sel = list(idx)
-        if not self._reuse(lambda e: (e["jacobian"] or not jacobian) and np.array_equal(e["X"][sel], own)):
+        if not self._reuse(lambda e: (e["jacobian"] or not jacobian) and not e["first"]
+                           and np.array_equal(e["X"][sel], own)):
             self.evaluate(self.states(values), jacobian)
 
-    def rows_at(self, X: np.ndarray) -> np.ndarray:
-        """The compressed rows R (I, 2 * 2n + 1, 2 * 2n + 1) of every interval at states X
-        (K, 2n): the Gauss-Newton model of the fused factors there (a cached pass is reused)."""
-        if not self._reuse(lambda e: e["jacobian"] and np.array_equal(e["X"], X)):
-            self.evaluate(X, jacobian=True)
-        return self.interval_rows(True)
+    def rows_at(self, X: np.ndarray, first: int = 0) -> np.ndarray:
+        """The compressed rows R (I - first, 2 * 2n + 1, 2 * 2n + 1) of the intervals from
+        `first` on at states X (K, 2n): the Gauss-Newton model of their fused factors there
+        (a cached pass that covers them is reused)."""
+        if not self._reuse(lambda e: e["jacobian"] and e["first"] <= first and np.array_equal(e["X"], X),
+                           first):
+            self.evaluate(X, jacobian=True, first=first)
+        return self.interval_rows(True)[first:]
 
-    def _reuse(self, matches) -> bool:
-        """Make the first cached pass for which `matches(entry)` holds the current one."""
+    def _reuse(self, matches, first: int = 0) -> bool:
+        """Make the first cached pass for which `matches(entry)` holds the current one (the
+        families `invalidate` forgot evaluated again, from interval `first` on)."""
         for n, entry in enumerate(self._passes):
             if matches(entry):
                 if n:
                     self._passes.insert(0, self._passes.pop(n))
-                self.results, self._current = entry["results"], entry
+                results = entry["results"]
+                if any(r is None for r in results):
+                    entry["first"] = max(entry["first"], first)
+                    for i, fam in enumerate(self.families):
+                        if results[i] is None:
+                            results[i] = fam.evaluate_rows(entry["X"], entry["jacobian"], entry["first"])
+                self.results, self._current = results, entry
                 return True
         return False
 
-    def invalidate(self) -> None:
-        """Forget every cached pass (the families' data changed, e.g. a new obstacle)."""
-        self._passes.clear()
+    def invalidate(self, families: list[FactorFamily] | None = None) -> None:
+        """Forget the cached results of `families` (default: all) because their data
+        changed (a new obstacle field, a moved target); the others' stay valid."""
+        if families is None:
+            self._passes.clear()
+            self._current = None
+            return
+        stale = [any(f is g for g in families) for f in self.families]
+        for entry in self._passes:
+            entry["results"] = [None if s else r for s, r in zip(stale, entry["results"])]
+            entry.pop("R", None)
+            entry.pop("norms", None)
         self._current = None
 
-    def evaluate(self, X: np.ndarray, jacobian: bool) -> None:
-        """One vectorized pass of every family at X."""
-        self.results = [f.evaluate_rows(X, jacobian) for f in self.families]
-        self._current = {"X": X.copy(), "jacobian": jacobian, "results": self.results}
+    def evaluate(self, X: np.ndarray, jacobian: bool, first: int = 0) -> None:
+        """One vectorized pass of every family at X (of the intervals from `first` on:
+        the rows of the earlier ones are left out, and only `rows_at` reads such a pass)."""
+        self.results = [f.evaluate_rows(X, jacobian, first) for f in self.families]
+        self._current = {"X": X.copy(), "jacobian": jacobian, "first": first, "results": self.results}
         self._passes.insert(0, self._current)
         del self._passes[self.slots:]
         self.passes += 1
@@ -235,12 +259,16 @@ class GraphBuilder:
         """The fused factors of `intervals` linearized at states X (K, 2n): each a
         JacobianFactor of its compressed rows [J' r'] (the Gauss-Newton model at X, exactly
         that of all its rows) held at X in a LinearContainerFactor, so iSAM2 relinearizes it
-        without calling back into Python. One evaluation pass at X for all of them.
+        without calling back into Python. One evaluation pass at X for all of them (of the
+        intervals from the first of them on: the earlier ones' rows are not computed).
         `extra` (K-1, m, 2 * 2n): rows on (x_i - X_i, x_{i+1} - X_{i+1}) appended to interval
         i's model with a zero right-hand side (a proximal term centred at X)."""
         d = X.shape[1]
         idx = list(intervals)
-        R = self.evaluator.rows_at(X)[idx]
+        if not idx:
+            return []
+        first = min(idx)  # the pass covers these intervals only
+        R = self.evaluator.rows_at(X, first)[np.asarray(idx) - first]
         if extra is not None:  # [J' r'; E 0] (a QR back to 2 * 2n + 1 rows costs more than it saves)
             E = extra[idx]
             R = np.concatenate([R, np.concatenate([E, np.zeros((*E.shape[:2], 1))], axis=2)], axis=1)

@@ -84,12 +84,16 @@ class IntervalFamily(FactorFamily):
             return r, None
         return r, rows.dense((*r.shape, 4 * self.ctx.n_joints))
 
-    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, RowJacobian | None]:
-        """Aggregated rows (G, E) and the Jacobian rows of the active entities only."""
+    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
+                      first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
+        """Aggregated rows (G, E) and the Jacobian rows of the active entities only; with
+        `first`, of the intervals from `first` on (the earlier rows are zero)."""
         ctx = self.ctx
         S = ctx.interval_states(X, self.points_per_interval)
-        p_idx, e_idx, hv, dh, E = self.hinge_terms(S, jacobian)
         idx, lam, psi = ctx.interval_operators(self.points_per_interval)
+        p0 = int(np.searchsorted(idx, first))  # the points are grouped by interval
+        p_idx, e_idx, hv, dh, E = self.hinge_terms(S[p0:], jacobian)
+        p_idx = p_idx + p0
         G, d = ctx.n_states - 1, ctx.state_dim
         flat = idx[p_idx] * E + e_idx  # points are grouped by interval
         r = np.sqrt(np.bincount(flat, weights=hv**2, minlength=G * E)).reshape(G, E)

@@ -65,12 +65,13 @@ class SelfCollision(IntervalFamily):
         moving ones placed now, the fixed ones once (the array is reused by the next call)."""
         buf = self._centres_buffer
         m = self.n_moving
-        if buf is None or buf.shape[0] != len(Q):
+        if buf is None or buf.shape[0] < len(Q):
             buf = np.empty((len(Q), len(self.sphere_radii), 3))
             buf[:, m:] = self._fixed_centres
             self._centres_buffer = buf
-        buf[:, :m] = self.kin.point_positions(Q, self.sphere_joints[:m], self.sphere_centres[:m])
-        return buf
+        out = buf[: len(Q)]
+        out[:, :m] = self.kin.point_positions(Q, self.sphere_joints[:m], self.sphere_centres[:m])
+        return out
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
         """The penetrating sphere pairs at states S (P, 2n): (p_idx, pair_idx, h, dh/dS, pairs)."""

@@ -285,6 +285,69 @@ def test_gp_interpolation_properties():
     assert np.allclose(psi, Psi) and np.allclose(lam, transition(tau, n) - Psi @ transition(dt, n))
 
 
+def test_interpolation_operator_is_the_gp_mean(rng):
+    # one matrix per time grid (the replanner's dense output): at any time, also outside the
+    # support times (clipped), the definition's Lambda x_i + Psi x_{i+1} of the interval
+    from factors.gp import apply_interpolation, interpolation_operator
+
+    n, qc = 3, np.array([0.5, 2.0, 3.0])
+    times = np.array([0.0, 0.4, 1.0, 1.5])
+    X = rng.standard_normal((len(times), 2 * n))
+    t = np.concatenate([[-0.2, 0.0, 0.4, 1.5, 2.0], rng.uniform(0.0, 1.5, 20)])
+    S = apply_interpolation(interpolation_operator(times, t), X)
+    for tk, sk in zip(t, S):
+        tc = min(max(tk, times[0]), times[-1])
+        i = min(int(np.searchsorted(times, tc, side="right")) - 1, len(times) - 2)
+        lam, psi = interpolation(tc - times[i], times[i + 1] - times[i], qc)
+        assert np.allclose(sk, lam @ X[i] + psi @ X[i + 1], atol=1e-12)
+
+
+def test_invalidated_families_alone_are_evaluated_again(small_problem, states):
+    # a new obstacle changes one family's data: the cached pass at the same states keeps the
+    # others' rows and evaluates only that family again, to the rows of a fresh pass
+    from factors.graph import GraphBuilder
+
+    p, X = small_problem, states
+    builder = GraphBuilder(p.families, p.keys, X)
+    ev = builder.evaluator
+    R_before = ev.rows_at(X).copy()
+    passes = ev.passes
+    fam = p.family("obstacle")
+    eps = fam.epsilon
+    try:
+        fam.epsilon = eps + 0.05  # the data change: a wider margin, more active spheres
+        ev.invalidate([fam])
+        R = ev.rows_at(X)
+        assert ev.passes == passes  # no full pass
+        R_fresh = GraphBuilder(p.families, p.keys, X).evaluator.rows_at(X)
+        assert np.array_equal(R, R_fresh)
+        assert not np.allclose(R, R_before)  # the stale rows would have been wrong
+    finally:
+        fam.epsilon = eps
+
+
+def test_a_pass_from_a_later_interval_is_read_only_for_those_intervals(small_problem, states):
+    # an update's steps need the intervals it leaves free: a pass from interval `first` on
+    # gives their rows exactly; the fused factors, which may need any interval, do not read
+    # such a pass but make a full one
+    from factors.graph import GraphBuilder
+
+    p, X = small_problem, states
+    full = GraphBuilder(p.families, p.keys, X).evaluator.rows_at(X)
+    builder = GraphBuilder(p.families, p.keys, X)
+    ev = builder.evaluator
+    first = 1
+    R = ev.rows_at(X, first)
+    assert len(R) == len(full) - first and np.array_equal(R, full[first:])
+    values = gtsam.Values()
+    for k, x in zip(p.keys, X):
+        values.insert(k, x)
+    passes = ev.passes
+    A, b = builder.interval_factor(0).linearize(values).jacobian()
+    assert ev.passes == passes + 1
+    assert np.array_equal(b, -full[0][:, -1])
+
+
 def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
     """The group and run tests of `sphere_pairs` only skip pairs whose hinge is zero: the
     terms equal a brute-force pass over all pairs (margins raised so that many are active)."""

@@ -9,6 +9,7 @@ import pytest
 
 from factorgraph_planner.problem import TrajectoryProblem
 from factorgraph_planner.replan import ANCHOR_SIGMA, Replanner
+from factors.gp import interpolate
 
 
 def test_moved_target_is_reached_after_an_update(seed_scene):
@@ -24,6 +25,11 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     new_target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.05, 0.0])  # pushed 5 cm
     update = replanner.update(1.5, target=new_target)
     assert update.trajectory.t[0] == 1.5
+    # the dense trajectory is the GP mean of the updated support states at its times
+    ctx = problem.context
+    S = interpolate(ctx.times, update.support_states, update.trajectory.t, ctx.qc)
+    assert np.allclose(update.trajectory.q, S[:, :robot.nq], atol=1e-12)
+    assert np.allclose(update.trajectory.qd, S[:, robot.nq:], atol=1e-12)
     # the executed part is kept: the remaining trajectory starts where the plan was at 1.5 s
     k = int(np.searchsorted(seed_plan.trajectory.t, 1.5))
     assert np.allclose(update.trajectory.q[0], seed_plan.trajectory.q[k - 1:k + 1].mean(axis=0), atol=0.02)

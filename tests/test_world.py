@@ -173,3 +173,22 @@ def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
         if brute:
             assert world._self_collisions(R, p, first_only=True)[0] in brute
     assert contacts > 20
+
+
+def test_with_scene_keeps_the_models_of_unchanged_obstacles(seed_scene, world):
+    # an update's new world rebuilds only what changed: the table keeps its model, a new box
+    # gets one, and a moved box gets a new one at its new place
+    box = BoxObstacle(type="box", name="box", position=(0.3, 0.1, 0.1), size=(0.06, 0.06, 0.06))
+    with_box = world.with_scene(seed_scene.model_copy(update={"obstacles": [*seed_scene.obstacles, box]}))
+    assert all(a is b for a, b in zip(with_box.obstacles, world.obstacles))
+    assert with_box.obstacles[-1].name == "box"
+    moved = box.model_copy(update={"position": (0.3, 0.2, 0.1)})
+    later = with_box.with_scene(
+        seed_scene.model_copy(update={"obstacles": [*seed_scene.obstacles, moved]}))
+    assert later.obstacles[0] is world.obstacles[0]
+    assert later.obstacles[-1] is not with_box.obstacles[-1]
+    assert np.allclose(later.obstacles[-1].primitive.p, (0.3, 0.2, 0.1))
+    # and the factors' field sees the moved box
+    here = np.array([[0.3, 0.2, 0.1]])
+    inside, outside = (w.field.distance_and_gradient(here)[0][0] for w in (later, with_box))
+    assert inside < 0 < outside
