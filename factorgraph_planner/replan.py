@@ -28,8 +28,8 @@ from factorgraph_planner.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport
-from factors import GPPrior, GraphBuilder, ObstacleClearance, Reach
-from factors.gp import apply_interpolation, interpolate, interpolation_blocks, interpolation_operator
+from factors import FactorFamily, GPPrior, GraphBuilder, ObstacleClearance, Reach
+from factors.gp import apply_interpolation, interpolation_blocks, interpolation_operator
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
@@ -119,7 +119,7 @@ class Replanner:
         self.max_iterations = max_iterations
         self.early_check = early_check
         self._prior_rows = self._prior_metric(prior_damping)
-        # the dense output grid's interpolation operator, once (`_remaining`)
+        # the dense output grid's interpolation operator, once (`_remaining`), and t_now's
         self._grid = problem.output_times()
         self._grid_operator = interpolation_operator(problem.context.times, self._grid)
         self._now_operator: tuple[float, np.ndarray] | None = None
@@ -175,8 +175,14 @@ class Replanner:
         return next((f for f in self.problem.families if isinstance(f, cls)), None)
 
     def _state_at(self, t: float) -> np.ndarray:
-        ctx = self.problem.context
-        return interpolate(ctx.times, self.X, np.array([t]), ctx.qc)[0]
+        return apply_interpolation(self._operator_at(t), self.X)[0]
+
+    def _operator_at(self, t: float) -> np.ndarray:
+        """The interpolation operator of the single time t (an update asks for its t_now
+        more than once: the planned state there, each candidate's remaining trajectory)."""
+        if self._now_operator is None or self._now_operator[0] != t:
+            self._now_operator = (t, interpolation_operator(self.problem.context.times, [t]))
+        return self._now_operator[1]
 
     # --- the update ----------------------------------------------------------------------
     def update(self, t_now: float, measured_state: np.ndarray | None = None, add_obstacles=(),
@@ -224,7 +230,7 @@ class Replanner:
                 new.add(f)
         n_anchor = new.size()
         changed: set[int] = set()
-        stale: list = []  # the families whose data change (their cached rows are forgotten)
+        stale: list[FactorFamily] = []  # the families whose data change (their cached rows are forgotten)
         if add_obstacles:
             scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
             p.scene = scene
@@ -476,13 +482,9 @@ class Replanner:
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         p = self.problem
-        grid, W = self._grid, self._grid_operator
-        if self._now_operator is None or self._now_operator[0] != t_now:
-            self._now_operator = (t_now, interpolation_operator(p.context.times, [t_now]))
-        now = self._now_operator[1]
-        later = np.flatnonzero(grid > t_now + 1e-9)
-        t = np.concatenate([[t_now], grid[later]])
-        # rows [q(t); qd(t)]: the state at t_now, then the grid's rows after it
-        S = apply_interpolation(np.concatenate([now[:1], W[later], now[1:], W[len(grid) + later]]), self.X)
+        later = self._grid > t_now + 1e-9
+        t = np.concatenate([[t_now], self._grid[later]])
+        S = np.concatenate([apply_interpolation(self._operator_at(t_now), self.X),
+                            apply_interpolation(self._grid_operator, self.X)[later]])
         n = p.context.n_joints
         return Trajectory(t, S[:, :n], S[:, n:], tuple(p.robot.joint_names))

@@ -213,7 +213,9 @@ class World:
                 self.perceptions.append(seen)
                 self.obstacles.extend(perceived_obstacle_models(seen.models))
             else:
-                model = next((m for spec, m in known if spec == obs), None) or obstacle_model(obs)
+                model = next((m for spec, m in known if spec == obs), None)
+                if model is None:
+                    model = obstacle_model(obs)
                 self._models_by_spec.append((obs, model))
                 self.obstacles.append(model)
         self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])
