@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from factorgraph_planner.sdf_kernels import KIND_CODES, union_sdf
+from factorgraph_planner.sdf_kernels import KIND_CODES, tree_hinges, union_sdf
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,13 @@ class FieldUnion:
             return self.fields[0].distance(points)
         return np.min([f.distance(points) for f in self.fields], axis=0)
 
+    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree, epsilon: float):
+        """The compiled sphere-tree search of a union of one field that has it
+        (`PrimitiveField.tree_hinges`), else None: the caller evaluates the spheres itself."""
+        if len(self.fields) == 1 and hasattr(self.fields[0], "tree_hinges"):
+            return self.fields[0].tree_hinges(JR, Jp, tree, epsilon)
+        return None
+
 
 class PrimitiveField(FieldUnion):
     """The union of primitives: minimum signed distance and the gradient of the closest
@@ -90,6 +97,7 @@ class PrimitiveField(FieldUnion):
         self._R = np.array([q.R for q in self.primitives], float).reshape(-1, 3, 3)
         self._p = np.array([q.p for q in self.primitives], float).reshape(-1, 3)
         self._half = np.array([q.half_extents for q in self.primitives], float).reshape(-1, 3)
+        self._capacity = 1024  # the output size of `tree_hinges`, grown when a pass needs more
 
     def __len__(self) -> int:
         return len(self.primitives)
@@ -103,6 +111,21 @@ class PrimitiveField(FieldUnion):
         """Signed distance (M,) to the nearest primitive."""
         pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         return union_sdf(pts, self._kinds, self._R, self._p, self._half, False)[0]
+
+    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree, epsilon: float):
+        """The spheres of a `factors.obstacle.SphereTree` within `epsilon` (m) of the union at
+        each configuration b of the joint frames (root_R_joint JR (B, nj, 3, 3), root_p_joint
+        Jp (B, nj, 3)): (b, s, h = epsilon + r_s - d, root-frame gradient of d (A, 3)), in the
+        order of configurations, groups, sub-groups and spheres; one compiled pass
+        (`sdf_kernels.tree_hinges`), the same terms as testing the tree level by level."""
+        args = (JR, Jp, *tree.arrays(), float(epsilon), self._kinds, self._R, self._p, self._half)
+        while True:  # one more pass when the outputs were too short (their size is kept)
+            cap = self._capacity
+            out = (np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap), np.empty((cap, 3)))
+            n = tree_hinges(*args, *out)
+            if n <= cap:
+                return tuple(a[:n] for a in out)
+            self._capacity = n
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, list[str]]:
         """Distance to the nearest primitive and its name, per point."""

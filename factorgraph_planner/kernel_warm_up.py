@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from factorgraph_planner import kinematics_kernels as kk
-from factorgraph_planner.sdf_kernels import union_sdf
+from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.graph import scatter_rows
-from factors.interval import pull_back
+from factors.interval import aggregate_terms
 from factors.sphere_pairs import PairRuns, penetrating_pairs
 
 _warm = False
@@ -33,12 +33,17 @@ def warm_up_kernels() -> None:
     kk.point_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
                           np.array([-1, 0], np.int64), 1, ids, c, ids, ids)
     union_sdf(c, ids, np.eye(3)[None].copy(), np.zeros((1, 3)), np.ones((1, 3)), True)
+    one, zero3 = np.ones(1), np.zeros((1, 3))
+    tree_hinges(R, p, ids, zero3, one, ids, ids, ids, ids, zero3, one, ids, ids, ids, ids, zero3, one, 0.01,
+                ids, np.eye(3)[None].copy(), zero3, np.ones((1, 3)), ids.copy(), ids.copy(), np.zeros(1),
+                np.zeros((1, 3)))
     pairs = np.array([[0, 1]], np.int64)
     group_of = np.array([0, 1])
     centres = np.zeros((1, 2, 3))
     penetrating_pairs(centres, centres, np.ones(2), np.ones(2), pairs, np.ones(1),
                       PairRuns.build(pairs, group_of, np.ones(1)))
-    pull_back(ids, np.ones(1), np.ones((1, 2)), np.zeros((1, 2, 2)), np.zeros((1, 2, 2)), ids)
+    blocks = np.zeros((1, 2, 2))
+    aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)
     scatter_rows(np.zeros((1, 1, 3)), np.zeros(1, np.int64), ids, np.zeros((1, 1), np.int64), ids, ids,
                  np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
     _warm = True

@@ -2,7 +2,9 @@
 
 One loop over points and primitives: the obstacle factor asks for thousands of sphere
 centres per pass, and numpy's per-primitive temporaries cost more than the arithmetic.
-Distances in metres (negative inside), gradients unit vectors in the root frame.
+`tree_hinges` also walks the obstacle factor's sphere tree (groups, sub-groups, spheres)
+from the joint frames in the same loop, placing each bounding sphere as it goes. Distances
+in metres (negative inside), gradients unit vectors in the root frame.
 `distance_field.PrimitiveField` is the public interface.
 """
 
@@ -52,23 +54,84 @@ def _local_sdf(kind, x0, x1, x2, h0, h1, h2):
     return n_out, r0 * oa / n_out, r1 * oa / n_out, sz * ob / n_out
 
 
+@numba.njit(cache=True, inline="always")
+def _union_point(x0, x1, x2, kinds, R, p, half, want_gradient):
+    """Signed distance of the root-frame point x to the nearest primitive and, if asked,
+    that primitive's root-frame gradient (0 otherwise)."""
+    d, r0, r1, r2 = np.inf, 0.0, 0.0, 0.0
+    for k in range(len(kinds)):
+        e0, e1, e2 = x0 - p[k, 0], x1 - p[k, 1], x2 - p[k, 2]
+        y0 = R[k, 0, 0] * e0 + R[k, 1, 0] * e1 + R[k, 2, 0] * e2  # y = R^T (x - p)
+        y1 = R[k, 0, 1] * e0 + R[k, 1, 1] * e1 + R[k, 2, 1] * e2
+        y2 = R[k, 0, 2] * e0 + R[k, 1, 2] * e1 + R[k, 2, 2] * e2
+        dk, g0, g1, g2 = _local_sdf(kinds[k], y0, y1, y2, half[k, 0], half[k, 1], half[k, 2])
+        if dk < d:
+            d = dk
+            if want_gradient:
+                r0 = R[k, 0, 0] * g0 + R[k, 0, 1] * g1 + R[k, 0, 2] * g2
+                r1 = R[k, 1, 0] * g0 + R[k, 1, 1] * g1 + R[k, 1, 2] * g2
+                r2 = R[k, 2, 0] * g0 + R[k, 2, 1] * g1 + R[k, 2, 2] * g2
+    return d, r0, r1, r2
+
+
 @numba.njit(cache=True)
 def union_sdf(points, kinds, R, p, half, want_gradient):
     """Distance (M,) to the nearest of the primitives (kind codes (N,), root_R_obj (N, 3, 3),
     root_p_obj (N, 3), half extents (N, 3)) and, if asked, its root-frame gradient (M, 3)."""
-    M, N = points.shape[0], len(kinds)
-    d = np.full(M, np.inf)
+    M = points.shape[0]
+    d = np.empty(M)
     grad = np.zeros((M, 3)) if want_gradient else np.zeros((0, 3))
     for m in range(M):
-        for k in range(N):
-            e0, e1, e2 = points[m, 0] - p[k, 0], points[m, 1] - p[k, 1], points[m, 2] - p[k, 2]
-            x0 = R[k, 0, 0] * e0 + R[k, 1, 0] * e1 + R[k, 2, 0] * e2  # x = R^T (point - p)
-            x1 = R[k, 0, 1] * e0 + R[k, 1, 1] * e1 + R[k, 2, 1] * e2
-            x2 = R[k, 0, 2] * e0 + R[k, 1, 2] * e1 + R[k, 2, 2] * e2
-            dk, g0, g1, g2 = _local_sdf(kinds[k], x0, x1, x2, half[k, 0], half[k, 1], half[k, 2])
-            if dk < d[m]:
-                d[m] = dk
-                if want_gradient:
-                    for i in range(3):
-                        grad[m, i] = R[k, i, 0] * g0 + R[k, i, 1] * g1 + R[k, i, 2] * g2
+        d[m], g0, g1, g2 = _union_point(points[m, 0], points[m, 1], points[m, 2], kinds, R, p, half,
+                                         want_gradient)
+        if want_gradient:
+            grad[m, 0], grad[m, 1], grad[m, 2] = g0, g1, g2
     return d, grad
+
+
+@numba.njit(cache=True, inline="always")
+def _place(JR, Jp, b, j, local, s):
+    """Root-frame position of point `local[s]` of joint j at configuration b (joint frames
+    root_R_joint JR (B, nj, 3, 3), root_p_joint Jp (B, nj, 3))."""
+    a0, a1, a2 = local[s, 0], local[s, 1], local[s, 2]
+    x0 = Jp[b, j, 0] + JR[b, j, 0, 0] * a0 + JR[b, j, 0, 1] * a1 + JR[b, j, 0, 2] * a2
+    x1 = Jp[b, j, 1] + JR[b, j, 1, 0] * a0 + JR[b, j, 1, 1] * a1 + JR[b, j, 1, 2] * a2
+    x2 = Jp[b, j, 2] + JR[b, j, 2, 0] * a0 + JR[b, j, 2, 1] * a1 + JR[b, j, 2, 2] * a2
+    return x0, x1, x2
+
+
+@numba.njit(cache=True)
+def tree_hinges(JR, Jp, group_joint, group_centre, group_radius, sub_start, sub_count, sub_flat, sub_joint,
+                sub_centre, sub_radius, member_start, member_count, member_flat, sphere_joint, sphere_centre,
+                sphere_radius, eps, kinds, R, p, half, b_out, s_out, h_out, g_out):
+    """The positive hinges eps + r_s - d(c_s) of a sphere tree (groups, their sub-groups,
+    their spheres: bounding spheres in joint frames, CSR member lists) against the union of
+    primitives, at every configuration b of the joint frames: a group's bounding sphere is
+    tested first, then those of its sub-groups, then their spheres. Writes (b, s, h,
+    root-frame gradient of d) in that order into the outputs while they have room and
+    returns how many there are."""
+    cap = len(b_out)
+    count = 0
+    for b in range(JR.shape[0]):
+        for g in range(len(group_joint)):
+            x0, x1, x2 = _place(JR, Jp, b, group_joint[g], group_centre, g)
+            d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
+            if not d - group_radius[g] < eps:
+                continue
+            for t in range(sub_start[g], sub_start[g] + sub_count[g]):
+                k = sub_flat[t]
+                x0, x1, x2 = _place(JR, Jp, b, sub_joint[k], sub_centre, k)
+                d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
+                if not d - sub_radius[k] < eps:
+                    continue
+                for u in range(member_start[k], member_start[k] + member_count[k]):
+                    s = member_flat[u]
+                    x0, x1, x2 = _place(JR, Jp, b, sphere_joint[s], sphere_centre, s)
+                    d, r0, r1, r2 = _union_point(x0, x1, x2, kinds, R, p, half, True)
+                    h = eps + sphere_radius[s] - d
+                    if h > 0:
+                        if count < cap:
+                            b_out[count], s_out[count], h_out[count] = b, s, h
+                            g_out[count, 0], g_out[count, 1], g_out[count, 2] = r0, r1, r2
+                        count += 1
+    return count

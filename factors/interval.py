@@ -15,21 +15,31 @@ from factors.family import FactorFamily, RowJacobian
 
 
 @numba.njit(cache=True)
-def pull_back(flat, hv, dh, lam, psi, p_idx):
-    """Jacobian rows of the aggregated hinge rows before the 1/r scaling: for each distinct
-    row index in `flat` (interval * E + entity, one per term), the sum over its terms of
-    h dh/dS [Lambda_p, Psi_p] (terms: values hv (A,), dh/dS (A, 2n), points p_idx (A,);
-    Lambda, Psi (P, 2n, 2n)). Returns the sorted distinct rows and J (rows, 4n)."""
-    order = np.argsort(flat, kind="mergesort")
+def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities, jacobian):
+    """The rows of hinge terms (values hv (A,) of entity e_idx at point p_idx, the points of
+    interval idx[p]): r (G, E) = sqrt(sum h^2) per interval and entity and, with `jacobian`,
+    for each distinct nonzero row (interval * E + entity, sorted) its Jacobian
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda, Psi (P, 2n,
+    2n)). The sums run over the terms in their given order."""
+    A, E = len(p_idx), n_entities
+    flat = np.empty(A, np.int64)
+    sq = np.zeros(n_intervals * E)
+    for a in range(A):
+        flat[a] = idx[p_idx[a]] * E + e_idx[a]
+        sq[flat[a]] += hv[a] * hv[a]
+    r = np.sqrt(sq).reshape(n_intervals, E)
     d = lam.shape[1]
+    if not jacobian or A == 0:
+        return r, np.zeros(0, np.int64), np.zeros((0, 2 * d))
+    order = np.argsort(flat, kind="mergesort")
     n_rows = 0
-    for a in range(len(order)):
+    for a in range(A):
         if a == 0 or flat[order[a]] != flat[order[a - 1]]:
             n_rows += 1
     rows = np.empty(n_rows, np.int64)
     J = np.zeros((n_rows, 2 * d))
     u = -1
-    for a in range(len(order)):
+    for a in range(A):
         e = order[a]
         if a == 0 or flat[e] != flat[order[a - 1]]:
             u += 1
@@ -42,7 +52,13 @@ def pull_back(flat, hv, dh, lam, psi, p_idx):
             for col in range(d):
                 J[u, col] += w * lam[p, k, col]
                 J[u, d + col] += w * psi[p, k, col]
-    return rows, J
+    for u in range(n_rows):  # d r / d x = sum_tau h dh/dx / r
+        ru = sq[rows[u]]
+        if ru > 0:
+            ru = np.sqrt(ru)
+            for col in range(2 * d):
+                J[u, col] /= ru
+    return r, rows, J
 
 
 class IntervalFamily(FactorFamily):
@@ -93,18 +109,14 @@ class IntervalFamily(FactorFamily):
         idx, lam, psi = ctx.interval_operators(self.points_per_interval)
         p0 = int(np.searchsorted(idx, first))  # the points are grouped by interval
         p_idx, e_idx, hv, dh, E = self.hinge_terms(S[p0:], jacobian)
-        p_idx = p_idx + p0
         G, d = ctx.n_states - 1, ctx.state_dim
-        flat = idx[p_idx] * E + e_idx  # points are grouped by interval
-        r = np.sqrt(np.bincount(flat, weights=hv**2, minlength=G * E)).reshape(G, E)
+        if jacobian and len(p_idx):
+            dh = np.ascontiguousarray(dh, float)
+        else:
+            dh = np.zeros((0, d))
+        r, rows, J = aggregate_terms(idx, np.ascontiguousarray(p_idx + p0, np.int64),
+                                     np.ascontiguousarray(e_idx, np.int64), np.ascontiguousarray(hv, float),
+                                     dh, lam, psi, G, E, jacobian)
         if not jacobian:
             return r, None
-        if not len(p_idx):
-            return r, RowJacobian(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2 * d)))
-        # d r / d x = sum_tau h dh/dx / r over an entity's active points
-        rows, J = pull_back(flat, np.ascontiguousarray(hv, float), np.ascontiguousarray(dh, float), lam, psi,
-                             np.ascontiguousarray(p_idx, np.int64))
-        g_idx, m_idx = rows // E, rows % E
-        rg = r[g_idx, m_idx]
-        J[rg > 0] /= rg[rg > 0][:, None]
-        return r, RowJacobian(g_idx, m_idx, J)
+        return r, RowJacobian(rows // E, rows % E, J)

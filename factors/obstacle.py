@@ -10,6 +10,8 @@ sub-groups that may be within epsilon of an obstacle are evaluated.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
+
 import numpy as np
 
 from factors.interval import IntervalFamily
@@ -49,6 +51,39 @@ def bounding_groups(
         gc.append(c)
         gr.append(float((np.linalg.norm(centres[m] - c, axis=1) + radii[m]).max()))
     return np.array(gj), np.array(gc), np.array(gr)
+
+
+@dataclass(frozen=True)
+class SphereTree:
+    """The obstacle family's spheres as a three-level tree, for a field's compiled search
+    (`DistanceField.tree_hinges`): groups (joint id, centre in that joint's frame, radius
+    covering their spheres), their sub-groups (the same, CSR lists of each group's
+    sub-groups and each sub-group's spheres) and the spheres. Metres, int64 indices."""
+
+    group_joint: np.ndarray
+    group_centre: np.ndarray
+    group_radius: np.ndarray
+    sub_start: np.ndarray
+    sub_count: np.ndarray
+    sub_flat: np.ndarray
+    sub_joint: np.ndarray
+    sub_centre: np.ndarray
+    sub_radius: np.ndarray
+    member_start: np.ndarray
+    member_count: np.ndarray
+    member_flat: np.ndarray
+    sphere_joint: np.ndarray
+    sphere_centre: np.ndarray
+    sphere_radius: np.ndarray
+
+    def __post_init__(self):
+        for f in fields(self):  # contiguous, as compiled loops take them
+            kind = np.int64 if f.name.endswith(("joint", "start", "count", "flat")) else float
+            object.__setattr__(self, f.name, np.ascontiguousarray(getattr(self, f.name), kind))
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays in field order."""
+        return tuple(getattr(self, f.name) for f in fields(self))
 
 
 class ObstacleClearance(IntervalFamily):
@@ -93,16 +128,47 @@ class ObstacleClearance(IntervalFamily):
         self.member_flat, self.member_start, self.member_count = member_index(
             [np.flatnonzero(sub_of == k) for k in range(len(self.sub_joint))]
         )
+        self.tree = SphereTree(
+            self.group_joint, self.group_centre, self.group_radius, self.sub_start, self.sub_count,
+            self.sub_flat, self.sub_joint, self.sub_centre, self.sub_radius, self.member_start,
+            self.member_count, self.member_flat, self.sphere_joints, self.sphere_centres, self.sphere_radii)
 
     def _distance(self, points: np.ndarray) -> np.ndarray:
         dist = getattr(self.field, "distance", None)
         return dist(points) if dist is not None else self.field.distance_and_gradient(points)[0]
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
-        """The active sphere terms at states S (P, 2n): (p_idx, sphere_idx, h, dh/dS, spheres)."""
+        """The active sphere terms at states S (P, 2n): (p_idx, sphere_idx, h, dh/dS, spheres).
+        A field with a compiled search of the sphere tree (`tree_hinges`, the union of
+        primitives) finds them in one pass from the joint frames; otherwise the tree is
+        tested level by level here (the same terms, in the same order)."""
         n = self.ctx.n_joints
         Q = S[:, :n]
-        P, Sn = len(Q), len(self.sphere_radii)
+        Sn = len(self.sphere_radii)
+        found = None
+        search = getattr(self.field, "tree_hinges", None)
+        frames = getattr(self.kin, "joint_frames", None)
+        if search is not None and frames is not None:
+            found = search(*frames(Q), self.tree, self.epsilon)
+        if found is None:
+            p_idx, s_idx, hv, c = self._active_spheres(Q)
+            grad = None
+        else:
+            p_idx, s_idx, hv, grad = found
+        if not jacobian:
+            return p_idx, s_idx, hv, None, Sn
+        dh = np.zeros((len(p_idx), 2 * n))
+        if len(p_idx):  # gradients only where the hinge is active (a grid field's cost more)
+            if grad is None:
+                _, grad = self.field.distance_and_gradient(c)
+            _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
+            dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
+        return p_idx, s_idx, hv, dh, Sn
+
+    def _active_spheres(self, Q: np.ndarray):
+        """The tree tested level by level at configurations Q (P, n), for any field: the
+        active terms (p_idx, sphere_idx, h) and the spheres' root-frame centres (A, 3)."""
+        P = len(Q)
         gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
         gd = self._distance(gc.reshape(-1, 3))
         p_g, g_idx = np.nonzero(gd.reshape(P, -1) - self.group_radius[None] < self.epsilon)
@@ -116,15 +182,7 @@ class ObstacleClearance(IntervalFamily):
         c = self.kin.point_positions_at(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
         hv = self.epsilon + self.sphere_radii[s_idx] - self._distance(c)
         act = hv > 0
-        p_idx, s_idx, hv = p_idx[act], s_idx[act], hv[act]
-        if not jacobian:
-            return p_idx, s_idx, hv, None, Sn
-        dh = np.zeros((len(p_idx), 2 * n))
-        if len(p_idx):  # gradients only where the hinge is active (a grid field's cost more)
-            _, grad = self.field.distance_and_gradient(c[act])
-            _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-            dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
-        return p_idx, s_idx, hv, dh, Sn
+        return p_idx[act], s_idx[act], hv[act], c[act]
 
 
 def index_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:

@@ -12,7 +12,10 @@ import numpy as np
 
 
 class BodyPointKinematics(Protocol):
-    """Batched forward kinematics of points rigidly attached to the robot's joints."""
+    """Batched forward kinematics of points rigidly attached to the robot's joints.
+
+    It may also offer `joint_frames(Q) -> (root_R_joint (B, nj, 3, 3), root_p_joint (B, nj,
+    3))`, indexed by the same joint ids: a field's compiled sphere search needs it."""
 
     n_joints: int
 
@@ -45,7 +48,12 @@ class BodyPointKinematics(Protocol):
 class DistanceField(Protocol):
     """Signed distance to the obstacles (metres; negative inside) and its gradient.
 
-    A field may also offer `distance(points) -> (M,)`, used when no gradient is needed."""
+    A field may also offer `distance(points) -> (M,)`, used when no gradient is needed, and
+    `tree_hinges(root_R_joint, root_p_joint, tree, epsilon)`: the spheres of an
+    `obstacle.SphereTree` within epsilon at each configuration of the joint frames, as
+    (b, s, epsilon + r_s - d, gradient of d (A, 3)) in the order of configurations, groups,
+    sub-groups and spheres, or None where it cannot (the obstacle family then tests the
+    tree level by level)."""
 
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, 3) points in the root frame -> distances (M,), gradients (M, 3)."""

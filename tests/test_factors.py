@@ -429,3 +429,37 @@ def test_obstacle_prefilter_keeps_every_active_sphere(small_problem, rng):
     assert sorted(zip(p_idx.tolist(), s_idx.tolist())) == sorted(zip(bp.tolist(), bs.tolist()))
     order = np.lexsort((s_idx, p_idx))
     assert np.allclose(h[order], brute[bp, bs])
+
+
+def test_compiled_tree_search_gives_the_level_by_level_terms(small_problem, rng):
+    """The field's compiled search of the sphere tree (`tree_hinges`, one pass from the
+    joint frames) finds the same terms, in the same order, with the same values and
+    Jacobian rows as testing the tree level by level; a union of two fields has no compiled
+    search and takes the level-by-level path (the same primitives split in two: the same
+    terms)."""
+    from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField
+    from factors.obstacle import ObstacleClearance
+
+    fam = small_problem.family("obstacle")
+    primitives = list(fam.field.fields[0].primitives) + [  # the table, a box, a ball, a can
+        Primitive.from_pose("box", "box", (-0.25, -0.2, 0.15), (0.3, 0.0, 0.5), (0.04, 0.05, 0.06)),
+        Primitive.from_pose("ball", "sphere", (-0.3, -0.1, 0.3), (0, 0, 0), (0.05,) * 3),
+        Primitive.from_pose("can", "cylinder", (-0.2, -0.3, 0.25), (0.2, 0.1, 0.0), (0.04, 0.04, 0.08)),
+    ]
+    one = PrimitiveField(primitives)
+    split = FieldUnion([PrimitiveField(primitives[:1]), PrimitiveField(primitives[1:])])
+    assert split.tree_hinges(*fam.kin.joint_frames(np.zeros((1, fam.kin.n_joints))), fam.tree, 0.1) is None
+    made = []
+    for field in (one, split):
+        wide = ObstacleClearance(fam.kin, field, fam.sphere_joints, fam.sphere_centres, fam.sphere_radii,
+                                 epsilon=0.12, sphere_groups=fam.group_of)
+        wide.bind(small_problem.context)
+        made.append(wide)
+    robot = small_problem.robot
+    Q = rng.uniform(robot.lower, robot.upper, size=(40, robot.nq))
+    S = np.hstack([Q, rng.normal(0, 0.3, Q.shape)])
+    compiled = made[0].hinge_terms(S, True)
+    assert 200 < len(compiled[0])
+    assert made[0]._active_spheres(Q)[0].size == len(compiled[0])
+    for a, b in zip(compiled[:4], made[1].hinge_terms(S, True)[:4]):
+        assert np.array_equal(a, b)

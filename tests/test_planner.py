@@ -108,7 +108,7 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
 
     warm_up_kernels()
     kernels = [kk.joint_frames, kk.points, kk.points_at, kk.point_jacobians_at, sdf_kernels.union_sdf,
-               sphere_pairs._sweep, interval.pull_back, graph.scatter_rows]
+               sdf_kernels.tree_hinges, sphere_pairs._sweep, interval.aggregate_terms, graph.scatter_rows]
     before = [list(k.signatures) for k in kernels]
     assert all(before)
     TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4).solve()
