@@ -14,7 +14,7 @@ from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.graph import scatter_rows
 from factors.interval import aggregate_terms
-from factors.sphere_pairs import PairRuns, penetrating_pairs
+from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
 
 _warm = False
 
@@ -39,8 +39,8 @@ def warm_up_kernels() -> None:
                 np.zeros((1, 3)))
     pairs = np.array([[0, 1]], np.int64)
     group_of = np.array([0, 1])
-    centres = np.zeros((1, 2, 3))
-    penetrating_pairs(centres, centres, np.ones(2), np.ones(2), pairs, np.ones(1),
+    two = PlacedSpheres.moving(np.zeros(2, np.int64), np.zeros((2, 3)))
+    penetrating_pairs((R, p), two, two, np.ones(2), np.ones(2), pairs, np.ones(1),
                       PairRuns.build(pairs, group_of, np.ones(1)))
     blocks = np.zeros((1, 2, 2))
     aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)

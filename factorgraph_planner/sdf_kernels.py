@@ -13,6 +13,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from factors.placement import place_point
+
 BOX, SPHERE, CYLINDER = 0, 1, 2
 KIND_CODES = {"box": BOX, "sphere": SPHERE, "cylinder": CYLINDER}
 
@@ -89,17 +91,6 @@ def union_sdf(points, kinds, R, p, half, want_gradient):
     return d, grad
 
 
-@numba.njit(cache=True, inline="always")
-def _place(JR, Jp, b, j, local, s):
-    """Root-frame position of point `local[s]` of joint j at configuration b (joint frames
-    root_R_joint JR (B, nj, 3, 3), root_p_joint Jp (B, nj, 3))."""
-    a0, a1, a2 = local[s, 0], local[s, 1], local[s, 2]
-    x0 = Jp[b, j, 0] + JR[b, j, 0, 0] * a0 + JR[b, j, 0, 1] * a1 + JR[b, j, 0, 2] * a2
-    x1 = Jp[b, j, 1] + JR[b, j, 1, 0] * a0 + JR[b, j, 1, 1] * a1 + JR[b, j, 1, 2] * a2
-    x2 = Jp[b, j, 2] + JR[b, j, 2, 0] * a0 + JR[b, j, 2, 1] * a1 + JR[b, j, 2, 2] * a2
-    return x0, x1, x2
-
-
 @numba.njit(cache=True)
 def tree_hinges(JR, Jp, group_joint, group_centre, group_radius, sub_start, sub_count, sub_flat, sub_joint,
                 sub_centre, sub_radius, member_start, member_count, member_flat, sphere_joint, sphere_centre,
@@ -114,19 +105,19 @@ def tree_hinges(JR, Jp, group_joint, group_centre, group_radius, sub_start, sub_
     count = 0
     for b in range(JR.shape[0]):
         for g in range(len(group_joint)):
-            x0, x1, x2 = _place(JR, Jp, b, group_joint[g], group_centre, g)
+            x0, x1, x2 = place_point(JR, Jp, b, group_joint[g], group_centre, g)
             d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
             if not d - group_radius[g] < eps:
                 continue
             for t in range(sub_start[g], sub_start[g] + sub_count[g]):
                 k = sub_flat[t]
-                x0, x1, x2 = _place(JR, Jp, b, sub_joint[k], sub_centre, k)
+                x0, x1, x2 = place_point(JR, Jp, b, sub_joint[k], sub_centre, k)
                 d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
                 if not d - sub_radius[k] < eps:
                     continue
                 for u in range(member_start[k], member_start[k] + member_count[k]):
                     s = member_flat[u]
-                    x0, x1, x2 = _place(JR, Jp, b, sphere_joint[s], sphere_centre, s)
+                    x0, x1, x2 = place_point(JR, Jp, b, sphere_joint[s], sphere_centre, s)
                     d, r0, r1, r2 = _union_point(x0, x1, x2, kinds, R, p, half, True)
                     h = eps + sphere_radius[s] - d
                     if h > 0:

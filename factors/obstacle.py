@@ -145,11 +145,8 @@ class ObstacleClearance(IntervalFamily):
         n = self.ctx.n_joints
         Q = S[:, :n]
         Sn = len(self.sphere_radii)
-        found = None
         search = getattr(self.field, "tree_hinges", None)
-        frames = getattr(self.kin, "joint_frames", None)
-        if search is not None and frames is not None:
-            found = search(*frames(Q), self.tree, self.epsilon)
+        found = None if search is None else search(*self.kin.joint_frames(Q), self.tree, self.epsilon)
         if found is None:
             p_idx, s_idx, hv, c = self._active_spheres(Q)
             grad = None

@@ -12,12 +12,15 @@ import numpy as np
 
 
 class BodyPointKinematics(Protocol):
-    """Batched forward kinematics of points rigidly attached to the robot's joints.
-
-    It may also offer `joint_frames(Q) -> (root_R_joint (B, nj, 3, 3), root_p_joint (B, nj,
-    3))`, indexed by the same joint ids: a field's compiled sphere search needs it."""
+    """Batched forward kinematics of points rigidly attached to the robot's joints."""
 
     n_joints: int
+
+    def joint_frames(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, n) configurations -> root_R_joint (B, nj, 3, 3), root_p_joint (B, nj, 3), indexed
+        by the joint ids the point methods take (the compiled sphere searches place their
+        spheres from these)."""
+        ...
 
     def point_positions(self, Q: np.ndarray, joint_ids: np.ndarray, local_points: np.ndarray) -> np.ndarray:
         """(B, n) configurations, S points (joint id, point in that joint's frame) -> (B, S, 3)."""

@@ -8,7 +8,7 @@ import numpy as np
 from factors.interval import IntervalFamily
 from factors.obstacle import bounding_groups
 from factors.protocols import BodyPointKinematics
-from factors.sphere_pairs import PairRuns, penetrating_pairs
+from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
 
 
 class SelfCollision(IntervalFamily):
@@ -32,7 +32,8 @@ class SelfCollision(IntervalFamily):
         groups' bounding spheres are tested first, then each sphere against the other
         group's bounding sphere, and only then the sphere pairs (`sphere_pairs.PairRuns`).
         `fixed` (S,) marks spheres that no planned joint moves (on links rigidly attached to
-        the root): their centres are placed once, not at every pass. The family keeps the
+        the root): their centres are placed once, not at every pass (the others are placed
+        from the joint frames inside the sweep, `sphere_pairs.penetrating_pairs`). The family keeps the
         spheres of at least one pair only, those that move first (`sphere_*` and `pairs`
         are in that order)."""
         super().__init__(weight)
@@ -56,22 +57,12 @@ class SelfCollision(IntervalFamily):
         )
         self.runs = PairRuns.build(self.pairs, group_of, self.epsilon)
         m = self.n_moving  # the fixed spheres' root-frame centres, the same at any configuration
-        self._fixed_centres = kinematics.point_positions(
+        fixed_centres = kinematics.point_positions(
             np.zeros((1, kinematics.n_joints)), self.sphere_joints[m:], self.sphere_centres[m:])[0]
-        self._centres_buffer: np.ndarray | None = None  # (P, S, 3), the fixed spheres filled in
-
-    def centres(self, Q: np.ndarray) -> np.ndarray:
-        """Root-frame centres (P, S, 3) of the family's spheres at configurations Q (P, n): the
-        moving ones placed now, the fixed ones once (the array is reused by the next call)."""
-        buf = self._centres_buffer
-        m = self.n_moving
-        if buf is None or buf.shape[0] < len(Q):
-            buf = np.empty((len(Q), len(self.sphere_radii), 3))
-            buf[:, m:] = self._fixed_centres
-            self._centres_buffer = buf
-        out = buf[: len(Q)]
-        out[:, :m] = self.kin.point_positions(Q, self.sphere_joints[:m], self.sphere_centres[:m])
-        return out
+        self.placed = PlacedSpheres(np.ascontiguousarray(self.sphere_joints, np.int64),
+                                    np.ascontiguousarray(self.sphere_centres, float), m,
+                                    np.ascontiguousarray(fixed_centres, float))
+        self.placed_groups = PlacedSpheres.moving(self.group_joint, self.group_centre)
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
         """The penetrating sphere pairs at states S (P, 2n): (p_idx, pair_idx, h, dh/dS, pairs)."""
@@ -80,9 +71,8 @@ class SelfCollision(IntervalFamily):
         E = len(self.pairs)
         if not E:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 2 * n)), 0
-        gc = self.kin.point_positions(Q, self.group_joint, self.group_centre)
-        c = self.centres(Q)
-        p_idx, k_idx, hv, u = penetrating_pairs(c, gc, self.group_radius, self.sphere_radii, self.pairs,
+        p_idx, k_idx, hv, u = penetrating_pairs(self.kin.joint_frames(Q), self.placed, self.placed_groups,
+                                                self.group_radius, self.sphere_radii, self.pairs,
                                                 self.epsilon, self.runs)
         if not jacobian:
             return p_idx, k_idx, hv, None, E

@@ -3,7 +3,8 @@
 Three tests, coarse to fine: the bounding spheres of two link groups; one sphere of the
 first group against the bounding sphere of the second (a "run": the pairs sharing that
 sphere); then each sphere pair's hinge eps + r_a + r_b - ||c_a - c_b||. Only positive
-hinges are returned. Positions are in the root frame (metres).
+hinges are returned. The spheres are placed one configuration at a time from the joint
+frames, inside the sweep. Positions are in the root frame (metres).
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+
+from factors.placement import place_point
 
 
 @dataclass(frozen=True)
@@ -54,35 +57,44 @@ class PairRuns:
 
 
 @numba.njit(cache=True, inline="always")
-def _within(x, p, a, y, q, b, reach):
-    """True when ||x[p, a] - y[q, b]|| < reach (squared distances: no square root)."""
-    d0 = x[p, a, 0] - y[q, b, 0]
-    d1 = x[p, a, 1] - y[q, b, 1]
-    d2 = x[p, a, 2] - y[q, b, 2]
+def _within(x, a, y, b, reach):
+    """True when ||x[a] - y[b]|| < reach (squared distances: no square root)."""
+    d0 = x[a, 0] - y[b, 0]
+    d1 = x[a, 1] - y[b, 1]
+    d2 = x[a, 2] - y[b, 2]
     return d0 * d0 + d1 * d1 + d2 * d2 < reach * reach
 
 
 @numba.njit(cache=True)
-def _sweep(c, gc, group_radius, radii, pairs, eps, group_pairs, group_eps, run_start, run_lead, run_other,
+def _sweep(JR, Jp, sphere_joint, sphere_local, n_moving, fixed_centres, group_joint, group_local,
+           group_radius, radii, pairs, eps, group_pairs, group_eps, run_start, run_lead, run_other,
            member_start, members, p_out, k_out, h_out, u_out):
+    S, G = len(sphere_joint), len(group_joint)
+    c = np.empty((S, 3))  # one configuration's centres: the moving spheres placed, the fixed given
+    c[n_moving:] = fixed_centres
+    gc = np.empty((G, 3))
     count = 0
-    for p in range(c.shape[0]):
+    for p in range(JR.shape[0]):
+        for g in range(G):
+            gc[g, 0], gc[g, 1], gc[g, 2] = place_point(JR, Jp, p, group_joint[g], group_local, g)
+        for s in range(n_moving):
+            c[s, 0], c[s, 1], c[s, 2] = place_point(JR, Jp, p, sphere_joint[s], sphere_local, s)
         for g in range(len(group_pairs)):
             ga, gb = group_pairs[g, 0], group_pairs[g, 1]
-            if not _within(gc, p, ga, gc, p, gb, group_eps[g] + group_radius[ga] + group_radius[gb]):
+            if not _within(gc, ga, gc, gb, group_eps[g] + group_radius[ga] + group_radius[gb]):
                 continue
             for r in range(run_start[g], run_start[g + 1]):
                 s, og = run_lead[r], run_other[r]
-                if not _within(c, p, s, gc, p, og, group_eps[g] + radii[s] + group_radius[og]):
+                if not _within(c, s, gc, og, group_eps[g] + radii[s] + group_radius[og]):
                     continue
                 for m in range(member_start[r], member_start[r + 1]):
                     k = members[m]
                     a, b = pairs[k, 0], pairs[k, 1]
                     reach = eps[k] + radii[a] + radii[b]
-                    if not _within(c, p, a, c, p, b, reach):
+                    if not _within(c, a, c, b, reach):
                         continue
                     if count < len(p_out):  # past the buffer: only count
-                        d0, d1, d2 = c[p, a, 0] - c[p, b, 0], c[p, a, 1] - c[p, b, 1], c[p, a, 2] - c[p, b, 2]
+                        d0, d1, d2 = c[a, 0] - c[b, 0], c[a, 1] - c[b, 1], c[a, 2] - c[b, 2]
                         dist = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
                         p_out[count], k_out[count], h_out[count] = p, k, reach - dist
                         inv = 1.0 / max(dist, 1e-12)
@@ -91,13 +103,34 @@ def _sweep(c, gc, group_radius, radii, pairs, eps, group_pairs, group_eps, run_s
     return count
 
 
-def penetrating_pairs(c: np.ndarray, gc: np.ndarray, group_radius: np.ndarray, radii: np.ndarray,
-                      pairs: np.ndarray, eps: np.ndarray, runs: PairRuns, capacity: int = 1024):
-    """At every point p, from sphere centres c (P, S, 3) and group bounding-sphere centres
-    gc (P, G, 3): the positive hinge terms as (p_idx, pair_idx, h, u), u (A, 3) the unit
-    vector from sphere pairs[k, 1] to pairs[k, 0]. `capacity`: the expected number of
-    terms (one more sweep when there are more)."""
-    args = (c, gc, group_radius, radii, pairs, eps, runs.group_pairs, runs.group_eps, runs.run_start,
+@dataclass(frozen=True)
+class PlacedSpheres:
+    """Spheres (or bounding spheres) attached to joints: joint ids (S,) and centres (S, 3) in
+    those joints' frames; the first `n_moving` move with the planned joints, the others'
+    root-frame centres `fixed_centres` (S - n_moving, 3) are the same at every configuration."""
+
+    joint: np.ndarray
+    local: np.ndarray
+    n_moving: int
+    fixed_centres: np.ndarray
+
+    @staticmethod
+    def moving(joint: np.ndarray, local: np.ndarray) -> PlacedSpheres:
+        """Every sphere placed at every configuration."""
+        return PlacedSpheres(np.ascontiguousarray(joint, np.int64), np.ascontiguousarray(local, float),
+                             len(joint), np.zeros((0, 3)))
+
+
+def penetrating_pairs(frames: tuple[np.ndarray, np.ndarray], spheres: PlacedSpheres, groups: PlacedSpheres,
+                      group_radius: np.ndarray, radii: np.ndarray, pairs: np.ndarray, eps: np.ndarray,
+                      runs: PairRuns, capacity: int = 1024):
+    """At every configuration p of the joint frames (root_R_joint (P, nj, 3, 3), root_p_joint
+    (P, nj, 3)), the spheres and the groups' bounding spheres placed there: the positive
+    hinge terms as (p_idx, pair_idx, h, u), u (A, 3) the unit vector from sphere pairs[k, 1]
+    to pairs[k, 0]. `capacity`: the expected number of terms (one more sweep when there are
+    more)."""
+    args = (*frames, spheres.joint, spheres.local, spheres.n_moving, spheres.fixed_centres, groups.joint,
+            groups.local, group_radius, radii, pairs, eps, runs.group_pairs, runs.group_eps, runs.run_start,
             runs.run_lead, runs.run_other, runs.member_start, runs.members)
     while True:
         out = (np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity),

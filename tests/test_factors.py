@@ -352,7 +352,7 @@ def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
     """The group and run tests of `sphere_pairs` only skip pairs whose hinge is zero: the
     terms equal a brute-force pass over all pairs (margins raised so that many are active)."""
     from factors.self_collision import SelfCollision
-    from factors.sphere_pairs import penetrating_pairs
+    from factors.sphere_pairs import PlacedSpheres, penetrating_pairs
 
     fam = small_problem.family("self_collision")
     eps = np.full(len(fam.pairs), 0.04)
@@ -360,9 +360,11 @@ def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
     robot = small_problem.robot
     Q = rng.uniform(robot.lower, robot.upper, size=(12, robot.nq))
     c = wide.kin.point_positions(Q, wide.sphere_joints, wide.sphere_centres)
-    gc = wide.kin.point_positions(Q, wide.group_joint, wide.group_centre)
-    p_idx, k_idx, h, u = penetrating_pairs(c, gc, wide.group_radius, wide.sphere_radii, wide.pairs, eps,
-                                           wide.runs, capacity=8)  # also exercises the regrowth
+    spheres = PlacedSpheres.moving(wide.sphere_joints, wide.sphere_centres)
+    groups = PlacedSpheres.moving(wide.group_joint, wide.group_centre)
+    p_idx, k_idx, h, u = penetrating_pairs(wide.kin.joint_frames(Q), spheres, groups, wide.group_radius,
+                                           wide.sphere_radii, wide.pairs, eps, wide.runs,
+                                           capacity=8)  # also exercises the regrowth
     a, b = fam.pairs[:, 0], fam.pairs[:, 1]
     dist = np.linalg.norm(c[:, a] - c[:, b], axis=2)
     brute = eps + fam.sphere_radii[a] + fam.sphere_radii[b] - dist
@@ -395,14 +397,14 @@ def test_self_collision_places_the_fixed_spheres_once(small_problem, rng):
     for f in (once, every):
         f.bind(small_problem.context)
     K, d = small_problem.context.n_states, small_problem.context.state_dim
-    for n_points in (2, 3, 4):  # the buffer is reused across calls
+    for n_points in (2, 3, 4):
         q = rng.uniform(robot.lower, robot.upper, size=(K, robot.nq))
         X = np.hstack([q, rng.normal(0, 0.3, (K, d // 2))])
         (r1, rows1), (r2, rows2) = once.evaluate_rows(X, True), every.evaluate_rows(X, True)
         assert np.count_nonzero(r1) > 10
         assert np.array_equal(r1, r2) and np.array_equal(rows1.g_idx, rows2.g_idx)
         assert np.allclose(rows1.rows, rows2.rows, atol=1e-12)
-        S = X[:n_points]  # another number of points: the buffer is remade
+        S = X[:n_points]  # another number of points
         for a, b in zip(once.hinge_terms(S, True), every.hinge_terms(S, True)):
             assert np.allclose(a, b, atol=1e-12)
 
