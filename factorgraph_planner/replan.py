@@ -29,7 +29,7 @@ from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport
 from factors import FactorFamily, GPPrior, GraphBuilder, ObstacleClearance, Reach
-from factors.gp import apply_interpolation, interpolation_blocks, interpolation_operator
+from factors.gp import apply_interpolation, interpolation_operator, per_joint
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
@@ -200,6 +200,7 @@ class Replanner:
         T = times[-1]
         t_now = float(np.clip(t_now, 0.0, T))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
+        now = self._operator_at(t_now)  # (2, 2K): the GP mean at t_now from the support states
         x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
         k_before, self._k = self._k, k
         new = gtsam.NonlinearFactorGraph()
@@ -215,9 +216,8 @@ class Replanner:
         # the measured state at t_now: Lambda x_k + Psi x_{k+1} = x_meas (a linear factor)
         if self.measurement_index is not None:
             remove.append(self.measurement_index)
-        lam, psi = interpolation_blocks(np.array([t_now - times[k]]), np.array([times[k + 1] - times[k]]))
-        eye = np.eye(ctx.n_joints)
-        A1, A2 = np.kron(lam[0], eye), np.kron(psi[0], eye)
+        # Lambda's and Psi's per-joint blocks are the operator's entries for x_k and x_{k+1}
+        A1, A2 = (per_joint(now[:, [j, K + j]], ctx.n_joints) for j in (k, k + 1))
         jf = gtsam.JacobianFactor(p.keys[k], A1, p.keys[k + 1], A2, x_meas, pin)
         zero = gtsam.Values()
         zero.insert(p.keys[k], np.zeros(ctx.state_dim))

@@ -54,11 +54,17 @@ def interpolation_blocks(tau: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, n
     return lam, psi
 
 
+def per_joint(block: np.ndarray, n: int) -> np.ndarray:
+    """The (2n x 2n) operator on a state [q; q_dot] of n joints that applies the 2x2 `block`
+    to each joint's (q_j, q_dot_j): kron(block, I_n) (the same products, without np.kron's
+    overhead on small blocks)."""
+    return (block[:, None, :, None] * np.eye(n)[None, :, None, :]).reshape(2 * n, 2 * n)
+
+
 def interpolation(tau: float, dt: float, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lambda, Psi (2n x 2n) with x(t_i + tau) = Lambda x_i + Psi x_{i+1} (GP posterior mean)."""
     lam, psi = interpolation_blocks(np.array([tau]), np.array([dt]))
-    eye = np.eye(len(qc))
-    return np.kron(lam[0], eye), np.kron(psi[0], eye)
+    return per_joint(lam[0], len(qc)), per_joint(psi[0], len(qc))
 
 
 def prior_whitener(dt: float, qc: np.ndarray) -> np.ndarray:
