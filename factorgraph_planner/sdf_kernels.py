@@ -91,6 +91,15 @@ def union_sdf(points, kinds, R, p, half, want_gradient):
     return d, grad
 
 
+@numba.njit(cache=True, inline="always")
+def _placed_distance(JR, Jp, b, joint, local, i, field, want_gradient):
+    """`_union_point` of the primitives `field` (kinds, R, p, half) at point local[i] of joint
+    joint[i], placed at configuration b."""
+    x0, x1, x2 = place_point(JR, Jp, b, joint[i], local, i)
+    kinds, R, p, half = field
+    return _union_point(x0, x1, x2, kinds, R, p, half, want_gradient)
+
+
 @numba.njit(cache=True)
 def tree_hinges(JR, Jp, group_joint, group_centre, group_radius, sub_start, sub_count, sub_flat, sub_joint,
                 sub_centre, sub_radius, member_start, member_count, member_flat, sphere_joint, sphere_centre,
@@ -103,22 +112,20 @@ def tree_hinges(JR, Jp, group_joint, group_centre, group_radius, sub_start, sub_
     returns how many there are."""
     cap = len(b_out)
     count = 0
+    field = (kinds, R, p, half)
     for b in range(JR.shape[0]):
         for g in range(len(group_joint)):
-            x0, x1, x2 = place_point(JR, Jp, b, group_joint[g], group_centre, g)
-            d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
+            d = _placed_distance(JR, Jp, b, group_joint, group_centre, g, field, False)[0]
             if not d - group_radius[g] < eps:
                 continue
             for t in range(sub_start[g], sub_start[g] + sub_count[g]):
                 k = sub_flat[t]
-                x0, x1, x2 = place_point(JR, Jp, b, sub_joint[k], sub_centre, k)
-                d, _, _, _ = _union_point(x0, x1, x2, kinds, R, p, half, False)
+                d = _placed_distance(JR, Jp, b, sub_joint, sub_centre, k, field, False)[0]
                 if not d - sub_radius[k] < eps:
                     continue
                 for u in range(member_start[k], member_start[k] + member_count[k]):
                     s = member_flat[u]
-                    x0, x1, x2 = place_point(JR, Jp, b, sphere_joint[s], sphere_centre, s)
-                    d, r0, r1, r2 = _union_point(x0, x1, x2, kinds, R, p, half, True)
+                    d, r0, r1, r2 = _placed_distance(JR, Jp, b, sphere_joint, sphere_centre, s, field, True)
                     h = eps + sphere_radius[s] - d
                     if h > 0:
                         if count < cap:
