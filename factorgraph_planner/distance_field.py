@@ -14,6 +14,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.sdf_kernels import KIND_CODES, tree_hinges, union_sdf
+from factors.obstacle import SphereTree
+
+Hinges = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (b, s, h, gradient) of `tree_hinges`
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ class FieldUnion:
             return self.fields[0].distance(points)
         return np.min([f.distance(points) for f in self.fields], axis=0)
 
-    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree, epsilon: float):
+    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree: SphereTree, epsilon: float) -> Hinges | None:
         """The compiled sphere-tree search of a union of one field that has it
         (`PrimitiveField.tree_hinges`), else None: the caller evaluates the spheres itself."""
         if len(self.fields) == 1 and hasattr(self.fields[0], "tree_hinges"):
@@ -112,7 +115,7 @@ class PrimitiveField(FieldUnion):
         pts = np.ascontiguousarray(points, dtype=float).reshape(-1, 3)
         return union_sdf(pts, self._kinds, self._R, self._p, self._half, False)[0]
 
-    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree, epsilon: float):
+    def tree_hinges(self, JR: np.ndarray, Jp: np.ndarray, tree: SphereTree, epsilon: float) -> Hinges:
         """The spheres of a `factors.obstacle.SphereTree` within `epsilon` (m) of the union at
         each configuration b of the joint frames (root_R_joint JR (B, nj, 3, 3), root_p_joint
         Jp (B, nj, 3)): (b, s, h = epsilon + r_s - d, root-frame gradient of d (A, 3)), in the

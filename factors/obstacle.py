@@ -5,7 +5,9 @@ interpolation). d is a signed distance field (metres), c_s the sphere centre (ro
 Distances first, Jacobians only for active hinges: spheres are grouped (one group per
 link) and each group is cut into sub-groups of a few neighbouring spheres; a group's
 bounding sphere is tested first, then those of its sub-groups, and only the spheres of
-sub-groups that may be within epsilon of an obstacle are evaluated.
+sub-groups that may be within epsilon of an obstacle are evaluated. A field that can search
+this `SphereTree` itself in compiled code (the union of primitives) does it in one pass from
+the joint frames; the level-by-level search here serves every other field.
 """
 
 from __future__ import annotations

@@ -33,9 +33,9 @@ class SelfCollision(IntervalFamily):
         group's bounding sphere, and only then the sphere pairs (`sphere_pairs.PairRuns`).
         `fixed` (S,) marks spheres that no planned joint moves (on links rigidly attached to
         the root): their centres are placed once, not at every pass (the others are placed
-        from the joint frames inside the sweep, `sphere_pairs.penetrating_pairs`). The family keeps the
-        spheres of at least one pair only, those that move first (`sphere_*` and `pairs`
-        are in that order)."""
+        from the joint frames inside the sweep, `sphere_pairs.penetrating_pairs`). The
+        family keeps the spheres of at least one pair only, those that move first
+        (`sphere_*` and `pairs` are in that order)."""
         super().__init__(weight)
         self.kin = kinematics
         pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
