@@ -10,6 +10,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from factors.placement import place_point
+
 
 @numba.njit(cache=True)
 def joint_frames(angles, axes, parents, placement_R, placement_p):
@@ -60,10 +62,7 @@ def points_at(R, p, joint_ids, local, b_idx, s_idx):
     out = np.empty((M, 3))
     for m in range(M):
         b, s = b_idx[m], s_idx[m]
-        j = joint_ids[s]
-        for i in range(3):
-            out[m, i] = p[b, j, i] + R[b, j, i, 0] * local[s, 0] + R[b, j, i, 1] * local[s, 1] \
-                + R[b, j, i, 2] * local[s, 2]
+        out[m, 0], out[m, 1], out[m, 2] = place_point(R, p, b, joint_ids[s], local, s)
     return out
 
 
@@ -74,10 +73,7 @@ def points(R, p, joint_ids, local):
     out = np.empty((B, S, 3))
     for b in range(B):
         for s in range(S):
-            j = joint_ids[s]
-            for i in range(3):
-                out[b, s, i] = p[b, j, i] + R[b, j, i, 0] * local[s, 0] + R[b, j, i, 1] * local[s, 1] \
-                    + R[b, j, i, 2] * local[s, 2]
+            out[b, s, 0], out[b, s, 1], out[b, s, 2] = place_point(R, p, b, joint_ids[s], local, s)
     return out
 
 

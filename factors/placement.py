@@ -1,8 +1,8 @@
 """Compiled (numba) placement of points given in joint frames, inside other kernels.
 
-The families' compiled searches take the joint frames of every configuration (root_R_joint
-(B, nj, 3, 3), root_p_joint (B, nj, 3)) and place each bounding sphere when they reach it,
-with the same arithmetic as the batched kinematics (the same positions to the last bit).
+The batched kinematics' point kernels and the families' compiled searches all place points
+with it, from the joint frames of every configuration (root_R_joint (B, nj, 3, 3),
+root_p_joint (B, nj, 3)): the same positions to the last bit wherever they are computed.
 Metres, root frame.
 """
 
