@@ -4,9 +4,26 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
-from factors.gp import interpolation
+from factors.gp import interpolation_blocks, per_joint
+
+
+@numba.njit(cache=True)
+def interpolate_points(idx, lam, psi, X):
+    """States (P, 2n) at checked points p in interval idx[p] from support states X (K, 2n):
+    per joint, lam[p] (q, q_dot)_i + psi[p] (q, q_dot)_{i+1} with the 2x2 blocks (P, 2, 2)."""
+    n = X.shape[1] // 2
+    S = np.empty((len(idx), 2 * n))
+    for p in range(len(idx)):
+        i = idx[p]
+        for r in range(2):
+            for j in range(n):
+                a = lam[p, r, 0] * X[i, j] + lam[p, r, 1] * X[i, n + j]
+                b = psi[p, r, 0] * X[i + 1, j] + psi[p, r, 1] * X[i + 1, n + j]
+                S[p, r * n + j] = a + b
+    return S
 
 
 @dataclass(frozen=True)
@@ -42,20 +59,31 @@ class TrajectoryContext:
         last = i == self.n_states - 2
         return np.linspace(0.0, dt, m + 1)[: m + (1 if last else 0)]
 
+    def interval_blocks(self, m: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(interval index (P,), Lambda's and Psi's per-joint 2x2 blocks (P, 2, 2)) of all
+        checked points, m per interval (default `interp_per_interval`): the interpolated
+        state's (q_j, q_dot_j) is lam (q_j, q_dot_j)_i + psi (q_j, q_dot_j)_{i+1} for every
+        joint j (`interpolation_blocks`)."""
+        m = m or self.interp_per_interval
+        key = ("blocks", m)
+        if key not in self._cache:
+            idx = [i for i in range(self.n_states - 1) for _ in self.interval_taus(i, m)]
+            taus = np.concatenate([self.interval_taus(i, m) for i in range(self.n_states - 1)])
+            idx = np.array(idx)
+            lam, psi = interpolation_blocks(taus, self.times[idx + 1] - self.times[idx])
+            self._cache[key] = (idx, lam, psi)
+        return self._cache[key]
+
     def interval_operators(self, m: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(interval index (P,), Lambda (P, 2n, 2n), Psi (P, 2n, 2n)) of all checked points,
-        m per interval (default `interp_per_interval`)."""
+        m per interval (default `interp_per_interval`): the blocks of `interval_blocks` on
+        every joint."""
         m = m or self.interp_per_interval
         if m not in self._cache:
-            idx, lam, psi = [], [], []
-            for i in range(self.n_states - 1):
-                dt = self.times[i + 1] - self.times[i]
-                for tau in self.interval_taus(i, m):
-                    a, b = interpolation(tau, dt, self.qc)
-                    idx.append(i)
-                    lam.append(a)
-                    psi.append(b)
-            self._cache[m] = (np.array(idx), np.array(lam), np.array(psi))
+            idx, lam, psi = self.interval_blocks(m)
+            n = self.n_joints
+            self._cache[m] = (idx, np.array([per_joint(b, n) for b in lam]),
+                              np.array([per_joint(b, n) for b in psi]))
         return self._cache[m]
 
     def interval_states(self, X: np.ndarray, m: int | None = None) -> np.ndarray:
@@ -63,8 +91,8 @@ class TrajectoryContext:
         last = self._cache.get("states")  # the families of one pass ask for the same X
         if last is not None and last[0] == m and last[1].shape == X.shape and np.array_equal(last[1], X):
             return last[2]
-        idx, lam, psi = self.interval_operators(m)
-        S = np.einsum("pij,pj->pi", lam, X[idx]) + np.einsum("pij,pj->pi", psi, X[idx + 1])
+        idx, lam, psi = self.interval_blocks(m)
+        S = interpolate_points(idx, lam, psi, np.ascontiguousarray(X, float))
         S.flags.writeable = False
         self._cache["states"] = (m, X.copy(), S)
         return S

@@ -19,8 +19,9 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
     """The rows of hinge terms (values hv (A,) of entity e_idx at point p_idx, the points of
     interval idx[p]): r (G, E) = sqrt(sum h^2) per interval and entity and, with `jacobian`,
     for each distinct nonzero row (interval * E + entity, sorted) its Jacobian
-    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda, Psi (P, 2n,
-    2n)). The sums run over the terms in their given order."""
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda's and Psi's
+    per-joint 2x2 blocks (P, 2, 2), `TrajectoryContext.interval_blocks`). The sums run over
+    the terms in their given order."""
     A, E = len(p_idx), n_entities
     flat = np.empty(A, np.int64)
     sq = np.zeros(n_intervals * E)
@@ -28,9 +29,10 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
         flat[a] = idx[p_idx[a]] * E + e_idx[a]
         sq[flat[a]] += hv[a] * hv[a]
     r = np.sqrt(sq).reshape(n_intervals, E)
-    d = lam.shape[1]
+    d = dh.shape[1]
     if not jacobian or A == 0:
         return r, np.zeros(0, np.int64), np.zeros((0, 2 * d))
+    n = d // 2
     order = np.argsort(flat, kind="mergesort")
     n_rows = 0
     for a in range(A):
@@ -49,9 +51,11 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
             w = hv[e] * dh[e, k]
             if w == 0.0:
                 continue
-            for col in range(d):
-                J[u, col] += w * lam[p, k, col]
-                J[u, d + col] += w * psi[p, k, col]
+            s, j = k // n, k % n  # row s (0: q, 1: q_dot) of joint j's block
+            J[u, j] += w * lam[p, s, 0]
+            J[u, n + j] += w * lam[p, s, 1]
+            J[u, d + j] += w * psi[p, s, 0]
+            J[u, d + n + j] += w * psi[p, s, 1]
     for u in range(n_rows):  # d r / d x = sum_tau h dh/dx / r
         ru = sq[rows[u]]
         if ru > 0:
@@ -106,7 +110,7 @@ class IntervalFamily(FactorFamily):
         `first`, of the intervals from `first` on (the earlier rows are zero)."""
         ctx = self.ctx
         S = ctx.interval_states(X, self.points_per_interval)
-        idx, lam, psi = ctx.interval_operators(self.points_per_interval)
+        idx, lam, psi = ctx.interval_blocks(self.points_per_interval)
         p0 = int(np.searchsorted(idx, first))  # the points are grouped by interval
         p_idx, e_idx, hv, dh, E = self.hinge_terms(S[p0:], jacobian)
         G, d = ctx.n_states - 1, ctx.state_dim
