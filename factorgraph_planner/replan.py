@@ -123,6 +123,8 @@ class Replanner:
         self._grid = problem.output_times()
         self._grid_operator = interpolation_operator(problem.context.times, self._grid)
         self._now_operator: tuple[float, np.ndarray] | None = None
+        K = problem.context.n_states
+        self._x_keys = list(problem.keys) == [gtsam.symbol("x", i) for i in range(K)]
         result = initial or problem.solve()
         self.initial = result
         self.X = result.support_states.copy()
@@ -461,14 +463,15 @@ class Replanner:
             self.interval_index[i] = fi
 
     def _prior_metric(self, damping: float) -> np.ndarray | None:
-        """Rows (K-1, 2n, 2 * 2n) of `damping` times the GP prior's cost on a step
-        (dx_i, dx_{i+1}): sqrt(damping * weight) W (Phi dx_i - dx_{i+1}) per interval (None
-        without a GP prior or damping)."""
+        """Rows [E | 0] (K-1, 2n, 2 * 2n + 1) of `damping` times the GP prior's cost on a step
+        (dx_i, dx_{i+1}): E = sqrt(damping * weight) W [Phi, -I] per interval, with a zero
+        residual (None without a GP prior or damping)."""
         prior = self._family(GPPrior)
         if not damping or prior is None or not prior.weight:
             return None
         A, _ = prior.blocks()
-        return np.sqrt(damping * prior.weight) * A
+        E = np.sqrt(damping * prior.weight) * A
+        return np.concatenate([E, np.zeros((*E.shape[:2], 1))], axis=2)
 
     def _intervals_from(self, k: int) -> list[int]:
         """The intervals with an interval factor that touch a free state when the support
@@ -476,15 +479,18 @@ class Replanner:
         return sorted(i for i in self.interval_index if i >= max(k - 1, 0))
 
     def _estimate(self) -> np.ndarray:
+        """iSAM2's estimate of the support states (K, 2n)."""
         est = self.isam.calculateEstimate()
+        if self._x_keys:  # one call: the values of symbols x_0..x_{K-1} in key order
+            return gtsam.utilities.extractVectors(est, "x")
         return np.array([est.atVector(k) for k in self.problem.keys])
 
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         p = self.problem
-        later = self._grid > t_now + 1e-9
-        t = np.concatenate([[t_now], self._grid[later]])
+        s = int(np.searchsorted(self._grid, t_now + 1e-9, side="right"))  # the grid times after t_now
+        t = np.concatenate([[t_now], self._grid[s:]])
         S = np.concatenate([apply_interpolation(self._operator_at(t_now), self.X),
-                            apply_interpolation(self._grid_operator, self.X)[later]])
+                            apply_interpolation(self._grid_operator, self.X)[s:]])
         n = p.context.n_joints
         return Trajectory(t, S[:, :n], S[:, n:], tuple(p.robot.joint_names))

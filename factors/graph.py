@@ -261,17 +261,16 @@ class GraphBuilder:
         that of all its rows) held at X in a LinearContainerFactor, so iSAM2 relinearizes it
         without calling back into Python. One evaluation pass at X for all of them (of the
         intervals from the first of them on: the earlier ones' rows are not computed).
-        `extra` (K-1, m, 2 * 2n): rows on (x_i - X_i, x_{i+1} - X_{i+1}) appended to interval
-        i's model with a zero right-hand side (a proximal term centred at X)."""
+        `extra` (K-1, m, 2 * 2n + 1): rows [E | e] appended to interval i's model, the
+        residual E (x_i - X_i, x_{i+1} - X_{i+1}) + e (e = 0: a proximal term centred at X)."""
         d = X.shape[1]
         idx = list(intervals)
         if not idx:
             return []
         first = min(idx)  # the pass covers these intervals only
         R = self.evaluator.rows_at(X, first)[np.asarray(idx) - first]
-        if extra is not None:  # [J' r'; E 0] (a QR back to 2 * 2n + 1 rows costs more than it saves)
-            E = extra[idx]
-            R = np.concatenate([R, np.concatenate([E, np.zeros((*E.shape[:2], 1))], axis=2)], axis=1)
+        if extra is not None:  # [J' r'; E e] (a QR back to 2 * 2n + 1 rows costs more than it saves)
+            R = np.concatenate([R, extra[idx]], axis=1)
         at = gtsam.Values()
         for j in sorted({j for i in idx for j in (i, i + 1)}):
             at.insert(self.keys[j], X[j])

@@ -227,13 +227,14 @@ def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_prob
         step = np.concatenate([dX[i], dX[i + 1]])
         assert np.array_equal(A2, A_ref)
         assert np.allclose(b2, b_ref - A_ref @ step, atol=1e-12 * np.abs(b_ref).max())
-    # extra rows (a proximal term centred at X) go under each interval's rows with b = 0
-    extra = np.random.default_rng(4).standard_normal((len(p.keys) - 1, 3, 2 * X.shape[1]))
+    # extra rows [E | e] go under each interval's rows, with b = -e (e = 0: a proximal term
+    # centred at X)
+    extra = np.random.default_rng(4).standard_normal((len(p.keys) - 1, 3, 2 * X.shape[1] + 1))
     for i, model in zip(intervals, builder.linearized_factors(X, intervals, extra)):
         A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
         A, b = model.linearize(values).jacobian()
-        assert np.array_equal(A, np.vstack([A_ref, extra[i]]))
-        assert np.array_equal(b, np.r_[b_ref, np.zeros(3)])
+        assert np.array_equal(A, np.vstack([A_ref, extra[i][:, :-1]]))
+        assert np.array_equal(b, np.r_[b_ref, -extra[i][:, -1]])
 
 
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
