@@ -1,4 +1,4 @@
-"""Constant-velocity Gaussian-process motion prior (white-noise-on-acceleration) in numpy.
+"""Constant-velocity Gaussian-process motion prior (white-noise-on-acceleration).
 
 State per support time: x = [q; q_dot] (n joint positions in rad, n velocities in rad/s).
 Qc is the power-spectral density of the acceleration noise per joint (rad^2 / s^3).
@@ -6,6 +6,7 @@ Qc is the power-spectral density of the acceleration noise per joint (rad^2 / s^
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 
@@ -29,28 +30,38 @@ def interpolation_blocks(tau: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, n
     are the same for every joint and every Qc.
     """
     tau = np.atleast_1d(np.asarray(tau, float))
-    dt = np.broadcast_to(np.asarray(dt, float), tau.shape)
-    s = dt - tau
-    # Psi = Q(tau) Phi(s)^T Q(dt)^-1 with Q(dt)^-1 = [[12/dt^3, -6/dt^2], [-6/dt^2, 4/dt]],
-    # written out element by element (the same for every joint)
-    a11, a12 = tau**3 / 3 + s * tau**2 / 2, tau**2 / 2
-    a21, a22 = tau**2 / 2 + s * tau, tau
-    i11, i12, i22 = 12 / dt**3, -6 / dt**2, 4 / dt
-    psi = np.empty(tau.shape + (2, 2))
-    psi[..., 0, 0] = a11 * i11 + a12 * i12
-    psi[..., 0, 1] = a11 * i12 + a12 * i22
-    psi[..., 1, 0] = a21 * i11 + a22 * i12
-    psi[..., 1, 1] = a21 * i12 + a22 * i22
-    # Lambda = Phi(tau) - Psi Phi(dt)
-    lam = np.empty_like(psi)
-    lam[..., 0, 0] = 1 - psi[..., 0, 0]
-    lam[..., 0, 1] = tau - psi[..., 0, 0] * dt - psi[..., 0, 1]
-    lam[..., 1, 0] = -psi[..., 1, 0]
-    lam[..., 1, 1] = 1 - psi[..., 1, 0] * dt - psi[..., 1, 1]
-    end = tau >= dt
-    lam[end], psi[end] = 0.0, np.eye(2)
-    start = tau <= 0
-    lam[start], psi[start] = np.eye(2), 0.0
+    dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, float), tau.shape))
+    return _interpolation_blocks(np.ascontiguousarray(tau), dt)
+
+
+@numba.njit(cache=True)
+def _interpolation_blocks(tau, dt):
+    """`interpolation_blocks` offset by offset (compiled: an update asks for one time's
+    blocks, where numpy's per-call overhead on these few products was 40 us)."""
+    lam = np.empty((len(tau), 2, 2))
+    psi = np.empty((len(tau), 2, 2))
+    for m in range(len(tau)):
+        t, h = tau[m], dt[m]
+        if t <= 0 or t >= h:  # the interval's start (x_i) or its end (x_{i+1})
+            lam[m] = 0.0
+            psi[m] = 0.0
+            at = lam if t <= 0 else psi
+            at[m, 0, 0] = at[m, 1, 1] = 1.0
+            continue
+        # Psi = Q(tau) Phi(s)^T Q(dt)^-1 with Q(dt)^-1 = [[12/dt^3, -6/dt^2], [-6/dt^2, 4/dt]],
+        # written out element by element
+        s = h - t
+        a11, a12 = t * t * t / 3 + s * t * t / 2, t * t / 2
+        a21, a22 = t * t / 2 + s * t, t
+        i11, i12, i22 = 12 / (h * h * h), -6 / (h * h), 4 / h
+        p00, p01 = a11 * i11 + a12 * i12, a11 * i12 + a12 * i22
+        p10, p11 = a21 * i11 + a22 * i12, a21 * i12 + a22 * i22
+        psi[m, 0, 0], psi[m, 0, 1], psi[m, 1, 0], psi[m, 1, 1] = p00, p01, p10, p11
+        # Lambda = Phi(tau) - Psi Phi(dt)
+        lam[m, 0, 0] = 1 - p00
+        lam[m, 0, 1] = t - p00 * h - p01
+        lam[m, 1, 0] = -p10
+        lam[m, 1, 1] = 1 - p10 * h - p11
     return lam, psi
 
 
