@@ -11,12 +11,20 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial.transform import Rotation
+import pinocchio as pin
 
 from factorgraph_planner.sdf_kernels import KIND_CODES, tree_hinges, union_sdf
 from factors.obstacle import SphereTree
 
 Hinges = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (b, s, h, gradient) of `tree_hinges`
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """The rotation (3, 3) of roll, pitch, yaw (rad, extrinsic x-y-z: Rz(yaw) Ry(pitch)
+    Rx(roll)), by pinocchio (scipy's `from_euler` gives the same to 1e-15 but costs 20-40 us
+    per call, which an update adding an obstacle pays)."""
+    r, p, y = (float(v) for v in rpy)
+    return pin.rpy.rpyToMatrix(r, p, y)
 
 
 @dataclass(frozen=True)
@@ -32,8 +40,8 @@ class Primitive:
     @staticmethod
     def from_pose(name: str, kind: str, position, rpy, half_extents) -> Primitive:
         """Build from a position and roll-pitch-yaw (radians, extrinsic xyz)."""
-        R = Rotation.from_euler("xyz", rpy).as_matrix()
-        return Primitive(name, kind, R, np.asarray(position, float), np.asarray(half_extents, float))
+        return Primitive(name, kind, rpy_matrix(rpy), np.asarray(position, float),
+                         np.asarray(half_extents, float))
 
     def __post_init__(self):
         if self.kind not in KIND_CODES:

@@ -16,10 +16,9 @@ from dataclasses import dataclass, field
 import fcl
 import numpy as np
 import trimesh
-from scipy.spatial.transform import Rotation
 
 from factorgraph_planner import kinematics_kernels
-from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField
+from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.grid_field import ConvexPolytope
 from factorgraph_planner.kinematics import BatchedKinematics
@@ -94,7 +93,7 @@ def obstacle_field(obstacles: list[ObstacleModel], perceived: list[PerceivedMode
 def obstacle_model(obs) -> ObstacleModel:
     """fcl geometry and factor primitive of one scene obstacle (root frame); point-cloud
     obstacles go through `perceived_obstacle_models`."""
-    R = Rotation.from_euler("xyz", obs.rpy).as_matrix()
+    R = rpy_matrix(obs.rpy)
     p = np.asarray(obs.position, float)
     if isinstance(obs, BoxObstacle):
         half = np.asarray(obs.size) / 2

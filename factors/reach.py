@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from factors.family import FactorFamily
+from factors.family import FactorFamily, RowJacobian
 
 
 class Reach(FactorFamily):
@@ -47,14 +47,26 @@ class Reach(FactorFamily):
         n = self.ctx.n_joints
         q = X[-1:, :n]
         c, Jc = self.kin.point_jacobians(q, self.ee_joint, self.ee_point)
-        r = [c[0, 0] - self.target]
-        J = [np.hstack([Jc[0, 0], np.zeros((3, n))])]
+        m = 3 if self.axis is None else 6
+        r = np.empty((1, m))
+        J = np.zeros((1, m, 2 * n))
+        r[0, :3] = c[0, 0] - self.target
+        J[0, :3, :n] = Jc[0, 0]
         if self.axis is not None:
             R, Jw = self.frame_rotation(q)
             a = R[0] @ self.axis
-            r.append(self.approach_scale * (a - self.direction))
+            r[0, 3:] = self.approach_scale * (a - self.direction)
             # d(R a)/dq = -[R a]_x Jw
             ax = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-            J.append(np.hstack([-self.approach_scale * ax @ Jw[0], np.zeros((3, n))]))
-        r = np.concatenate(r)[None]
-        return r, (np.vstack(J)[None] if jacobian else None)
+            J[0, 3:, :n] = -self.approach_scale * ax @ Jw[0]
+        return r, (J if jacobian else None)
+
+    def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
+                      first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
+        """The residual (1, m) and every row of its Jacobian (the hand's position Jacobian
+        has no zero row, so none is left out)."""
+        r, J = self.evaluate(X, jacobian)
+        if not jacobian:
+            return r, None
+        m = r.shape[1]
+        return r, RowJacobian(np.zeros(m, np.int64), np.arange(m), J[0])
