@@ -13,7 +13,7 @@ import numpy as np
 from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.context import interpolate_points
-from factors.gp import interpolation_blocks
+from factors.gp import interpolation_blocks, interpolation_operator
 from factors.graph import scatter_rows
 from factors.interval import aggregate_terms
 from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
@@ -48,6 +48,7 @@ def warm_up_kernels() -> None:
     aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)
     interpolate_points(ids, blocks, blocks, np.zeros((2, 2)))
     interpolation_blocks(np.ones(1), np.ones(1))
+    interpolation_operator(np.arange(2.0), np.ones(1))
     scatter_rows(np.zeros((1, 1, 3)), np.zeros(1, np.int64), ids, np.zeros((1, 1), np.int64), ids, ids,
                  np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
     _warm = True

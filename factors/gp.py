@@ -89,19 +89,27 @@ def interpolation_operator(times: np.ndarray, t: np.ndarray) -> np.ndarray:
     times (K,)): [q(t); qd(t)] (2M, n) = W [q_1..q_K; qd_1..qd_K] (2K, n), the support
     positions stacked over their velocities. Linear in the states, so a fixed time grid's W
     is computed once and every trajectory on it is one matrix product (`interpolate`)."""
-    times = np.asarray(times, float)
-    t = np.clip(np.atleast_1d(np.asarray(t, float)), times[0], times[-1])
+    times = np.ascontiguousarray(times, float)
+    t = np.ascontiguousarray(np.clip(np.atleast_1d(np.asarray(t, float)), times[0], times[-1]))
+    return _interpolation_operator(times, t)
+
+
+@numba.njit(cache=True)
+def _interpolation_operator(times, t):
+    """`interpolation_operator` in one compiled pass (an update builds the one of its t_now)."""
     K, M = len(times), len(t)
-    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, K - 2)
-    lam, psi = interpolation_blocks(t - times[seg], times[seg + 1] - times[seg])
+    seg = np.searchsorted(times, t, side="right") - 1
+    for m in range(M):
+        seg[m] = min(max(seg[m], 0), K - 2)
+    lam, psi = _interpolation_blocks(t - times[seg], times[seg + 1] - times[seg])
     W = np.zeros((2 * M, 2 * K))
-    m = np.arange(M)
-    for row in (0, 1):  # 0: positions, 1: velocities
-        r = row * M + m
-        W[r, seg] = lam[:, row, 0]
-        W[r, K + seg] = lam[:, row, 1]
-        W[r, seg + 1] = psi[:, row, 0]
-        W[r, K + seg + 1] = psi[:, row, 1]
+    for row in range(2):  # 0: positions, 1: velocities
+        for m in range(M):
+            r, i = row * M + m, seg[m]
+            W[r, i] = lam[m, row, 0]
+            W[r, K + i] = lam[m, row, 1]
+            W[r, i + 1] = psi[m, row, 0]
+            W[r, K + i + 1] = psi[m, row, 1]
     return W
 
 
