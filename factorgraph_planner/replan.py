@@ -112,6 +112,7 @@ class Replanner:
         if not (np.isfinite(prior_damping) and prior_damping >= 0):
             raise ValueError(f"prior_damping must be finite and >= 0, got {prior_damping}")
         self.problem = problem
+        self._noise: dict[float, gtsam.noiseModel.Isotropic] = {}
         self.dogleg_fallback = dogleg_fallback
         self.wide_sigma, self.wide_steps = wide_sigma, wide_steps
         self.detours = detours
@@ -200,14 +201,14 @@ class Replanner:
         times = ctx.times
         K = ctx.n_states
         T = times[-1]
-        t_now = float(np.clip(t_now, 0.0, T))
+        t_now = min(max(float(t_now), 0.0), float(T))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
         now = self._operator_at(t_now)  # (2, 2K): the GP mean at t_now from the support states
         x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
         k_before, self._k = self._k, k
         new = gtsam.NonlinearFactorGraph()
         remove: list[int] = []
-        pin = gtsam.noiseModel.Isotropic.Sigma(ctx.state_dim, PIN_SIGMA)
+        pin = self._isotropic(PIN_SIGMA)
         # the support states before the interval of t_now are fixed; x_k stays free: with
         # x_k fixed too, the measurement below would fix x_{k+1} as well (Psi is
         # invertible), and the plan could not change before t_{k+1}
@@ -431,10 +432,18 @@ class Replanner:
         factor indices of the anchors they replace (forgotten here; `_keep_anchors` records
         the new ones)."""
         p = self.problem
-        anchor = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, sigma)
+        anchor = self._isotropic(sigma)
         js = range(self._k, p.context.n_states)
         replaced = [self.anchor_index.pop(j) for j in js if j in self.anchor_index]
         return [gtsam.PriorFactorVector(p.keys[j], X[j], anchor) for j in js], replaced
+
+    def _isotropic(self, sigma: float) -> gtsam.noiseModel.Isotropic:
+        """The isotropic noise model of `sigma` on one support state (made once per sigma)."""
+        model = self._noise.get(sigma)
+        if model is None:
+            d = self.problem.context.state_dim
+            model = self._noise[sigma] = gtsam.noiseModel.Isotropic.Sigma(d, sigma)
+        return model
 
     def _keep_anchors(self, indices) -> None:
         """The iSAM2 factor indices of the anchors `_anchors` made, in its order."""
