@@ -42,8 +42,7 @@ def warm_up_kernels() -> None:
     pairs = np.array([[0, 1]], np.int64)
     group_of = np.array([0, 1])
     two = PlacedSpheres.moving(np.zeros(2, np.int64), np.zeros((2, 3)))
-    penetrating_pairs((R, p), two, two, np.ones(2), np.ones(2), pairs, np.ones(1),
-                      PairRuns.build(pairs, group_of, np.ones(1)))
+    penetrating_pairs((R, p), two, two, PairRuns.build(pairs, group_of, np.ones(1), np.ones(2), np.ones(2)))
     blocks = np.zeros((1, 2, 2))
     aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)
     interpolate_points(ids, blocks, blocks, np.zeros((2, 2)))

@@ -55,7 +55,7 @@ class SelfCollision(IntervalFamily):
         self.group_joint, self.group_centre, self.group_radius = bounding_groups(
             self.sphere_joints, self.sphere_centres, self.sphere_radii, group_of
         )
-        self.runs = PairRuns.build(self.pairs, group_of, self.epsilon)
+        self.runs = PairRuns.build(self.pairs, group_of, self.epsilon, self.sphere_radii, self.group_radius)
         m = self.n_moving  # the fixed spheres' root-frame centres, the same at any configuration
         fixed_centres = kinematics.point_positions(
             np.zeros((1, kinematics.n_joints)), self.sphere_joints[m:], self.sphere_centres[m:])[0]
@@ -72,8 +72,7 @@ class SelfCollision(IntervalFamily):
         if not E:
             return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 2 * n)), 0
         p_idx, k_idx, hv, u = penetrating_pairs(self.kin.joint_frames(Q), self.placed, self.placed_groups,
-                                                self.group_radius, self.sphere_radii, self.pairs,
-                                                self.epsilon, self.runs)
+                                                self.runs)
         if not jacobian:
             return p_idx, k_idx, hv, None, E
         dh = np.zeros((len(p_idx), 2 * n))

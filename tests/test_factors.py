@@ -363,8 +363,7 @@ def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
     c = wide.kin.point_positions(Q, wide.sphere_joints, wide.sphere_centres)
     spheres = PlacedSpheres.moving(wide.sphere_joints, wide.sphere_centres)
     groups = PlacedSpheres.moving(wide.group_joint, wide.group_centre)
-    p_idx, k_idx, h, u = penetrating_pairs(wide.kin.joint_frames(Q), spheres, groups, wide.group_radius,
-                                           wide.sphere_radii, wide.pairs, eps, wide.runs,
+    p_idx, k_idx, h, u = penetrating_pairs(wide.kin.joint_frames(Q), spheres, groups, wide.runs,
                                            capacity=8)  # also exercises the regrowth
     a, b = fam.pairs[:, 0], fam.pairs[:, 1]
     dist = np.linalg.norm(c[:, a] - c[:, b], axis=2)
