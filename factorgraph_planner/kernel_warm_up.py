@@ -16,6 +16,7 @@ from factors.context import interpolate_points
 from factors.gp import interpolation_blocks, interpolation_operator
 from factors.graph import scatter_rows
 from factors.interval import aggregate_terms
+from factors.limits import box_hinge_terms
 from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
 
 _warm = False
@@ -48,6 +49,9 @@ def warm_up_kernels() -> None:
     interpolate_points(ids, blocks, blocks, np.zeros((2, 2)))
     interpolation_blocks(np.ones(1), np.ones(1))
     interpolation_operator(np.arange(2.0), np.ones(1))
+    states = np.zeros((1, 2))
+    states.flags.writeable = False  # as the interval states are
+    box_hinge_terms(states, 0, np.zeros(1), np.ones(1), True)
     scatter_rows(np.zeros((1, 1, 3)), np.zeros(1, np.int64), ids, np.zeros((1, 1), np.int64), ids, ids,
                  np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
     _warm = True

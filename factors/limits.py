@@ -6,9 +6,39 @@ position (rad) or the velocity (rad/s) of joint j.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from factors.interval import IntervalFamily
+
+
+@numba.njit(cache=True)
+def box_hinge_terms(S, offset, lower, upper, jacobian):
+    """The nonzero terms h = relu(v - upper) - relu(lower - v) of v = S[:, offset:offset + n]
+    (P, n), in row-major order: point and joint indices, values and, with `jacobian`, dh/dS
+    (A, 2n) (1 at the joint's column: h grows with v on both sides)."""
+    P, n = S.shape[0], len(lower)
+    h = np.empty((P, n))
+    count = 0
+    for p in range(P):
+        for j in range(n):
+            v = S[p, offset + j]
+            h[p, j] = max(0.0, v - upper[j]) - max(0.0, lower[j] - v)
+            if h[p, j] != 0.0:
+                count += 1
+    p_idx = np.empty(count, np.int64)
+    j_idx = np.empty(count, np.int64)
+    hv = np.empty(count)
+    dh = np.zeros((count if jacobian else 0, S.shape[1]))
+    a = 0
+    for p in range(P):
+        for j in range(n):
+            if h[p, j] != 0.0:
+                p_idx[a], j_idx[a], hv[a] = p, j, h[p, j]
+                if jacobian:
+                    dh[a, offset + j] = 1.0
+                a += 1
+    return p_idx, j_idx, hv, dh
 
 
 class _BoxHinge(IntervalFamily):
@@ -20,7 +50,7 @@ class _BoxHinge(IntervalFamily):
         self.upper = np.asarray(upper, float) - margin
 
     def hinge(self, S: np.ndarray, jacobian: bool):
-        """h (P, n) and the active terms' dh/dS (+1 above the upper bound, -1 below)."""
+        """h (P, n) and the active terms' dh/dS (1 at the joint's column on either side)."""
         n = self.ctx.n_joints
         off = self.offset * n
         v = S[:, off : off + n]
@@ -33,6 +63,13 @@ class _BoxHinge(IntervalFamily):
         dh = np.zeros((len(p_idx), 2 * n))
         dh[np.arange(len(p_idx)), off + j_idx] = 1.0
         return h, (p_idx, j_idx, dh)
+
+    def hinge_terms(self, S: np.ndarray, jacobian: bool):
+        """The nonzero terms of `hinge` (the same, in the same order) from one compiled loop."""
+        off = self.offset * self.ctx.n_joints
+        p_idx, j_idx, hv, dh = box_hinge_terms(np.ascontiguousarray(S, float), off, self.lower, self.upper,
+                                               jacobian)
+        return p_idx, j_idx, hv, (dh if jacobian else None), self.ctx.n_joints
 
 
 class JointLimits(_BoxHinge):

@@ -433,6 +433,27 @@ def test_obstacle_prefilter_keeps_every_active_sphere(small_problem, rng):
     assert np.allclose(h[order], brute[bp, bs])
 
 
+def test_compiled_limit_terms_are_those_of_the_dense_hinge(small_problem, rng):
+    """The limit families' compiled `hinge_terms` give the nonzero entries of their dense
+    `hinge` (the same terms, values and dh/dS, in the same order), inside and past the
+    limits of positions and speeds alike."""
+    from factors.interval import IntervalFamily
+
+    p = small_problem
+    n = p.context.n_joints
+    lo, hi = p.robot.lower, p.robot.upper
+    for name in ("joint_limits", "velocity_limits"):
+        fam = p.family(name)
+        q = rng.uniform(lo - 0.2, hi + 0.2, size=(40, n))
+        S = np.concatenate([q, rng.normal(scale=2.0, size=(40, n))], axis=1)
+        for jacobian in (True, False):
+            dense = IntervalFamily.hinge_terms(fam, S, jacobian)
+            compiled = fam.hinge_terms(S, jacobian)
+            assert len(dense[0]) > 20
+            for a, b in zip(dense, compiled):
+                assert (a is None and b is None) if a is None or b is None else np.array_equal(a, b)
+
+
 def test_compiled_tree_search_gives_the_level_by_level_terms(small_problem, rng):
     """The field's compiled search of the sphere tree (`tree_hinges`, one pass from the
     joint frames) finds the same terms, in the same order, with the same values and
