@@ -497,9 +497,12 @@ class Replanner:
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         p = self.problem
+        n, M = p.context.n_joints, len(self._grid)
         s = int(np.searchsorted(self._grid, t_now + 1e-9, side="right"))  # the grid times after t_now
         t = np.concatenate([[t_now], self._grid[s:]])
-        S = np.concatenate([apply_interpolation(self._operator_at(t_now), self.X),
-                            apply_interpolation(self._grid_operator, self.X)[s:]])
-        n = p.context.n_joints
-        return Trajectory(t, S[:, :n], S[:, n:], tuple(p.robot.joint_names))
+        stacked = np.concatenate([self.X[:, :n], self.X[:, n:]])  # the operators' (2K, n) layout
+        now = self._operator_at(t_now) @ stacked  # [q; qd] (2, n) at t_now
+        grid = self._grid_operator @ stacked  # [q; qd] (2M, n) on the grid
+        q = np.concatenate([now[:1], grid[s:M]])
+        qd = np.concatenate([now[1:], grid[M + s:]])
+        return Trajectory(t, q, qd, tuple(p.robot.joint_names))
