@@ -268,11 +268,16 @@ class GraphBuilder:
         if not idx:
             return []
         first = min(idx)  # the pass covers these intervals only
-        R = self.evaluator.rows_at(X, first)[np.asarray(idx) - first]
+        R = self.evaluator.rows_at(X, first)
+        # a run of intervals (what the replanner swaps) is a slice of the rows, no copy
+        run = idx == list(range(first, first + len(idx)))
+        sel = slice(first, first + len(idx)) if run else idx
+        R = R[: len(idx)] if run else R[np.asarray(idx) - first]
         if extra is not None:  # [J' r'; E e] (a QR back to 2 * 2n + 1 rows costs more than it saves)
-            R = np.concatenate([R, extra[idx]], axis=1)
+            R = np.concatenate([R, extra[sel]], axis=1)
         at = gtsam.Values()
-        for j in sorted({j for i in idx for j in (i, i + 1)}):
+        states = range(first, first + len(idx) + 1) if run else sorted({j for i in idx for j in (i, i + 1)})
+        for j in states:
             at.insert(self.keys[j], X[j])
         noise = gtsam.noiseModel.Unit.Create(R.shape[1])
         out = []
