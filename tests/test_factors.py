@@ -235,6 +235,13 @@ def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_prob
         A, b = model.linearize(values).jacobian()
         assert np.array_equal(A, np.vstack([A_ref, extra[i][:, :-1]]))
         assert np.array_equal(b, np.r_[b_ref, -extra[i][:, -1]])
+    # intervals that are not a run of consecutive ones get their own rows and states too
+    some = intervals[::2]
+    for i, model in zip(some, builder.linearized_factors(X, some, extra)):
+        A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
+        A, b = model.linearize(values).jacobian()
+        assert np.array_equal(A, np.vstack([A_ref, extra[i][:, :-1]]))
+        assert np.array_equal(b, np.r_[b_ref, -extra[i][:, -1]])
 
 
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
