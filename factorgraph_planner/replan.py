@@ -165,8 +165,10 @@ class Replanner:
         self._k = 0
         # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
         # the seed plan, whose hinges make that model poor): the first update keeps every
-        # linearization point on the plan instead of relinearizing there
-        self._hold_theta = True
+        # linearization point on the plan instead of relinearizing there (these keys, once)
+        self._hold_theta: gtsam.KeyList | None = gtsam.KeyList()
+        for key in problem.keys:
+            self._hold_theta.push_back(key)
 
     # --- helpers -------------------------------------------------------------------------
     @property
@@ -266,12 +268,7 @@ class Replanner:
         for i, f in zip(changed_list, swapped):
             remove.append(self.interval_index[i])
             new.add(f)
-        hold = None
-        if self._hold_theta:
-            hold = gtsam.KeyList()
-            for key in p.keys:
-                hold.push_back(key)
-            self._hold_theta = False
+        hold, self._hold_theta = self._hold_theta, None
         res = self.isam.update(new, gtsam.Values(), remove, None, hold)
         idx = list(res.getNewFactorsIndices())
         if self.anchor_sigma:

@@ -6,6 +6,8 @@ Qc is the power-spectral density of the acceleration noise per joint (rad^2 / s^
 
 from __future__ import annotations
 
+import functools
+
 import numba
 import numpy as np
 
@@ -69,7 +71,14 @@ def per_joint(block: np.ndarray, n: int) -> np.ndarray:
     """The (2n x 2n) operator on a state [q; q_dot] of n joints that applies the 2x2 `block`
     to each joint's (q_j, q_dot_j): kron(block, I_n) (the same products, without np.kron's
     overhead on small blocks)."""
-    return (block[:, None, :, None] * np.eye(n)[None, :, None, :]).reshape(2 * n, 2 * n)
+    return (block[:, None, :, None] * _eye(n)[None, :, None, :]).reshape(2 * n, 2 * n)
+
+
+@functools.lru_cache(maxsize=8)
+def _eye(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
 
 
 def interpolation(tau: float, dt: float, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
