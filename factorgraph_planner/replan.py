@@ -44,6 +44,17 @@ PRIOR_DAMPING = 300.0  # the proximal term's multiple of the GP prior's metric (
 STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
 
 
+def _elimination_failure(exc: RuntimeError, t_now: float) -> str:
+    """The reason to report when iSAM2 gave up eliminating at the update for `t_now` (s)
+    (GTSAM's IndeterminantLinearSystemException: a clique nearly singular, which the
+    measurement's and the pins' 1e10 precision beside the 0.1 rad damping can come close
+    to); any other error is raised again."""
+    message = str(exc).strip()
+    if "Indeterminate linear system" not in message:
+        raise exc
+    return f"iSAM2 could not eliminate the update for t = {t_now:.3f} s ({message.splitlines()[0]})"
+
+
 @dataclass
 class ReplanUpdate:
     """The plan after an update: the dense trajectory from `t_now` on and its check."""
@@ -161,6 +172,7 @@ class Replanner:
         self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
         self._verify_time = 0.0
+        self._broken: str | None = None  # why iSAM2 gave up in an update (it then takes no more)
         self.measurement_index: int | None = None
         self._k = 0
         # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
@@ -195,7 +207,12 @@ class Replanner:
         """Fix the plan before `t_now` (s), hold the measured state [q; qd] there (default:
         the planned one), add obstacles (scene obstacle models), move the target (m, root
         frame); return the updated plan from t_now on. A failed update's check is the full
-        report of what is wrong."""
+        report of what is wrong. When iSAM2 gives up eliminating (GTSAM's indeterminate
+        system) and the Dogleg twin cannot make the update either, the answer is the plan
+        before it, with that reason first; such a replanner raises on further updates."""
+        if self._broken:
+            raise RuntimeError(f"{self._broken}; this replanner's iSAM2 cannot take more updates: make a new "
+                               "Replanner from the current plan")
         t0 = time.perf_counter()
         self._verify_time = 0.0
         p = self.problem
@@ -269,27 +286,38 @@ class Replanner:
             remove.append(self.interval_index[i])
             new.add(f)
         hold, self._hold_theta = self._hold_theta, None
-        res = self.isam.update(new, gtsam.Values(), remove, None, hold)
-        idx = list(res.getNewFactorsIndices())
-        if self.anchor_sigma:
-            self._keep_anchors(idx[n_anchor - (K - k):n_anchor])
-        self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
-        for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
-            self.interval_index[i] = fi
         X_before = self.X.copy()
-        traj, check, iterations = self._damped(t_now)
-        if not check.success and self.optimizer == "proximal" and self.wide_steps:
-            traj, check, its = self._wide(X_before, t_now)
-            iterations += its
-        if not check.success and self.optimizer == "proximal" and self.dogleg_fallback:
-            answer = self._dogleg_twin(X_before, t_now, x_meas)
+        try:
+            res = self.isam.update(new, gtsam.Values(), remove, None, hold)
+            idx = list(res.getNewFactorsIndices())
+            if self.anchor_sigma:
+                self._keep_anchors(idx[n_anchor - (K - k):n_anchor])
+            self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
+            for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
+                self.interval_index[i] = fi
+            traj, check, iterations = self._damped(t_now)
+            if not check.success and self.optimizer == "proximal" and self.wide_steps:
+                traj, check, its = self._wide(X_before, t_now)
+                iterations += its
+        except RuntimeError as exc:  # iSAM2 gave up eliminating: the plan before the update stands
+            self._broken = _elimination_failure(exc, t_now)
+            self.X, iterations = X_before, 0
+            traj = self._remaining(t_now)
+            check = self._check(traj)
+        if (not check.success or self._broken) and self.optimizer == "proximal" and self.dogleg_fallback:
+            answer = self._dogleg_twin(X_before, t_now, x_meas)  # a fresh iSAM2: it also repairs a broken one
             if answer is not None:
                 traj, check, its = answer
                 iterations += its
-        if not check.success and add_obstacles and self.detours:
-            traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+        if not check.success and add_obstacles and self.detours and not self._broken:
+            try:
+                traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+            except RuntimeError as exc:
+                self._broken = _elimination_failure(exc, t_now)
         if not check.success:  # the update's answer gets the full report of what is wrong
             check = self._check(traj, fail_fast=False)
+            if self._broken:
+                check.reasons.insert(0, self._broken)
         verify = self._verify_time
         elapsed = time.perf_counter() - t0 - verify
         return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)

@@ -94,6 +94,26 @@ def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world
     assert sizes[-1] <= sizes[0]  # no growth after the first update
 
 
+def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene, robot, world, seed_problem,
+                                                                    seed_plan, monkeypatch):
+    # with the measurement and the pins held to 1e-9 (precision 1e18 beside the start
+    # prior's 1e10 and the 0.1 rad damping) GTSAM's Cholesky declares an update at 0.5 s
+    # indeterminate, in the damped steps and in the Dogleg twin alike: the update answers
+    # with the plan before it and the reason, and the replanner refuses further updates
+    # with a clear message instead of running a broken iSAM2
+    from factorgraph_planner import replan
+
+    monkeypatch.setattr(replan, "PIN_SIGMA", 1e-9)
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_0.5_1.0")
+    replanner, update = _drop_update((seed_scene, robot, world, seed_problem, seed_plan), scn)
+    assert not update.success
+    assert update.check.reasons[0].startswith("iSAM2 could not eliminate the update for t = 0.500 s")
+    assert len(update.check.reasons) > 1  # and what the plan before it does wrong
+    assert np.array_equal(update.support_states, seed_plan.support_states)
+    with pytest.raises(RuntimeError, match="cannot take more updates"):
+        replanner.update(1.5)
+
+
 def _bench_scenario(seed_problem, seed_plan, name):
     from factorgraph_planner.scenarios import drop_scenarios
 
