@@ -7,6 +7,7 @@ box (conservative). Implements `factors.protocols.DistanceField`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -19,7 +20,7 @@ from factors.obstacle import SphereTree
 Hinges = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (b, s, h, gradient) of `tree_hinges`
 
 
-def rpy_matrix(rpy) -> np.ndarray:
+def rpy_matrix(rpy: Sequence[float] | np.ndarray) -> np.ndarray:
     """The rotation (3, 3) of roll, pitch, yaw (rad, extrinsic x-y-z: Rz(yaw) Ry(pitch)
     Rx(roll)), by pinocchio (scipy's `from_euler` gives the same to 1e-15 but costs 20-40 us
     per call, which an update adding an obstacle pays)."""

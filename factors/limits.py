@@ -64,7 +64,8 @@ class _BoxHinge(IntervalFamily):
         dh[np.arange(len(p_idx)), off + j_idx] = 1.0
         return h, (p_idx, j_idx, dh)
 
-    def hinge_terms(self, S: np.ndarray, jacobian: bool):
+    def hinge_terms(self, S: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                                  np.ndarray | None, int]:
         """The nonzero terms of `hinge` (the same, in the same order) from one compiled loop."""
         off = self.offset * self.ctx.n_joints
         p_idx, j_idx, hv, dh = box_hinge_terms(np.ascontiguousarray(S, float), off, self.lower, self.upper,

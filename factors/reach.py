@@ -63,8 +63,8 @@ class Reach(FactorFamily):
 
     def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
                       first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
-        """The residual (1, m) and every row of its Jacobian (the hand's position Jacobian
-        has no zero row, so none is left out)."""
+        """The residual (1, m) and every row of its Jacobian, without a scan for zero rows
+        (the hand's position Jacobian has none, and a zero row adds nothing to a model)."""
         r, J = self.evaluate(X, jacobian)
         if not jacobian:
             return r, None
