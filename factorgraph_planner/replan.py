@@ -29,7 +29,7 @@ from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport
 from factors import FactorFamily, GPPrior, GraphBuilder, ObstacleClearance, Reach
-from factors.gp import apply_interpolation, interpolation_operator, per_joint
+from factors.gp import apply_interpolation, interpolated_parts, interpolation_operator, per_joint
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
@@ -522,12 +522,9 @@ class Replanner:
     def _remaining(self, t_now: float) -> Trajectory:
         """The dense trajectory from t_now to the end, on the scene's output rate."""
         p = self.problem
-        n, M = p.context.n_joints, len(self._grid)
         s = int(np.searchsorted(self._grid, t_now + 1e-9, side="right"))  # the grid times after t_now
         t = np.concatenate([[t_now], self._grid[s:]])
-        stacked = np.concatenate([self.X[:, :n], self.X[:, n:]])  # the operators' (2K, n) layout
-        now = self._operator_at(t_now) @ stacked  # [q; qd] (2, n) at t_now
-        grid = self._grid_operator @ stacked  # [q; qd] (2M, n) on the grid
-        q = np.concatenate([now[:1], grid[s:M]])
-        qd = np.concatenate([now[1:], grid[M + s:]])
-        return Trajectory(t, q, qd, tuple(p.robot.joint_names))
+        q_now, qd_now = interpolated_parts(self._operator_at(t_now), self.X)
+        q, qd = interpolated_parts(self._grid_operator, self.X)
+        return Trajectory(t, np.concatenate([q_now, q[s:]]), np.concatenate([qd_now, qd[s:]]),
+                          tuple(p.robot.joint_names))

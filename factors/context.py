@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from factors.gp import interpolation_blocks, per_joint
+from factors.gp import interpolation_blocks
 
 
 @numba.njit(cache=True)
@@ -73,18 +73,6 @@ class TrajectoryContext:
             lam, psi = interpolation_blocks(taus, self.times[idx + 1] - self.times[idx])
             self._cache[key] = (idx, lam, psi)
         return self._cache[key]
-
-    def interval_operators(self, m: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(interval index (P,), Lambda (P, 2n, 2n), Psi (P, 2n, 2n)) of all checked points,
-        m per interval (default `interp_per_interval`): the blocks of `interval_blocks` on
-        every joint."""
-        m = m or self.interp_per_interval
-        if m not in self._cache:
-            idx, lam, psi = self.interval_blocks(m)
-            n = self.n_joints
-            self._cache[m] = (idx, np.array([per_joint(b, n) for b in lam]),
-                              np.array([per_joint(b, n) for b in psi]))
-        return self._cache[m]
 
     def interval_states(self, X: np.ndarray, m: int | None = None) -> np.ndarray:
         """States (P, 2n) at all checked points, from support states X (K, 2n)."""

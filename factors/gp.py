@@ -122,13 +122,19 @@ def _interpolation_operator(times, t):
     return W
 
 
-def apply_interpolation(W: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """States (M, 2n) = [q | qd] at the times of an `interpolation_operator` W (2M, 2K),
-    from support states X (K, 2n)."""
+def interpolated_parts(W: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (M, n) each at the times of an `interpolation_operator` W
+    (2M, 2K), from support states X (K, 2n)."""
     n = X.shape[1] // 2
     Y = W @ np.concatenate([X[:, :n], X[:, n:]])
     M = len(Y) // 2
-    return np.concatenate([Y[:M], Y[M:]], axis=1)
+    return Y[:M], Y[M:]
+
+
+def apply_interpolation(W: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """States (M, 2n) = [q | qd] at the times of an `interpolation_operator` W (2M, 2K),
+    from support states X (K, 2n)."""
+    return np.concatenate(interpolated_parts(W, X), axis=1)
 
 
 def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray) -> np.ndarray:
