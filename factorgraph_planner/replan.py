@@ -5,7 +5,7 @@ measured state (the support states before its interval become fixed, the measure
 held at that time), new obstacles or a moved target; it swaps the affected interval
 factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
 touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate, the
-damping partly in the GP prior's metric, checked after 3 steps and after the last). In
+damping partly in the GP prior's metric, checked after each step from the 3rd on). In
 those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
 current estimate (one evaluation pass of the free intervals only,
 `GraphBuilder.linearized_factors`), so iSAM2 calls no Python and re-eliminates the part of
@@ -104,7 +104,8 @@ class Replanner:
         `wide_sigma` (checked every few steps, `_wide`), before the Dogleg twin and the
         detours (0: no such stage).
         `early_check`: the damped steps' iterate is also checked after this many steps (of
-        `max_iterations`); if it verifies, it is the update's answer (None: only the last).
+        `max_iterations`) and after each later one; the first that verifies is the update's
+        answer (None: only the last).
         Figures for each choice on 20 scenarios in BENCHMARKS.md."""
         if optimizer not in REPLAN_OPTIMIZERS:
             raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
@@ -324,10 +325,11 @@ class Replanner:
 
     def _damped(self, t_now: float) -> tuple[Trajectory, CheckReport, int]:
         """The update's damped steps (the first is made): up to `max_iterations`, the
-        iterate checked after `early_check` steps and after the last; the first that
-        verifies (or the last) is the answer."""
+        iterate checked after `early_check` steps and after each later one; the first that
+        verifies (or the last) is the answer (a step after a verified iterate would only
+        cost time)."""
         last = self.max_iterations
-        stops = sorted({min(self.early_check or last, last), last})
+        stops = range(min(self.early_check or last, last), last + 1)
         done = 1
         for n in stops:
             want = n - done

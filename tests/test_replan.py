@@ -213,6 +213,20 @@ def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robo
     assert late.success and late.iterations == replanner.max_iterations
 
 
+def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_early_check(
+        seed_scene, robot, world, seed_problem, seed_plan):
+    # box 2.6 s ahead of the event at 1.0 s: the iterate after 3 steps does not verify, the
+    # one after 4 does; checked after each step from the early check on, the update stops
+    # there (it made all 6 steps when only the 3rd and the last were checked)
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.0_2.6")
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    alone = {"max_iterations": 3, "early_check": None, "wide_steps": 0, "dogleg_fallback": False}
+    _, three = _drop_update(args, scn, **alone)
+    assert not three.success
+    replanner, update = _drop_update(args, scn)
+    assert update.success and update.iterations == 4 < replanner.max_iterations
+
+
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
     from factorgraph_planner.react import DEFAULT_LATENCY_S, run_reactive
     from factorgraph_planner.scene import Scene
