@@ -67,9 +67,9 @@ class TrajectoryContext:
         m = m or self.interp_per_interval
         key = ("blocks", m)
         if key not in self._cache:
-            idx = [i for i in range(self.n_states - 1) for _ in self.interval_taus(i, m)]
-            taus = np.concatenate([self.interval_taus(i, m) for i in range(self.n_states - 1)])
-            idx = np.array(idx)
+            per_interval = [self.interval_taus(i, m) for i in range(self.n_states - 1)]
+            taus = np.concatenate(per_interval)
+            idx = np.repeat(np.arange(self.n_states - 1), [len(t) for t in per_interval])
             lam, psi = interpolation_blocks(taus, self.times[idx + 1] - self.times[idx])
             self._cache[key] = (idx, lam, psi)
         return self._cache[key]
