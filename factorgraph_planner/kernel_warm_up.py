@@ -1,5 +1,5 @@
-"""Compile (or load from numba's on-disk cache) the evaluation pass's kernels once per
-process, before anything is timed.
+"""Compile (or load from numba's on-disk cache) the evaluation pass's kernels (and the
+replanner's) once per process, before anything is timed.
 
 The first run on a machine compiles them (about 4 s); later runs load them from the cache
 next to the sources in milliseconds. `TrajectoryProblem` calls `warm_up_kernels()` when it
@@ -14,7 +14,7 @@ from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.context import interpolate_points
 from factors.gp import interpolation_blocks, interpolation_operator
-from factors.graph import scatter_rows
+from factors.graph import accumulate_information, scatter_rows
 from factors.interval import aggregate_terms
 from factors.limits import box_hinge_terms
 from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
@@ -54,4 +54,6 @@ def warm_up_kernels() -> None:
     box_hinge_terms(states, 0, np.zeros(1), np.ones(1), True)
     scatter_rows(np.zeros((1, 1, 3)), np.zeros(1, np.int64), ids, np.zeros((1, 1), np.int64), ids, ids,
                  np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
+    accumulate_information(np.zeros((1, 3, 3)), ids, np.zeros((1, 1), np.int64), ids, ids, np.ones((1, 1)),
+                           np.ones((1, 1)), 1.0, 1)
     _warm = True

@@ -4,15 +4,15 @@ The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and 
 measured state (the support states before its interval become fixed, the measured state is
 held at that time), new obstacles or a moved target; it swaps the affected interval
 factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
-touch, in damped Gauss-Newton steps (proximal anchors moved onto each new estimate, the
+touch, in damped Gauss-Newton steps (proximal terms centred on each new estimate, the
 damping partly in the GP prior's metric, checked after each step from the 3rd on). In
 those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
-current estimate (one evaluation pass of the free intervals only,
-`GraphBuilder.linearized_factors`), so iSAM2 calls no Python and re-eliminates the part of
-its Bayes tree from the first free state on. A new obstacle or target invalidates only the
-families it changes: the first update's pass at the plan (cached when the replanner was
-built) evaluates only those again. Each
-update returns the dense trajectory from the current time on, verified on the exact
+current estimate in information form, the proximal terms added to them (one evaluation
+pass of the free intervals only, `GraphBuilder.linearized_factors`), so iSAM2 calls no
+Python and re-eliminates the part of its Bayes tree from the first free state on. A new
+obstacle or target invalidates only the families it changes: the first update's pass at
+the plan (cached when the replanner was built) evaluates only those again. Each update
+returns the dense trajectory from the current time on, verified on the exact
 geometry like a full plan.
 """
 
@@ -131,7 +131,8 @@ class Replanner:
         self.guide_sigma = guide_sigma
         self.max_iterations = max_iterations
         self.early_check = early_check
-        self._prior_rows = self._prior_metric(prior_damping)
+        self._prior_info = self._prior_metric(prior_damping)
+        self._damping_info: dict[tuple, np.ndarray] = {}
         # the dense output grid's interpolation operator, once (`_remaining`), and t_now's
         self._grid = problem.output_times()
         self._grid_operator = interpolation_operator(problem.context.times, self._grid)
@@ -145,8 +146,9 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
-        # each damped step replaces one anchor per free state: reuse the removed factors'
-        # slots, so a long reactive run keeps a graph of constant size
+        # each damped step replaces the free intervals' models (and the other optimizers'
+        # anchors): reuse the removed factors' slots, so a long reactive run keeps a graph
+        # of constant size
         params.findUnusedFactorSlots = True
         self.optimizer = optimizer
         params.setOptimizationParams(
@@ -169,6 +171,8 @@ class Replanner:
         self.interval_index = dict(zip(intervals, idx[graph.size() - len(intervals):]))
         # a weak prior toward the current plan on every future state: it damps iSAM2's
         # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
+        # (the proximal steps add it to the intervals' models, the other optimizers keep
+        # anchor factors, `anchor_index`)
         self.anchor_sigma = anchor_sigma
         self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
@@ -245,13 +249,15 @@ class Replanner:
         zero = gtsam.Values()
         zero.insert(p.keys[k], np.zeros(ctx.state_dim))
         zero.insert(p.keys[k + 1], np.zeros(ctx.state_dim))
+        measurement_at = new.size()
         new.add(gtsam.LinearContainerFactor(jf, zero))
-        if self.anchor_sigma:
+        n_anchors = 0
+        if self.anchor_sigma and self.optimizer != "proximal":  # proximal: in the interval models
             anchors, replaced = self._anchors(self.X, self.anchor_sigma)
             remove += replaced
+            n_anchors = len(anchors)
             for f in anchors:
                 new.add(f)
-        n_anchor = new.size()
         changed: set[int] = set()
         stale: list[FactorFamily] = []  # the families whose data change (their cached rows are forgotten)
         if add_obstacles:
@@ -279,21 +285,22 @@ class Replanner:
             # every interval that was free before this update, linearized at the plan now
             # (the last step's factors were linearized one step before it)
             changed_list = self._intervals_from(k_before)
-            swapped = self.builder.linearized_factors(self.X, changed_list, self._prior_rows)
+            swapped = self.builder.linearized_factors(self.X, changed_list,
+                                                      self._damping(self.anchor_sigma, smooth=True))
         else:
             changed_list = sorted(i for i in changed if i in self.interval_index)
             swapped = [self.builder.interval_factor(i) for i in changed_list]
         for i, f in zip(changed_list, swapped):
-            remove.append(self.interval_index[i])
+            if i in self.interval_index:
+                remove.append(self.interval_index[i])
             new.add(f)
         hold, self._hold_theta = self._hold_theta, None
         X_before = self.X.copy()
         try:
             res = self.isam.update(new, gtsam.Values(), remove, None, hold)
             idx = list(res.getNewFactorsIndices())
-            if self.anchor_sigma:
-                self._keep_anchors(idx[n_anchor - (K - k):n_anchor])
-            self.measurement_index = idx[n_anchor - (K - k) - 1 if self.anchor_sigma else n_anchor - 1]
+            self._keep_anchors(idx[measurement_at + 1:measurement_at + 1 + n_anchors])
+            self.measurement_index = idx[measurement_at]
             for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
                 self.interval_index[i] = fi
             traj, check, iterations = self._damped(t_now)
@@ -345,7 +352,7 @@ class Replanner:
         the local optima the short ones settle in), checked every WIDE_CHECK_EVERY steps
         from the WIDE_FIRST_CHECK-th on; the first iterate that verifies is the answer (the
         long steps do not settle either, so a later iterate may fail again)."""
-        self._reanchor(X_before, RESTART_SIGMA, smooth=False)
+        self._proximal_step(X_before, RESTART_SIGMA, smooth=False)
         iterations, done = 1, 0
         while True:
             n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.wide_steps - done)
@@ -397,7 +404,7 @@ class Replanner:
         X_prev, its = self._estimate(), 0
         for _ in range(n):
             if self.optimizer == "proximal":
-                self._reanchor(X_prev, sigma or self.anchor_sigma, smooth=smooth)
+                self._proximal_step(X_prev, sigma or self.anchor_sigma, smooth=smooth)
             else:
                 self.isam.update()
             its += 1
@@ -427,9 +434,9 @@ class Replanner:
         return traj, check, iterations
 
     def _restart(self, Xc: np.ndarray) -> tuple[np.ndarray, int]:
-        """One step with the anchors on the detour Xc (sigma RESTART_SIGMA) moves the
-        estimate there, a warm restart inside the same iSAM2; then damped steps from it."""
-        self._reanchor(Xc, RESTART_SIGMA)
+        """One step with the proximal terms on the detour Xc (sigma RESTART_SIGMA) moves
+        the estimate there, a warm restart inside the same iSAM2; then damped steps from it."""
+        self._proximal_step(Xc, RESTART_SIGMA)
         X, its = self._iterate(self.max_iterations)
         return X, its + 1
 
@@ -477,42 +484,60 @@ class Replanner:
         for j, fi in zip(range(self._k, self.problem.context.n_states), indices):
             self.anchor_index[j] = fi
 
-    def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = (),
-                  smooth: bool = True) -> None:
+    def _reanchor(self, X: np.ndarray, sigma: float, also_remove: list[int] = ()) -> None:
         """Move the anchors of the free states (x_k on) to X, removing the factors
-        `also_remove` in the same iSAM2 update (one damped GN step; proximal steps also swap
-        the free intervals' models at X, with `smooth` the prior-metric rows in them)."""
+        `also_remove` in the same iSAM2 update (the Dogleg and Gauss-Newton variants)."""
         anchors, replaced = self._anchors(X, sigma)
         g = gtsam.NonlinearFactorGraph()
         for f in anchors:
             g.add(f)
-        swapped: list[int] = []
-        if self.optimizer == "proximal":  # the free intervals' Gauss-Newton models at X
-            swapped = self._intervals_from(self._k)
-            for f in self.builder.linearized_factors(X, swapped, self._prior_rows if smooth else None):
-                g.add(f)
-            replaced += [self.interval_index[i] for i in swapped]
         res = self.isam.update(g, gtsam.Values(), replaced + list(also_remove))
-        idx = list(res.getNewFactorsIndices())
-        self._keep_anchors(idx[: len(anchors)])
-        for i, fi in zip(swapped, idx[len(anchors):]):
+        self._keep_anchors(list(res.getNewFactorsIndices()))
+
+    def _proximal_step(self, X: np.ndarray, sigma: float, smooth: bool = True) -> None:
+        """One damped Gauss-Newton step from X: the free intervals' models at X, each with
+        the proximal term of `sigma` (rad, rad/s) on its free states and, with `smooth`,
+        the prior-metric term (`_damping`), swapped in one iSAM2 update."""
+        swapped = self._intervals_from(self._k)
+        g = gtsam.NonlinearFactorGraph()
+        for f in self.builder.linearized_factors(X, swapped, self._damping(sigma, smooth)):
+            g.add(f)
+        replaced = [self.interval_index[i] for i in swapped if i in self.interval_index]
+        res = self.isam.update(g, gtsam.Values(), replaced)
+        for i, fi in zip(swapped, res.getNewFactorsIndices()):
             self.interval_index[i] = fi
 
+    def _damping(self, sigma: float, smooth: bool) -> np.ndarray:
+        """The proximal terms' information per interval (K-1, 2 * 2n, 2 * 2n), centred on
+        the point of the models they join: I / sigma^2 on each free state (x_k on; x_j in
+        interval j, the last state also in the last interval) and, with `smooth`, the
+        prior-metric term (`_prior_metric`). Made once per sigma, `smooth` and k."""
+        key = (sigma, smooth and self._prior_info is not None, self._k)
+        M = self._damping_info.get(key)
+        if M is None:
+            K, d = self.problem.context.n_states, self.problem.context.state_dim
+            M = self._prior_info.copy() if key[1] else np.zeros((K - 1, 2 * d, 2 * d))
+            diag = np.arange(d)
+            M[self._k:, diag, diag] += sigma**-2
+            M[K - 2, d + diag, d + diag] += sigma**-2
+            self._damping_info[key] = M
+        return M
+
     def _prior_metric(self, damping: float) -> np.ndarray | None:
-        """Rows [E | 0] (K-1, 2n, 2 * 2n + 1) of `damping` times the GP prior's cost on a step
-        (dx_i, dx_{i+1}): E = sqrt(damping * weight) W [Phi, -I] per interval, with a zero
-        residual (None without a GP prior or damping)."""
+        """The information (K-1, 2 * 2n, 2 * 2n) of `damping` times the GP prior's cost on a
+        step (dx_i, dx_{i+1}): E^T E with E = sqrt(damping * weight) W [Phi, -I] per interval
+        (None without a GP prior or damping)."""
         prior = self._family(GPPrior)
         if not damping or prior is None or not prior.weight:
             return None
         A, _ = prior.blocks()
-        E = np.sqrt(damping * prior.weight) * A
-        return np.concatenate([E, np.zeros((*E.shape[:2], 1))], axis=2)
+        return damping * prior.weight * np.einsum("imk,iml->ikl", A, A)
 
     def _intervals_from(self, k: int) -> list[int]:
-        """The intervals with an interval factor that touch a free state when the support
-        states before k are fixed (k - 1 on: interval k - 1 ends at the free x_k)."""
-        return sorted(i for i in self.interval_index if i >= max(k - 1, 0))
+        """The intervals that touch a free state when the support states before k are fixed
+        (k - 1 on: interval k - 1 ends at the free x_k); the proximal steps give each a
+        model, with or without nonlinear groups (it carries the proximal terms)."""
+        return list(range(max(k - 1, 0), self.problem.context.n_states - 1))
 
     def _estimate(self) -> np.ndarray:
         """iSAM2's estimate of the support states (K, 2n)."""

@@ -8,7 +8,8 @@ triangular factor of a QR of [J r] (batched over the intervals, once per pass,
 `IntervalLayout`). A unary group at state k lives in interval min(k, K-2). So a
 linearization costs one pass (compiled inner loops) plus K-1 Python callbacks that look
 their rows up, not one Python call per sphere and time step (see DESIGN.md, "Performance
-facts").
+facts"). The same pass also gives each interval's Gauss-Newton model in information form
+(`IntervalLayout.information`), which the replanner hands iSAM2 as linear factors.
 """
 
 from __future__ import annotations
@@ -66,10 +67,26 @@ class BatchEvaluator:
         """The compressed rows R (I - first, 2 * 2n + 1, 2 * 2n + 1) of the intervals from
         `first` on at states X (K, 2n): the Gauss-Newton model of their fused factors there
         (a cached pass that covers them is reused)."""
+        self._pass_at(X, first)
+        return self.interval_rows(True)[first:]
+
+    def information_at(self, X: np.ndarray, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The same Gauss-Newton models in information form, for the intervals from `first`
+        on: G = J^T J (I - first, 2 * 2n, 2 * 2n), g = -J^T r (I - first, 2 * 2n) and
+        f = r^T r (I - first,), J and r the whitened rows w.r.t. (x_i, x_{i+1}) at X
+        (`IntervalLayout.information`; a cached pass that covers them is reused)."""
+        self._pass_at(X, first)
+        entry = self._current
+        if "info" not in entry:
+            entry["info"] = self.layout.information(self.results)
+        return tuple(a[first:] for a in entry["info"])
+
+    def _pass_at(self, X: np.ndarray, first: int) -> None:
+        """Make the current pass one with Jacobians at X that covers the intervals from
+        `first` on (a cached one if it matches)."""
         if not self._reuse(lambda e: e["jacobian"] and e["first"] <= first and np.array_equal(e["X"], X),
                            first):
             self.evaluate(X, jacobian=True, first=first)
-        return self.interval_rows(True)[first:]
 
     def _reuse(self, matches, first: int = 0) -> bool:
         """Make the first cached pass for which `matches(entry)` holds the current one (the
@@ -98,8 +115,8 @@ class BatchEvaluator:
         stale = [any(f is g for g in families) for f in self.families]
         for entry in self._passes:
             entry["results"] = [None if s else r for s, r in zip(stale, entry["results"])]
-            entry.pop("R", None)
-            entry.pop("norms", None)
+            for key in ("R", "norms", "info"):
+                entry.pop(key, None)
         self._current = None
 
     def evaluate(self, X: np.ndarray, jacobian: bool, first: int = 0) -> None:
@@ -142,6 +159,33 @@ def scatter_rows(A, fill, bucket, slot, g_idx, m_idx, rows, r, scale, d):
         A[b, pos, width] = scale * r[g, m_idx[a]]
 
 
+@numba.njit(cache=True)
+def accumulate_information(H, bucket, slot, g_idx, m_idx, rows, r, scale, d):
+    """Add one family's rows to their intervals' augmented information H (I, 2d + 1, 2d + 1)
+    += [a; e] [a; e]^T: row a (group g = g_idx[a], residual m_idx[a]) with its Jacobian
+    rows[a] placed by slot[g, j] (0: x_i, 1: x_{i+1}) and residual e = r[g, m_idx[a]], both
+    times `scale` (sqrt of the weight), into interval bucket[g]."""
+    width = H.shape[2]
+    row = np.zeros(width)
+    n_slots = slot.shape[1]
+    for a in range(len(g_idx)):
+        grp = g_idx[a]
+        b = bucket[grp]
+        row[:] = 0.0
+        for j in range(n_slots):
+            c0 = slot[grp, j] * d
+            for c in range(d):
+                row[c0 + c] += scale * rows[a, j * d + c]
+        row[width - 1] = scale * r[grp, m_idx[a]]
+        for x in range(width):
+            rx = row[x]
+            if rx == 0.0:
+                continue
+            Hx = H[b, x]
+            for y in range(width):
+                Hx[y] += rx * row[y]
+
+
 class IntervalLayout:
     """Where each nonlinear family's groups go among the interval factors: group g of
     family f lives in interval `bucket[f][g]` (a unary group at state k in min(k, K-2)), its
@@ -161,6 +205,20 @@ class IntervalLayout:
                 raise ValueError(f"{fam.name}: a group spans more than two consecutive states")
             self.bucket.append(np.ascontiguousarray(first, np.int64))
             self.slot.append(np.ascontiguousarray(slot, np.int64))
+
+    def information(self, results: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The families' pass `results` (with Jacobians) as each interval's Gauss-Newton
+        model in information form, G = J^T J (I, 2 * 2n, 2 * 2n), g = -J^T r (I, 2 * 2n)
+        and f = r^T r (I,), from the rows directly (no QR): the system `compress`'s R gives
+        (R^T R = [J r]^T [J r]), for the linear factors iSAM2 eliminates by Cholesky anyway."""
+        d, n_int = self.d, self.n_intervals
+        H = np.zeros((n_int, 2 * d + 1, 2 * d + 1))  # [J r]^T [J r]
+        for (r, rows), b, slot, sc in zip(results, self.bucket, self.slot, self.scale):
+            if len(rows.g_idx):
+                g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
+                accumulate_information(H, b, slot, g_idx, m_idx, np.ascontiguousarray(rows.rows, float),
+                                       np.ascontiguousarray(r, float), sc, d)
+        return H[:, : 2 * d, : 2 * d], -H[:, : 2 * d, 2 * d], H[:, 2 * d, 2 * d]
 
     def compress(self, results: list, jacobian: bool) -> np.ndarray:
         """The families' pass `results` as per-interval R factors or residual norms."""
@@ -255,36 +313,32 @@ class GraphBuilder:
         return _fused_factor(self.evaluator, i) if i in self.buckets else None
 
     def linearized_factors(self, X: np.ndarray, intervals,
-                           extra: np.ndarray | None = None) -> list[gtsam.LinearContainerFactor]:
-        """The fused factors of `intervals` linearized at states X (K, 2n): each a
-        JacobianFactor of its compressed rows [J' r'] (the Gauss-Newton model at X, exactly
-        that of all its rows) held at X in a LinearContainerFactor, so iSAM2 relinearizes it
-        without calling back into Python. One evaluation pass at X for all of them (of the
-        intervals from the first of them on: the earlier ones' rows are not computed).
-        `extra` (K-1, m, 2 * 2n + 1): rows [E | e] appended to interval i's model, the
-        residual E (x_i - X_i, x_{i+1} - X_{i+1}) + e (e = 0: a proximal term centred at X)."""
+                           damping: np.ndarray | None = None) -> list[gtsam.LinearContainerFactor]:
+        """The fused factors' Gauss-Newton models at states X (K, 2n) for `intervals` (any
+        interval 0..K-2; one with no nonlinear group has a zero model): each a HessianFactor
+        on (x_i, x_{i+1}) of G = J^T J, g = -J^T r, f = r^T r (exactly the model of all its
+        rows, `BatchEvaluator.information_at`) held at X in a LinearContainerFactor, so iSAM2
+        relinearizes it without calling back into Python (it moves g by -G dx). One
+        evaluation pass at X for all of them, of the intervals from the first of them on.
+        `damping` (K-1, 2 * 2n, 2 * 2n): the information M_i of a quadratic term
+        0.5 dx^T M_i dx centred at X (dx = (x_i - X_i, x_{i+1} - X_{i+1})) added to interval
+        i's model (a proximal term)."""
         d = X.shape[1]
         idx = list(intervals)
         if not idx:
             return []
         first = min(idx)  # the pass covers these intervals only
-        R = self.evaluator.rows_at(X, first)
-        # a run of intervals (what the replanner swaps) is a slice of the rows, no copy
-        run = idx == list(range(first, first + len(idx)))
-        sel = slice(first, first + len(idx)) if run else idx
-        R = R[: len(idx)] if run else R[np.asarray(idx) - first]
-        if extra is not None:  # [J' r'; E e] (a QR back to 2 * 2n + 1 rows costs more than it saves)
-            R = np.concatenate([R, extra[sel]], axis=1)
+        G, g, f = self.evaluator.information_at(X, first)
         at = gtsam.Values()
-        states = range(first, first + len(idx) + 1) if run else sorted({j for i in idx for j in (i, i + 1)})
-        for j in states:
+        for j in sorted({j for i in idx for j in (i, i + 1)}):
             at.insert(self.keys[j], X[j])
-        noise = gtsam.noiseModel.Unit.Create(R.shape[1])
         out = []
-        for i, Ri in zip(idx, R):
-            jf = gtsam.JacobianFactor(self.keys[i], Ri[:, :d], self.keys[i + 1], Ri[:, d : 2 * d],
-                                      -Ri[:, 2 * d], noise)
-            out.append(gtsam.LinearContainerFactor(jf, at))
+        for i in idx:
+            Gi = G[i - first] if damping is None else G[i - first] + damping[i]
+            gi = g[i - first]
+            hf = gtsam.HessianFactor(self.keys[i], self.keys[i + 1], Gi[:d, :d], Gi[:d, d:], gi[:d],
+                                     Gi[d:, d:], gi[d:], float(f[i - first]))
+            out.append(gtsam.LinearContainerFactor(hf, at))
         return out
 
     def graph(self) -> gtsam.NonlinearFactorGraph:

@@ -202,11 +202,13 @@ def test_fused_factors_linearize_to_the_families_gauss_newton_system(
 
 def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_problem, states):
     # the replanner's steps hand iSAM2 these linear factors instead of the Python ones: at
-    # their point they linearize exactly like the fused factors, and elsewhere they keep the
-    # model of that point (b moves by -A dx), one pass for all intervals
+    # their point they hold exactly the fused factors' Gauss-Newton system (in information
+    # form), and elsewhere they keep the model of that point (g moves by -G dx), one pass
+    # for all intervals
     from factors.graph import GraphBuilder
 
     p, X = small_problem, states
+    d = X.shape[1]
     builder = GraphBuilder(p.families, p.keys, X)
     intervals = sorted(builder.buckets)
     passes = builder.evaluator.passes
@@ -219,29 +221,44 @@ def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_prob
     for k, x, dx in zip(p.keys, X, dX):
         values.insert(k, x)
         moved.insert(k, x + dx)
+
+    def system(factor):  # the augmented information [G g; g^T f] of [J r]
+        return factor.augmentedInformation()
+
     for i, model in zip(intervals, models):
-        A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
-        A, b = model.linearize(values).jacobian()
-        assert np.array_equal(A, A_ref) and np.array_equal(b, b_ref)
-        A2, b2 = model.linearize(moved).jacobian()
+        ref = builder.interval_factor(i).linearize(values)
+        H_ref = system(ref)
+        H = system(model.linearize(values))
+        scale = np.abs(H_ref).max()
+        assert np.allclose(H, H_ref, atol=1e-12 * scale, rtol=1e-10)
+        # its error at the point is the fused factor's: 0.5 ||r||^2 = 0.5 f
+        assert 0.5 * H[-1, -1] == pytest.approx(builder.interval_factor(i).error(values), rel=1e-10)
         step = np.concatenate([dX[i], dX[i + 1]])
-        assert np.array_equal(A2, A_ref)
-        assert np.allclose(b2, b_ref - A_ref @ step, atol=1e-12 * np.abs(b_ref).max())
-    # extra rows [E | e] go under each interval's rows, with b = -e (e = 0: a proximal term
-    # centred at X)
-    extra = np.random.default_rng(4).standard_normal((len(p.keys) - 1, 3, 2 * X.shape[1] + 1))
-    for i, model in zip(intervals, builder.linearized_factors(X, intervals, extra)):
-        A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
-        A, b = model.linearize(values).jacobian()
-        assert np.array_equal(A, np.vstack([A_ref, extra[i][:, :-1]]))
-        assert np.array_equal(b, np.r_[b_ref, -extra[i][:, -1]])
-    # intervals that are not a run of consecutive ones get their own rows and states too
+        H2 = system(model.linearize(moved))
+        G, g = H_ref[:-1, :-1], H_ref[:-1, -1]
+        assert np.allclose(H2[:-1, :-1], G, atol=1e-12 * scale, rtol=1e-10)
+        assert np.allclose(H2[:-1, -1], g - G @ step, atol=1e-10 * scale)
+    # damping M_i adds 0.5 dx^T M_i dx centred at X (a proximal term): G grows by M_i, g and
+    # f stay
+    M = np.random.default_rng(4).standard_normal((len(p.keys) - 1, 3, 2 * d))
+    M = np.einsum("imk,iml->ikl", M, M)
+    for i, model in zip(intervals, builder.linearized_factors(X, intervals, M)):
+        H_ref = system(builder.interval_factor(i).linearize(values))
+        H = system(model.linearize(values))
+        scale = np.abs(H_ref).max()
+        assert np.allclose(H[:-1, :-1], H_ref[:-1, :-1] + M[i], atol=1e-12 * scale, rtol=1e-10)
+        assert np.allclose(H[:, -1], H_ref[:, -1], atol=1e-12 * scale, rtol=1e-10)
+    # intervals that are not a run of consecutive ones get their own models too, and an
+    # interval without nonlinear groups a zero model (which carries the damping alone)
     some = intervals[::2]
-    for i, model in zip(some, builder.linearized_factors(X, some, extra)):
-        A_ref, b_ref = builder.interval_factor(i).linearize(values).jacobian()
-        A, b = model.linearize(values).jacobian()
-        assert np.array_equal(A, np.vstack([A_ref, extra[i][:, :-1]]))
-        assert np.array_equal(b, np.r_[b_ref, -extra[i][:, -1]])
+    for i, model in zip(some, builder.linearized_factors(X, some)):
+        H, H_ref = (system(f.linearize(values)) for f in (model, builder.interval_factor(i)))
+        assert np.allclose(H, H_ref, atol=1e-12 * np.abs(H_ref).max(), rtol=1e-10)
+    reach_only = GraphBuilder([p.family("reach")], p.keys, X)  # a unary group in the last interval
+    assert reach_only.buckets == {len(p.keys) - 2}
+    (model,) = reach_only.linearized_factors(X, [0], M)
+    H = system(model.linearize(values))
+    assert np.array_equal(H[:-1, :-1], M[0]) and not H[:, -1].any()
 
 
 def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):

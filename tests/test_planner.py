@@ -7,6 +7,7 @@ import pytest
 
 from factorgraph_planner.ik import solve_position_ik
 from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.replan import Replanner
 from factorgraph_planner.scene import Scene
 
 from .conftest import SCENES
@@ -100,7 +101,8 @@ def test_gauss_newton_is_selectable(seed_problem, seed_plan):
 
 def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     """`warm_up_kernels` (called when a problem is made) compiles each numba kernel for the
-    argument types the families pass, so a timed solve compiles nothing more."""
+    argument types the families pass, so a timed solve or replanner update compiles nothing
+    more."""
     from factorgraph_planner import kinematics_kernels as kk
     from factorgraph_planner import sdf_kernels
     from factorgraph_planner.kernel_warm_up import warm_up_kernels
@@ -109,9 +111,10 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     warm_up_kernels()
     kernels = [kk.joint_frames, kk.points, kk.points_at, kk.point_jacobians_at, sdf_kernels.union_sdf,
                sdf_kernels.tree_hinges, sphere_pairs._sweep, interval.aggregate_terms, graph.scatter_rows,
-               context.interpolate_points, gp._interpolation_blocks, gp._interpolation_operator,
-               limits.box_hinge_terms]
+               graph.accumulate_information, context.interpolate_points, gp._interpolation_blocks,
+               gp._interpolation_operator, limits.box_hinge_terms]
     before = [list(k.signatures) for k in kernels]
     assert all(before)
-    TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4).solve()
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4)
+    Replanner(problem, initial=problem.solve()).update(1.0)
     assert [list(k.signatures) for k in kernels] == before

@@ -74,24 +74,29 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
 
 
 def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world, seed_problem, seed_plan):
-    # every damped step replaces one anchor per free state and the free intervals' linear
-    # models; the removed factors' slots are reused, so a long run's graph holds its initial
-    # factors, one anchor and at most one pin per state, the measurement and one step's
-    # replacements, however many steps were made (without the reuse: 273 slots here)
+    # every damped step replaces the free intervals' linear models (the proximal terms are in
+    # them); the removed factors' slots are reused, so a long run's graph holds its initial
+    # factors, at most one pin per state, the measurement and one step's replacements (iSAM2
+    # adds a step's factors before it removes the ones they replace: at most K - 1 interval
+    # models and the measurement), however many steps were made
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
                                            spheres=seed_problem.spheres)
     replanner = Replanner(problem, initial=seed_plan)
-    initial = replanner.isam.getFactorsUnsafe().size()
+    factors = replanner.isam.getFactorsUnsafe
+    initial = factors().size()
     K = problem.context.n_states
     steps, sizes = 0, []
     for t_now in (0.5, 1.0, 1.5, 2.0, 2.5):
         update = replanner.update(t_now)
         assert update.success, update.check.reasons
         steps += update.iterations
-        sizes.append(replanner.isam.getFactorsUnsafe().size())
+        size = factors().size()
+        live = sum(factors().at(i) is not None for i in range(size))
+        assert live <= initial + K + 1  # pins and the measurement on top of the initial factors
+        assert size - live <= K  # the free slots: one step's interval models and a measurement
+        sizes.append(size)
     assert steps >= 5
-    assert max(sizes) <= initial + 3 * K
-    assert sizes[-1] <= sizes[0]  # no growth after the first update
+    assert max(sizes) <= initial + 2 * K
 
 
 def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene, robot, world, seed_problem,
