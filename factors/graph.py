@@ -329,15 +329,15 @@ class GraphBuilder:
             return []
         first = min(idx)  # the pass covers these intervals only
         G, g, f = self.evaluator.information_at(X, first)
+        rel = np.asarray(idx) - first
+        G = G[rel] if damping is None else G[rel] + damping[idx]  # one sum for all of them
         at = gtsam.Values()
         for j in sorted({j for i in idx for j in (i, i + 1)}):
             at.insert(self.keys[j], X[j])
         out = []
-        for i in idx:
-            Gi = G[i - first] if damping is None else G[i - first] + damping[i]
-            gi = g[i - first]
+        for i, Gi, gi, fi in zip(idx, G, g[rel], f[rel].tolist()):
             hf = gtsam.HessianFactor(self.keys[i], self.keys[i + 1], Gi[:d, :d], Gi[:d, d:], gi[:d],
-                                     Gi[d:, d:], gi[d:], float(f[i - first]))
+                                     Gi[d:, d:], gi[d:], fi)
             out.append(gtsam.LinearContainerFactor(hf, at))
         return out
 
