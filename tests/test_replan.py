@@ -38,6 +38,23 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     assert replanner.scene.target.position == tuple(new_target)
 
 
+def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(seed_scene):
+    # with the reach as the only nonlinear family its group sits in the last interval: the
+    # proximal steps still give every free interval a model (a zero one with the damping),
+    # so every free state is damped, and the update reaches the moved target
+    off = {"obstacle": 0.0, "self_collision": 0.0, "joint_limits": 0.0, "velocity_limits": 0.0}
+    problem = TrajectoryProblem.from_scene(seed_scene, weights=off)
+    replanner = Replanner(problem, initial=problem.solve(), detours=0, dogleg_fallback=False, wide_steps=0)
+    K = problem.context.n_states
+    assert replanner.builder.buckets == {K - 2}
+    target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.03, 0.0])
+    update = replanner.update(1.5, target=target)
+    k = replanner._k
+    assert sorted(replanner.interval_index) == list(range(K - 1))  # the first update swaps in all of them
+    assert np.linalg.norm(problem.robot.frame_position(update.trajectory.q[-1]) - target) <= 1e-3
+    assert np.allclose(update.support_states[:k], replanner.initial.support_states[:k], atol=1e-6)
+
+
 def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(seed_scene, robot, world, seed_problem,
                                                                    seed_plan):
     from factorgraph_planner.scenarios import drop_scenarios
