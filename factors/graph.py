@@ -177,7 +177,7 @@ def accumulate_information(H, bucket, slot, g_idx, m_idx, rows, r, scale, d):
             for c in range(d):
                 row[c0 + c] += scale * rows[a, j * d + c]
         row[width - 1] = scale * r[grp, m_idx[a]]
-        for x in range(width):
+        for x in range(width):  # in this form (`continue`, rx held) LLVM vectorizes the inner loop: 2x
             rx = row[x]
             if rx == 0.0:
                 continue
