@@ -206,6 +206,16 @@ class IntervalLayout:
             self.bucket.append(np.ascontiguousarray(first, np.int64))
             self.slot.append(np.ascontiguousarray(slot, np.int64))
 
+    def _kernel_rows(self, results: list):
+        """For each family of the pass `results` with Jacobian rows, the row kernels'
+        arguments (`scatter_rows`, `accumulate_information`): its bucket and slot, the rows'
+        group and residual indices, the rows, the residuals and the scale, contiguous."""
+        for (r, rows), b, slot, sc in zip(results, self.bucket, self.slot, self.scale):
+            if len(rows.g_idx):
+                g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
+                J, res = np.ascontiguousarray(rows.rows, float), np.ascontiguousarray(r, float)
+                yield b, slot, g_idx, m_idx, J, res, sc
+
     def information(self, results: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The families' pass `results` (with Jacobians) as each interval's Gauss-Newton
         model in information form, G = J^T J (I, 2 * 2n, 2 * 2n), g = -J^T r (I, 2 * 2n)
@@ -213,11 +223,8 @@ class IntervalLayout:
         (R^T R = [J r]^T [J r]), for the linear factors iSAM2 eliminates by Cholesky anyway."""
         d, n_int = self.d, self.n_intervals
         H = np.zeros((n_int, 2 * d + 1, 2 * d + 1))  # [J r]^T [J r]
-        for (r, rows), b, slot, sc in zip(results, self.bucket, self.slot, self.scale):
-            if len(rows.g_idx):
-                g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
-                accumulate_information(H, b, slot, g_idx, m_idx, np.ascontiguousarray(rows.rows, float),
-                                       np.ascontiguousarray(r, float), sc, d)
+        for part in self._kernel_rows(results):
+            accumulate_information(H, *part, d)
         return H[:, : 2 * d, : 2 * d], -H[:, : 2 * d, 2 * d], H[:, 2 * d, 2 * d]
 
     def compress(self, results: list, jacobian: bool) -> np.ndarray:
@@ -229,17 +236,14 @@ class IntervalLayout:
             for (r, _), b, s in zip(results, self.bucket, self.scale):
                 sq += np.bincount(b, weights=s**2 * (r**2).sum(axis=1), minlength=n_int)
             return np.sqrt(sq)
-        parts = [(r, rows, b, slot, sc) for (r, rows), b, slot, sc
-                 in zip(results, self.bucket, self.slot, self.scale) if len(rows.g_idx)]
+        parts = list(self._kernel_rows(results))
         count = np.zeros(n_int, np.int64)
-        for _, rows, b, _, _ in parts:
-            count += np.bincount(b[rows.g_idx], minlength=n_int)
+        for b, _, g_idx, *_ in parts:
+            count += np.bincount(b[g_idx], minlength=n_int)
         A = np.zeros((n_int, max(int(count.max(initial=0)), width + 1), width + 1))  # zero rows pad
         fill = np.zeros(n_int, np.int64)
-        for r, rows, b, slot, sc in parts:
-            g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
-            scatter_rows(A, fill, b, slot, g_idx, m_idx, np.ascontiguousarray(rows.rows, float),
-                         np.ascontiguousarray(r, float), sc, d)
+        for part in parts:
+            scatter_rows(A, fill, *part, d)
         # R^T R = A^T A (the same Gauss-Newton system and error): the rows themselves where
         # they fit in width + 1, the triangular factor of their QR where there are more
         R = A[:, : width + 1]
