@@ -12,6 +12,7 @@ import pinocchio as pin
 
 from factorgraph_planner import kinematics_kernels as kk
 from factorgraph_planner.robot import Robot
+from factors.arrays import same_array
 
 
 class BatchedKinematics:
@@ -57,7 +58,7 @@ class BatchedKinematics:
 
         The last result is cached: the families of one evaluation pass share it."""
         Q = np.atleast_2d(np.asarray(Q, float))
-        if self._last is not None and self._last[0].shape == Q.shape and np.array_equal(self._last[0], Q):
+        if self._last is not None and same_array(self._last[0], Q):
             return self._last[1], self._last[2]
         R, p = self._joint_frames(Q)
         self._last = (Q.copy(), R, p)

@@ -91,7 +91,8 @@ class Replanner:
         verifies; 0: the isotropic damping only); "dogleg": iSAM2's Dogleg, with the
         isotropic prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton
         with that fixed prior (0: none). `max_iterations`: iSAM2 steps per update (and per
-        detour).
+        detour). `relinearize_threshold` (rad, rad/s): iSAM2's, for the dogleg and gn
+        variants (the proximal steps hand it quadratic models, which it never relinearizes).
         `detours`: how many via-point detours an update may try when a new obstacle blocks
         the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
         and gn variants pull toward them (proximal steps restart on them instead).
@@ -146,6 +147,12 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
+        # the proximal steps' graph holds quadratic models only once the first update has
+        # swapped the Python interval factors out (the linear families' natives, the interval
+        # models, the measurement, the pins): they are exact at any point, so iSAM2 need not
+        # relinearize them (the linearization point stays the plan, the estimate is the plan
+        # plus iSAM2's delta)
+        params.enableRelinearization = optimizer != "proximal"
         # each damped step replaces the free intervals' models (and the other optimizers'
         # anchors): reuse the removed factors' slots, so a long reactive run keeps a graph
         # of constant size
@@ -182,10 +189,13 @@ class Replanner:
         self._k = 0
         # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
         # the seed plan, whose hinges make that model poor): the first update keeps every
-        # linearization point on the plan instead of relinearizing there (these keys, once)
-        self._hold_theta: gtsam.KeyList | None = gtsam.KeyList()
-        for key in problem.keys:
-            self._hold_theta.push_back(key)
+        # linearization point on the plan instead of relinearizing there (these keys, once;
+        # the proximal steps never relinearize)
+        self._hold_theta: gtsam.KeyList | None = None
+        if params.enableRelinearization:
+            self._hold_theta = gtsam.KeyList()
+            for key in problem.keys:
+                self._hold_theta.push_back(key)
 
     # --- helpers -------------------------------------------------------------------------
     @property

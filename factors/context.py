@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from factors.arrays import same_array
 from factors.gp import interpolation_blocks
 
 
@@ -77,7 +78,7 @@ class TrajectoryContext:
     def interval_states(self, X: np.ndarray, m: int | None = None) -> np.ndarray:
         """States (P, 2n) at all checked points, from support states X (K, 2n)."""
         last = self._cache.get("states")  # the families of one pass ask for the same X
-        if last is not None and last[0] == m and last[1].shape == X.shape and np.array_equal(last[1], X):
+        if last is not None and last[0] == m and same_array(last[1], X):
             return last[2]
         idx, lam, psi = self.interval_blocks(m)
         S = interpolate_points(idx, lam, psi, np.ascontiguousarray(X, float))

@@ -18,6 +18,7 @@ import gtsam
 import numba
 import numpy as np
 
+from factors.arrays import same_array
 from factors.family import FactorFamily, RowJacobian
 
 
@@ -60,7 +61,7 @@ class BatchEvaluator:
         asked), reusing a cached pass when one matches."""
         sel = list(idx)
         if not self._reuse(lambda e: (e["jacobian"] or not jacobian) and not e["first"]
-                           and np.array_equal(e["X"][sel], own)):
+                           and same_array(e["X"][sel], own)):
             self.evaluate(self.states(values), jacobian)
 
     def rows_at(self, X: np.ndarray, first: int = 0) -> np.ndarray:
@@ -84,7 +85,7 @@ class BatchEvaluator:
     def _pass_at(self, X: np.ndarray, first: int) -> None:
         """Make the current pass one with Jacobians at X that covers the intervals from
         `first` on (a cached one if it matches)."""
-        if not self._reuse(lambda e: e["jacobian"] and e["first"] <= first and np.array_equal(e["X"], X),
+        if not self._reuse(lambda e: e["jacobian"] and e["first"] <= first and same_array(e["X"], X),
                            first):
             self.evaluate(X, jacobian=True, first=first)
 
@@ -331,19 +332,25 @@ class GraphBuilder:
         idx = list(intervals)
         if not idx:
             return []
-        first = min(idx)  # the pass covers these intervals only
+        first, last = min(idx), max(idx)  # the pass covers these intervals only
         G, g, f = self.evaluator.information_at(X, first)
-        rel = np.asarray(idx) - first
-        G = G[rel] if damping is None else G[rel] + damping[idx]  # one sum for all of them
+        run = idx == list(range(first, last + 1))  # a run of intervals: slices, no gathers
+        rel = slice(0, last + 1 - first) if run else np.asarray(idx) - first
+        own = slice(first, last + 1) if run else idx
+        # the blocks each factor takes, each a contiguous array for all of them (the
+        # bindings copy a strided view per block more slowly), the damping added in them
+        blocks = []
+        for a, b in ((0, 0), (0, d), (d, d)):
+            block = G[rel, a : a + d, b : b + d]
+            blocks.append(np.ascontiguousarray(block) if damping is None
+                          else block + damping[own, a : a + d, b : b + d])
+        g1, g2 = (np.ascontiguousarray(g[rel, a : a + d]) for a in (0, d))
         at = gtsam.Values()
         for j in sorted({j for i in idx for j in (i, i + 1)}):
             at.insert(self.keys[j], X[j])
-        out = []
-        for i, Gi, gi, fi in zip(idx, G, g[rel], f[rel].tolist()):
-            hf = gtsam.HessianFactor(self.keys[i], self.keys[i + 1], Gi[:d, :d], Gi[:d, d:], gi[:d],
-                                     Gi[d:, d:], gi[d:], fi)
-            out.append(gtsam.LinearContainerFactor(hf, at))
-        return out
+        k = self.keys
+        return [gtsam.LinearContainerFactor(gtsam.HessianFactor(k[i], k[i + 1], A, B, h1, C, h2, fi), at)
+                for i, A, B, C, h1, h2, fi in zip(idx, *blocks, g1, g2, f[rel].tolist())]
 
     def graph(self) -> gtsam.NonlinearFactorGraph:
         """Every factor in one graph."""

@@ -78,9 +78,8 @@ class SelfCollision(IntervalFamily):
         dh = np.zeros((len(p_idx), 2 * n))
         if len(p_idx):
             a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
-            _, Jab = self.kin.point_jacobians(
-                Q, self.sphere_joints, self.sphere_centres, (np.tile(p_idx, 2), np.concatenate([a, b]))
-            )
+            both = (np.concatenate([p_idx, p_idx]), np.concatenate([a, b]))
+            _, Jab = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, both)
             Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx) :]
             dh[:, :n] = -np.einsum("ai,aij->aj", u, Ja - Jb)
         return p_idx, k_idx, hv, dh, E
