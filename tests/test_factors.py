@@ -216,6 +216,10 @@ def test_linearized_factors_are_the_fused_factors_gauss_newton_models(small_prob
     assert builder.evaluator.passes == passes + 1
     builder.linearized_factors(X, intervals[:2])  # the same point: the cached pass
     assert builder.evaluator.passes == passes + 1
+    X_ulp = X.copy()  # one state one ulp away is another point: a new pass
+    X_ulp[len(X) // 2, 0] = np.nextafter(X_ulp[len(X) // 2, 0], np.inf)
+    builder.linearized_factors(X_ulp, intervals[:2])
+    assert builder.evaluator.passes == passes + 2
     values, moved = gtsam.Values(), gtsam.Values()
     dX = 1e-3 * np.random.default_rng(3).standard_normal(X.shape)
     for k, x, dx in zip(p.keys, X, dX):
