@@ -32,7 +32,7 @@ class BatchEvaluator:
     a factor asks. When some families' data change (a new obstacle, a moved target),
     `invalidate(those)` forgets only their results: a cached pass at the same states then
     evaluates only those families again. A pass may cover only the intervals from `first`
-    on (`rows_at`: the intervals an update leaves free); the fused factors' own reads
+    on (`information_at`: the intervals an update leaves free); the fused factors' own reads
     (`ensure`) need a pass over all of them.
     """
 
@@ -64,18 +64,12 @@ class BatchEvaluator:
                            and same_array(e["X"][sel], own)):
             self.evaluate(self.states(values), jacobian)
 
-    def rows_at(self, X: np.ndarray, first: int = 0) -> np.ndarray:
-        """The compressed rows R (I - first, 2 * 2n + 1, 2 * 2n + 1) of the intervals from
-        `first` on at states X (K, 2n): the Gauss-Newton model of their fused factors there
-        (a cached pass that covers them is reused)."""
-        self._pass_at(X, first)
-        return self.interval_rows(True)[first:]
-
     def information_at(self, X: np.ndarray, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The same Gauss-Newton models in information form, for the intervals from `first`
-        on: G = J^T J (I - first, 2 * 2n, 2 * 2n), g = -J^T r (I - first, 2 * 2n) and
-        f = r^T r (I - first,), J and r the whitened rows w.r.t. (x_i, x_{i+1}) at X
-        (`IntervalLayout.information`; a cached pass that covers them is reused)."""
+        """The Gauss-Newton models of the fused factors of the intervals from `first` on at
+        states X (K, 2n), in information form: G = J^T J (I - first, 2 * 2n, 2 * 2n),
+        g = -J^T r (I - first, 2 * 2n) and f = r^T r (I - first,), J and r the whitened rows
+        w.r.t. (x_i, x_{i+1}) (`IntervalLayout.information`; a cached pass that covers them
+        is reused)."""
         self._pass_at(X, first)
         entry = self._current
         if "info" not in entry:
@@ -122,7 +116,8 @@ class BatchEvaluator:
 
     def evaluate(self, X: np.ndarray, jacobian: bool, first: int = 0) -> None:
         """One vectorized pass of every family at X (of the intervals from `first` on:
-        the rows of the earlier ones are left out, and only `rows_at` reads such a pass)."""
+        the rows of the earlier ones are left out, and only `information_at` reads such a
+        pass)."""
         self.results = [f.evaluate_rows(X, jacobian, first) for f in self.families]
         self._current = {"X": X.copy(), "jacobian": jacobian, "first": first, "results": self.results}
         self._passes.insert(0, self._current)
@@ -346,7 +341,7 @@ class GraphBuilder:
                           else block + damping[own, a : a + d, b : b + d])
         g1, g2 = (np.ascontiguousarray(g[rel, a : a + d]) for a in (0, d))
         at = gtsam.Values()
-        for j in sorted({j for i in idx for j in (i, i + 1)}):
+        for j in range(first, last + 2) if run else sorted({j for i in idx for j in (i, i + 1)}):
             at.insert(self.keys[j], X[j])
         k = self.keys
         return [gtsam.LinearContainerFactor(gtsam.HessianFactor(k[i], k[i + 1], A, B, h1, C, h2, fi), at)

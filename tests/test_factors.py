@@ -339,18 +339,18 @@ def test_invalidated_families_alone_are_evaluated_again(small_problem, states):
     p, X = small_problem, states
     builder = GraphBuilder(p.families, p.keys, X)
     ev = builder.evaluator
-    R_before = ev.rows_at(X).copy()
+    G_before = ev.information_at(X)[0].copy()
     passes = ev.passes
     fam = p.family("obstacle")
     eps = fam.epsilon
     try:
         fam.epsilon = eps + 0.05  # the data change: a wider margin, more active spheres
         ev.invalidate([fam])
-        R = ev.rows_at(X)
+        model = ev.information_at(X)
         assert ev.passes == passes  # no full pass
-        R_fresh = GraphBuilder(p.families, p.keys, X).evaluator.rows_at(X)
-        assert np.array_equal(R, R_fresh)
-        assert not np.allclose(R, R_before)  # the stale rows would have been wrong
+        fresh = GraphBuilder(p.families, p.keys, X).evaluator.information_at(X)
+        assert all(np.array_equal(a, b) for a, b in zip(model, fresh))
+        assert not np.allclose(model[0], G_before)  # the stale rows would have been wrong
     finally:
         fam.epsilon = eps
 
@@ -362,19 +362,22 @@ def test_a_pass_from_a_later_interval_is_read_only_for_those_intervals(small_pro
     from factors.graph import GraphBuilder
 
     p, X = small_problem, states
-    full = GraphBuilder(p.families, p.keys, X).evaluator.rows_at(X)
+    full_builder = GraphBuilder(p.families, p.keys, X)
+    full = full_builder.evaluator.information_at(X)
     builder = GraphBuilder(p.families, p.keys, X)
     ev = builder.evaluator
     first = 1
-    R = ev.rows_at(X, first)
-    assert len(R) == len(full) - first and np.array_equal(R, full[first:])
+    model = ev.information_at(X, first)
+    for a, a_full in zip(model, full):
+        assert len(a) == len(a_full) - first and np.array_equal(a, a_full[first:])
     values = gtsam.Values()
     for k, x in zip(p.keys, X):
         values.insert(k, x)
     passes = ev.passes
     A, b = builder.interval_factor(0).linearize(values).jacobian()
     assert ev.passes == passes + 1
-    assert np.array_equal(b, -full[0][:, -1])
+    A_full, b_full = full_builder.interval_factor(0).linearize(values).jacobian()
+    assert np.array_equal(A, A_full) and np.array_equal(b, b_full)
 
 
 def test_sphere_pair_prefilter_keeps_every_penetrating_pair(small_problem, rng):
