@@ -3,17 +3,18 @@
 The plan's graph lives in a `gtsam.ISAM2`. An update takes the current time and the
 measured state (the support states before its interval become fixed, the measured state is
 held at that time), new obstacles or a moved target; it swaps the affected interval
-factors, adds the fixing factors and lets iSAM2 relinearize and re-eliminate only what they
-touch, in damped Gauss-Newton steps (proximal terms centred on each new estimate, the
-damping partly in the GP prior's metric, checked after each step from the 3rd on). In
-those steps the replanner hands iSAM2 the free intervals' Gauss-Newton models at the
-current estimate in information form, the proximal terms added to them (one evaluation
-pass of the free intervals only, `GraphBuilder.linearized_factors`), so iSAM2 calls no
-Python and re-eliminates the part of its Bayes tree from the first free state on. A new
-obstacle or target invalidates only the families it changes: the first update's pass at
-the plan (cached when the replanner was built) evaluates only those again. Each update
-returns the dense trajectory from the current time on, verified on the exact
-geometry like a full plan.
+factors, adds the fixing factors and lets iSAM2 re-eliminate only what they touch (the
+Dogleg and Gauss-Newton variants also relinearize there), in damped Gauss-Newton steps
+(proximal terms centred on each new estimate, the damping partly in the GP prior's metric,
+checked after each step from the 3rd on). In those steps the replanner hands iSAM2 the
+free intervals' Gauss-Newton models at the current estimate in information form, the
+proximal terms added to them (one evaluation pass of the free intervals only,
+`GraphBuilder.linearized_factors`): quadratic models, so iSAM2 never relinearizes them,
+calls no Python and re-eliminates the part of its Bayes tree from the first free state on.
+A new obstacle or target invalidates only the families it changes: the first update's pass
+at the plan (cached when the replanner was built) evaluates only those again. Each update
+returns the dense trajectory from the current time on, verified on the exact geometry like
+a full plan.
 """
 
 from __future__ import annotations

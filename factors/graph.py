@@ -318,7 +318,7 @@ class GraphBuilder:
         interval 0..K-2; one with no nonlinear group has a zero model): each a HessianFactor
         on (x_i, x_{i+1}) of G = J^T J, g = -J^T r, f = r^T r (exactly the model of all its
         rows, `BatchEvaluator.information_at`) held at X in a LinearContainerFactor, so iSAM2
-        relinearizes it without calling back into Python (it moves g by -G dx). One
+        linearizes it anywhere without calling back into Python (it moves g by -G dx). One
         evaluation pass at X for all of them, of the intervals from the first of them on.
         `damping` (K-1, 2 * 2n, 2 * 2n): the information M_i of a quadratic term
         0.5 dx^T M_i dx centred at X (dx = (x_i - X_i, x_{i+1} - X_{i+1})) added to interval
