@@ -108,7 +108,7 @@ class BatchedKinematics:
         joint_ids, local_points = _ids(joint_ids), _pts(local_points)
         if pairs is None:
             B, S = R.shape[0], len(joint_ids)
-            b_idx, s_idx = np.repeat(np.arange(B), S), np.tile(np.arange(S), B)
+            b_idx, s_idx = np.divmod(np.arange(B * S), S)  # every (b, s), b major
         else:
             b_idx, s_idx = _ids(pairs[0]), _ids(pairs[1])
         cp = kk.points_at(R, p, joint_ids, local_points, b_idx, s_idx)
@@ -117,6 +117,29 @@ class BatchedKinematics:
         if pairs is None:
             return cp.reshape(B, S, 3), J.reshape(B, S, 3, self.n_joints)
         return cp, J
+
+    def directional_jacobians(
+        self,
+        Q: np.ndarray,
+        joint_ids: np.ndarray,
+        local_points: np.ndarray,
+        pairs: tuple[np.ndarray, np.ndarray],
+        directions: np.ndarray,
+        minus: np.ndarray | None = None,
+        width: int | None = None,
+        scale: float = 1.0,
+    ) -> np.ndarray:
+        """scale * u_m^T d c / d q (P, width) for the (b, s) `pairs` and root-frame directions u
+        (P, 3); with `minus` (P,), of the difference c_s - c_t of point s and point t =
+        minus[m] at the same configuration. `width` (default n) >= n: the columns past the
+        joints' are zero. The same rows as contracting `point_jacobians` with u, in one
+        compiled loop without the (P, 3, n) Jacobians."""
+        R, p = self.joint_frames(Q)
+        t_idx = np.zeros(0, np.int64) if minus is None else _ids(minus)
+        return kk.directional_jacobians_at(R, p, self.axes, self.ancestors, self.planned, self.col_of_joint,
+                                           self.n_joints if width is None else int(width), float(scale),
+                                           _ids(joint_ids), _pts(local_points), _ids(pairs[0]),
+                                           _ids(pairs[1]), t_idx, np.ascontiguousarray(directions, float))
 
     def frame_point(self, frame: str, offset: np.ndarray | None = None) -> tuple[int, np.ndarray]:
         """(joint id, point in that joint's frame) of `frame`'s origin (plus an offset in it)."""

@@ -99,3 +99,43 @@ def point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n_cols, joi
             J[m, 1, col] = a2 * d0 - a0 * d2
             J[m, 2, col] = a0 * d1 - a1 * d0
     return J
+
+
+@numba.njit(cache=True)
+def directional_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, width, scale, joint_ids, local,
+                             b_idx, s_idx, t_idx, u):
+    """scale * u_m^T d (c_s - c_t) / d q (M, width; the columns past the planned joints'
+    are zero) at configuration b_idx[m], for point s = s_idx[m] and, when t_idx is not
+    empty, minus point t = t_idx[m] (root frame, u (M, 3)): the column of joint k gets
+    u . (a_k x (c - root_p_k)), a_k = root_R_k axis_k, for each point below joint k. The
+    contraction of `point_jacobians_at` with u, without the (M, 3, n) Jacobians."""
+    M = len(b_idx)
+    out = np.zeros((M, width))
+    two = len(t_idx) > 0
+    for m in range(M):
+        b, s = b_idx[m], s_idx[m]
+        js = joint_ids[s]
+        c0, c1, c2 = place_point(R, p, b, js, local, s)
+        jt, e0, e1, e2 = -1, 0.0, 0.0, 0.0
+        if two:
+            jt = joint_ids[t_idx[m]]
+            e0, e1, e2 = place_point(R, p, b, jt, local, t_idx[m])
+        u0, u1, u2 = u[m, 0], u[m, 1], u[m, 2]
+        for k in planned:
+            on_s = ancestors[js, k]
+            on_t = two and ancestors[jt, k]
+            if not (on_s or on_t):
+                continue
+            a0 = R[b, k, 0, 0] * axes[k, 0] + R[b, k, 0, 1] * axes[k, 1] + R[b, k, 0, 2] * axes[k, 2]
+            a1 = R[b, k, 1, 0] * axes[k, 0] + R[b, k, 1, 1] * axes[k, 1] + R[b, k, 1, 2] * axes[k, 2]
+            a2 = R[b, k, 2, 0] * axes[k, 0] + R[b, k, 2, 1] * axes[k, 1] + R[b, k, 2, 2] * axes[k, 2]
+            # the lever arm: c_s - c_t below both, else the one point's offset from the joint
+            d0 = d1 = d2 = 0.0
+            if on_s:
+                d0, d1, d2 = c0 - p[b, k, 0], c1 - p[b, k, 1], c2 - p[b, k, 2]
+            if on_t:
+                d0, d1, d2 = d0 - (e0 - p[b, k, 0]), d1 - (e1 - p[b, k, 1]), d2 - (e2 - p[b, k, 2])
+            # u . (a x d)
+            out[m, col_of_joint[k]] = scale * (u0 * (a1 * d2 - a2 * d1) + u1 * (a2 * d0 - a0 * d2)
+                                               + u2 * (a0 * d1 - a1 * d0))
+    return out

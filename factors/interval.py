@@ -28,7 +28,16 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
     for a in range(A):
         flat[a] = idx[p_idx[a]] * E + e_idx[a]
         sq[flat[a]] += hv[a] * hv[a]
-    r = np.sqrt(sq).reshape(n_intervals, E)
+    # r = sqrt(sq) in place, only where a term landed (every other entry is 0; most of the
+    # (G, E) of a family of many entities, the self-collision pairs, get none): an entry
+    # is negated when rooted, so one with several terms is rooted once, then made positive
+    for a in range(A):
+        if sq[flat[a]] > 0.0:
+            sq[flat[a]] = -np.sqrt(sq[flat[a]])
+    for a in range(A):
+        if sq[flat[a]] < 0.0:
+            sq[flat[a]] = -sq[flat[a]]
+    r = sq.reshape(n_intervals, E)
     d = dh.shape[1]
     if not jacobian or A == 0:
         return r, np.zeros(0, np.int64), np.zeros((0, 2 * d))
@@ -59,7 +68,6 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
     for u in range(n_rows):  # d r / d x = sum_tau h dh/dx / r
         ru = sq[rows[u]]
         if ru > 0:
-            ru = np.sqrt(ru)
             for col in range(2 * d):
                 J[u, col] /= ru
     return r, rows, J

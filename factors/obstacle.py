@@ -82,10 +82,12 @@ class SphereTree:
         for f in fields(self):  # contiguous, as compiled loops take them
             kind = np.int64 if f.name.endswith(("joint", "start", "count", "flat")) else float
             object.__setattr__(self, f.name, np.ascontiguousarray(getattr(self, f.name), kind))
+        # the compiled search takes them at every pass: the tuple is made once
+        object.__setattr__(self, "_arrays", tuple(getattr(self, f.name) for f in fields(self)))
 
     def arrays(self) -> tuple[np.ndarray, ...]:
         """The arrays in field order."""
-        return tuple(getattr(self, f.name) for f in fields(self))
+        return self._arrays
 
 
 class ObstacleClearance(IntervalFamily):
@@ -156,12 +158,11 @@ class ObstacleClearance(IntervalFamily):
             p_idx, s_idx, hv, grad = found
         if not jacobian:
             return p_idx, s_idx, hv, None, Sn
-        dh = np.zeros((len(p_idx), 2 * n))
-        if len(p_idx):  # gradients only where the hinge is active (a grid field's cost more)
-            if grad is None:
-                _, grad = self.field.distance_and_gradient(c)
-            _, Jc = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx))
-            dh[:, :n] = -np.einsum("ai,aij->aj", grad, Jc)
+        if grad is None:  # gradients only where the hinge is active (a grid field's cost more)
+            grad = self.field.distance_and_gradient(c)[1] if len(p_idx) else np.zeros((0, 3))
+        # dh/dq = -grad d^T dc/dq (0 on the velocities)
+        dh = self.kin.directional_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx), grad,
+                                            width=2 * n, scale=-1.0)
         return p_idx, s_idx, hv, dh, Sn
 
     def _active_spheres(self, Q: np.ndarray):

@@ -47,6 +47,21 @@ class BodyPointKinematics(Protocol):
         given, then shaped (P, 3) and (P, 3, n)."""
         ...
 
+    def directional_jacobians(
+        self,
+        Q: np.ndarray,
+        joint_ids: np.ndarray,
+        local_points: np.ndarray,
+        pairs: tuple[np.ndarray, np.ndarray],
+        directions: np.ndarray,
+        minus: np.ndarray | None = None,
+        width: int | None = None,
+        scale: float = 1.0,
+    ) -> np.ndarray:
+        """scale * u^T d c / d q (P, width >= n) for the (b, s) pairs and directions u (P, 3)
+        (with `minus` (P,): of c_s - c_t, t = minus[m]); the hinge families' gradients."""
+        ...
+
 
 class DistanceField(Protocol):
     """Signed distance to the obstacles (metres; negative inside) and its gradient.

@@ -75,11 +75,8 @@ class SelfCollision(IntervalFamily):
                                                 self.runs)
         if not jacobian:
             return p_idx, k_idx, hv, None, E
-        dh = np.zeros((len(p_idx), 2 * n))
-        if len(p_idx):
-            a, b = self.pairs[k_idx, 0], self.pairs[k_idx, 1]
-            both = (np.concatenate([p_idx, p_idx]), np.concatenate([a, b]))
-            _, Jab = self.kin.point_jacobians(Q, self.sphere_joints, self.sphere_centres, both)
-            Ja, Jb = Jab[: len(p_idx)], Jab[len(p_idx) :]
-            dh[:, :n] = -np.einsum("ai,aij->aj", u, Ja - Jb)
+        # dh/dq = -u^T d(c_a - c_b)/dq, u the unit vector from c_b to c_a (0 on the velocities)
+        dh = self.kin.directional_jacobians(Q, self.sphere_joints, self.sphere_centres,
+                                            (p_idx, self.pairs[k_idx, 0]), u, minus=self.pairs[k_idx, 1],
+                                            width=2 * n, scale=-1.0)
         return p_idx, k_idx, hv, dh, E
