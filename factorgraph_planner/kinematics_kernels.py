@@ -77,6 +77,15 @@ def points(R, p, joint_ids, local):
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _root_axis(R, axes, b, k):
+    """Joint k's axis in the root frame, root_R_k axis_k, at configuration b."""
+    a0 = R[b, k, 0, 0] * axes[k, 0] + R[b, k, 0, 1] * axes[k, 1] + R[b, k, 0, 2] * axes[k, 2]
+    a1 = R[b, k, 1, 0] * axes[k, 0] + R[b, k, 1, 1] * axes[k, 1] + R[b, k, 1, 2] * axes[k, 2]
+    a2 = R[b, k, 2, 0] * axes[k, 0] + R[b, k, 2, 1] * axes[k, 1] + R[b, k, 2, 2] * axes[k, 2]
+    return a0, a1, a2
+
+
 @numba.njit(cache=True)
 def point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n_cols, joint_ids, c, b_idx, s_idx):
     """d c / d q (M, 3, n_cols) of the points c (M, 3) (point s_idx[m] at configuration
@@ -90,9 +99,7 @@ def point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n_cols, joi
         for k in planned:
             if not ancestors[js, k]:
                 continue
-            a0 = R[b, k, 0, 0] * axes[k, 0] + R[b, k, 0, 1] * axes[k, 1] + R[b, k, 0, 2] * axes[k, 2]
-            a1 = R[b, k, 1, 0] * axes[k, 0] + R[b, k, 1, 1] * axes[k, 1] + R[b, k, 1, 2] * axes[k, 2]
-            a2 = R[b, k, 2, 0] * axes[k, 0] + R[b, k, 2, 1] * axes[k, 1] + R[b, k, 2, 2] * axes[k, 2]
+            a0, a1, a2 = _root_axis(R, axes, b, k)
             d0, d1, d2 = c[m, 0] - p[b, k, 0], c[m, 1] - p[b, k, 1], c[m, 2] - p[b, k, 2]
             col = col_of_joint[k]
             J[m, 0, col] = a1 * d2 - a2 * d1
@@ -126,9 +133,7 @@ def directional_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, width
             on_t = two and ancestors[jt, k]
             if not (on_s or on_t):
                 continue
-            a0 = R[b, k, 0, 0] * axes[k, 0] + R[b, k, 0, 1] * axes[k, 1] + R[b, k, 0, 2] * axes[k, 2]
-            a1 = R[b, k, 1, 0] * axes[k, 0] + R[b, k, 1, 1] * axes[k, 1] + R[b, k, 1, 2] * axes[k, 2]
-            a2 = R[b, k, 2, 0] * axes[k, 0] + R[b, k, 2, 1] * axes[k, 1] + R[b, k, 2, 2] * axes[k, 2]
+            a0, a1, a2 = _root_axis(R, axes, b, k)
             # the lever arm: c_s - c_t below both, else the one point's offset from the joint
             d0 = d1 = d2 = 0.0
             if on_s:
