@@ -35,6 +35,10 @@ def warm_up_kernels() -> None:
     kk.points(R, p, ids, local)
     kk.point_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
                           np.array([-1, 0], np.int64), 1, ids, c, ids, ids)
+    for minus in (np.zeros(0, np.int64), ids):  # one point's, a pair's difference
+        kk.directional_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
+                                    np.array([-1, 0], np.int64), 2, -1.0, ids, local, ids, ids, minus,
+                                    np.ones((1, 3)))
     union_sdf(c, ids, np.eye(3)[None].copy(), np.zeros((1, 3)), np.ones((1, 3)), True)
     one, zero3 = np.ones(1), np.zeros((1, 3))
     tree_hinges(R, p, ids, zero3, one, ids, ids, ids, ids, zero3, one, ids, ids, ids, ids, zero3, one, 0.01,
