@@ -15,7 +15,7 @@ from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.context import interpolate_points
 from factors.gp import interpolation_blocks, interpolation_operator
 from factors.graph import accumulate_information, scatter_rows
-from factors.interval import aggregate_terms
+from factors.interval import aggregate_terms, interval_information
 from factors.limits import box_hinge_terms
 from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
 
@@ -50,6 +50,8 @@ def warm_up_kernels() -> None:
     penetrating_pairs((R, p), two, two, PairRuns.build(pairs, group_of, np.ones(1), np.ones(2), np.ones(2)))
     blocks = np.zeros((1, 2, 2))
     aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)
+    interval_information(np.zeros((1, 5, 5)), ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1,
+                         1.0)
     interpolate_points(ids, blocks, blocks, np.zeros((2, 2)))
     interpolation_blocks(np.ones(1), np.ones(1))
     interpolation_operator(np.arange(2.0), np.ones(1))

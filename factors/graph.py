@@ -33,7 +33,9 @@ class BatchEvaluator:
     `invalidate(those)` forgets only their results: a cached pass at the same states then
     evaluates only those families again. A pass may cover only the intervals from `first`
     on (`information_at`: the intervals an update leaves free); the fused factors' own reads
-    (`ensure`) need a pass over all of them.
+    (`ensure`) need a pass over all of them. A pass `information_at` makes itself keeps no
+    rows of the families that add their models to the information directly (the interval
+    families, `add_information`); a read that needs their rows evaluates them then.
     """
 
     def __init__(self, families: list[FactorFamily], keys: list[int], state_dim: int, slots: int = 3):
@@ -68,31 +70,43 @@ class BatchEvaluator:
         """The Gauss-Newton models of the fused factors of the intervals from `first` on at
         states X (K, 2n), in information form: G = J^T J (I - first, 2 * 2n, 2 * 2n),
         g = -J^T r (I - first, 2 * 2n) and f = r^T r (I - first,), J and r the whitened rows
-        w.r.t. (x_i, x_{i+1}) (`IntervalLayout.information`; a cached pass that covers them
-        is reused)."""
-        self._pass_at(X, first)
-        entry = self._current
+        w.r.t. (x_i, x_{i+1}) (`IntervalLayout.information`). A cached pass with Jacobians
+        that covers them is reused (the families `invalidate` forgot evaluated again);
+        otherwise this is a pass of its own, in which the families that can
+        (`add_information`, the interval families) add their models directly and keep no
+        rows (the fused factors' reads, `ensure`, evaluate those when they need them)."""
+        entry = next((e for e in self._passes if e["jacobian"] and e["first"] <= first
+                      and same_array(e["X"], X)), None)
+        if entry is None:
+            entry = {"X": X.copy(), "jacobian": True, "first": first, "results": [None] * len(self.families)}
+            self._passes.insert(0, entry)
+            del self._passes[self.slots:]
+            self.passes += 1
+        elif entry is not self._passes[0]:
+            self._passes.insert(0, self._passes.pop(self._passes.index(entry)))
+        self.results, self._current = entry["results"], entry
         if "info" not in entry:
-            entry["info"] = self.layout.information(self.results)
+            results, X_pass, first_pass = entry["results"], entry["X"], entry["first"]
+            for i, fam in enumerate(self.families):
+                if results[i] is None and not hasattr(fam, "add_information"):
+                    results[i] = fam.evaluate_rows(X_pass, True, first_pass)
+
+            def add(i: int, H: np.ndarray, scale: float) -> None:
+                self.families[i].add_information(H, X_pass, first_pass, scale)
+
+            entry["info"] = self.layout.information(results, add)
         return tuple(a[first:] for a in entry["info"])
 
-    def _pass_at(self, X: np.ndarray, first: int) -> None:
-        """Make the current pass one with Jacobians at X that covers the intervals from
-        `first` on (a cached one if it matches)."""
-        if not self._reuse(lambda e: e["jacobian"] and e["first"] <= first and same_array(e["X"], X),
-                           first):
-            self.evaluate(X, jacobian=True, first=first)
-
-    def _reuse(self, matches, first: int = 0) -> bool:
+    def _reuse(self, matches) -> bool:
         """Make the first cached pass for which `matches(entry)` holds the current one (the
-        families `invalidate` forgot evaluated again, from interval `first` on)."""
+        families `invalidate` forgot, or an `information_at` pass did not keep, evaluated
+        now)."""
         for n, entry in enumerate(self._passes):
             if matches(entry):
                 if n:
                     self._passes.insert(0, self._passes.pop(n))
                 results = entry["results"]
                 if any(r is None for r in results):
-                    entry["first"] = max(entry["first"], first)
                     for i, fam in enumerate(self.families):
                         if results[i] is None:
                             results[i] = fam.evaluate_rows(entry["X"], entry["jacobian"], entry["first"])
@@ -202,25 +216,42 @@ class IntervalLayout:
             self.bucket.append(np.ascontiguousarray(first, np.int64))
             self.slot.append(np.ascontiguousarray(slot, np.int64))
 
-    def _kernel_rows(self, results: list):
-        """For each family of the pass `results` with Jacobian rows, the row kernels'
-        arguments (`scatter_rows`, `accumulate_information`): its bucket and slot, the rows'
-        group and residual indices, the rows, the residuals and the scale, contiguous."""
-        for (r, rows), b, slot, sc in zip(results, self.bucket, self.slot, self.scale):
-            if len(rows.g_idx):
-                g_idx, m_idx = (np.ascontiguousarray(i, np.int64) for i in (rows.g_idx, rows.m_idx))
-                J, res = np.ascontiguousarray(rows.rows, float), np.ascontiguousarray(r, float)
-                yield b, slot, g_idx, m_idx, J, res, sc
+    def _family_rows(self, i: int, result: tuple):
+        """The row kernels' arguments (`scatter_rows`, `accumulate_information`) for family
+        i's pass `result` (with Jacobian rows): its bucket and slot, the rows' group and
+        residual indices, the rows, the residuals and the scale, contiguous (None without
+        rows)."""
+        r, rows = result
+        if not len(rows.g_idx):
+            return None
+        g_idx, m_idx = (np.ascontiguousarray(a, np.int64) for a in (rows.g_idx, rows.m_idx))
+        J, res = np.ascontiguousarray(rows.rows, float), np.ascontiguousarray(r, float)
+        return self.bucket[i], self.slot[i], g_idx, m_idx, J, res, self.scale[i]
 
-    def information(self, results: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _kernel_rows(self, results: list):
+        """`_family_rows` of each family of the pass `results` that has Jacobian rows."""
+        for i, result in enumerate(results):
+            part = self._family_rows(i, result)
+            if part is not None:
+                yield part
+
+    def information(self, results: list, add=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The families' pass `results` (with Jacobians) as each interval's Gauss-Newton
         model in information form, G = J^T J (I, 2 * 2n, 2 * 2n), g = -J^T r (I, 2 * 2n)
         and f = r^T r (I,), from the rows directly (no QR): the system `compress`'s R gives
-        (R^T R = [J r]^T [J r]), for the linear factors iSAM2 eliminates by Cholesky anyway."""
+        (R^T R = [J r]^T [J r]), for the linear factors iSAM2 eliminates by Cholesky anyway.
+        A family whose result is None adds its own rows: `add(i, H, scale)` (H the augmented
+        information (I, 2 * 2n + 1, 2 * 2n + 1) [J r]^T [J r]); the families add theirs in
+        their order either way."""
         d, n_int = self.d, self.n_intervals
         H = np.zeros((n_int, 2 * d + 1, 2 * d + 1))  # [J r]^T [J r]
-        for part in self._kernel_rows(results):
-            accumulate_information(H, *part, d)
+        for i, result in enumerate(results):
+            if result is None:
+                add(i, H, self.scale[i])
+                continue
+            part = self._family_rows(i, result)
+            if part is not None:
+                accumulate_information(H, *part, d)
         return H[:, : 2 * d, : 2 * d], -H[:, : 2 * d, 2 * d], H[:, 2 * d, 2 * d]
 
     def compress(self, results: list, jacobian: bool) -> np.ndarray:

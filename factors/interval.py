@@ -15,39 +15,24 @@ from factors.family import FactorFamily, RowJacobian
 
 
 @numba.njit(cache=True)
-def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities, jacobian):
-    """The rows of hinge terms (values hv (A,) of entity e_idx at point p_idx, the points of
-    interval idx[p]): r (G, E) = sqrt(sum h^2) per interval and entity and, with `jacobian`,
-    for each distinct nonzero row (interval * E + entity, sorted) its Jacobian
-    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda's and Psi's
-    per-joint 2x2 blocks (P, 2, 2), `TrajectoryContext.interval_blocks`). The sums run over
-    the terms in their given order."""
+def _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, n_entities):
+    """The distinct nonzero rows of hinge terms (`aggregate_terms`), sorted: their index
+    interval * E + entity (rows,), r = sqrt(sum h^2) (rows,) and Jacobian
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n). Each row's sums run over its terms in
+    their given order (a stable sort groups them)."""
     A, E = len(p_idx), n_entities
+    d = dh.shape[1]
+    n = d // 2
     flat = np.empty(A, np.int64)
-    sq = np.zeros(n_intervals * E)
     for a in range(A):
         flat[a] = idx[p_idx[a]] * E + e_idx[a]
-        sq[flat[a]] += hv[a] * hv[a]
-    # r = sqrt(sq) in place, only where a term landed (every other entry is 0; most of the
-    # (G, E) of a family of many entities, the self-collision pairs, get none): an entry
-    # is negated when rooted, so one with several terms is rooted once, then made positive
-    for a in range(A):
-        if sq[flat[a]] > 0.0:
-            sq[flat[a]] = -np.sqrt(sq[flat[a]])
-    for a in range(A):
-        if sq[flat[a]] < 0.0:
-            sq[flat[a]] = -sq[flat[a]]
-    r = sq.reshape(n_intervals, E)
-    d = dh.shape[1]
-    if not jacobian or A == 0:
-        return r, np.zeros(0, np.int64), np.zeros((0, 2 * d))
-    n = d // 2
     order = np.argsort(flat, kind="mergesort")
     n_rows = 0
     for a in range(A):
         if a == 0 or flat[order[a]] != flat[order[a - 1]]:
             n_rows += 1
     rows = np.empty(n_rows, np.int64)
+    r = np.zeros(n_rows)
     J = np.zeros((n_rows, 2 * d))
     u = -1
     for a in range(A):
@@ -55,6 +40,7 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
         if a == 0 or flat[e] != flat[order[a - 1]]:
             u += 1
             rows[u] = flat[e]
+        r[u] += hv[e] * hv[e]
         p = p_idx[e]
         for k in range(d):
             w = hv[e] * dh[e, k]
@@ -66,11 +52,67 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
             J[u, d + j] += w * psi[p, s, 0]
             J[u, d + n + j] += w * psi[p, s, 1]
     for u in range(n_rows):  # d r / d x = sum_tau h dh/dx / r
-        ru = sq[rows[u]]
-        if ru > 0:
+        r[u] = np.sqrt(r[u])
+        if r[u] > 0:
             for col in range(2 * d):
-                J[u, col] /= ru
-    return r, rows, J
+                J[u, col] /= r[u]
+    return rows, r, J
+
+
+@numba.njit(cache=True)
+def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities, jacobian):
+    """The rows of hinge terms (values hv (A,) of entity e_idx at point p_idx, the points of
+    interval idx[p]): r (G, E) = sqrt(sum h^2) per interval and entity and, with `jacobian`,
+    for each distinct nonzero row (interval * E + entity, sorted) its Jacobian
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda's and Psi's
+    per-joint 2x2 blocks (P, 2, 2), `TrajectoryContext.interval_blocks`). The sums run over
+    the terms in their given order."""
+    A, E = len(p_idx), n_entities
+    d = dh.shape[1]
+    r = np.zeros(n_intervals * E)
+    if not jacobian or A == 0:
+        for a in range(A):
+            f = idx[p_idx[a]] * E + e_idx[a]
+            r[f] += hv[a] * hv[a]
+        # the square roots where a term landed only (most of the (G, E) of a family of many
+        # entities, the self-collision pairs, get none): an entry is negated when rooted,
+        # so one with several terms is rooted once, then made positive
+        for a in range(A):
+            f = idx[p_idx[a]] * E + e_idx[a]
+            if r[f] > 0.0:
+                r[f] = -np.sqrt(r[f])
+        for a in range(A):
+            f = idx[p_idx[a]] * E + e_idx[a]
+            if r[f] < 0.0:
+                r[f] = -r[f]
+        return r.reshape(n_intervals, E), np.zeros(0, np.int64), np.zeros((0, 2 * d))
+    rows, values, J = _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, E)
+    for u in range(len(rows)):
+        r[rows[u]] = values[u]
+    return r.reshape(n_intervals, E), rows, J
+
+
+@numba.njit(cache=True)
+def interval_information(H, idx, p_idx, e_idx, hv, dh, lam, psi, n_entities, scale):
+    """Add the rows of hinge terms (`_term_rows`, the arguments of `aggregate_terms`) times
+    `scale` (sqrt of the weight) to their intervals' augmented information H (I, 4n + 1,
+    4n + 1) += [J; r] [J; r]^T, without the (G, E) residuals: what `aggregate_terms` then
+    `graph.accumulate_information` add, in the same order."""
+    rows, values, J = _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, n_entities)
+    width = H.shape[2]
+    row = np.empty(width)
+    for u in range(len(rows)):
+        b = rows[u] // n_entities
+        for c in range(width - 1):
+            row[c] = scale * J[u, c]
+        row[width - 1] = scale * values[u]
+        for x in range(width):  # the loop shape `accumulate_information` has (LLVM vectorizes it)
+            rx = row[x]
+            if rx == 0.0:
+                continue
+            Hx = H[b, x]
+            for y in range(width):
+                Hx[y] += rx * row[y]
 
 
 class IntervalFamily(FactorFamily):
@@ -116,19 +158,32 @@ class IntervalFamily(FactorFamily):
                       first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
         """Aggregated rows (G, E) and the Jacobian rows of the active entities only; with
         `first`, of the intervals from `first` on (the earlier rows are zero)."""
+        terms, E = self._terms(X, jacobian, first)
+        r, rows, J = aggregate_terms(*terms, self.ctx.n_states - 1, E, jacobian)
+        if not jacobian:
+            return r, None
+        return r, RowJacobian(rows // E, rows % E, J)
+
+    def add_information(self, H: np.ndarray, X: np.ndarray, first: int, scale: float) -> None:
+        """Add the Gauss-Newton model of the rows from interval `first` on at states X, times
+        `scale` (sqrt of the weight), to the intervals' augmented information H (I, 4n + 1,
+        4n + 1), in one compiled call that makes neither the (G, E) residuals nor the
+        `RowJacobian` (`BatchEvaluator.information_at`)."""
+        terms, E = self._terms(X, True, first)
+        interval_information(H, *terms, E, scale)
+
+    def _terms(self, X: np.ndarray, jacobian: bool, first: int):
+        """The hinge terms of the points from interval `first` on at states X, as the row
+        kernels take them: (idx, p_idx, e_idx, hv, dh, lam, psi) and E."""
         ctx = self.ctx
         S = ctx.interval_states(X, self.points_per_interval)
         idx, lam, psi = ctx.interval_blocks(self.points_per_interval)
         p0 = int(np.searchsorted(idx, first))  # the points are grouped by interval
         p_idx, e_idx, hv, dh, E = self.hinge_terms(S[p0:], jacobian)
-        G, d = ctx.n_states - 1, ctx.state_dim
         if jacobian and len(p_idx):
             dh = np.ascontiguousarray(dh, float)
         else:
-            dh = np.zeros((0, d))
-        r, rows, J = aggregate_terms(idx, np.ascontiguousarray(p_idx + p0, np.int64),
-                                     np.ascontiguousarray(e_idx, np.int64), np.ascontiguousarray(hv, float),
-                                     dh, lam, psi, G, E, jacobian)
-        if not jacobian:
-            return r, None
-        return r, RowJacobian(rows // E, rows % E, J)
+            dh = np.zeros((0, ctx.state_dim))
+        terms = (idx, np.ascontiguousarray(p_idx + p0, np.int64), np.ascontiguousarray(e_idx, np.int64),
+                 np.ascontiguousarray(hv, float), dh, lam, psi)
+        return terms, E

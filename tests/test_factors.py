@@ -339,20 +339,50 @@ def test_invalidated_families_alone_are_evaluated_again(small_problem, states):
     p, X = small_problem, states
     builder = GraphBuilder(p.families, p.keys, X)
     ev = builder.evaluator
+    ev.evaluate(X, jacobian=True)  # a pass with rows, as the fused factors' at the plan
     G_before = ev.information_at(X)[0].copy()
     passes = ev.passes
     fam = p.family("obstacle")
+    kept = [r for f, r in zip(ev.families, ev.results) if f is not fam]
     eps = fam.epsilon
     try:
         fam.epsilon = eps + 0.05  # the data change: a wider margin, more active spheres
         ev.invalidate([fam])
         model = ev.information_at(X)
         assert ev.passes == passes  # no full pass
+        assert all(a is b for a, b in zip(kept, [r for f, r in zip(ev.families, ev.results) if f is not fam]))
         fresh = GraphBuilder(p.families, p.keys, X).evaluator.information_at(X)
         assert all(np.array_equal(a, b) for a, b in zip(model, fresh))
         assert not np.allclose(model[0], G_before)  # the stale rows would have been wrong
     finally:
         fam.epsilon = eps
+
+
+def test_interval_families_add_the_information_of_their_rows(small_problem, states):
+    # an information pass lets the interval families add their models in one compiled call
+    # (no (G, E) residuals, no RowJacobian): exactly what their rows give, from any interval
+    from factors.graph import GraphBuilder
+    from factors.interval import IntervalFamily
+
+    p, X = small_problem, states
+    ev = GraphBuilder(p.families, p.keys, X).evaluator
+    lay, d = ev.layout, X.shape[1]
+    fams = [(i, f) for i, f in enumerate(ev.families) if isinstance(f, IntervalFamily)]
+    assert {f.name for _, f in fams} >= {"obstacle", "self_collision", "joint_limits"}
+    had_rows = False
+    for first in (0, 1):
+        for i, fam in fams:
+            H = np.zeros((lay.n_intervals, 2 * d + 1, 2 * d + 1))
+            fam.add_information(H, X, first, lay.scale[i])
+            results = [None] * len(ev.families)
+            results[i] = fam.evaluate_rows(X, True, first)
+            G, g, f = lay.information(results, lambda *_: None)
+            assert H.any() or not len(results[i][1].g_idx)
+            had_rows |= bool(len(results[i][1].g_idx))
+            assert np.array_equal(H[:, :-1, :-1], G) and np.array_equal(-H[:, :-1, -1], g)
+            assert np.array_equal(H[:, -1, -1], f)
+            assert not H[:first].any()  # the earlier intervals' rows are left out
+    assert had_rows
 
 
 def test_a_pass_from_a_later_interval_is_read_only_for_those_intervals(small_problem, states):

@@ -111,8 +111,9 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     warm_up_kernels()
     kernels = [kk.joint_frames, kk.points, kk.points_at, kk.point_jacobians_at, kk.directional_jacobians_at,
                sdf_kernels.union_sdf, sdf_kernels.tree_hinges, sphere_pairs._sweep, interval.aggregate_terms,
-               graph.scatter_rows, graph.accumulate_information, context.interpolate_points,
-               gp._interpolation_blocks, gp._interpolation_operator, limits.box_hinge_terms]
+               interval.interval_information, graph.scatter_rows, graph.accumulate_information,
+               context.interpolate_points, gp._interpolation_blocks, gp._interpolation_operator,
+               limits.box_hinge_terms]
     before = [list(k.signatures) for k in kernels]
     assert all(before)
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4)
