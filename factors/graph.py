@@ -18,7 +18,7 @@ import gtsam
 import numba
 import numpy as np
 
-from factors.arrays import same_array
+from factors.arrays import add_outer, same_array
 from factors.family import FactorFamily, RowJacobian
 
 
@@ -187,13 +187,7 @@ def accumulate_information(H, bucket, slot, g_idx, m_idx, rows, r, scale, d):
             for c in range(d):
                 row[c0 + c] += scale * rows[a, j * d + c]
         row[width - 1] = scale * r[grp, m_idx[a]]
-        for x in range(width):  # in this form (`continue`, rx held) LLVM vectorizes the inner loop: 2x
-            rx = row[x]
-            if rx == 0.0:
-                continue
-            Hx = H[b, x]
-            for y in range(width):
-                Hx[y] += rx * row[y]
+        add_outer(H, b, row)
 
 
 class IntervalLayout:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from factors.arrays import add_outer
 from factors.family import FactorFamily, RowJacobian
 
 
@@ -106,13 +107,7 @@ def interval_information(H, idx, p_idx, e_idx, hv, dh, lam, psi, n_entities, sca
         for c in range(width - 1):
             row[c] = scale * J[u, c]
         row[width - 1] = scale * values[u]
-        for x in range(width):  # the loop shape `accumulate_information` has (LLVM vectorizes it)
-            rx = row[x]
-            if rx == 0.0:
-                continue
-            Hx = H[b, x]
-            for y in range(width):
-                Hx[y] += rx * row[y]
+        add_outer(H, b, row)
 
 
 class IntervalFamily(FactorFamily):
