@@ -14,6 +14,8 @@ facts"). The same pass also gives each interval's Gauss-Newton model in informat
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import gtsam
 import numba
 import numpy as np
@@ -229,7 +231,8 @@ class IntervalLayout:
             if part is not None:
                 yield part
 
-    def information(self, results: list, add=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def information(self, results: list, add: Callable[[int, np.ndarray, float], None] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The families' pass `results` (with Jacobians) as each interval's Gauss-Newton
         model in information form, G = J^T J (I, 2 * 2n, 2 * 2n), g = -J^T r (I, 2 * 2n)
         and f = r^T r (I,), from the rows directly (no QR): the system `compress`'s R gives

@@ -56,10 +56,9 @@ def test_batched_kinematics_matches_pinocchio(robot, rng):
     assert np.allclose(cp, c[pairs[0], 0]) and np.allclose(Jp2, J[pairs[0], 0])
 
 
-
 def test_directional_jacobians_contract_the_point_jacobians(robot, rng):
     # the hinge families' gradients u^T dc/dq (of one point, and of the difference of two
-    # points on different branches: a hand and a torso point) against the full Jacobians
+    # points: the two hands and the chest, on different branches) against the full Jacobians
     kin = BatchedKinematics(robot)
     Q = rng.uniform(robot.lower, robot.upper, size=(6, robot.nq))
     joints = np.array([kin.frame_point(f)[0] for f in ("l_hand", "r_hand", "chest")])
@@ -76,6 +75,7 @@ def test_directional_jacobians_contract_the_point_jacobians(robot, rng):
     assert two.shape == (len(b), 2 * n) and not two[:, n:].any()
     assert np.allclose(two[:, :n], -2.0 * np.einsum("mi,mij->mj", u, J[b, s] - J[b, t]), atol=1e-13)
     assert not two[5].any()  # a point minus itself
+
 
 def test_urdf_path_loading(robot, seed_scene):
     from factorgraph_planner.robot import Robot
