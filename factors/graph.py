@@ -77,16 +77,9 @@ class BatchEvaluator:
         otherwise this is a pass of its own, in which the families that can
         (`add_information`, the interval families) add their models directly and keep no
         rows (the fused factors' reads, `ensure`, evaluate those when they need them)."""
-        entry = next((e for e in self._passes if e["jacobian"] and e["first"] <= first
-                      and same_array(e["X"], X)), None)
+        entry = self._find(lambda e: e["jacobian"] and e["first"] <= first and same_array(e["X"], X))
         if entry is None:
-            entry = {"X": X.copy(), "jacobian": True, "first": first, "results": [None] * len(self.families)}
-            self._passes.insert(0, entry)
-            del self._passes[self.slots:]
-            self.passes += 1
-        elif entry is not self._passes[0]:
-            self._passes.insert(0, self._passes.pop(self._passes.index(entry)))
-        self.results, self._current = entry["results"], entry
+            entry = self._push(X, True, first, [None] * len(self.families))
         if "info" not in entry:
             results, X_pass, first_pass = entry["results"], entry["X"], entry["first"]
             for i, fam in enumerate(self.families):
@@ -99,22 +92,39 @@ class BatchEvaluator:
             entry["info"] = self.layout.information(results, add)
         return tuple(a[first:] for a in entry["info"])
 
-    def _reuse(self, matches) -> bool:
-        """Make the first cached pass for which `matches(entry)` holds the current one (the
-        families `invalidate` forgot, or an `information_at` pass did not keep, evaluated
-        now)."""
+    def _find(self, matches) -> dict | None:
+        """The first cached pass for which `matches(entry)` holds, made the current one (and
+        the first in the cache), or None."""
         for n, entry in enumerate(self._passes):
             if matches(entry):
                 if n:
                     self._passes.insert(0, self._passes.pop(n))
-                results = entry["results"]
-                if any(r is None for r in results):
-                    for i, fam in enumerate(self.families):
-                        if results[i] is None:
-                            results[i] = fam.evaluate_rows(entry["X"], entry["jacobian"], entry["first"])
-                self.results, self._current = results, entry
-                return True
-        return False
+                self.results, self._current = entry["results"], entry
+                return entry
+        return None
+
+    def _push(self, X: np.ndarray, jacobian: bool, first: int, results: list) -> dict:
+        """A new pass at X with these `results` (None: not evaluated yet), made the current
+        one; the cache keeps the last `slots`."""
+        entry = {"X": X.copy(), "jacobian": jacobian, "first": first, "results": results}
+        self._passes.insert(0, entry)
+        del self._passes[self.slots:]
+        self.passes += 1
+        self.results, self._current = results, entry
+        return entry
+
+    def _reuse(self, matches) -> bool:
+        """Make the first cached pass for which `matches(entry)` holds the current one (the
+        families `invalidate` forgot, or an `information_at` pass did not keep, evaluated
+        now)."""
+        entry = self._find(matches)
+        if entry is None:
+            return False
+        results = entry["results"]
+        for i, fam in enumerate(self.families):
+            if results[i] is None:
+                results[i] = fam.evaluate_rows(entry["X"], entry["jacobian"], entry["first"])
+        return True
 
     def invalidate(self, families: list[FactorFamily] | None = None) -> None:
         """Forget the cached results of `families` (default: all) because their data
@@ -134,11 +144,7 @@ class BatchEvaluator:
         """One vectorized pass of every family at X (of the intervals from `first` on:
         the rows of the earlier ones are left out, and only `information_at` reads such a
         pass)."""
-        self.results = [f.evaluate_rows(X, jacobian, first) for f in self.families]
-        self._current = {"X": X.copy(), "jacobian": jacobian, "first": first, "results": self.results}
-        self._passes.insert(0, self._current)
-        del self._passes[self.slots:]
-        self.passes += 1
+        self._push(X, jacobian, first, [f.evaluate_rows(X, jacobian, first) for f in self.families])
 
     def interval_rows(self, jacobian: bool) -> np.ndarray:
         """For the current pass, per interval i (rows of the groups `layout` puts there,

@@ -72,18 +72,17 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
     d = dh.shape[1]
     r = np.zeros(n_intervals * E)
     if not jacobian or A == 0:
+        flat = np.empty(A, np.int64)
         for a in range(A):
-            f = idx[p_idx[a]] * E + e_idx[a]
-            r[f] += hv[a] * hv[a]
+            flat[a] = idx[p_idx[a]] * E + e_idx[a]
+            r[flat[a]] += hv[a] * hv[a]
         # the square roots where a term landed only (most of the (G, E) of a family of many
         # entities, the self-collision pairs, get none): an entry is negated when rooted,
         # so one with several terms is rooted once, then made positive
-        for a in range(A):
-            f = idx[p_idx[a]] * E + e_idx[a]
+        for f in flat:
             if r[f] > 0.0:
                 r[f] = -np.sqrt(r[f])
-        for a in range(A):
-            f = idx[p_idx[a]] * E + e_idx[a]
+        for f in flat:
             if r[f] < 0.0:
                 r[f] = -r[f]
         return r.reshape(n_intervals, E), np.zeros(0, np.int64), np.zeros((0, 2 * d))
