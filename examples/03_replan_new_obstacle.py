@@ -12,7 +12,8 @@ scene = Scene.load(root / "scenes" / "icub_table_react.yaml")  # its `events`: t
 run = run_reactive(scene, n_frames=0)  # switch to the update DEFAULT_LATENCY_S (0.5 s) after the event
 for r in run.reactions:
     print(f"t = {r.t_event:.1f} s: {r.change}")
-    print(f"  answered by {r.method} in {r.update_time_s:.2f} s (budget {DEFAULT_LATENCY_S} s), "
+    print(f"  answered by {r.method} in {r.update_time_s * 1e3:.1f} ms, "
+          f"{r.wall_time_s * 1e3:.0f} ms with the exact check (budget {DEFAULT_LATENCY_S} s), "
           f"verified: {r.verified}")
 report = run.report
 print(f"contacts: {report['contact_bodies'] or 'none'}")

@@ -276,8 +276,9 @@ def react_cmd(
     (out / "react_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
     for r in report["reactions"]:
         console.print(
-            f"t = {r['t_event']:.2f} s: {r['change']}; update {r['update_time_s']:.2f} s "
-            f"by {r['method']} ({'in time' if r['in_time'] else 'LATE'}), "
+            f"t = {r['t_event']:.2f} s: {r['change']}; update {r['update_time_s'] * 1e3:.1f} ms by "
+            f"{r['method']}, {r['wall_time_s'] * 1e3:.0f} ms with the exact check "
+            f"({'in time' if r['in_time'] else 'LATE'}), "
             + ("verified" if r["verified"] else f"NOT verified: {r['reason']}")
         )
     ok = report["success"]

@@ -64,12 +64,17 @@ def parse_event(text: str, index: int = 0) -> EventSpec:
 
 @dataclass
 class Reaction:
-    """One event and the update that answered it."""
+    """One event and the update that answered it: `update_time_s` (s) the computation
+    of the answer without its exact checks (the replanner's `ReplanUpdate.update_time_s`,
+    plus the plan from scratch's `solve_time_s` when that answered), `wall_time_s` (s)
+    everything from the event to the answer, the checks too, which `in_time` compares
+    with the latency budget."""
 
     t_event: float
     t_switch: float
     change: str
     update_time_s: float
+    wall_time_s: float
     iterations: int
     verified: bool
     reason: str | None
@@ -169,6 +174,7 @@ def run_reactive(
                 t_switch - offset, add_obstacles=[ev.add] if ev.add is not None else (), target=ev.target
             )
             traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
+            computed = upd.update_time_s
             reason = "; ".join(upd.check.reasons) or None
             if not ok and fallback:
                 # the update does not verify: plan the rest from the predicted state instead
@@ -182,11 +188,13 @@ def run_reactive(
                 else:
                     fresh = fresh_problem.solve()
                     traj, ok, method = _shifted(fresh.trajectory, t_switch), fresh.success, "from scratch"
+                    computed += fresh.report["solve_time_s"]
                     reason = fresh.report["reason"]
                     active.update(replanner=Replanner(fresh_problem, initial=fresh), offset=t_switch)
             wall = time.perf_counter() - t0
             reactions.append(
-                Reaction(t, t_switch, change, wall, upd.iterations, ok, reason, wall <= latency, method)
+                Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
+                         method)
             )
             switches.append((t_switch, traj))
         if switches and t >= switches[0][0] - 1e-9:

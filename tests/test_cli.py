@@ -202,6 +202,8 @@ def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     report = json.loads((out / "react_report.json").read_text())
     (reaction,) = report["reactions"]
     assert reaction["verified"] and reaction["in_time"] and reaction["method"] == "isam2"
+    assert 0 < reaction["update_time_s"] < reaction["wall_time_s"]
+    assert "ms with the exact check" in res.output
     assert abs(reaction["t_switch"] - reaction["t_event"] - DEFAULT_LATENCY_S) < 1e-9
     assert report["contact_steps"] == 0 and report["final_hand_error_m"] <= 0.02
     assert all((out / name).is_file() for name in ("overlay.png", "reach.gif", "joints.png", "executed.npz"))

@@ -264,6 +264,8 @@ def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
     assert not world.check(first.t, first.q).success
     (reaction,) = run.reactions
     assert reaction.verified and reaction.in_time and abs(reaction.t_switch - 0.5 - DEFAULT_LATENCY_S) < 0.01
+    # the update's own time leaves out its exact checks; the wall time (the budget's) has them
+    assert 0 < reaction.update_time_s < reaction.wall_time_s <= DEFAULT_LATENCY_S
     assert run.report["contact_steps"] == 0  # neither the box nor the table
     assert run.report["final_hand_error_m"] <= 0.02
     assert run.success
