@@ -1,5 +1,5 @@
 """Compile (or load from numba's on-disk cache) the evaluation pass's kernels (and the
-replanner's) once per process, before anything is timed.
+replanner's and the exact check's) once per process, before anything is timed.
 
 The first run on a machine compiles them (about 4 s); later runs load them from the cache
 next to the sources in milliseconds. `TrajectoryProblem` calls `warm_up_kernels()` when it
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from factorgraph_planner import kinematics_kernels as kk
+from factorgraph_planner.check_kernels import overlapping_pairs, relative_motion
 from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
 from factors.context import interpolate_points
 from factors.gp import interpolation_blocks, interpolation_operator
@@ -62,4 +63,6 @@ def warm_up_kernels() -> None:
                  np.ones((1, 1)), np.ones((1, 1)), 1.0, 1)
     accumulate_information(np.zeros((1, 3, 3)), ids, np.zeros((1, 1), np.int64), ids, ids, np.ones((1, 1)),
                            np.ones((1, 1)), 1.0, 1)
+    overlapping_pairs(np.zeros((1, 2, 3)), ids, ids, one)
+    relative_motion(R, p, 0, 1, np.zeros(3), 1.0)
     _warm = True

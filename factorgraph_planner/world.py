@@ -10,7 +10,9 @@ Frames: the robot's root frame; units metres, radians, seconds.
 
 from __future__ import annotations
 
+import bisect
 import copy
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import fcl
@@ -18,6 +20,7 @@ import numpy as np
 import trimesh
 
 from factorgraph_planner import kinematics_kernels
+from factorgraph_planner.check_kernels import overlapping_pairs, relative_motion
 from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.grid_field import ConvexPolytope
@@ -57,6 +60,17 @@ def _hull_lower_bound(hull: fcl.CollisionObject, other: fcl.CollisionObject) -> 
     """A lower bound (m) on the distance between a convex hull and another placed object
     (non-positive when they touch): GJK's distance less its convergence slack."""
     return float(fcl.distance(hull, other, fcl.DistanceRequest(), fcl.DistanceResult())) - HULL_TOLERANCE_M
+
+
+def _ascending(values: np.ndarray, cut: float, limit: Callable[[], float]) -> Iterator[int]:
+    """The indices of `values` in ascending order as far as a loop that stops at its first
+    value >= max(cut, limit()) reads them: those below `cut` first, then, when the loop gets
+    there, those in [cut, limit()) (limit() read then; it only decreases), without sorting
+    the many values above both."""
+    below = np.flatnonzero(values < cut)
+    yield from below[np.argsort(values[below], kind="stable")].tolist()
+    rest = np.flatnonzero((values >= cut) & (values < limit()))
+    yield from rest[np.argsort(values[rest], kind="stable")].tolist()
 
 
 EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the hulls overlap
@@ -188,6 +202,9 @@ class World:
         self._link_radius = np.array([lk.mesh.bounding_sphere.primitive.radius for lk in self.links])
         self.moving = np.where(self._link_joint > 0)[0]
         self.self_pairs, self.excluded_pairs = self._self_collision_pairs()
+        # the self-collision prefilter's inputs, contiguous as its compiled loop takes them
+        self._pair_a, self._pair_b = (np.ascontiguousarray(self.self_pairs[:, j], np.int64) for j in (0, 1))
+        self._pair_reach = self._link_radius[self._pair_a] + self._link_radius[self._pair_b]
         self._set_obstacles(scene)
 
     def _set_obstacles(self, scene: Scene) -> None:
@@ -334,26 +351,24 @@ class World:
         configurations before the hulls again (links whose hulls stay interlocked)."""
         if not len(self.self_pairs):
             return []
-        c = self._link_centres(R, p)
-        a, b = self.self_pairs[:, 0], self.self_pairs[:, 1]
-        d = c[:, a] - c[:, b]
-        reach = self._link_radius[a] + self._link_radius[b]
-        near = np.einsum("bmi,bmi->bm", d, d) < reach[None] ** 2
+        near = overlapping_pairs(self._link_centres(R, p), self._pair_a, self._pair_b, self._pair_reach)
         out = []
         for m in np.flatnonzero(near.any(axis=0)):
             ia, ib = self.self_pairs[m]
             ks = np.flatnonzero(near[:, m])
             span = slice(ks[0], ks[-1] + 1)  # the motion is needed over the candidates' span only
             moved = np.concatenate([np.zeros(ks[0]), self._relative_motion(R[span], p[span], ia, ib)])
+            moved = moved.tolist()
+            ks = ks.tolist()  # the loop reads Python scalars; bisect_left is searchsorted(side="left")
             i, exact_run = 0, 0
             while i < len(ks):
-                k = int(ks[i])
+                k = ks[i]
                 if not exact_run:
                     h = _hull_lower_bound(self._link_object(ia, R[k], p[k], hull=True),
                                           self._link_object(ib, R[k], p[k], hull=True))
                     if h > 0:  # apart until the relative motion since k adds up to h
-                        clear_until = np.searchsorted(moved, moved[k] + h, side="left")
-                        i = int(np.searchsorted(ks, max(clear_until, k + 1), side="left"))
+                        clear_until = bisect.bisect_left(moved, moved[k] + h)
+                        i = bisect.bisect_left(ks, max(clear_until, k + 1))
                         continue
                     exact_run = EXACT_RUN + 1
                 exact_run -= 1
@@ -369,16 +384,10 @@ class World:
         """(B,) an upper bound on how far any point of link ia has moved relative to link ib
         from the first configuration to each (m): per step, the displacement of ia's
         bounding-sphere centre in ib's frame plus the angle (rad) of ia's rotation relative
-        to ib times the sphere's radius (|(R' - R) v| <= angle * |v|)."""
-        ja, jb = self._link_joint[ia], self._link_joint[ib]
-        Ra, Rb = R[:, ja], R[:, jb]
-        b_R_a = np.einsum("bki,bkj->bij", Rb, Ra)
-        centre = p[:, ja] + Ra @ self._link_centre[ia]
-        b_centre = np.einsum("bki,bk->bi", Rb, centre - p[:, jb])
-        cos = (np.einsum("bij,bij->b", b_R_a[:-1], b_R_a[1:]) - 1.0) / 2.0
-        step = np.linalg.norm(np.diff(b_centre, axis=0), axis=1) + np.arccos(np.clip(cos, -1.0, 1.0)) \
-            * self._link_radius[ia]
-        return np.concatenate([[0.0], np.cumsum(step)])
+        to ib times the sphere's radius (|(R' - R) v| <= angle * |v|); one compiled loop
+        (`check_kernels.relative_motion`)."""
+        return relative_motion(R, p, int(self._link_joint[ia]), int(self._link_joint[ib]),
+                               self._link_centre[ia], float(self._link_radius[ia]))
 
     def with_scene(self, scene: Scene) -> World:
         """The same robot geometry in a scene with other obstacles or target (cheap: the
@@ -414,12 +423,16 @@ class World:
         colliding_obs: set[str] = set()
         if self.obstacles:
             bounds = self._bounds(R, p)
-            order = np.argsort(bounds, axis=None)
-            for flat in order:
-                b, i, k = np.unravel_index(flat, bounds.shape)
-                lb = bounds[b, i, k]
+            n_links, n_obs = bounds.shape[1:]
+            flat_bounds = bounds.ravel()
+            # the loop reads Python scalars (numpy's per-element indexing costs microseconds);
+            # the lambda reads the smallest distance found so far (late binding is the point)
+            for flat in _ascending(flat_bounds, clearance, lambda: min_d):  # noqa: B023
+                lb = float(flat_bounds[flat])
                 if lb >= clearance and lb >= min_d:
                     break  # no remaining pair can collide or lower the minimum
+                b, rest = divmod(flat, n_links * n_obs)
+                i, k = divmod(rest, n_obs)
                 step = int(step_of[b])
                 if lb >= min_d and step in colliding and self.obstacles[k].name in colliding_obs:
                     continue

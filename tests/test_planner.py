@@ -101,10 +101,10 @@ def test_gauss_newton_is_selectable(seed_problem, seed_plan):
 
 def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     """`warm_up_kernels` (called when a problem is made) compiles each numba kernel for the
-    argument types the families pass, so a timed solve or replanner update compiles nothing
-    more."""
+    argument types the families (and the exact check) pass, so a timed solve or replanner
+    update, or a check, compiles nothing more."""
+    from factorgraph_planner import check_kernels, sdf_kernels
     from factorgraph_planner import kinematics_kernels as kk
-    from factorgraph_planner import sdf_kernels
     from factorgraph_planner.kernel_warm_up import warm_up_kernels
     from factors import context, gp, graph, interval, limits, sphere_pairs
 
@@ -113,7 +113,7 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
                sdf_kernels.union_sdf, sdf_kernels.tree_hinges, sphere_pairs._sweep, interval.aggregate_terms,
                interval.interval_information, graph.scatter_rows, graph.accumulate_information,
                context.interpolate_points, gp._interpolation_blocks, gp._interpolation_operator,
-               limits.box_hinge_terms]
+               limits.box_hinge_terms, check_kernels.overlapping_pairs, check_kernels.relative_motion]
     before = [list(k.signatures) for k in kernels]
     assert all(before)
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4)

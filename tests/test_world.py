@@ -192,3 +192,44 @@ def test_with_scene_keeps_the_models_of_unchanged_obstacles(seed_scene, world):
     here = np.array([[0.3, 0.2, 0.1]])
     inside, outside = (w.field.distance_and_gradient(here)[0][0] for w in (later, with_box))
     assert inside < 0 < outside
+
+
+def test_check_prefilters_match_their_numpy_forms(world, robot, rng):
+    # the compiled bounding-sphere overlaps and relative-motion bounds of the self-collision
+    # check: the same as the numpy expressions they replace, and the bound holds for every
+    # mesh vertex of the moving link
+    from factorgraph_planner.check_kernels import overlapping_pairs
+
+    walk = np.cumsum(0.03 * rng.standard_normal((60, robot.nq)), axis=0)
+    Q = np.clip(np.asarray(world.scene.robot.start) + walk, robot.lower, robot.upper)
+    R, p = world._joint_frames(Q)
+    c = world._link_centres(R, p)
+    a, b = world.self_pairs[:, 0], world.self_pairs[:, 1]
+    reach = world._link_radius[a] + world._link_radius[b]
+    d = c[:, a] - c[:, b]
+    near = np.einsum("bmi,bmi->bm", d, d) < reach[None] ** 2
+    assert np.array_equal(overlapping_pairs(c, a, b, reach), near)
+    for ia, ib in world.self_pairs[:: max(len(world.self_pairs) // 12, 1)]:
+        ja, jb = world._link_joint[ia], world._link_joint[ib]
+        moved = world._relative_motion(R, p, ia, ib)
+        b_R_a = np.einsum("bki,bkj->bij", R[:, jb], R[:, ja])
+        centre = p[:, ja] + R[:, ja] @ world._link_centre[ia]
+        b_c = np.einsum("bki,bk->bi", R[:, jb], centre - p[:, jb])
+        cos = (np.einsum("bij,bij->b", b_R_a[:-1], b_R_a[1:]) - 1.0) / 2.0
+        turn = np.arccos(np.clip(cos, -1, 1)) * world._link_radius[ia]
+        step = np.linalg.norm(np.diff(b_c, axis=0), axis=1) + turn
+        assert moved == pytest.approx(np.concatenate([[0.0], np.cumsum(step)]), rel=1e-12, abs=1e-15)
+        verts = np.asarray(world.links[ia].mesh.vertices)  # in ja's frame -> jb's frame at each configuration
+        root = np.einsum("bij,vj->bvi", R[:, ja], verts) + (p[:, ja] - p[:, jb])[:, None]
+        in_b = np.einsum("bki,bvk->bvi", R[:, jb], root)
+        assert (np.linalg.norm(in_b - in_b[:1], axis=2).max(axis=1) <= moved + 1e-9).all()
+
+
+def test_ascending_gives_what_a_sorted_loop_reads(rng):
+    from factorgraph_planner.world import _ascending
+
+    values = rng.uniform(-0.1, 1.0, 500)
+    for cut, limit in ((0.05, 0.2), (0.05, 0.01), (0.3, np.inf), (-1.0, 0.5)):
+        got = list(_ascending(values, cut, lambda limit=limit: limit))
+        order = np.argsort(values, kind="stable")
+        assert got == [int(i) for i in order if values[i] < max(cut, limit)]
