@@ -21,6 +21,10 @@ VARIANTS = {
     "default": {},
     "dogleg": {"optimizer": "dogleg", "max_iterations": 6, "detours": 2},
 }
+# every scenario is updated (and planned from scratch) this many times, the rounds in turn
+# over the scenarios; its time is the median of its rounds (the same computation each time,
+# bit for bit): a few seconds' burst of this host's noise then moves one round, not the figure
+ROUNDS = 3
 
 
 def _fresh_problem(seed_scene, robot, world, seed_problem) -> TrajectoryProblem:
@@ -36,76 +40,90 @@ def _from_scratch(seed_problem, seed_plan, scn):
     return scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
 
 
+def _per_scenario(times: np.ndarray) -> np.ndarray:
+    """A scenario's time: its median over the rounds (times (rounds, scenarios))."""
+    return np.median(times, axis=0)
+
+
 def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
     benchmark.group = "replanning"
     scenarios = drop_scenarios(seed_problem, seed_plan, n=20)
-    rows = []
+    S, V = len(scenarios), len(VARIANTS)
+    # per round and scenario: each variant's update time, verdict and wall time with the
+    # check; the plan from scratch's time and verdict
+    upd, ok, wall = np.zeros((ROUNDS, S, V)), np.zeros((ROUNDS, S, V), bool), np.zeros((ROUNDS, S, V))
+    scratch, scratch_ok = np.zeros((ROUNDS, S)), np.zeros((ROUNDS, S), bool)
 
     def run_all():
-        rows.clear()
-        for scn in scenarios:
-            row = {}
-            for tag, options in VARIANTS.items():
-                p = _fresh_problem(seed_scene, robot, world, seed_problem)
-                replanner = Replanner(p, initial=seed_plan, **options)
-                update = replanner.update(scn.t_event, add_obstacles=[scn.box])
-                row[tag] = (update.update_time_s, update.success, update.update_time_s + update.verify_time_s)
-            fresh = _from_scratch(seed_problem, seed_plan, scn)
-            rows.append((row, fresh.report["solve_time_s"], fresh.success))
+        for r in range(ROUNDS):  # the rounds in turn over the scenarios, not back to back
+            for s, scn in enumerate(scenarios):
+                for v, options in enumerate(VARIANTS.values()):
+                    p = _fresh_problem(seed_scene, robot, world, seed_problem)
+                    replanner = Replanner(p, initial=seed_plan, **options)
+                    update = replanner.update(scn.t_event, add_obstacles=[scn.box])
+                    upd[r, s, v], ok[r, s, v] = update.update_time_s, update.success
+                    wall[r, s, v] = update.update_time_s + update.verify_time_s
+                fresh = _from_scratch(seed_problem, seed_plan, scn)
+                scratch[r, s], scratch_ok[r, s] = fresh.report["solve_time_s"], fresh.success
 
     benchmark.pedantic(run_all, rounds=1, iterations=1)
-    scratch = np.array([r[1] for r in rows])
+    scratch_s = _per_scenario(scratch)
+    changed = (ok != ok[:1]).any(axis=(0, 2)) | (scratch_ok != scratch_ok[:1]).any(axis=0)
     info = {
-        "scenarios": len(rows),
-        "median_scratch_s": float(np.median(scratch)),
-        "mean_scratch_s": float(np.mean(scratch)),
-        "scratch_successes": int(sum(r[2] for r in rows)),
+        "scenarios": S,
+        "rounds": ROUNDS,
+        "median_scratch_s": float(np.median(scratch_s)),
+        "mean_scratch_s": float(np.mean(scratch_s)),
+        "scratch_successes": int(scratch_ok.all(axis=0).sum()),  # verified in every round
+        "verdict_changes": int(changed.sum()),  # scenarios not judged alike in every round
     }
-    for tag in VARIANTS:
-        upd = np.array([r[0][tag][0] for r in rows])
+    for v, tag in enumerate(VARIANTS):
+        times = _per_scenario(upd[:, :, v])
         info |= {
-            f"median_update_{tag}_s": float(np.median(upd)),
-            f"mean_update_{tag}_s": float(np.mean(upd)),
-            f"max_update_{tag}_s": float(np.max(upd)),
-            f"speedup_{tag}": float(np.median(scratch) / np.median(upd)),
-            f"update_successes_{tag}": int(sum(r[0][tag][1] for r in rows)),
-            f"median_wall_{tag}_s": float(np.median([r[0][tag][2] for r in rows])),  # with the check
+            f"median_update_{tag}_s": float(np.median(times)),
+            f"median_update_{tag}_per_round_s": [float(x) for x in np.median(upd[:, :, v], axis=1)],
+            f"mean_update_{tag}_s": float(np.mean(times)),
+            f"max_update_{tag}_s": float(np.max(times)),
+            f"speedup_{tag}": float(np.median(scratch_s) / np.median(times)),
+            f"update_successes_{tag}": int(ok[:, :, v].all(axis=0).sum()),
+            f"median_wall_{tag}_s": float(np.median(_per_scenario(wall[:, :, v]))),  # with the check
         }
     benchmark.extra_info.update(info)
     print(benchmark.extra_info)
-    assert len(rows) == 20
+    assert S == 20
 
 
 def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
     # the default replanner and planning from scratch on the scenarios its settings were not
     # chosen on (`scenarios.HELD_OUT_SETS`): success per set, update and scratch medians
+    # (each scenario's time the median of its ROUNDS rounds)
     benchmark.group = "replanning"
     sets = held_out_scenarios(seed_problem, seed_plan)
-    rows: dict[str, list] = {}
+    # per set: (rounds, scenarios, 5) of update time, verdict, wall time, scratch time, verdict
+    rows = {name: np.zeros((ROUNDS, len(scenarios), 5)) for name, scenarios in sets.items()}
 
     def run_all():
-        rows.clear()
-        for name, scenarios in sets.items():
-            for scn in scenarios:
-                p = _fresh_problem(seed_scene, robot, world, seed_problem)
-                update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
-                fresh = _from_scratch(seed_problem, seed_plan, scn)
-                rows.setdefault(name, []).append((update.update_time_s, update.success,
-                                                  update.update_time_s + update.verify_time_s,
-                                                  fresh.report["solve_time_s"], fresh.success))
+        for r in range(ROUNDS):
+            for name, scenarios in sets.items():
+                for s, scn in enumerate(scenarios):
+                    p = _fresh_problem(seed_scene, robot, world, seed_problem)
+                    update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
+                    fresh = _from_scratch(seed_problem, seed_plan, scn)
+                    rows[name][r, s] = (update.update_time_s, update.success,
+                                        update.update_time_s + update.verify_time_s,
+                                        fresh.report["solve_time_s"], fresh.success)
 
     benchmark.pedantic(run_all, rounds=1, iterations=1)
-    info = {}
-    for name, r in rows.items():
-        a = np.array(r, float)
+    info = {"rounds": ROUNDS}
+    for name, a in rows.items():
         info |= {
-            f"{name}_scenarios": len(r),
-            f"{name}_update_successes": int(a[:, 1].sum()),
-            f"{name}_scratch_successes": int(a[:, 4].sum()),
-            f"{name}_median_update_s": float(np.median(a[:, 0])),
-            f"{name}_median_update_wall_s": float(np.median(a[:, 2])),
-            f"{name}_median_scratch_s": float(np.median(a[:, 3])),
+            f"{name}_scenarios": a.shape[1],
+            f"{name}_update_successes": int((a[:, :, 1] > 0).all(axis=0).sum()),  # in every round
+            f"{name}_scratch_successes": int((a[:, :, 4] > 0).all(axis=0).sum()),
+            f"{name}_median_update_s": float(np.median(_per_scenario(a[:, :, 0]))),
+            f"{name}_median_update_wall_s": float(np.median(_per_scenario(a[:, :, 2]))),
+            f"{name}_median_scratch_s": float(np.median(_per_scenario(a[:, :, 3]))),
         }
     benchmark.extra_info.update(info)
     print(benchmark.extra_info)
-    assert sum(len(r) for r in rows.values()) == sum(len(s) for s in sets.values()) >= 50
+    assert sum(a.shape[1] for a in rows.values()) == sum(len(s) for s in sets.values()) >= 50
