@@ -199,7 +199,7 @@ def synthetic_recovery(
 
 # --- real demonstrations --------------------------------------------------------------------
 def demo_states(problem: TrajectoryProblem, path: np.ndarray) -> np.ndarray:
-    """Support states (K, 2n) that follow a demonstrated hand path (m, 3) on the problem's
+    """Support states (K, d) that follow a demonstrated hand path (m, 3) on the problem's
     time grid: batched IK at each support time's phase (seeded from the start), velocities
     from the GP interpolation of those waypoints."""
     K = problem.context.n_states
@@ -328,7 +328,8 @@ def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) ->
         start = [float(v) for v in traj.q[0]]
         sc = scene.model_copy(update={"robot": scene.robot.model_copy(update={"start": start})})
         p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
-        return [Demonstration(p, interpolate_trajectory(traj, p.context.times, robot.nq), str(path))]
+        X = interpolate_trajectory(traj, p.context.times, robot.nq, p.context.order)
+        return [Demonstration(p, X, str(path))]
     demos = load_demos(path)
     mean = align(demos, PHASES).mean(axis=0)
     sc = scene_between(scene, robot, mean[0], mean[-1])

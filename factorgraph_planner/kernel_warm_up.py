@@ -49,13 +49,14 @@ def warm_up_kernels() -> None:
     group_of = np.array([0, 1])
     two = PlacedSpheres.moving(np.zeros(2, np.int64), np.zeros((2, 3)))
     penetrating_pairs((R, p), two, two, PairRuns.build(pairs, group_of, np.ones(1), np.ones(2), np.ones(2)))
-    blocks = np.zeros((1, 2, 2))
-    aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1, 1, True)
-    interval_information(np.zeros((1, 5, 5)), ids, ids, ids, np.ones(1), np.ones((1, 2)), blocks, blocks, 1,
-                         1.0)
-    interpolate_points(ids, blocks, blocks, np.zeros((2, 2)))
-    interpolation_blocks(np.ones(1), np.ones(1))
-    interpolation_operator(np.arange(2.0), np.ones(1))
+    for o in (2, 3):  # the constant-velocity and constant-acceleration priors' blocks
+        blocks = np.zeros((1, o, o))
+        aggregate_terms(ids, ids, ids, np.ones(1), np.ones((1, o)), blocks, blocks, 1, 1, True)
+        interval_information(np.zeros((1, 2 * o + 1, 2 * o + 1)), ids, ids, ids, np.ones(1), np.ones((1, o)),
+                             blocks, blocks, 1, 1.0)
+        interpolate_points(ids, blocks, blocks, np.zeros((2, o)))
+        interpolation_blocks(np.ones(1), np.ones(1), o)
+        interpolation_operator(np.arange(2.0), np.ones(1), o)
     states = np.zeros((1, 2))
     states.flags.writeable = False  # as the interval states are
     box_hinge_terms(states, 0, np.zeros(1), np.ones(1), True)

@@ -1,10 +1,11 @@
 """A reach as MAP inference: support states, factor families, GTSAM optimization.
 
 `TrajectoryProblem.from_scene(scene)` builds the default families (GP prior, start and
-goal-velocity priors, reach, obstacle clearance, self-collision, joint and velocity
-limits); `add` takes a family of the user's own, `add_demo_prior` one learned from
-demonstrations; `solve` optimizes with GTSAM (Levenberg-Marquardt by default),
-GP-interpolates the dense trajectory and verifies it on the exact geometry.
+goal-rest priors, reach, obstacle clearance, self-collision, joint, velocity and, with the
+constant-acceleration prior, acceleration and torque limits); `add` takes a family of the
+user's own, `add_demo_prior` one learned from demonstrations; `solve` optimizes with GTSAM
+(Levenberg-Marquardt by default), GP-interpolates the dense trajectory and verifies it on
+the exact geometry (collisions, limits, accelerations and joint torques).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from factorgraph_planner.spheres import BodySpheres, fit_body_spheres, self_coll
 from factorgraph_planner.trajectory import Trajectory
 from factorgraph_planner.world import CheckReport, World
 from factors import (
+    AccelerationLimits,
     ElbowHeight,
     FactorFamily,
     GoalVelocity,
@@ -36,21 +38,24 @@ from factors import (
     Reach,
     SelfCollision,
     StartState,
+    TorqueLimits,
     TorsoVelocity,
     TrajectoryContext,
     VelocityLimits,
     build_graph,
 )
-from factors.gp import interpolate
+from factors.gp import interpolate, prior_order
 
 DEFAULT_WEIGHTS: dict[str, float] = {
-    "gp_prior": 1.0,
+    "gp_prior": 1000.0,  # the constant-acceleration prior's (Qc = 1 rad^2/s^5); see PRIOR_WEIGHTS
     "start_state": 1e10,
     "goal_velocity": 1e4,
     "reach": 1e7,
     "obstacle": 1e5,
     "joint_limits": 1e5,
     "velocity_limits": 1e4,
+    "acceleration_limits": 1e4,
+    "torque_limits": 1e5,
     "self_collision": 1e5,
     # behaviour features (inverse planning learns them); off unless a scene or caller sets them
     "torso_velocity": 0.0,
@@ -59,10 +64,17 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "elbow_height": 0.0,
 }
 
+# the GP prior's default weight per prior (its Qc has other units): the jerk prior's 1000
+# gave the seed scene mean_sq_jerk 0.29 (27 at weight 1) with 1.3 cm clearance, verified;
+# the constant-velocity prior keeps the weight its plans were tuned with
+PRIOR_WEIGHTS = {"constant_velocity": 1.0, "constant_acceleration": 1000.0}
+
 # the hard families: constraints during inverse planning, never fitted (theta_coll >> theta_i)
 HARD_FAMILIES = (
-    "start_state", "goal_velocity", "reach", "obstacle", "joint_limits", "velocity_limits", "self_collision",
+    "start_state", "goal_velocity", "reach", "obstacle", "joint_limits", "velocity_limits",
+    "acceleration_limits", "torque_limits", "self_collision",
 )
+KINODYNAMIC_FAMILIES = ("acceleration_limits", "torque_limits")  # need the constant-acceleration prior
 BEHAVIOUR_FEATURES = ("torso_velocity", "hand_path", "preferred_clearance", "elbow_height")
 PREFERRED_CLEARANCE_M = 0.08  # the clearance people keep beyond the hard hinge (metres)
 
@@ -106,8 +118,9 @@ class PlanResult:
 class TrajectoryProblem:
     """Support states over a time grid, a set of factor families, and how to solve them.
 
-    Frames: positions in the robot's root frame; states x = [q; qd] (rad, rad/s) in the
-    scene's joint order.
+    Frames: positions in the robot's root frame; states x = [q; qd; qdd] (rad, rad/s,
+    rad/s^2) with the constant-acceleration prior (the default), x = [q; qd] with the
+    constant-velocity prior, in the scene's joint order.
     """
 
     def __init__(
@@ -119,6 +132,7 @@ class TrajectoryProblem:
         support_states: int | None = None,
         qc: float = 1.0,
         interp_per_interval: int = 6,
+        prior: str | None = None,
     ):
         warm_up_kernels()  # compiled once per process, never inside a timed solve
         self.scene = scene
@@ -133,9 +147,15 @@ class TrajectoryProblem:
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")
         times = np.linspace(0.0, scene.planning.duration, K)
+        self.prior = prior or scene.planning.prior
+        try:
+            order = prior_order(self.prior)
+        except ValueError as exc:
+            raise PlannerInputError(str(exc), field="planning.prior") from None
         self.context = TrajectoryContext(
-            times, self.robot.nq, np.full(self.robot.nq, qc), interp_per_interval
+            times, self.robot.nq, np.full(self.robot.nq, qc), interp_per_interval, order
         )
+        self.dynamics = self.world.dynamics
         self.keys = [gtsam.symbol("x", i) for i in range(K)]
         self.families: list[FactorFamily] = []
         self.q_start = np.asarray(scene.robot.start, float)
@@ -162,7 +182,7 @@ class TrajectoryProblem:
                 f"unknown factor families {sorted(unknown)}; known: {sorted(DEFAULT_WEIGHTS)}",
                 file=str(scene.source) if scene.source else None, field="weights",
             )
-        w = DEFAULT_WEIGHTS | given
+        w = DEFAULT_WEIGHTS | {"gp_prior": PRIOR_WEIGHTS[problem.prior]} | given
         robot, kin = problem.robot, problem.kinematics
         problem.add(GPPrior(weight=w["gp_prior"]))
         problem.add(StartState(problem.q_start, weight=w["start_state"]))
@@ -187,6 +207,11 @@ class TrajectoryProblem:
             problem.add(problem.self_collision_family(weight=w["self_collision"]))
         problem.add(JointLimits(robot.lower, robot.upper, weight=w["joint_limits"]))
         problem.add(VelocityLimits(robot.velocity_limit, weight=w["velocity_limits"]))
+        if problem.context.order >= 3:
+            if w["acceleration_limits"] > 0:
+                problem.add(AccelerationLimits(robot.acceleration_limit, weight=w["acceleration_limits"]))
+            if w["torque_limits"] > 0:
+                problem.add(TorqueLimits(problem.dynamics, weight=w["torque_limits"]))
         for name in BEHAVIOUR_FEATURES:
             if w[name] > 0 and (name != "preferred_clearance" or (obstacles and problem.world.obstacles)):
                 problem.add(problem.feature_family(name, w[name]))
@@ -322,13 +347,26 @@ class TrajectoryProblem:
         return solve_position_ik(self.robot, self.target, q_seed)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
-        """Support states (K, 2n) of the piecewise-linear joint path through waypoints."""
+        """Support states (K, d) of the piecewise-linear joint path through waypoints, at
+        rest at both ends (velocities and accelerations by differences of the positions)."""
         times = self.context.times
         q = np.stack([np.interp(times, t_way, q_way[:, j]) for j in range(q_way.shape[1])], axis=1)
         qd = np.gradient(q, times, axis=0)
         qd[0] = 0.0
         qd[-1] = 0.0
-        return np.hstack([q, qd])
+        return self.stack_states(times, q, qd)
+
+    def stack_states(self, times: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                     qdd: np.ndarray | None = None) -> np.ndarray:
+        """States (K, d) of this problem's order from positions and velocities (K, n) at
+        `times`: [q | qd], or [q | qd | qdd] with qdd (default: differences of qd, 0 at the
+        last state)."""
+        if self.context.order == 2:
+            return np.hstack([q, qd])
+        if qdd is None:
+            qdd = np.gradient(qd, times, axis=0) if len(times) > 1 else np.zeros_like(qd)
+            qdd[-1] = 0.0
+        return np.hstack([q, qd, qdd])
 
     def straight_line(self, q_goal: np.ndarray) -> np.ndarray:
         """Support states of the straight line in joint space, start to q_goal."""
@@ -371,7 +409,7 @@ class TrajectoryProblem:
             qd = slope[(later > t_way[1]).astype(int)]
             qd[-1] = 0.0
             X = X_base.copy()
-            X[k + 1 :] = np.hstack([q, qd])
+            X[k + 1 :] = self.stack_states(later, q, qd)
             out.append((f"detour via {np.round(v, 3).tolist()}", X))
         return self._cheapest_first(out)
 
@@ -437,8 +475,9 @@ class TrajectoryProblem:
         """GP interpolation of support states X to `steps` evenly spaced times."""
         t = self.output_times(steps)
         S = interpolate(self.context.times, X, t, self.context.qc)
-        n = self.robot.nq
-        return Trajectory(t, S[:, :n], S[:, n:], tuple(self.robot.joint_names))
+        ctx = self.context
+        qdd = S[:, ctx.part(2)] if ctx.order >= 3 else None
+        return Trajectory(t, S[:, ctx.part(0)], S[:, ctx.part(1)], tuple(self.robot.joint_names), qdd)
 
     def solve(
         self,
@@ -457,8 +496,7 @@ class TrajectoryProblem:
         t0 = time.perf_counter()
         if initial is not None:
             if isinstance(initial, Trajectory):
-                n = self.robot.nq
-                X0 = interpolate_trajectory(initial, self.context.times, n)
+                X0 = interpolate_trajectory(initial, self.context.times, self.robot.nq, self.context.order)
             else:
                 X0 = np.asarray(initial, float)
             if X0.shape != (self.context.n_states, self.context.state_dim):
@@ -508,6 +546,8 @@ class TrajectoryProblem:
             "cost_by_family": self.cost_by_family(X),
             "torso_excursion_rad": _torso_excursion(self.robot.joint_names, q),
             "jerk_rms": traj.jerk_rms(),
+            "mean_sq_jerk": traj.mean_sq_jerk(),
+            "prior": self.prior,
         }
         _, ik_err = self.goal_configuration()
         if not check.success and ik_err > self.scene.target.tolerance:
@@ -517,11 +557,11 @@ class TrajectoryProblem:
         return PlanResult(traj, self.context.times.copy(), X, check, report)
 
 
-def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int) -> np.ndarray:
-    """Support states (K, 2n): the trajectory's positions and velocities at `times`."""
-    q = np.stack([np.interp(times, traj.t, traj.q[:, j]) for j in range(n)], axis=1)
-    qd = np.stack([np.interp(times, traj.t, traj.qd[:, j]) for j in range(n)], axis=1)
-    return np.hstack([q, qd])
+def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int, order: int = 2) -> np.ndarray:
+    """Support states (K, o n): the trajectory's positions, velocities (and, for order 3,
+    accelerations) at `times`, linearly interpolated between its samples."""
+    parts = [traj.q, traj.qd, traj.accelerations()][:order]
+    return np.hstack([np.stack([np.interp(times, traj.t, a[:, j]) for j in range(n)], axis=1) for a in parts])
 
 
 def _torso_excursion(names: list[str], q: np.ndarray) -> float:

@@ -137,7 +137,7 @@ class Replanner:
         self._damping_info: dict[tuple, np.ndarray] = {}
         # the dense output grid's interpolation operator, once (`_remaining`), and t_now's
         self._grid = problem.output_times()
-        self._grid_operator = interpolation_operator(problem.context.times, self._grid)
+        self._grid_operator = interpolation_operator(problem.context.times, self._grid, problem.context.order)
         self._now_operator: tuple[float, np.ndarray] | None = None
         K = problem.context.n_states
         self._x_keys = list(problem.keys) == [gtsam.symbol("x", i) for i in range(K)]
@@ -214,7 +214,8 @@ class Replanner:
         """The interpolation operator of the single time t (an update asks for its t_now
         more than once: the planned state there, each candidate's remaining trajectory)."""
         if self._now_operator is None or self._now_operator[0] != t:
-            self._now_operator = (t, interpolation_operator(self.problem.context.times, [t]))
+            ctx = self.problem.context
+            self._now_operator = (t, interpolation_operator(ctx.times, [t], ctx.order))
         return self._now_operator[1]
 
     # --- the update ----------------------------------------------------------------------
@@ -238,7 +239,7 @@ class Replanner:
         T = times[-1]
         t_now = min(max(float(t_now), 0.0), float(T))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
-        now = self._operator_at(t_now)  # (2, 2K): the GP mean at t_now from the support states
+        now = self._operator_at(t_now)  # (o, o K): the GP mean at t_now from the support states
         x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
         k_before, self._k = self._k, k
         new = gtsam.NonlinearFactorGraph()
@@ -255,7 +256,7 @@ class Replanner:
         if self.measurement_index is not None:
             remove.append(self.measurement_index)
         # Lambda's and Psi's per-joint blocks are the operator's entries for x_k and x_{k+1}
-        A1, A2 = (per_joint(now[:, [j, K + j]], ctx.n_joints) for j in (k, k + 1))
+        A1, A2 = (per_joint(now[:, [c * K + j for c in range(ctx.order)]], ctx.n_joints) for j in (k, k + 1))
         jf = gtsam.JacobianFactor(p.keys[k], A1, p.keys[k + 1], A2, x_meas, pin)
         zero = gtsam.Values()
         zero.insert(p.keys[k], np.zeros(ctx.state_dim))
@@ -562,7 +563,7 @@ class Replanner:
         p = self.problem
         s = int(np.searchsorted(self._grid, t_now + 1e-9, side="right"))  # the grid times after t_now
         t = np.concatenate([[t_now], self._grid[s:]])
-        q_now, qd_now = interpolated_parts(self._operator_at(t_now), self.X)
-        q, qd = interpolated_parts(self._grid_operator, self.X)
-        return Trajectory(t, np.concatenate([q_now, q[s:]]), np.concatenate([qd_now, qd[s:]]),
-                          tuple(p.robot.joint_names))
+        now = interpolated_parts(self._operator_at(t_now), self.X)
+        grid = interpolated_parts(self._grid_operator, self.X)
+        q, qd, *qdd = (np.concatenate([a, b[s:]]) for a, b in zip(now, grid))
+        return Trajectory(t, q, qd, tuple(p.robot.joint_names), qdd[0] if qdd else None)

@@ -18,6 +18,24 @@ import trimesh
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.scene import RobotSpec
 
+# joint-torque limits (N m) by joint family, for URDFs whose `effort` is a placeholder (the
+# iCub's say 50000): the planner's torque family and the simulator's motors both use these
+TORQUE_LIMITS = {"torso": 60.0, "shoulder": 40.0, "elbow": 20.0, "wrist": 8.0}
+DEFAULT_TORQUE_LIMIT = 20.0  # N m, a joint of no listed family
+PLACEHOLDER_EFFORT = 1e4  # N m: a URDF effort at or above this (or <= 0) is not a real limit
+
+
+def torque_limits(names: list[str], efforts: np.ndarray) -> np.ndarray:
+    """Per joint (N m): the URDF's `effort` where it is a real value, else `TORQUE_LIMITS` by
+    the joint's family (a name containing torso, shoulder, elbow or wrist)."""
+    out = []
+    for name, effort in zip(names, efforts):
+        if np.isfinite(effort) and 0 < effort < PLACEHOLDER_EFFORT:
+            out.append(float(effort))
+        else:
+            out.append(next((v for k, v in TORQUE_LIMITS.items() if k in name), DEFAULT_TORQUE_LIMIT))
+    return np.array(out)
+
 
 def resolve_urdf(model_name: str | None, urdf: Path | None) -> tuple[Path, list[str]]:
     """The URDF file and the package directories that resolve its `package://` paths."""
@@ -56,7 +74,9 @@ class Robot:
 
     Gives forward kinematics and Jacobians of any frame (`LOCAL_WORLD_ALIGNED`: linear
     velocity of the frame origin in the root frame), position limits from the URDF,
-    velocity limits from the scene and the collision meshes of every link.
+    velocity and acceleration limits from the scene, torque limits (`torque_limits`), the
+    collision meshes of every link, and a `payload_kg` point mass held at the end effector's
+    frame origin (it counts in the dynamics, not in the geometry).
     """
 
     def __init__(
@@ -68,6 +88,8 @@ class Robot:
         fixed: dict[str, float] | None = None,
         velocity_limits: list[float] | None = None,
         end_effector: str = "l_hand",
+        acceleration_limits: list[float] | None = None,
+        payload_kg: float = 0.0,
     ):
         self.urdf_path, self.package_dirs = resolve_urdf(model, urdf)
         full = pin.buildModelFromUrdf(str(self.urdf_path))
@@ -109,6 +131,17 @@ class Robot:
         self.upper = self.model.upperPositionLimit[self._idx].copy()
         vel = velocity_limits if velocity_limits is not None else [1.0] * self.nq
         self.velocity_limit = np.asarray(vel, dtype=float)
+        acc = acceleration_limits if acceleration_limits is not None else [4.0] * self.nq
+        self.acceleration_limit = np.asarray(acc, dtype=float)
+        self.torque_limit = torque_limits(self.joint_names, self.model.effortLimit[self._idx])
+        self.payload_kg = float(payload_kg)
+        if not (np.isfinite(self.payload_kg) and self.payload_kg >= 0):
+            raise PlannerInputError(f"must be finite and >= 0 kg, got {payload_kg}", field="robot.payload_kg")
+        if self.payload_kg > 0:  # a point mass at the end effector's origin, on its joint's body
+            frame = self.model.frames[self.model.getFrameId(end_effector)]
+            self.model.inertias[frame.parentJoint] += frame.placement.act(
+                pin.Inertia(self.payload_kg, np.zeros(3), np.zeros((3, 3))))
+            self.data = self.model.createData()
         self.fingerprint = hashlib.sha1(
             self.urdf_path.read_bytes() + repr((sorted(joints), sorted(fixed.items()))).encode()
         ).hexdigest()[:16]
@@ -125,6 +158,8 @@ class Robot:
                 fixed=spec.fixed,
                 velocity_limits=spec.velocity_limits(),
                 end_effector=spec.end_effector,
+                acceleration_limits=spec.acceleration_limits(),
+                payload_kg=spec.payload_kg,
             )
         except PlannerInputError as exc:
             raise exc.in_file(str(source) if source else None) from None

@@ -65,8 +65,8 @@ def held_out_scenarios(problem: TrajectoryProblem, plan: PlanResult) -> dict[str
 
 def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
                     extra_obstacles=()) -> TrajectoryProblem:
-    """The same changed problem planned from scratch: start at the measured state [q; qd]
-    at t_now, the remaining duration, the scene's obstacles plus `extra_obstacles`."""
+    """The same changed problem planned from scratch: start at the measured state
+    [q; qd (; qdd)] at t_now, the remaining duration, the scene's obstacles plus `extra_obstacles`."""
     n = problem.robot.nq
     sc: Scene = problem.scene
     scene = sc.model_copy(update={
@@ -76,5 +76,8 @@ def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: fl
     })
     fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
                                          spheres=problem.spheres)
-    fresh.family("start_state").qd_start = np.asarray(state_now[n:], float)
+    start = fresh.family("start_state")
+    start.qd_start = np.asarray(state_now[n : 2 * n], float)
+    if len(state_now) > 2 * n:
+        start.qdd_start = np.asarray(state_now[2 * n : 3 * n], float)
     return fresh

@@ -47,6 +47,8 @@ class RobotSpec(_Strict):
     start: list[float]
     fixed: dict[str, float] = Field(default_factory=dict)
     velocity_limit: float | list[float] = 1.0
+    acceleration_limit: float | list[float] = 4.0  # rad/s^2, per joint or one for all
+    payload_kg: float = Field(default=0.0, ge=0, allow_inf_nan=False)  # a point mass held at the end effector
     root_height: float = 0.6  # metres of the root above the floor, for simulation only
 
     @field_validator("start")
@@ -61,13 +63,14 @@ class RobotSpec(_Strict):
         _finite(list(v.values()), "fixed joint values")
         return v
 
-    @field_validator("velocity_limit")
+    @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
-    def _vel_positive(cls, v: float | list[float]) -> float | list[float]:
-        _finite(v, "velocity_limit")
+    def _limit_positive(cls, v: float | list[float], info) -> float | list[float]:
+        _finite(v, info.field_name)
         items = v if isinstance(v, list) else [v]
         if any(x <= 0 for x in items):
-            raise ValueError("velocity_limit must be positive (rad/s)")
+            unit = "rad/s" if info.field_name == "velocity_limit" else "rad/s^2"
+            raise ValueError(f"{info.field_name} must be positive ({unit})")
         return v
 
     @model_validator(mode="after")
@@ -76,10 +79,10 @@ class RobotSpec(_Strict):
             raise ValueError("joints: a joint is listed twice")
         if len(self.start) != len(self.joints):
             raise ValueError(f"start has {len(self.start)} values but joints has {len(self.joints)}")
-        if isinstance(self.velocity_limit, list) and len(self.velocity_limit) != len(self.joints):
-            raise ValueError(
-                f"velocity_limit has {len(self.velocity_limit)} values but joints has {len(self.joints)}"
-            )
+        for name in ("velocity_limit", "acceleration_limit"):
+            value = getattr(self, name)
+            if isinstance(value, list) and len(value) != len(self.joints):
+                raise ValueError(f"{name} has {len(value)} values but joints has {len(self.joints)}")
         overlap = set(self.fixed) & set(self.joints)
         if overlap:
             raise ValueError(f"fixed: joints {sorted(overlap)} are also planned")
@@ -87,9 +90,16 @@ class RobotSpec(_Strict):
 
     def velocity_limits(self) -> list[float]:
         """Velocity limit per planned joint (rad/s), in `joints` order."""
-        if isinstance(self.velocity_limit, list):
-            return list(self.velocity_limit)
-        return [float(self.velocity_limit)] * len(self.joints)
+        return self._per_joint(self.velocity_limit)
+
+    def acceleration_limits(self) -> list[float]:
+        """Acceleration limit per planned joint (rad/s^2), in `joints` order."""
+        return self._per_joint(self.acceleration_limit)
+
+    def _per_joint(self, value: float | list[float]) -> list[float]:
+        if isinstance(value, list):
+            return [float(v) for v in value]
+        return [float(value)] * len(self.joints)
 
 
 class TargetSpec(_Strict):
@@ -184,13 +194,18 @@ Obstacle = Annotated[
 
 
 class PlanningSpec(_Strict):
-    """The horizon (seconds), dense output steps, the clearance the exact check demands."""
+    """The horizon (seconds), dense output steps, the clearance the exact check demands, and
+    the GP motion prior: `constant_acceleration` (white noise on jerk, states [q; qd; qdd],
+    a C2 trajectory) or `constant_velocity` (white noise on acceleration, [q; qd], C1)."""
 
     duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
     steps: int = Field(default=600, ge=2)
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
     support_states: int = Field(default=10, ge=3)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
+    # the constant-velocity prior stays the default until the replanner's, the imitation's and
+    # inverse planning's tuned figures are remade with the jerk prior (issue 28's note)
+    prior: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
 
 
 class CameraSpec(_Strict):

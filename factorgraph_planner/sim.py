@@ -34,8 +34,6 @@ from factorgraph_planner.trajectory import Trajectory
 PHYSICS_DT = 1.0 / 480.0  # s
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
 VELOCITY_GAIN = 1.0
-# torque limits (N m) by joint family: the iCub's URDF efforts are placeholders
-FORCE_LIMITS = {"torso": 60.0, "shoulder": 40.0, "elbow": 20.0, "wrist": 8.0}
 
 
 @contextmanager
@@ -148,7 +146,7 @@ class Simulation:
             for n, j in self.joint_index.items()
             if n not in robot.joint_names
         }
-        self.forces = [next((v for k, v in FORCE_LIMITS.items() if k in n), 20.0) for n in robot.joint_names]
+        self.forces = [float(f) for f in robot.torque_limit]  # N m: the planner's torque limits (robot.py)
         self.hand_link = next(
             (
                 j

@@ -12,16 +12,28 @@ from factorgraph_planner.errors import PlannerInputError
 
 @dataclass(frozen=True)
 class Trajectory:
-    """t (N,) seconds, q (N, n) radians and qd (N, n) rad/s, joints in `joint_names` order."""
+    """t (N,) seconds, q (N, n) radians and qd (N, n) rad/s, joints in `joint_names` order;
+    qdd (N, n) rad/s^2 where the plan's prior gives it (the constant-acceleration prior),
+    else None (`accelerations` then differentiates qd)."""
 
     t: np.ndarray
     q: np.ndarray
     qd: np.ndarray
     joint_names: tuple[str, ...]
+    qdd: np.ndarray | None = None
 
     def save(self, path: str | Path) -> None:
-        """Write `t`, `q`, `qd` and `joint_names` to an .npz file."""
-        np.savez(path, t=self.t, q=self.q, qd=self.qd, joint_names=np.array(self.joint_names))
+        """Write `t`, `q`, `qd`, `qdd` (when known) and `joint_names` to an .npz file."""
+        extra = {} if self.qdd is None else {"qdd": self.qdd}
+        np.savez(path, t=self.t, q=self.q, qd=self.qd, joint_names=np.array(self.joint_names), **extra)
+
+    def accelerations(self) -> np.ndarray:
+        """qdd (N, n) rad/s^2: the plan's own, else central differences of qd."""
+        if self.qdd is not None:
+            return self.qdd
+        if len(self.t) < 2:
+            return np.zeros_like(self.qd)
+        return np.gradient(self.qd, self.t, axis=0)
 
     @staticmethod
     def load(path: str | Path) -> Trajectory:
@@ -37,7 +49,8 @@ class Trajectory:
         if q.ndim != 2 or len(t) != len(q) or q.shape[1] != len(names):
             raise PlannerInputError(f"inconsistent shapes t {t.shape}, q {q.shape}", file=str(path))
         qd = data["qd"] if "qd" in data else np.gradient(q, t, axis=0)
-        return Trajectory(t, q, qd, names)
+        qdd = data["qdd"] if "qdd" in data else None
+        return Trajectory(t, q, qd, names, qdd)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """q and qd (n,) at time t (s), linear between samples, held beyond the ends."""
@@ -49,11 +62,15 @@ class Trajectory:
     def splice(head: Trajectory, tail: Trajectory) -> Trajectory:
         """`head` up to where `tail` starts, then `tail` (what a replanned robot executed)."""
         keep = head.t < tail.t[0] - 1e-9
+        qdd = None
+        if head.qdd is not None and tail.qdd is not None:
+            qdd = np.vstack([head.qdd[keep], tail.qdd])
         return Trajectory(
             np.concatenate([head.t[keep], tail.t]),
             np.vstack([head.q[keep], tail.q]),
             np.vstack([head.qd[keep], tail.qd]),
             head.joint_names,
+            qdd,
         )
 
     def jerk_rms(self) -> float:
@@ -63,3 +80,13 @@ class Trajectory:
         dt = float(np.mean(np.diff(self.t)))
         jerk = np.diff(self.q, n=3, axis=0) / dt**3
         return float(np.sqrt(np.mean(jerk**2)))
+
+    def mean_sq_jerk(self) -> float:
+        """Mean over the samples of the sum over joints of the squared jerk, (rad/s^3)^2: the
+        third finite difference of q over dt^3 (dt the mean sample step), the smoothness
+        figure users compare planners by."""
+        if len(self.t) < 4:
+            return 0.0
+        dt = float(np.mean(np.diff(self.t)))
+        jerk = np.diff(self.q, n=3, axis=0) / dt**3
+        return float(np.mean(np.sum(jerk**2, axis=1)))

@@ -22,9 +22,11 @@ import trimesh
 from factorgraph_planner import kinematics_kernels
 from factorgraph_planner.check_kernels import overlapping_pairs, relative_motion
 from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
+from factorgraph_planner.dynamics import RobotDynamics
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.grid_field import ConvexPolytope
 from factorgraph_planner.kinematics import BatchedKinematics
+from factorgraph_planner.kinodynamic import KinodynamicReport, check_kinodynamics
 from factorgraph_planner.perceived import PerceivedModels
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import (
@@ -159,6 +161,7 @@ class CheckReport:
     velocity_limit_ratio: float
     checked_configurations: int
     extra: dict = field(default_factory=dict)
+    kinodynamics: KinodynamicReport | None = None  # accelerations and torques (None: not checked)
 
     def as_dict(self) -> dict:
         """JSON-ready dict."""
@@ -177,7 +180,7 @@ class CheckReport:
             "joint_limit_violation_rad": self.joint_limit_violation_rad,
             "velocity_limit_ratio": self.velocity_limit_ratio,
             "checked_configurations": self.checked_configurations,
-        }
+        } | (self.kinodynamics.as_dict() if self.kinodynamics else {})
 
 
 START_TOLERANCE_RAD = 1e-4  # how far the trajectory's first configuration may be from the start
@@ -190,6 +193,7 @@ class World:
         self.scene = scene
         self.robot = robot
         self.kin = BatchedKinematics(robot)
+        self.dynamics = RobotDynamics(robot)
         self.links = robot.links
         self._link_geoms = [_bvh(lk.mesh) for lk in self.links]
         self._link_objects = [fcl.CollisionObject(g) for g in self._link_geoms]
@@ -467,6 +471,12 @@ class World:
         vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
         if vel_ratio > 1.0 + 1e-3:
             reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
+        # torques always; accelerations where the plan could meet their limit: a limit the
+        # scene sets, or the default one with the jerk prior (whose families enforce it)
+        enforce_acc = ("acceleration_limit" in scene.robot.model_fields_set
+                       or scene.planning.prior == "constant_acceleration")
+        kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
+        reasons += kino.reasons
         start = np.asarray(scene.robot.start if start is None else start, float)
         start_err = float(np.abs(q[0] - start).max())
         if start_err > START_TOLERANCE_RAD:
@@ -494,6 +504,7 @@ class World:
             velocity_limit_ratio=vel_ratio,
             checked_configurations=len(Q),
             extra={"fail_fast": True} if fail_fast and reasons else {},
+            kinodynamics=kino,
         )
 
     def _failed(self, reasons: list[str], n: int) -> CheckReport:

@@ -13,14 +13,16 @@ from factors.gp_prior import GPPrior
 from factors.graph import BatchEvaluator, GraphBuilder, build_graph
 from factors.hand_path import HandPathLength
 from factors.interval import IntervalFamily
-from factors.limits import JointLimits, VelocityLimits
+from factors.limits import AccelerationLimits, JointLimits, VelocityLimits
 from factors.obstacle import ObstacleClearance
 from factors.reach import Reach
 from factors.self_collision import SelfCollision
 from factors.state_priors import GoalConfiguration, GoalVelocity, StartState
+from factors.torque_limits import TorqueLimits
 from factors.torso_velocity import TorsoVelocity
 
 __all__ = [
+    "AccelerationLimits",
     "BatchEvaluator",
     "ElbowHeight",
     "FactorFamily",
@@ -40,6 +42,7 @@ __all__ = [
     "StartState",
     "StateResidual",
     "TaskSpaceDemoPrior",
+    "TorqueLimits",
     "TorsoVelocity",
     "TrajectoryContext",
     "VelocityLimits",

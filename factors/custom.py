@@ -1,8 +1,9 @@
 """A family of the user's own: a residual function of the support states, vectorized.
 
-`fn(X)` maps states (B, 2n) (positions then velocities) to residuals (B, m); `jac(X)`
-gives (B, m, 2n), or central differences are used (for prototyping). It applies to the
-support states listed in `states` (default all).
+`fn(X)` maps states (B, d) (positions, velocities and, with the constant-acceleration
+prior, accelerations: d = o n) to residuals (B, m); `jac(X)` gives (B, m, d), or central
+differences are used (for prototyping). It applies to the support states listed in
+`states` (default all).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ class StateResidual(FactorFamily):
         return s[:, None]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """r (G, m) and dr/dx (G, m, 2n): analytic if `jac` was given, else numerical."""
+        """r (G, m) and dr/dx (G, m, d): analytic if `jac` was given, else numerical."""
         Xs = X[self.groups()[:, 0]]
         r = np.asarray(self.fn(Xs), float).reshape(len(Xs), -1)
         if not jacobian:

@@ -40,14 +40,14 @@ class TaskSpaceDemoPrior(FactorFamily):
         return s[:, None]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """Whitened hand-position errors (G, 3) and their Jacobians (G, 3, 2n)."""
+        """Whitened hand-position errors (G, 3) and their Jacobians (G, 3, d)."""
         n = self.ctx.n_joints
         Q = X[self.groups()[:, 0], :n]
         c, J = self.kin.point_jacobians(Q, self.ee_joint, self.ee_point)
         r = np.einsum("gij,gj->gi", self.white, c[:, 0] - self.means)
         if not jacobian:
             return r, None
-        Jr = np.zeros((len(Q), 3, 2 * n))
+        Jr = np.zeros((len(Q), 3, self.ctx.state_dim))
         Jr[:, :, :n] = np.einsum("gij,gjk->gik", self.white, J[:, 0])
         return r, Jr
 
@@ -70,7 +70,7 @@ class JointSpaceDemoPrior(LinearFamily):
         """A = [L^T, 0], b = L^T mean per state."""
         n = self.ctx.n_joints
         K = self.ctx.n_states
-        A = np.zeros((K, n, 2 * n))
+        A = np.zeros((K, n, self.ctx.state_dim))
         A[:, :, :n] = self.white
         b = np.einsum("kij,kj->ki", self.white, self.means)
         return A, b

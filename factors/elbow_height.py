@@ -28,13 +28,13 @@ class ElbowHeight(FactorFamily):
         return np.arange(1, self.ctx.n_states)[:, None]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """Heights above the reference (K-1, 1) and Jacobians (K-1, 1, 2n)."""
+        """Heights above the reference (K-1, 1) and Jacobians (K-1, 1, d)."""
         n = self.ctx.n_joints
         Q = X[1:, :n]
         if not jacobian:
             p = self.kin.point_positions(Q, self.elbow_joint, self.elbow_point)[:, 0]
             return p[:, 2:3] - self.z_ref, None
         p, Jp = self.kin.point_jacobians(Q, self.elbow_joint, self.elbow_point)
-        J = np.zeros((len(Q), 1, 2 * n))
+        J = np.zeros((len(Q), 1, self.ctx.state_dim))
         J[:, 0, :n] = Jp[:, 0, 2]
         return p[:, 0, 2:3] - self.z_ref, J

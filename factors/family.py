@@ -4,6 +4,8 @@ Cost of a family = weight * 0.5 * sum_g ||r_g(x)||^2 over its groups g (an insta
 support states it touches). `evaluate` computes every group's residual (and Jacobian) in
 one pass; the GTSAM factors read their rows from it. `cost` / `gradient` give the
 unweighted value and its gradient with respect to all states, for inverse planning.
+A support state has d = o n entries (`TrajectoryContext.state_dim`): the n joint positions,
+their velocities and, with the constant-acceleration prior (o = 3), their accelerations.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ class FactorFamily(ABC):
 
     @abstractmethod
     def evaluate(self, X: np.ndarray, jacobian: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-        """Unweighted residuals (G, m) and Jacobians (G, m, arity * 2n) at states X (K, 2n)."""
+        """Unweighted residuals (G, m) and Jacobians (G, m, arity * d) at states X (K, d)."""
 
     def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
                       first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
@@ -61,12 +63,12 @@ class FactorFamily(ABC):
 
     # --- for inverse planning ------------------------------------------------------------
     def cost(self, X: np.ndarray) -> float:
-        """Unweighted cost 0.5 * sum ||r||^2 at support states X (K, 2n)."""
+        """Unweighted cost 0.5 * sum ||r||^2 at support states X (K, d)."""
         r, _ = self.evaluate(X, jacobian=False)
         return 0.5 * float(np.sum(r**2))
 
     def gradient(self, X: np.ndarray) -> np.ndarray:
-        """d cost / d X (K, 2n), unweighted: sum_g J_g^T r_g scattered to the states."""
+        """d cost / d X (K, d), unweighted: sum_g J_g^T r_g scattered to the states."""
         r, J = self.evaluate(X, jacobian=True)
         g = self.groups()
         d = X.shape[1]
@@ -87,14 +89,14 @@ class FactorFamily(ABC):
 
 class RowJacobian:
     """The possibly nonzero Jacobian rows of a family's residuals: row `m_idx[a]` of group
-    `g_idx[a]` is `rows[a]` (w.r.t. the group's states, arity * 2n); every other row is 0.
+    `g_idx[a]` is `rows[a]` (w.r.t. the group's states, arity * d); every other row is 0.
     The fused factors place them by group (`graph.IntervalLayout`)."""
 
     def __init__(self, g_idx: np.ndarray, m_idx: np.ndarray, rows: np.ndarray):
         self.g_idx, self.m_idx, self.rows = g_idx, m_idx, rows
 
     def dense(self, shape: tuple[int, int, int]) -> np.ndarray:
-        """The full (G, m, arity * 2n) Jacobian."""
+        """The full (G, m, arity * d) Jacobian."""
         J = np.zeros(shape)
         J[self.g_idx, self.m_idx] = self.rows
         return J
@@ -103,14 +105,14 @@ class RowJacobian:
 class LinearFamily(FactorFamily):
     """A family whose residual is linear, r_g = A_g [x_a; x_b; ...] - b_g: native factors.
 
-    Subclasses implement `blocks()` -> (A (G, m, arity * 2n), b (G, m)).
+    Subclasses implement `blocks()` -> (A (G, m, arity * d), b (G, m)).
     """
 
     linear = True
 
     @abstractmethod
     def blocks(self) -> tuple[np.ndarray, np.ndarray]:
-        """A (G, m, arity * 2n) and b (G, m) of the affine residual."""
+        """A (G, m, arity * d) and b (G, m) of the affine residual."""
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
         """r = A x - b for every group (exact; the Jacobian is A)."""

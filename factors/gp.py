@@ -1,45 +1,89 @@
-"""Constant-velocity Gaussian-process motion prior (white-noise-on-acceleration).
+"""Gaussian-process motion priors on joint space: white noise on acceleration or on jerk.
 
-State per support time: x = [q; q_dot] (n joint positions in rad, n velocities in rad/s).
-Qc is the power-spectral density of the acceleration noise per joint (rad^2 / s^3).
+The prior's `order` o is the number of derivatives in a support state:
+- o = 2, constant velocity (white noise on acceleration, GPMP2's prior): x = [q; qd];
+  its mean between support states is a cubic, C1 (the acceleration jumps at every state);
+- o = 3, constant acceleration (white noise on jerk; Tang, Yoon and Barfoot 2019):
+  x = [q; qd; qdd]; its mean is a quintic, C2 (the jerk is bounded).
+
+A state of n joints is the o blocks of n stacked: [q (rad); qd (rad/s); qdd (rad/s^2)].
+Qc is the power-spectral density of the white noise per joint (rad^2 / s^3 for o = 2,
+rad^2 / s^5 for o = 3). Each joint's motion is independent, so every operator is a small
+o x o block per joint (`per_joint` spreads it over the n joints), and Qc cancels in the
+interpolation (the GP's posterior mean between two states).
 """
 
 from __future__ import annotations
 
 import functools
+import math
 
 import numba
 import numpy as np
 
+PRIORS = {"constant_velocity": 2, "constant_acceleration": 3}
+"""The selectable priors (the scene's `planning.prior`) and their state orders."""
 
-def transition(tau: float, n: int) -> np.ndarray:
-    """Phi(tau): x(t + tau) = Phi x(t) for the noise-free motion (2n x 2n)."""
-    phi = np.eye(2 * n)
-    phi[:n, n:] = tau * np.eye(n)
+
+def prior_order(prior: str) -> int:
+    """The state order o of a prior named in `PRIORS`."""
+    if prior not in PRIORS:
+        raise ValueError(f"unknown GP prior {prior!r}; one of {sorted(PRIORS)}")
+    return PRIORS[prior]
+
+
+def transition_block(tau: float, order: int = 2) -> np.ndarray:
+    """One joint's Phi(tau) (o x o): the noise-free motion over tau seconds,
+    Phi[r, c] = tau^(c - r) / (c - r)! for c >= r."""
+    phi = np.zeros((order, order))
+    for r in range(order):
+        for c in range(r, order):
+            phi[r, c] = tau ** (c - r) / math.factorial(c - r)
     return phi
 
 
-def process_covariance(tau: float, qc: np.ndarray) -> np.ndarray:
-    """Q(tau): covariance accumulated over tau seconds (2n x 2n), Qc per joint."""
-    qc = np.diag(np.asarray(qc, float))
-    return np.block([[tau**3 / 3 * qc, tau**2 / 2 * qc], [tau**2 / 2 * qc, tau * qc]])
+def covariance_block(tau: float, order: int = 2) -> np.ndarray:
+    """One joint's Q(tau) / Qc (o x o): the covariance the white noise on the o-th derivative
+    accumulates over tau seconds, Q[r, c] = tau^(2o - 1 - r - c) / ((2o - 1 - r - c) (o-1-r)! (o-1-c)!)."""
+    Q = np.zeros((order, order))
+    for r in range(order):
+        for c in range(order):
+            p = 2 * order - 1 - r - c
+            Q[r, c] = tau**p / (p * math.factorial(order - 1 - r) * math.factorial(order - 1 - c))
+    return Q
 
 
-def interpolation_blocks(tau: np.ndarray, dt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint 2x2 blocks (M, 2, 2) of Lambda and Psi for offsets tau (M,) in intervals dt.
+def transition(tau: float, n: int, order: int = 2) -> np.ndarray:
+    """Phi(tau) (o n x o n): x(t + tau) = Phi x(t) for the noise-free motion of n joints."""
+    return per_joint(transition_block(tau, order), n)
+
+
+def process_covariance(tau: float, qc: np.ndarray, order: int = 2) -> np.ndarray:
+    """Q(tau) (o n x o n): the covariance accumulated over tau seconds, Qc (n,) per joint."""
+    qc = np.asarray(qc, float)
+    return per_joint(covariance_block(tau, order), len(qc)) * np.tile(qc, order)[:, None]
+
+
+def interpolation_blocks(tau: np.ndarray, dt: np.ndarray, order: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint o x o blocks (M, o, o) of Lambda and Psi for offsets tau (M,) in intervals dt.
 
     Qc cancels in Psi = Q(tau) Phi(dt - tau)^T Q(dt)^-1 (joint by joint), so the blocks
     are the same for every joint and every Qc.
     """
     tau = np.atleast_1d(np.asarray(tau, float))
     dt = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, float), tau.shape))
-    return _interpolation_blocks(np.ascontiguousarray(tau), dt)
+    if order == 2:
+        return _interpolation_blocks(np.ascontiguousarray(tau), dt)
+    if order == 3:
+        return _interpolation_blocks_ca(np.ascontiguousarray(tau), dt)
+    raise ValueError(f"GP prior order must be 2 or 3, got {order}")
 
 
 @numba.njit(cache=True)
 def _interpolation_blocks(tau, dt):
-    """`interpolation_blocks` offset by offset (compiled: an update asks for one time's
-    blocks, where numpy's per-call overhead on these few products was 40 us)."""
+    """`interpolation_blocks` of the constant-velocity prior, offset by offset (compiled: an
+    update asks for one time's blocks, where numpy's per-call overhead on these few
+    products was 40 us)."""
     lam = np.empty((len(tau), 2, 2))
     psi = np.empty((len(tau), 2, 2))
     for m in range(len(tau)):
@@ -67,11 +111,52 @@ def _interpolation_blocks(tau, dt):
     return lam, psi
 
 
+@numba.njit(cache=True)
+def _ca_phi(t):
+    """One joint's constant-acceleration Phi(t) (3 x 3)."""
+    phi = np.eye(3)
+    phi[0, 1] = phi[1, 2] = t
+    phi[0, 2] = 0.5 * t * t
+    return phi
+
+
+@numba.njit(cache=True)
+def _interpolation_blocks_ca(tau, dt):
+    """`interpolation_blocks` of the constant-acceleration prior (3 x 3 blocks), with
+    Q(dt)^-1 in closed form: [[720/h^5, -360/h^4, 60/h^3], [-360/h^4, 192/h^3, -36/h^2],
+    [60/h^3, -36/h^2, 9/h]] (Qc = 1)."""
+    lam = np.zeros((len(tau), 3, 3))
+    psi = np.zeros((len(tau), 3, 3))
+    Qt = np.empty((3, 3))
+    Qi = np.empty((3, 3))
+    for m in range(len(tau)):
+        t, h = tau[m], dt[m]
+        if t <= 0 or t >= h:
+            at = lam if t <= 0 else psi
+            for r in range(3):
+                at[m, r, r] = 1.0
+            continue
+        t2, t3 = t * t, t * t * t
+        Qt[0, 0], Qt[0, 1], Qt[0, 2] = t3 * t2 / 20, t2 * t2 / 8, t3 / 6
+        Qt[1, 1], Qt[1, 2], Qt[2, 2] = t3 / 3, t2 / 2, t
+        Qt[1, 0], Qt[2, 0], Qt[2, 1] = Qt[0, 1], Qt[0, 2], Qt[1, 2]
+        h2, h3 = h * h, h * h * h
+        Qi[0, 0], Qi[0, 1], Qi[0, 2] = 720 / (h3 * h2), -360 / (h2 * h2), 60 / h3
+        Qi[1, 1], Qi[1, 2], Qi[2, 2] = 192 / h3, -36 / h2, 9 / h
+        Qi[1, 0], Qi[2, 0], Qi[2, 1] = Qi[0, 1], Qi[0, 2], Qi[1, 2]
+        P = Qt @ _ca_phi(h - t).T @ Qi
+        psi[m] = P
+        lam[m] = _ca_phi(t) - P @ _ca_phi(h)
+    return lam, psi
+
+
 def per_joint(block: np.ndarray, n: int) -> np.ndarray:
-    """The (2n x 2n) operator on a state [q; q_dot] of n joints that applies the 2x2 `block`
-    to each joint's (q_j, q_dot_j): kron(block, I_n) (the same products, without np.kron's
-    overhead on small blocks)."""
-    return (block[:, None, :, None] * _eye(n)[None, :, None, :]).reshape(2 * n, 2 * n)
+    """The (o n x o n) operator on a state [q; qd; ...] of n joints that applies the o x o
+    `block` to each joint's (q_j, qd_j, ...): kron(block, I_n) (the same products, without
+    np.kron's overhead on small blocks). A block of o x 2o (an interval's [Lambda, Psi]
+    rows) gives o n x 2 o n the same way."""
+    r, c = block.shape
+    return (block[:, None, :, None] * _eye(n)[None, :, None, :]).reshape(r * n, c * n)
 
 
 @functools.lru_cache(maxsize=8)
@@ -81,63 +166,68 @@ def _eye(n: int) -> np.ndarray:
     return eye
 
 
-def interpolation(tau: float, dt: float, qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Lambda, Psi (2n x 2n) with x(t_i + tau) = Lambda x_i + Psi x_{i+1} (GP posterior mean)."""
-    lam, psi = interpolation_blocks(np.array([tau]), np.array([dt]))
+def interpolation(tau: float, dt: float, qc: np.ndarray, order: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """Lambda, Psi (o n x o n) with x(t_i + tau) = Lambda x_i + Psi x_{i+1} (GP posterior mean)."""
+    lam, psi = interpolation_blocks(np.array([tau]), np.array([dt]), order)
     return per_joint(lam[0], len(qc)), per_joint(psi[0], len(qc))
 
 
-def prior_whitener(dt: float, qc: np.ndarray) -> np.ndarray:
+def prior_whitener(dt: float, qc: np.ndarray, order: int = 2) -> np.ndarray:
     """W with W^T W = Q(dt)^-1, so ||W (Phi x_i - x_{i+1})||^2 is the prior's Mahalanobis term."""
-    info = np.linalg.inv(process_covariance(dt, qc))
+    info = np.linalg.inv(process_covariance(dt, qc, order))
+    info = 0.5 * (info + info.T)
     return np.linalg.cholesky(info).T
 
 
-def interpolation_operator(times: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """W (2M, 2K) of the GP posterior mean at times t (M,) (s, clipped to the support
-    times (K,)): [q(t); qd(t)] (2M, n) = W [q_1..q_K; qd_1..qd_K] (2K, n), the support
-    positions stacked over their velocities. Linear in the states, so a fixed time grid's W
-    is computed once and every trajectory on it is one matrix product (`interpolate`)."""
+def interpolation_operator(times: np.ndarray, t: np.ndarray, order: int = 2) -> np.ndarray:
+    """W (o M, o K) of the GP posterior mean at times t (M,) (s, clipped to the support
+    times (K,)): [q(t); qd(t); ...] (o M, n) = W [q_1..q_K; qd_1..qd_K; ...] (o K, n), the
+    support positions stacked over their velocities (and accelerations). Linear in the
+    states, so a fixed time grid's W is computed once and every trajectory on it is one
+    matrix product (`interpolate`)."""
     times = np.ascontiguousarray(times, float)
     t = np.ascontiguousarray(np.clip(np.atleast_1d(np.asarray(t, float)), times[0], times[-1]))
-    return _interpolation_operator(times, t)
+    K = len(times)
+    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, K - 2)
+    lam, psi = interpolation_blocks(t - times[seg], times[seg + 1] - times[seg], order)
+    return _interpolation_operator(seg, lam, psi, K)
 
 
 @numba.njit(cache=True)
-def _interpolation_operator(times, t):
-    """`interpolation_operator` in one compiled pass (an update builds the one of its t_now)."""
-    K, M = len(times), len(t)
-    seg = np.searchsorted(times, t, side="right") - 1
-    for m in range(M):
-        seg[m] = min(max(seg[m], 0), K - 2)
-    lam, psi = _interpolation_blocks(t - times[seg], times[seg + 1] - times[seg])
-    W = np.zeros((2 * M, 2 * K))
-    for row in range(2):  # 0: positions, 1: velocities
+def _interpolation_operator(seg, lam, psi, K):
+    """`interpolation_operator` from each time's interval and blocks, in one compiled pass
+    (an update builds the one of its t_now)."""
+    M, o = len(seg), lam.shape[1]
+    W = np.zeros((o * M, o * K))
+    for row in range(o):  # 0: positions, 1: velocities, 2: accelerations
         for m in range(M):
             r, i = row * M + m, seg[m]
-            W[r, i] = lam[m, row, 0]
-            W[r, K + i] = lam[m, row, 1]
-            W[r, i + 1] = psi[m, row, 0]
-            W[r, K + i + 1] = psi[m, row, 1]
+            for c in range(o):
+                W[r, c * K + i] = lam[m, row, c]
+                W[r, c * K + i + 1] = psi[m, row, c]
     return W
 
 
-def interpolated_parts(W: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities (M, n) each at the times of an `interpolation_operator` W
-    (2M, 2K), from support states X (K, 2n)."""
-    n = X.shape[1] // 2
-    Y = W @ np.concatenate([X[:, :n], X[:, n:]])
-    M = len(Y) // 2
-    return Y[:M], Y[M:]
+def interpolated_parts(W: np.ndarray, X: np.ndarray) -> list[np.ndarray]:
+    """The o parts (M, n) each, positions, velocities (and accelerations), at the times of an
+    `interpolation_operator` W (o M, o K), from support states X (K, o n)."""
+    K = len(X)
+    o = W.shape[1] // K
+    n = X.shape[1] // o
+    Y = W @ np.concatenate([X[:, c * n : (c + 1) * n] for c in range(o)])
+    M = len(Y) // o
+    return [Y[c * M : (c + 1) * M] for c in range(o)]
 
 
 def apply_interpolation(W: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """States (M, 2n) = [q | qd] at the times of an `interpolation_operator` W (2M, 2K),
-    from support states X (K, 2n)."""
+    """States (M, o n) = [q | qd | ...] at the times of an `interpolation_operator` W
+    (o M, o K), from support states X (K, o n)."""
     return np.concatenate(interpolated_parts(W, X), axis=1)
 
 
 def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray) -> np.ndarray:
-    """GP posterior mean of the state at times t (M,), from support states X (K, 2n) (Qc
-    cancels in the constant-velocity prior's mean: `interpolation_blocks`)."""
-    return apply_interpolation(interpolation_operator(times, t), X)
+    """GP posterior mean of the state at times t (M,), from support states X (K, o n); the
+    order o is that of X (X.shape[1] / len(qc)); Qc cancels in the mean
+    (`interpolation_blocks`)."""
+    order = X.shape[1] // len(qc)
+    return apply_interpolation(interpolation_operator(times, t, order), X)

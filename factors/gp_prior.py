@@ -1,4 +1,6 @@
-"""GP prior (dynamics): constant-velocity motion prior between consecutive support states.
+"""GP prior (dynamics): the motion prior between consecutive support states, of the
+problem's order (`factors.gp`: constant velocity, or constant acceleration with the jerk as
+its white noise).
 
 Residual per interval: W (Phi(dt) x_i - x_{i+1}) with W^T W = Q(dt)^-1 (Qc per joint).
 Linear, so it becomes native GTSAM factors.
@@ -13,7 +15,10 @@ from factors.gp import prior_whitener, transition
 
 
 class GPPrior(LinearFamily):
-    """Smoothness: the white-noise-on-acceleration prior of GPMP2, one factor per interval."""
+    """Smoothness: the white-noise-on-acceleration prior of GPMP2 (order 2) or the
+    white-noise-on-jerk prior (order 3), one factor per interval. Its cost is, up to a
+    constant, the integral of the squared acceleration (order 2) or jerk (order 3) over Qc,
+    of the smoothest motion through the support states."""
 
     name = "gp_prior"
 
@@ -29,7 +34,7 @@ class GPPrior(LinearFamily):
         A = []
         for i in range(ctx.n_states - 1):
             dt = ctx.times[i + 1] - ctx.times[i]
-            W = prior_whitener(dt, ctx.qc)
-            A.append(np.hstack([W @ transition(dt, n), -W]))
+            W = prior_whitener(dt, ctx.qc, ctx.order)
+            A.append(np.hstack([W @ transition(dt, n, ctx.order), -W]))
         A = np.array(A)
         return A, np.zeros(A.shape[:2])

@@ -3,13 +3,14 @@
 Linear families give native factors. The nonlinear families are evaluated together, in
 one vectorized pass per linearization point, by a shared `BatchEvaluator`; the GTSAM side
 is one `CustomFactor` per interval (i, i+1) whose rows (pre-whitened by sqrt(weight)) come
-from that pass, in 2 * 2n + 1 rows: the rows themselves where they fit, else the
+from that pass, in 2d + 1 rows: the rows themselves where they fit, else the
 triangular factor of a QR of [J r] (batched over the intervals, once per pass,
 `IntervalLayout`). A unary group at state k lives in interval min(k, K-2). So a
 linearization costs one pass (compiled inner loops) plus K-1 Python callbacks that look
 their rows up, not one Python call per sphere and time step (see DESIGN.md, "Performance
 facts"). The same pass also gives each interval's Gauss-Newton model in information form
 (`IntervalLayout.information`), which the replanner hands iSAM2 as linear factors.
+d is the dimension of a support state (`TrajectoryContext.state_dim`).
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ class BatchEvaluator:
         return self._passes[0]["X"] if self._passes else None
 
     def states(self, values: gtsam.Values) -> np.ndarray:
-        """All support states (K, 2n) from a Values."""
+        """All support states (K, d) from a Values."""
         return np.array([values.atVector(k) for k in self.keys])
 
     def ensure(self, values: gtsam.Values, idx: tuple[int, ...], own: np.ndarray, jacobian: bool):
@@ -70,8 +71,8 @@ class BatchEvaluator:
 
     def information_at(self, X: np.ndarray, first: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The Gauss-Newton models of the fused factors of the intervals from `first` on at
-        states X (K, 2n), in information form: G = J^T J (I - first, 2 * 2n, 2 * 2n),
-        g = -J^T r (I - first, 2 * 2n) and f = r^T r (I - first,), J and r the whitened rows
+        states X (K, d), in information form: G = J^T J (I - first, 2d, 2d),
+        g = -J^T r (I - first, 2d) and f = r^T r (I - first,), J and r the whitened rows
         w.r.t. (x_i, x_{i+1}) (`IntervalLayout.information`). A cached pass with Jacobians
         that covers them is reused (the families `invalidate` forgot evaluated again);
         otherwise this is a pass of its own, in which the families that can
@@ -148,7 +149,7 @@ class BatchEvaluator:
 
     def interval_rows(self, jacobian: bool) -> np.ndarray:
         """For the current pass, per interval i (rows of the groups `layout` puts there,
-        whitened by sqrt(weight)): with Jacobians, R (I, 2 * 2n + 1, 2 * 2n + 1) with
+        whitened by sqrt(weight)): with Jacobians, R (I, 2d + 1, 2d + 1) with
         R^T R = [J r]^T [J r] (`IntervalLayout.compress`); without, the norms (I,) of the
         residuals."""
         entry = self._current
@@ -160,7 +161,7 @@ class BatchEvaluator:
 
 @numba.njit(cache=True)
 def scatter_rows(A, fill, bucket, slot, g_idx, m_idx, rows, r, scale, d):
-    """Append one family's rows to their intervals' stacks A (I, rows, 2 * 2n + 1) of [J r]:
+    """Append one family's rows to their intervals' stacks A (I, rows, 2d + 1) of [J r]:
     row a (group g = g_idx[a], residual m_idx[a]) goes to interval bucket[g] at its next free
     row (`fill`, advanced here), the block of the group's j-th state into the columns of its
     slot[g, j] (0: x_i, 1: x_{i+1}), everything times `scale` (sqrt of the weight)."""
@@ -240,11 +241,11 @@ class IntervalLayout:
     def information(self, results: list, add: Callable[[int, np.ndarray, float], None] | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The families' pass `results` (with Jacobians) as each interval's Gauss-Newton
-        model in information form, G = J^T J (I, 2 * 2n, 2 * 2n), g = -J^T r (I, 2 * 2n)
+        model in information form, G = J^T J (I, 2d, 2d), g = -J^T r (I, 2d)
         and f = r^T r (I,), from the rows directly (no QR): the system `compress`'s R gives
         (R^T R = [J r]^T [J r]), for the linear factors iSAM2 eliminates by Cholesky anyway.
         A family whose result is None adds its own rows: `add(i, H, scale)` (H the augmented
-        information (I, 2 * 2n + 1, 2 * 2n + 1) [J r]^T [J r]); the families add theirs in
+        information (I, 2d + 1, 2d + 1) [J r]^T [J r]); the families add theirs in
         their order either way."""
         d, n_int = self.d, self.n_intervals
         H = np.zeros((n_int, 2 * d + 1, 2 * d + 1))  # [J r]^T [J r]
@@ -290,9 +291,9 @@ def _fused_factor(ev: BatchEvaluator, i: int) -> gtsam.CustomFactor:
 
     Its rows are compressed: with all nonzero rows stacked as [J r] (J over both states),
     the factor returns [J' r'] = R with R^T R = [J r]^T [J r] (the rows padded with zeros
-    when there are at most 2 * 2n + 1, else the triangular factor of [J r] = Q R), so
+    when there are at most 2d + 1, else the triangular factor of [J r] = Q R), so
     J'^T J' = J^T J, J'^T r' = J^T r and ||r'|| = ||r||: the Gauss-Newton system and the
-    error are exactly those of the full rows, in 2 * 2n + 1 rows however many spheres are
+    error are exactly those of the full rows, in 2d + 1 rows however many spheres are
     active. All intervals are compressed at once per pass (`BatchEvaluator.interval_rows`).
     """
     d = ev.d
@@ -348,13 +349,13 @@ class GraphBuilder:
 
     def linearized_factors(self, X: np.ndarray, intervals,
                            damping: np.ndarray | None = None) -> list[gtsam.LinearContainerFactor]:
-        """The fused factors' Gauss-Newton models at states X (K, 2n) for `intervals` (any
+        """The fused factors' Gauss-Newton models at states X (K, d) for `intervals` (any
         interval 0..K-2; one with no nonlinear group has a zero model): each a HessianFactor
         on (x_i, x_{i+1}) of G = J^T J, g = -J^T r, f = r^T r (exactly the model of all its
         rows, `BatchEvaluator.information_at`) held at X in a LinearContainerFactor, so iSAM2
         linearizes it anywhere without calling back into Python (it moves g by -G dx). One
         evaluation pass at X for all of them, of the intervals from the first of them on.
-        `damping` (K-1, 2 * 2n, 2 * 2n): the information M_i of a quadratic term
+        `damping` (K-1, 2d, 2d): the information M_i of a quadratic term
         0.5 dx^T M_i dx centred at X (dx = (x_i - X_i, x_{i+1} - X_{i+1})) added to interval
         i's model (a proximal term)."""
         d = X.shape[1]
@@ -396,6 +397,6 @@ class GraphBuilder:
 def build_graph(
     families: list[FactorFamily], keys: list[int], X0: np.ndarray
 ) -> tuple[gtsam.NonlinearFactorGraph, BatchEvaluator]:
-    """The graph of all families over support-state `keys`; X0 (K, 2n) sizes the rows."""
+    """The graph of all families over support-state `keys`; X0 (K, d) sizes the rows."""
     builder = GraphBuilder(families, keys, X0)
     return builder.graph(), builder.evaluator

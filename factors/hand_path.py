@@ -26,7 +26,7 @@ class HandPathLength(FactorFamily):
         return np.stack([np.arange(K - 1), np.arange(1, K)], axis=1)
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """Displacements (K-1, 3) and Jacobians (K-1, 3, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
+        """Displacements (K-1, 3) and Jacobians (K-1, 3, 2d) w.r.t. (x_i, x_{i+1})."""
         n = self.ctx.n_joints
         if not jacobian:
             p = self.kin.point_positions(X[:, :n], self.ee_joint, self.ee_point)[:, 0]
@@ -34,7 +34,8 @@ class HandPathLength(FactorFamily):
         p, Jp = self.kin.point_jacobians(X[:, :n], self.ee_joint, self.ee_point)
         p, Jp = p[:, 0], Jp[:, 0]
         G = len(p) - 1
-        J = np.zeros((G, 3, 4 * n))
+        d = self.ctx.state_dim
+        J = np.zeros((G, 3, 2 * d))
         J[:, :, :n] = -Jp[:-1]
-        J[:, :, 2 * n : 3 * n] = Jp[1:]
+        J[:, :, d : d + n] = Jp[1:]
         return p[1:] - p[:-1], J

@@ -19,11 +19,12 @@ from factors.family import FactorFamily, RowJacobian
 def _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, n_entities):
     """The distinct nonzero rows of hinge terms (`aggregate_terms`), sorted: their index
     interval * E + entity (rows,), r = sqrt(sum h^2) (rows,) and Jacobian
-    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n). Each row's sums run over its terms in
-    their given order (a stable sort groups them)."""
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 2 o n). Each row's sums run over its terms
+    in their given order (a stable sort groups them)."""
     A, E = len(p_idx), n_entities
     d = dh.shape[1]
-    n = d // 2
+    o = lam.shape[1]
+    n = d // o
     flat = np.empty(A, np.int64)
     for a in range(A):
         flat[a] = idx[p_idx[a]] * E + e_idx[a]
@@ -47,11 +48,10 @@ def _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, n_entities):
             w = hv[e] * dh[e, k]
             if w == 0.0:
                 continue
-            s, j = k // n, k % n  # row s (0: q, 1: q_dot) of joint j's block
-            J[u, j] += w * lam[p, s, 0]
-            J[u, n + j] += w * lam[p, s, 1]
-            J[u, d + j] += w * psi[p, s, 0]
-            J[u, d + n + j] += w * psi[p, s, 1]
+            s, j = k // n, k % n  # row s (0: q, 1: qd, 2: qdd) of joint j's block
+            for c in range(o):
+                J[u, c * n + j] += w * lam[p, s, c]
+                J[u, d + c * n + j] += w * psi[p, s, c]
     for u in range(n_rows):  # d r / d x = sum_tau h dh/dx / r
         r[u] = np.sqrt(r[u])
         if r[u] > 0:
@@ -65,8 +65,8 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
     """The rows of hinge terms (values hv (A,) of entity e_idx at point p_idx, the points of
     interval idx[p]): r (G, E) = sqrt(sum h^2) per interval and entity and, with `jacobian`,
     for each distinct nonzero row (interval * E + entity, sorted) its Jacobian
-    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 4n) (dh/dS (A, 2n); Lambda's and Psi's
-    per-joint 2x2 blocks (P, 2, 2), `TrajectoryContext.interval_blocks`). The sums run over
+    sum_tau h dh/dS [Lambda_p, Psi_p] / r (rows, 2 o n) (dh/dS (A, o n); Lambda's and Psi's
+    per-joint o x o blocks (P, o, o), `TrajectoryContext.interval_blocks`). The sums run over
     the terms in their given order."""
     A, E = len(p_idx), n_entities
     d = dh.shape[1]
@@ -95,8 +95,8 @@ def aggregate_terms(idx, p_idx, e_idx, hv, dh, lam, psi, n_intervals, n_entities
 @numba.njit(cache=True)
 def interval_information(H, idx, p_idx, e_idx, hv, dh, lam, psi, n_entities, scale):
     """Add the rows of hinge terms (`_term_rows`, the arguments of `aggregate_terms`) times
-    `scale` (sqrt of the weight) to their intervals' augmented information H (I, 4n + 1,
-    4n + 1) += [J; r] [J; r]^T, without the (G, E) residuals: what `aggregate_terms` then
+    `scale` (sqrt of the weight) to their intervals' augmented information H (I, 2 o n + 1,
+    2 o n + 1) += [J; r] [J; r]^T, without the (G, E) residuals: what `aggregate_terms` then
     `graph.accumulate_information` add, in the same order."""
     rows, values, J = _term_rows(idx, p_idx, e_idx, hv, dh, lam, psi, n_entities)
     width = H.shape[2]
@@ -124,15 +124,15 @@ class IntervalFamily(FactorFamily):
         return np.stack([np.arange(K - 1), np.arange(1, K)], axis=1)
 
     def hinge(self, S: np.ndarray, jacobian: bool):
-        """At interpolated states S (P, 2n): h (P, E) and, if asked, the active entries as
-        (p_idx, e_idx, dh/dS (A, 2n)); the active entries are every nonzero entry of h.
+        """At interpolated states S (P, o n): h (P, E) and, if asked, the active entries as
+        (p_idx, e_idx, dh/dS (A, o n)); the active entries are every nonzero entry of h.
         Override this or `hinge_terms`."""
         raise NotImplementedError
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                                   np.ndarray | None, int]:
-        """The nonzero hinge terms at interpolated states S (P, 2n): point and entity indices,
-        values, dh/dS (A, 2n) if asked, and the number of entities E. By default from the
+        """The nonzero hinge terms at interpolated states S (P, o n): point and entity indices,
+        values, dh/dS (A, o n) if asked, and the number of entities E. By default from the
         dense `hinge`; families with few nonzero terms among many override it."""
         h, active = self.hinge(S, jacobian)
         if jacobian:
@@ -142,11 +142,11 @@ class IntervalFamily(FactorFamily):
         return p_idx, e_idx, h[p_idx, e_idx], dh, h.shape[1]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """Aggregated rows (G, E) and Jacobians (G, E, 2 * 2n) w.r.t. (x_i, x_{i+1})."""
+        """Aggregated rows (G, E) and Jacobians (G, E, 2 o n) w.r.t. (x_i, x_{i+1})."""
         r, rows = self.evaluate_rows(X, jacobian)
         if not jacobian:
             return r, None
-        return r, rows.dense((*r.shape, 4 * self.ctx.n_joints))
+        return r, rows.dense((*r.shape, 2 * self.ctx.state_dim))
 
     def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
                       first: int = 0) -> tuple[np.ndarray, RowJacobian | None]:
@@ -160,8 +160,8 @@ class IntervalFamily(FactorFamily):
 
     def add_information(self, H: np.ndarray, X: np.ndarray, first: int, scale: float) -> None:
         """Add the Gauss-Newton model of the rows from interval `first` on at states X, times
-        `scale` (sqrt of the weight), to the intervals' augmented information H (I, 4n + 1,
-        4n + 1), in one compiled call that makes neither the (G, E) residuals nor the
+        `scale` (sqrt of the weight), to the intervals' augmented information H (I, 2 o n + 1,
+        2 o n + 1), in one compiled call that makes neither the (G, E) residuals nor the
         `RowJacobian` (`BatchEvaluator.information_at`)."""
         terms, E = self._terms(X, True, first)
         interval_information(H, *terms, E, scale)

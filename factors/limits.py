@@ -1,4 +1,6 @@
-"""Joint-position and joint-velocity limits as hinges, at support and interpolated points.
+"""Joint-position, -velocity and -acceleration limits as hinges, at support and
+interpolated points (accelerations: with the constant-acceleration prior, whose state holds
+them).
 
 h_j = relu(v_j - (upper_j - margin)) - relu((lower_j + margin) - v_j), where v is the
 position (rad) or the velocity (rad/s) of joint j.
@@ -16,7 +18,7 @@ from factors.interval import IntervalFamily
 def box_hinge_terms(S, offset, lower, upper, jacobian):
     """The nonzero terms h = relu(v - upper) - relu(lower - v) of v = S[:, offset:offset + n]
     (P, n), in row-major order: point and joint indices, values and, with `jacobian`, dh/dS
-    (A, 2n) (1 at the joint's column: h grows with v on both sides)."""
+    (A, d) (1 at the joint's column: h grows with v on both sides)."""
     P, n = S.shape[0], len(lower)
     h = np.empty((P, n))
     count = 0
@@ -42,7 +44,7 @@ def box_hinge_terms(S, offset, lower, upper, jacobian):
 
 
 class _BoxHinge(IntervalFamily):
-    offset = 0  # 0: positions, n: velocities
+    offset = 0  # the state's part: 0 positions, 1 velocities, 2 accelerations
 
     def __init__(self, lower, upper, margin: float, weight: float):
         super().__init__(weight)
@@ -60,7 +62,7 @@ class _BoxHinge(IntervalFamily):
         if not jacobian:
             return h, None
         p_idx, j_idx = np.nonzero(h != 0)
-        dh = np.zeros((len(p_idx), 2 * n))
+        dh = np.zeros((len(p_idx), self.ctx.state_dim))
         dh[np.arange(len(p_idx)), off + j_idx] = 1.0
         return h, (p_idx, j_idx, dh)
 
@@ -92,3 +94,22 @@ class VelocityLimits(_BoxHinge):
     def __init__(self, limit, margin: float = 0.05, weight: float = 1e3):
         limit = np.asarray(limit, float)
         super().__init__(-limit, limit, margin, weight)
+
+
+class AccelerationLimits(_BoxHinge):
+    """Joint accelerations within the limit minus a margin (rad/s^2); needs the
+    constant-acceleration prior (a state of order 3)."""
+
+    name = "acceleration_limits"
+    offset = 2
+
+    def __init__(self, limit, margin: float = 0.1, weight: float = 1e3):
+        limit = np.asarray(limit, float)
+        super().__init__(-limit, limit, margin, weight)
+
+    def bind(self, ctx) -> None:
+        """Attach the time grid; the state must hold accelerations."""
+        if ctx.order < 3:
+            raise ValueError("acceleration_limits needs the constant-acceleration prior "
+                             "(planning.prior: constant_acceleration)")
+        super().bind(ctx)

@@ -142,7 +142,7 @@ class ObstacleClearance(IntervalFamily):
         return dist(points) if dist is not None else self.field.distance_and_gradient(points)[0]
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
-        """The active sphere terms at states S (P, 2n): (p_idx, sphere_idx, h, dh/dS, spheres).
+        """The active sphere terms at states S (P, d): (p_idx, sphere_idx, h, dh/dS, spheres).
         A field with a compiled search of the sphere tree (`tree_hinges`, the union of
         primitives) finds them in one pass from the joint frames; otherwise the tree is
         tested level by level here (the same terms, in the same order)."""
@@ -162,7 +162,7 @@ class ObstacleClearance(IntervalFamily):
             grad = self.field.distance_and_gradient(c)[1] if len(p_idx) else np.zeros((0, 3))
         # dh/dq = -grad d^T dc/dq (0 on the velocities)
         dh = self.kin.directional_jacobians(Q, self.sphere_joints, self.sphere_centres, (p_idx, s_idx), grad,
-                                            width=2 * n, scale=-1.0)
+                                            width=self.ctx.state_dim, scale=-1.0)
         return p_idx, s_idx, hv, dh, Sn
 
     def _active_spheres(self, Q: np.ndarray):

@@ -76,3 +76,21 @@ class DistanceField(Protocol):
     def distance_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(M, 3) points in the root frame -> distances (M,), gradients (M, 3)."""
         ...
+
+
+class InverseDynamics(Protocol):
+    """Joint torques of the planned joints, tau = M(q) qdd + C(q, qd) qd + g(q) (N m, gravity
+    included), and their derivatives, batched over configurations (scene joint order)."""
+
+    n_joints: int
+    torque_limit: np.ndarray  # (n,) N m
+
+    def torques(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """(B, n) positions (rad), velocities (rad/s), accelerations (rad/s^2) -> (B, n) N m."""
+        ...
+
+    def torque_derivatives(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """tau (B, n) and d tau / d q, d tau / d qd, d tau / d qdd (B, n, n) each (rows:
+        torques, columns: joints)."""
+        ...

@@ -43,13 +43,13 @@ class Reach(FactorFamily):
         return np.array([[self.ctx.n_states - 1]])
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """Position (and approach) error (1, 3 or 6) and its Jacobian (1, m, 2n)."""
+        """Position (and approach) error (1, 3 or 6) and its Jacobian (1, m, d)."""
         n = self.ctx.n_joints
         q = X[-1:, :n]
         c, Jc = self.kin.point_jacobians(q, self.ee_joint, self.ee_point)
         m = 3 if self.axis is None else 6
         r = np.empty((1, m))
-        J = np.zeros((1, m, 2 * n))
+        J = np.zeros((1, m, self.ctx.state_dim))
         r[0, :3] = c[0, 0] - self.target
         J[0, :3, :n] = Jc[0, 0]
         if self.axis is not None:

@@ -65,12 +65,12 @@ class SelfCollision(IntervalFamily):
         self.placed_groups = PlacedSpheres.moving(self.group_joint, self.group_centre)
 
     def hinge_terms(self, S: np.ndarray, jacobian: bool):
-        """The penetrating sphere pairs at states S (P, 2n): (p_idx, pair_idx, h, dh/dS, pairs)."""
+        """The penetrating sphere pairs at states S (P, d): (p_idx, pair_idx, h, dh/dS, pairs)."""
         n = self.ctx.n_joints
         Q = S[:, :n]
         E = len(self.pairs)
         if not E:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, 2 * n)), 0
+            return np.zeros(0, int), np.zeros(0, int), np.zeros(0), np.zeros((0, self.ctx.state_dim)), 0
         p_idx, k_idx, hv, u = penetrating_pairs(self.kin.joint_frames(Q), self.placed, self.placed_groups,
                                                 self.runs)
         if not jacobian:
@@ -78,5 +78,5 @@ class SelfCollision(IntervalFamily):
         # dh/dq = -u^T d(c_a - c_b)/dq, u the unit vector from c_b to c_a (0 on the velocities)
         dh = self.kin.directional_jacobians(Q, self.sphere_joints, self.sphere_centres,
                                             (p_idx, self.pairs[k_idx, 0]), u, minus=self.pairs[k_idx, 1],
-                                            width=2 * n, scale=-1.0)
+                                            width=self.ctx.state_dim, scale=-1.0)
         return p_idx, k_idx, hv, dh, E

@@ -8,27 +8,31 @@ from factors.family import LinearFamily
 
 
 class StartState(LinearFamily):
-    """x_0 = [q_start; qd_start] (rad, rad/s); a stiff prior pins the start."""
+    """x_0 = [q_start; qd_start (; qdd_start)] (rad, rad/s, rad/s^2); a stiff prior pins the
+    start (at rest unless velocities or accelerations are given)."""
 
     name = "start_state"
 
-    def __init__(self, q_start, qd_start=None, weight: float = 1e10):
+    def __init__(self, q_start, qd_start=None, weight: float = 1e10, qdd_start=None):
         super().__init__(weight)
         self.q_start = np.asarray(q_start, float)
         self.qd_start = np.zeros_like(self.q_start) if qd_start is None else np.asarray(qd_start, float)
+        self.qdd_start = np.zeros_like(self.q_start) if qdd_start is None else np.asarray(qdd_start, float)
 
     def groups(self) -> np.ndarray:
         """The first support state."""
         return np.array([[0]])
 
     def blocks(self):
-        """A = I, b = [q_start; qd_start]."""
+        """A = I, b = [q_start; qd_start (; qdd_start)]."""
         d = self.ctx.state_dim
-        return np.eye(d)[None], np.concatenate([self.q_start, self.qd_start])[None]
+        parts = (self.q_start, self.qd_start, self.qdd_start)[: self.ctx.order]
+        return np.eye(d)[None], np.concatenate(parts)[None]
 
 
 class GoalVelocity(LinearFamily):
-    """The motion ends at rest: qd_K = 0 (rad/s)."""
+    """The motion ends at rest: qd_K = 0 (rad/s) and, with the constant-acceleration prior,
+    qdd_K = 0 (rad/s^2)."""
 
     name = "goal_velocity"
 
@@ -40,10 +44,10 @@ class GoalVelocity(LinearFamily):
         return np.array([[self.ctx.n_states - 1]])
 
     def blocks(self):
-        """Selects the velocity half of the last state."""
-        n = self.ctx.n_joints
-        A = np.hstack([np.zeros((n, n)), np.eye(n)])
-        return A[None], np.zeros((1, n))
+        """Selects every part of the last state but its positions."""
+        n, d = self.ctx.n_joints, self.ctx.state_dim
+        A = np.eye(d)[n:]
+        return A[None], np.zeros((1, d - n))
 
 
 class GoalConfiguration(LinearFamily):
@@ -60,7 +64,7 @@ class GoalConfiguration(LinearFamily):
         return np.array([[self.ctx.n_states - 1]])
 
     def blocks(self):
-        """Selects the position half of the last state."""
+        """Selects the positions of the last state."""
         n = self.ctx.n_joints
-        A = np.hstack([np.eye(n), np.zeros((n, n))])
+        A = np.eye(self.ctx.state_dim)[:n]
         return A[None], self.q_goal[None]

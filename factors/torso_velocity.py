@@ -27,6 +27,6 @@ class TorsoVelocity(LinearFamily):
     def blocks(self):
         """A selects the torso velocities; b = 0."""
         n, G = self.ctx.n_joints, self.ctx.n_states - 1
-        A = np.zeros((len(self.torso), 2 * n))
+        A = np.zeros((len(self.torso), self.ctx.state_dim))
         A[np.arange(len(self.torso)), n + self.torso] = 1.0
         return np.repeat(A[None], G, axis=0), np.zeros((G, len(self.torso)))

@@ -1,0 +1,188 @@
+"""The jerk (constant-acceleration) prior, acceleration and torque limits, the kinodynamic
+verification: definitions, Jacobians against numerical differentiation, plans."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+
+from factors import AccelerationLimits, TorqueLimits, TrajectoryContext
+from factors.gp import interpolate, interpolation, process_covariance, transition
+
+from .test_factors import _numerical
+
+CA = "constant_acceleration"
+
+
+@pytest.fixture(scope="module")
+def ca_problem(seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
+    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4,
+                                        interp_per_interval=4, weights=features, prior=CA)
+
+
+@pytest.fixture(scope="module")
+def ca_states(ca_problem):
+    """A straight line through the table with velocities and accelerations past their limits."""
+    p = ca_problem
+    q_goal, _ = p.goal_configuration()
+    X = p.straight_line(q_goal)
+    n = p.robot.nq
+    rng = np.random.default_rng(0)
+    X[1:, n:2 * n] += rng.normal(scale=0.6, size=(len(X) - 1, n))
+    X[1:, 2 * n:] += rng.normal(scale=6.0, size=(len(X) - 1, n))
+    return X
+
+
+def test_constant_acceleration_covariance_and_blocks_are_the_definition():
+    n, dt, tau = 2, 0.6, 0.25
+    qc = np.array([0.5, 2.0])
+    # Q(dt) = int_0^dt Phi(s) L Qc L^T Phi(s)^T ds, white noise on the third derivative
+    L = np.zeros((3 * n, n))
+    L[2 * n:] = np.eye(n)
+    Q_num, _ = quad_vec(lambda s: transition(s, n, 3) @ L @ np.diag(qc) @ L.T @ transition(s, n, 3).T, 0, dt)
+    assert np.allclose(process_covariance(dt, qc, 3), Q_num, atol=1e-14)
+    Psi = process_covariance(tau, qc, 3) @ transition(dt - tau, n, 3).T @ np.linalg.inv(
+        process_covariance(dt, qc, 3))
+    lam, psi = interpolation(tau, dt, qc, 3)
+    assert np.allclose(psi, Psi, atol=1e-10)
+    assert np.allclose(lam, transition(tau, n, 3) - Psi @ transition(dt, n, 3), atol=1e-10)
+    lam0, psi0 = interpolation(0.0, dt, qc, 3)
+    assert np.allclose(lam0, np.eye(3 * n)) and np.allclose(psi0, 0)
+
+
+def test_jerk_prior_interpolates_constant_acceleration_exactly_and_is_c2(rng):
+    n, qc = 3, np.ones(3)
+    x0 = rng.standard_normal(3 * n)
+    dt = 0.7
+    x1 = transition(dt, n, 3) @ x0
+    t = np.linspace(0, dt, 9)
+    S = interpolate(np.array([0.0, dt]), np.stack([x0, x1]), t, qc)
+    q0, v0, a0 = x0[:n], x0[n:2 * n], x0[2 * n:]
+    assert np.allclose(S[:, :n], q0 + t[:, None] * v0 + 0.5 * t[:, None] ** 2 * a0)
+    assert np.allclose(S[:, 2 * n:], a0)
+    # any states: the mean's acceleration is continuous at a support state (C2) and is the
+    # derivative of its velocity
+    times = np.array([0.0, 0.5, 1.2])
+    X = rng.standard_normal((3, 3 * n))
+    for h in (1e-3, 1e-5):  # the gap closes in proportion to h (a bounded jerk)
+        left, right = interpolate(times, X, np.array([0.5 - h, 0.5 + h]), qc)[:, 2 * n:]
+        assert np.abs(left - X[1, 2 * n:]).max() < 1e3 * h and np.abs(right - X[1, 2 * n:]).max() < 1e3 * h
+    h = 1e-6
+    tt = np.array([0.8 - h, 0.8 + h])
+    a, b = interpolate(times, X, tt, qc)
+    mid = interpolate(times, X, np.array([0.8]), qc)[0]
+    assert np.allclose((b[n:2 * n] - a[n:2 * n]) / (2 * h), mid[2 * n:], atol=1e-5)
+    assert np.allclose((b[:n] - a[:n]) / (2 * h), mid[n:2 * n], atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["gp_prior", "start_state", "goal_velocity", "reach", "obstacle",
+                                  "self_collision", "joint_limits", "velocity_limits", "acceleration_limits",
+                                  "torso_velocity", "hand_path", "elbow_height"])
+def test_family_jacobians_with_the_jerk_prior(ca_problem, ca_states, name):
+    fam = ca_problem.family(name)
+    r, J = fam.evaluate(ca_states)
+    assert J.shape[-1] == fam.groups().shape[1] * 3 * ca_problem.robot.nq
+    assert np.allclose(J, _numerical(fam, ca_states), atol=1e-5)
+    if name in ("acceleration_limits", "velocity_limits"):
+        assert np.abs(r).sum() > 0  # the states exceed these limits, so the test means something
+
+
+def test_torque_family_is_the_inverse_dynamics_over_the_limits(ca_problem, ca_states):
+    dyn = ca_problem.dynamics
+    fam = TorqueLimits(dyn, margin=0.9, weight=1.0)  # 10 % of the limits: many terms active
+    fam.bind(ca_problem.context)
+    r, J = fam.evaluate(ca_states)
+    assert (r > 0).sum() >= 5
+    assert np.allclose(J, _numerical(fam, ca_states), atol=1e-5)
+    # the hinge terms are the torques' excess over the bound, from pinocchio directly
+    ctx = ca_problem.context
+    S = ctx.interval_states(ca_states, fam.points_per_interval)
+    n = ctx.n_joints
+    tau = dyn.torques(S[:, :n], S[:, n:2 * n], S[:, 2 * n:])
+    ratio = tau / dyn.torque_limit
+    expect = np.maximum(0, ratio - 0.1) - np.maximum(0, -0.1 - ratio)
+    p_idx, j_idx, hv, _, _ = fam.hinge_terms(S, jacobian=False)
+    assert np.allclose(hv, expect[p_idx, j_idx]) and len(hv) == np.count_nonzero(expect)
+
+
+def test_torque_derivatives_are_pinocchios_analytic_ones(ca_problem, rng):
+    dyn = ca_problem.dynamics
+    n = dyn.n_joints
+    Q, V, A = (rng.normal(0, s, (3, n)) for s in (0.4, 0.5, 1.0))
+    tau, dq, dv, da = dyn.torque_derivatives(Q, V, A)
+    eps = 1e-6
+    for which, D in enumerate((dq, dv, da)):
+        for k in range(n):
+            args_p, args_m = [Q.copy(), V.copy(), A.copy()], [Q.copy(), V.copy(), A.copy()]
+            args_p[which][:, k] += eps
+            args_m[which][:, k] -= eps
+            num = (dyn.torques(*args_p) - dyn.torques(*args_m)) / (2 * eps)
+            assert np.allclose(D[:, :, k], num, atol=1e-6)
+    assert np.allclose(da, np.swapaxes(da, 1, 2))  # the mass matrix, made symmetric
+
+
+def test_kinodynamic_families_need_the_jerk_prior(ca_problem):
+    ctx = ca_problem.context
+    cv = TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval, order=2)
+    with pytest.raises(ValueError, match="constant_acceleration"):
+        AccelerationLimits(np.full(ctx.n_joints, 4.0)).bind(cv)
+    with pytest.raises(ValueError, match="constant_acceleration"):
+        TorqueLimits(ca_problem.dynamics).bind(cv)
+
+
+@pytest.fixture(scope="module")
+def seed_plans(seed_scene, robot, world):
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    return {prior: TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, prior=prior).solve()
+            for prior in (CA, "constant_velocity")}
+
+
+def test_jerk_prior_plan_is_smooth_and_within_its_limits(seed_plans, robot):
+    plan, cv = seed_plans[CA], seed_plans["constant_velocity"]
+    rep = plan.report
+    assert plan.success and rep["prior"] == CA
+    assert rep["mean_sq_jerk"] < 1.0 < 100 < cv.report["mean_sq_jerk"]
+    assert rep["max_torque_ratio"] <= 1.0 and rep["acceleration_limit_ratio"] <= 1.0
+    assert rep["max_joint_acceleration"] <= robot.acceleration_limit.max()
+    # the dense output carries the prior's accelerations, C2: no jump between samples
+    qdd = plan.trajectory.qdd
+    assert qdd is not None and np.abs(np.diff(qdd, axis=0)).max() < 0.05
+    # the constant-velocity plan's accelerations jump at its support states
+    assert np.abs(np.diff(cv.trajectory.accelerations(), axis=0)).max() > 0.5
+
+
+def test_trajectory_keeps_its_accelerations(seed_plans, tmp_path):
+    from factorgraph_planner.trajectory import Trajectory
+
+    traj = seed_plans[CA].trajectory
+    traj.save(tmp_path / "t.npz")
+    back = Trajectory.load(tmp_path / "t.npz")
+    assert np.array_equal(back.qdd, traj.qdd) and back.mean_sq_jerk() == traj.mean_sq_jerk()
+
+
+def test_a_torque_limit_that_cannot_be_met_fails_naming_joint_and_torque(seed_scene):
+    # 20 kg in the hand: the torso needs more than its 60 N m (5 kg needs 0.36 of a limit)
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    heavy = seed_scene.model_copy(update={
+        "robot": seed_scene.robot.model_copy(update={"payload_kg": 20.0}),
+        "planning": seed_scene.planning.model_copy(update={"prior": CA}),
+    })
+    plan = TrajectoryProblem.from_scene(heavy).solve(max_attempts=1)
+    assert not plan.success
+    reason = plan.report["reason"]
+    assert "torque limit exceeded:" in reason and " N m" in reason
+    assert any(j in reason for j in heavy.robot.joints)
+    assert plan.report["max_torque_ratio"] > 1.0
+
+
+def test_acceleration_limit_comes_from_the_scene(seed_scene):
+    from factorgraph_planner.robot import Robot
+
+    spec = seed_scene.robot.model_copy(update={"acceleration_limit": 2.5})
+    assert np.all(Robot.from_spec(spec).acceleration_limit == 2.5)
