@@ -56,8 +56,8 @@ class RobotDynamics:
         dq, dv, da = (np.empty((B, n, n)) for _ in range(3))
         sel = np.ix_(self._idx, self._idx)
         for b, (q, v, a) in enumerate(self._model_vectors(Q, V, A)):
-            tau[b] = pin.rnea(self.model, self.data, q, v, a)[self._idx]
-            pin.computeRNEADerivatives(self.model, self.data, q, v, a)
+            pin.computeRNEADerivatives(self.model, self.data, q, v, a)  # fills data.tau too
+            tau[b] = self.data.tau[self._idx]
             M = np.triu(self.data.M)
             M = M + np.triu(M, 1).T
             dq[b], dv[b], da[b] = self.data.dtau_dq[sel], self.data.dtau_dv[sel], M[sel]

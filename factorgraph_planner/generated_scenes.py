@@ -128,13 +128,19 @@ class _Generator:
             x = float(np.clip(x, -0.62, -0.18))
             h = self.rng.uniform(0.05, 0.16)
             away = (0.0, float(np.sign(side)), 0.0)
-            if self.rng.uniform() < 0.5:
-                size = self.rng.uniform(0.03, 0.07, 2)
-                out.append(_obstacle("box", f"box{k}", (x, y, TABLE_TOP + h / 2), (*size, h), away))
-            else:
-                out.append(_obstacle("cylinder", f"cylinder{k}", (x, y, TABLE_TOP + h / 2),
-                                     (self.rng.uniform(0.02, 0.04), h), away))
+            names = (f"box{k}", f"cylinder{k}")
+            out.append(self.table_object(names, x, y, h, (0.03, 0.07), (0.02, 0.04), away))
         return out
+
+    def table_object(self, names: tuple[str, str], x: float, y: float, h: float, sides: tuple[float, float],
+                     radius: tuple[float, float], away) -> dict:
+        """A box (sides drawn in `sides`, m) or an upright cylinder (radius drawn in `radius`),
+        even odds, `h` m tall, standing on the table at (x, y); named names[0] or names[1]."""
+        centre = (x, y, TABLE_TOP + h / 2)
+        if self.rng.uniform() < 0.5:
+            size = self.rng.uniform(*sides, 2)
+            return _obstacle("box", names[0], centre, (*size, h), away)
+        return _obstacle("cylinder", names[1], centre, (self.rng.uniform(*radius), h), away)
 
     def shelf_gap(self, hand: np.ndarray) -> list[dict]:
         """A board under the target and one over it, reaching back from 4 cm in front of it."""
@@ -173,12 +179,7 @@ class _Generator:
             x, y = hand[0] + rad * np.cos(ang), hand[1] + rad * np.sin(ang)
             h = self.rng.uniform(0.05, 0.14)
             away = (np.cos(ang), np.sin(ang), 0.0)
-            if self.rng.uniform() < 0.5:
-                size = self.rng.uniform(0.03, 0.06, 2)
-                out.append(_obstacle("box", f"clutter{k}", (x, y, TABLE_TOP + h / 2), (*size, h), away))
-            else:
-                out.append(_obstacle("cylinder", f"clutter{k}", (x, y, TABLE_TOP + h / 2),
-                                     (self.rng.uniform(0.02, 0.035), h), away))
+            out.append(self.table_object((f"clutter{k}",) * 2, x, y, h, (0.03, 0.06), (0.02, 0.035), away))
         return out
 
     def generate(self, n: int, prefix: str, make: Callable[[int, np.ndarray], list[dict]],

@@ -47,7 +47,7 @@ from factors import (
 from factors.gp import interpolate, prior_order
 
 DEFAULT_WEIGHTS: dict[str, float] = {
-    "gp_prior": 1000.0,  # the constant-acceleration prior's (Qc = 1 rad^2/s^5); see PRIOR_WEIGHTS
+    "gp_prior": 1.0,  # the default prior's (constant velocity); PRIOR_WEIGHTS gives each prior's
     "start_state": 1e10,
     "goal_velocity": 1e4,
     "reach": 1e7,
@@ -74,7 +74,6 @@ HARD_FAMILIES = (
     "start_state", "goal_velocity", "reach", "obstacle", "joint_limits", "velocity_limits",
     "acceleration_limits", "torque_limits", "self_collision",
 )
-KINODYNAMIC_FAMILIES = ("acceleration_limits", "torque_limits")  # need the constant-acceleration prior
 BEHAVIOUR_FEATURES = ("torso_velocity", "hand_path", "preferred_clearance", "elbow_height")
 PREFERRED_CLEARANCE_M = 0.08  # the clearance people keep beyond the hard hinge (metres)
 
@@ -119,8 +118,8 @@ class TrajectoryProblem:
     """Support states over a time grid, a set of factor families, and how to solve them.
 
     Frames: positions in the robot's root frame; states x = [q; qd; qdd] (rad, rad/s,
-    rad/s^2) with the constant-acceleration prior (the default), x = [q; qd] with the
-    constant-velocity prior, in the scene's joint order.
+    rad/s^2) with the constant-acceleration prior, x = [q; qd] with the constant-velocity
+    prior (the default), in the scene's joint order.
     """
 
     def __init__(
@@ -560,7 +559,7 @@ class TrajectoryProblem:
 def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int, order: int = 2) -> np.ndarray:
     """Support states (K, o n): the trajectory's positions, velocities (and, for order 3,
     accelerations) at `times`, linearly interpolated between its samples."""
-    parts = [traj.q, traj.qd, traj.accelerations()][:order]
+    parts = [traj.q, traj.qd] + ([traj.accelerations()] if order >= 3 else [])
     return np.hstack([np.stack([np.interp(times, traj.t, a[:, j]) for j in range(n)], axis=1) for a in parts])
 
 

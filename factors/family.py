@@ -27,6 +27,9 @@ class FactorFamily(ABC):
 
     name: str = "family"
     linear: bool = False
+    # the least state order (`TrajectoryContext.order`) the family reads: 3 for a family of
+    # accelerations, which only the constant-acceleration prior's states hold
+    min_order: int = 2
 
     def __init__(self, weight: float = 1.0, name: str | None = None):
         if not np.isfinite(weight) or weight < 0:
@@ -37,7 +40,11 @@ class FactorFamily(ABC):
         self.ctx: TrajectoryContext | None = None
 
     def bind(self, ctx: TrajectoryContext) -> None:
-        """Attach the problem's time grid; called by the problem before building factors."""
+        """Attach the problem's time grid; called by the problem before building factors. A
+        grid whose states lack what the family reads (`min_order`) is refused."""
+        if ctx.order < self.min_order:
+            raise ValueError(f"{self.name} needs the constant-acceleration prior "
+                             "(planning.prior: constant_acceleration)")
         self.ctx = ctx
 
     @abstractmethod

@@ -102,14 +102,8 @@ class AccelerationLimits(_BoxHinge):
 
     name = "acceleration_limits"
     offset = 2
+    min_order = 3
 
     def __init__(self, limit, margin: float = 0.1, weight: float = 1e3):
         limit = np.asarray(limit, float)
         super().__init__(-limit, limit, margin, weight)
-
-    def bind(self, ctx) -> None:
-        """Attach the time grid; the state must hold accelerations."""
-        if ctx.order < 3:
-            raise ValueError("acceleration_limits needs the constant-acceleration prior "
-                             "(planning.prior: constant_acceleration)")
-        super().bind(ctx)

@@ -23,6 +23,7 @@ class TorqueLimits(IntervalFamily):
     # torques change slowly along a plan: half the obstacles' points per interval (the
     # exact check verifies every dense step)
     points_per_interval = 3
+    min_order = 3  # torques need the accelerations
 
     def __init__(self, dynamics: InverseDynamics, margin: float = 0.05, weight: float = 1e4):
         super().__init__(weight)
@@ -33,13 +34,6 @@ class TorqueLimits(IntervalFamily):
         if not np.all(np.isfinite(self.limit) & (self.limit > 0)):
             raise ValueError("torque_limits: every joint's torque limit must be finite and positive")
         self.bound = 1.0 - margin
-
-    def bind(self, ctx) -> None:
-        """Attach the time grid; the state must hold accelerations."""
-        if ctx.order < 3:
-            raise ValueError("torque_limits needs the constant-acceleration prior "
-                             "(planning.prior: constant_acceleration)")
-        super().bind(ctx)
 
     def _ratio_hinge(self, ratio: np.ndarray) -> np.ndarray:
         return np.maximum(0.0, ratio - self.bound) - np.maximum(0.0, -self.bound - ratio)
@@ -59,10 +53,3 @@ class TorqueLimits(IntervalFamily):
         _, dq, dv, da = self.dyn.torque_derivatives(Q[points], V[points], A[points])
         rows = np.concatenate([dq, dv, da], axis=2)[at, j_idx]  # (A, 3n): d tau_j / dS
         return p_idx, j_idx, hv, rows / self.limit[j_idx, None], n
-
-    def max_ratio(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> tuple[float, int, int]:
-        """The largest |tau_j| / limit_j over configurations (B, n) each: (ratio, point index,
-        joint index)."""
-        ratio = np.abs(self.dyn.torques(Q, V, A)) / self.limit
-        p, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
-        return float(ratio[p, j]), int(p), int(j)
