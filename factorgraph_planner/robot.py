@@ -16,7 +16,7 @@ import pinocchio as pin
 import trimesh
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.scene import RobotSpec
+from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, RobotSpec
 
 # joint-torque limits (N m) by joint family, for URDFs whose `effort` is a placeholder (the
 # iCub's say 50000): the planner's torque family and the simulator's motors both use these
@@ -131,7 +131,7 @@ class Robot:
         self.upper = self.model.upperPositionLimit[self._idx].copy()
         vel = velocity_limits if velocity_limits is not None else [1.0] * self.nq
         self.velocity_limit = np.asarray(vel, dtype=float)
-        acc = acceleration_limits if acceleration_limits is not None else [4.0] * self.nq
+        acc = [DEFAULT_ACCELERATION_LIMIT] * self.nq if acceleration_limits is None else acceleration_limits
         self.acceleration_limit = np.asarray(acc, dtype=float)
         self.torque_limit = torque_limits(self.joint_names, self.model.effortLimit[self._idx])
         self.payload_kg = float(payload_kg)

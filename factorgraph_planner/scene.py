@@ -37,6 +37,9 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+DEFAULT_ACCELERATION_LIMIT = 4.0  # rad/s^2, every joint, where a scene gives none
+
+
 class RobotSpec(_Strict):
     """Which robot, which joints are planned, where they start (radians)."""
 
@@ -47,7 +50,9 @@ class RobotSpec(_Strict):
     start: list[float]
     fixed: dict[str, float] = Field(default_factory=dict)
     velocity_limit: float | list[float] = 1.0
-    acceleration_limit: float | list[float] = 4.0  # rad/s^2, per joint or one for all
+    # rad/s^2, per joint or one for all; None: DEFAULT_ACCELERATION_LIMIT, enforced only for
+    # the jerk prior's plans (a constant-velocity plan's accelerations are reported)
+    acceleration_limit: float | list[float] | None = None
     payload_kg: float = Field(default=0.0, ge=0, allow_inf_nan=False)  # a point mass held at the end effector
     root_height: float = 0.6  # metres of the root above the floor, for simulation only
 
@@ -65,7 +70,9 @@ class RobotSpec(_Strict):
 
     @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
-    def _limit_positive(cls, v: float | list[float], info) -> float | list[float]:
+    def _limit_positive(cls, v: float | list[float] | None, info) -> float | list[float] | None:
+        if v is None:
+            return v
         _finite(v, info.field_name)
         items = v if isinstance(v, list) else [v]
         if any(x <= 0 for x in items):
@@ -93,8 +100,10 @@ class RobotSpec(_Strict):
         return self._per_joint(self.velocity_limit)
 
     def acceleration_limits(self) -> list[float]:
-        """Acceleration limit per planned joint (rad/s^2), in `joints` order."""
-        return self._per_joint(self.acceleration_limit)
+        """Acceleration limit per planned joint (rad/s^2), in `joints` order (the default
+        where the scene gives none)."""
+        value = DEFAULT_ACCELERATION_LIMIT if self.acceleration_limit is None else self.acceleration_limit
+        return self._per_joint(value)
 
     def _per_joint(self, value: float | list[float]) -> list[float]:
         if isinstance(value, list):

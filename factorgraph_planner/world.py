@@ -473,7 +473,7 @@ class World:
             reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
         # torques always; accelerations where the plan could meet their limit: a limit the
         # scene sets, or the default one with the jerk prior (whose families enforce it)
-        enforce_acc = ("acceleration_limit" in scene.robot.model_fields_set
+        enforce_acc = (scene.robot.acceleration_limit is not None
                        or scene.planning.prior == "constant_acceleration")
         kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
         reasons += kino.reasons

@@ -156,6 +156,20 @@ def test_jerk_prior_plan_is_smooth_and_within_its_limits(seed_plans, robot):
     assert np.abs(np.diff(cv.trajectory.accelerations(), axis=0)).max() > 0.5
 
 
+def test_the_default_acceleration_limit_binds_the_jerk_prior_a_set_one_both(seed_plans, world, seed_scene):
+    # the constant-velocity seed plan exceeds the default 4 rad/s^2: reported, not enforced,
+    # also after the scene's round trip through its dict (the limit stays unset)
+    cv = seed_plans["constant_velocity"]
+    assert cv.success and cv.report["acceleration_limit_ratio"] > 1.0
+    again = type(seed_scene).model_validate(seed_scene.model_dump(exclude={"source"}, exclude_none=True))
+    assert world.with_scene(again).check(cv.trajectory.t, cv.trajectory.q).success
+    # the same limit set in the scene is enforced, whatever the prior
+    limited = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
+        update={"acceleration_limit": 4.0})})
+    check = world.with_scene(limited).check(cv.trajectory.t, cv.trajectory.q)
+    assert not check.success and any(r.startswith("acceleration limit exceeded") for r in check.reasons)
+
+
 def test_trajectory_keeps_its_accelerations(seed_plans, tmp_path):
     from factorgraph_planner.trajectory import Trajectory
 
