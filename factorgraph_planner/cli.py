@@ -80,10 +80,16 @@ def plan_scene(
         )
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
+    from factorgraph_planner import figures
+
+    verdict = "verified" if result.success else "FAILED"
+    limits = figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory, problem.dynamics,
+                                      title=f"{scene.name}: {problem.prior} prior, {verdict}")
     report = result.report | {
         "scene": scene.name,
         "no_obstacles": no_obstacles,
         "demos": [str(p) for p in demos or []],
+        "files": {"trajectory": str(out / "trajectory.npz"), "limits": str(limits)},
     }
     (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
     return report
@@ -127,12 +133,19 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     traj = Trajectory.load(trajectory_path)
     robot = Robot.from_spec(scene.robot, scene.source)
     out.mkdir(parents=True, exist_ok=True)
+    target = np.asarray(scene.target.position)
+    control = scene.simulation
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
         rec = sim.execute(traj)
-    report = rec.report(np.asarray(scene.target.position)) | {
-        "scene": scene.name,
-        "trajectory": str(trajectory_path),
-    }
+        report = rec.report(target) | {
+            "scene": scene.name,
+            "trajectory": str(trajectory_path),
+            "control": control.model_dump(),
+        }
+        if control.control == "torque" and control.feedforward:
+            # the same gains without the plan's inverse dynamics, for comparison
+            bare = sim.execute(traj, n_frames=0, control=control.model_copy(update={"feedforward": False}))
+            report["without_feedforward"] = bare.report(target)
     contacts = ", ".join(f"{k}: {v} steps" for k, v in report["contact_bodies"].items()) or "no contact"
     title = f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}"
     files = {
@@ -150,8 +163,14 @@ def _print_sim(report: dict) -> None:
     console.print(
         f"simulation: final hand error {report['final_hand_error_m'] * 100:.2f} cm, tracking error "
         f"max {report['tracking_error_max_rad']:.4f} rad (RMS {report['tracking_error_rms_rad']:.4f}), "
-        f"contact steps {report['contact_steps']} ({contacts})"
+        f"contact steps {report['contact_steps']} ({contacts}); {report['control']['control']} control"
     )
+    bare = report.get("without_feedforward")
+    if bare:
+        console.print(
+            f"  without feedforward: hand error {bare['final_hand_error_m'] * 100:.2f} cm, tracking error "
+            f"max {bare['tracking_error_max_rad']:.4f} rad, contact steps {bare['contact_steps']}"
+        )
     for name, path in report["files"].items():
         console.print(f"  {name}: {path}")
 
@@ -167,7 +186,8 @@ def _print_report(report: dict, out: Path) -> None:
     )
     if not ok:
         console.print(f"reason: {report['reason']}")
-    console.print(f"wrote {out / 'trajectory.npz'} and {out / 'report.json'}")
+    files = [*report.get("files", {}).values(), str(out / "report.json")]
+    console.print(f"wrote {', '.join(files)}")
 
 
 @app.command()

@@ -80,6 +80,41 @@ def save_joint_plot(
     return path
 
 
+def save_limits_plot(
+    path: Path, robot: Robot, planned: Trajectory, dynamics, title: str | None = None
+) -> Path:
+    """Velocity, acceleration and joint torque of every joint over time, each as a fraction
+    of its limit (|qd| / velocity limit, |qdd| / acceleration limit, |tau| / torque limit;
+    1 is the limit), as the kinodynamic check measures them: central differences of the
+    dense positions and pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`)."""
+    from factorgraph_planner.kinodynamic import derivatives
+
+    qd, qdd = derivatives(planned.t, planned.q)
+    tau = dynamics.torques(planned.q, qd, qdd)
+    rows = [("velocity", np.abs(qd) / robot.velocity_limit, robot.velocity_limit, "rad/s"),
+            ("acceleration", np.abs(qdd) / robot.acceleration_limit, robot.acceleration_limit, "rad/s^2"),
+            ("torque", np.abs(tau) / dynamics.torque_limit, dynamics.torque_limit, "N m")]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    for ax, (what, ratio, limit, unit) in zip(axes, rows):
+        for j, name in enumerate(robot.joint_names):
+            ax.plot(planned.t, ratio[:, j], lw=1.0, color=f"C{j % 10}", ls="-" if j < 10 else "--",
+                    label=f"{name} ({limit[j]:.3g} {unit})")
+        ax.axhline(1.0, color="k", lw=1.0, ls=":")
+        peak = ratio.max(initial=0.0)
+        ax.set_ylim(0.0, max(1.1, 1.05 * peak))
+        ax.set_ylabel(f"|{what}| / limit", fontsize=8)
+        ax.set_title(f"{what}: peak {peak:.2f} x its limit", fontsize=9)
+        ax.tick_params(labelsize=7)
+    axes[0].legend(fontsize=6, ncol=2, loc="upper right", title="joint (its limit)", title_fontsize=6)
+    axes[-1].set_xlabel("t (s)", fontsize=8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:
     """The perceived models over the cloud (root frame, metres): every point grey, the
     table's inliers brown, each object's points in its own colour, the models' meshes

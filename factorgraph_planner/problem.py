@@ -64,10 +64,23 @@ DEFAULT_WEIGHTS: dict[str, float] = {
     "elbow_height": 0.0,
 }
 
-# the GP prior's default weight per prior (its Qc has other units): the jerk prior's 1000
-# gave the seed scene mean_sq_jerk 0.29 (27 at weight 1) with 1.3 cm clearance, verified;
-# the constant-velocity prior keeps the weight its plans were tuned with
-PRIOR_WEIGHTS = {"constant_velocity": 1.0, "constant_acceleration": 1000.0}
+# the weights each prior changes from DEFAULT_WEIGHTS (its Qc has other units): the jerk
+# prior's gp_prior 1000 gave the seed scene mean_sq_jerk 0.29 (27 at weight 1); against it
+# the obstacle and self-collision hinges need 3e5 (at 1e5, 5 of 40 generated table scenes
+# ended 0.5-0.7 cm inside the 1 cm clearance; at 1e6 all verified but the median
+# mean_sq_jerk rose from 0.27 to 0.49). The constant-velocity prior keeps the weights its
+# plans were tuned with.
+PRIOR_WEIGHTS: dict[str, dict[str, float]] = {
+    "constant_velocity": {"gp_prior": 1.0},
+    "constant_acceleration": {"gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 3e5},
+}
+
+# continuation of the GP prior's weight: each attempt first solves with the prior's weight
+# times this fraction (loosely, so obstacles can push the path out of the table it starts
+# in), then with the full weight from there. At the jerk prior's full weight a straight
+# line through a table top stays there (10 of 40 generated table scenes failed); the
+# constant-velocity prior's plans were tuned without a continuation and keep none.
+PRIOR_CONTINUATION = {"constant_velocity": None, "constant_acceleration": 0.01}
 
 # the hard families: constraints during inverse planning, never fitted (theta_coll >> theta_i)
 HARD_FAMILIES = (
@@ -83,6 +96,11 @@ OPTIMIZERS = ("lm", "dogleg", "gn")
 # since sphere pairs grow with the square of the count (pairs overlapping at the start are
 # held at their start distance, and the exact check verifies every step)
 SELF_COLLISION_SPHERE_RADIUS = 0.035
+
+# goal IK restarts (`TrajectoryProblem.goal_restarts`): random seeds within the joint limits
+# tried besides the start and the via points' configurations, from a fixed generator
+GOAL_IK_RANDOM_SEEDS = 24
+GOAL_IK_RNG_SEED = 20261218
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(
@@ -140,6 +158,7 @@ class TrajectoryProblem:
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
         self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
+        self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         self.demo_prior_weight = 1.0  # used by add_demo_prior unless it is given a weight
         K = support_states or scene.planning.support_states
@@ -181,7 +200,7 @@ class TrajectoryProblem:
                 f"unknown factor families {sorted(unknown)}; known: {sorted(DEFAULT_WEIGHTS)}",
                 file=str(scene.source) if scene.source else None, field="weights",
             )
-        w = DEFAULT_WEIGHTS | {"gp_prior": PRIOR_WEIGHTS[problem.prior]} | given
+        w = DEFAULT_WEIGHTS | PRIOR_WEIGHTS[problem.prior] | given
         robot, kin = problem.robot, problem.kinematics
         problem.add(GPPrior(weight=w["gp_prior"]))
         problem.add(StartState(problem.q_start, weight=w["start_state"]))
@@ -336,14 +355,49 @@ class TrajectoryProblem:
 
     # --- initialization ------------------------------------------------------------------
     def goal_configuration(self, q_seed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        """IK configuration reaching the target from `q_seed` (default: the start)."""
-        if q_seed is None:
-            # cached for the target it was solved for (the replanner may move the target)
-            if self._goal_ik is None or not np.array_equal(self._goal_ik[0], self.target):
-                q, err = solve_position_ik(self.robot, self.target, self.q_start)
-                self._goal_ik = (self.target.copy(), q, err)
-            return self._goal_ik[1], self._goal_ik[2]
-        return solve_position_ik(self.robot, self.target, q_seed)
+        """IK configuration reaching the target (root frame) from `q_seed`; without a seed,
+        the best of the restarts `goal_restarts` runs (cached per target)."""
+        if q_seed is not None:
+            return solve_position_ik(self.robot, self.target, q_seed)
+        # cached for the target it was solved for (the replanner may move the target)
+        if self._goal_ik is None or not np.array_equal(self._goal_ik[0], self.target):
+            q, err, tried = self.goal_restarts()
+            self._goal_ik = (self.target.copy(), q, err)
+            self.goal_ik_tried = tried
+        return self._goal_ik[1], self._goal_ik[2]
+
+    def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS) -> tuple[np.ndarray, float, int]:
+        """Goal IK from several seeds: the start first; if that misses the target's
+        tolerance or collides (the exact World check of the configuration: obstacles within
+        the scene's clearance, or self-contact), also from the IK of the via points
+        (`_via_configurations`) and from `random_seeds` configurations drawn uniformly
+        within the joint limits (a fixed generator, so a scene always gets the same goal).
+        Returns (q, error in metres, how many seeds were tried): the collision-free
+        solution within tolerance nearest the start in joint space, else the one with the
+        smallest error."""
+        r = self.robot
+        tol = self.scene.target.tolerance
+        q, err = solve_position_ik(r, self.target, self.q_start)
+        if err <= tol and self._configuration_free(q):
+            return q, err, 1
+        rng = np.random.default_rng(GOAL_IK_RNG_SEED)
+        seeds = np.vstack([self._via_configurations(self.q_start)[2],
+                           rng.uniform(r.lower, r.upper, (random_seeds, r.nq))])
+        Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, np.tile(self.target, (len(seeds), 1)),
+                                       seeds, r.lower, r.upper, iterations=150)
+        Q, E = np.vstack([q[None], Q]), np.concatenate([[err], E])
+        order = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
+        for i in order:
+            if E[i] <= tol and self._configuration_free(Q[i]):
+                return Q[i], float(E[i]), len(Q)
+        i = int(np.argmin(E))
+        return Q[i], float(E[i]), len(Q)
+
+    def _configuration_free(self, q: np.ndarray) -> bool:
+        """q keeps the scene's clearance from every obstacle and has no self-contact (the
+        exact World models)."""
+        clear = self.world.distance(q)[0] >= self.scene.planning.clearance
+        return clear and not self.world.self_collisions(q)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
         """Support states (K, d) of the piecewise-linear joint path through waypoints, at
@@ -507,11 +561,22 @@ class TrajectoryProblem:
         else:
             candidates = self.initial_candidates()[:max_attempts]
         solve_time, check_time, iterations = time.perf_counter() - t0, 0.0, 0
+        gp = next((f for f in self.families if isinstance(f, GPPrior)), None)
+        continuation = PRIOR_CONTINUATION[self.prior] if initial is None else None
         best = None
         for attempt, (label, X0) in enumerate(candidates):
             if progress:
                 progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
             X = X0
+            if continuation is not None and gp is not None:
+                t1 = time.perf_counter()
+                full, gp.weight = gp.weight, gp.weight * continuation
+                try:
+                    X, its, _ = self.optimize(X, optimizer, relative_tolerance=1e-2)
+                finally:
+                    gp.weight = full
+                solve_time += time.perf_counter() - t1
+                iterations += its
             # a coarse solve first; a plan that fails verification is refined once with a
             # tight tolerance before the next initialization is tried
             for tol in (1e-3, 1e-6):
@@ -549,8 +614,11 @@ class TrajectoryProblem:
             "prior": self.prior,
         }
         _, ik_err = self.goal_configuration()
+        report["goal_ik_error_m"] = ik_err
+        report["goal_ik_seeds"] = self.goal_ik_tried
         if not check.success and ik_err > self.scene.target.tolerance:
-            report["reason"] = f"target unreachable: the closest IK solution is {ik_err:.3f} m away; " + (
+            report["reason"] = (f"target unreachable: the closest IK solution of {self.goal_ik_tried} seeds "
+                                f"tried is {ik_err:.3f} m away; ") + (
                 report["reason"] or ""
             )
         return PlanResult(traj, self.context.times.copy(), X, check, report)

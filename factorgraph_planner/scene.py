@@ -217,6 +217,19 @@ class PlanningSpec(_Strict):
     prior: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
 
 
+class SimulationSpec(_Strict):
+    """How PyBullet drives the planned joints. `position`: PyBullet's position motors (stiff,
+    the default). `torque`: tau = tau_ff + kp (q_ref - q) + kd (qd_ref - qd) at every
+    physics step, with tau_ff the plan's inverse dynamics (pinocchio, gravity, the payload
+    and the URDF's joint damping) when `feedforward`, and small gains: kp N m/rad and kd
+    N m s/rad for every joint (the order of the iCub's joint impedance)."""
+
+    control: Literal["position", "torque"] = "position"
+    kp: float = Field(default=10.0, ge=0, allow_inf_nan=False)
+    kd: float = Field(default=1.0, ge=0, allow_inf_nan=False)
+    feedforward: bool = True
+
+
 class CameraSpec(_Strict):
     """A depth camera in the root frame: where it is, what it looks at, its image. The
     default stands in front of the robot, like a time-of-flight camera on a tripod."""
@@ -313,6 +326,7 @@ class Scene(_Strict):
     target: TargetSpec
     obstacles: list[Obstacle] = Field(default_factory=list)
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
+    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     perception: PerceptionSpec = Field(default_factory=PerceptionSpec)
     events: list[EventSpec] = Field(default_factory=list)
     weights: dict[str, float] | Path | None = None

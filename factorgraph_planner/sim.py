@@ -20,6 +20,7 @@ import numpy as np
 import pybullet as pb
 from scipy.spatial.transform import Rotation
 
+from factorgraph_planner.dynamics import RobotDynamics
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.robot import Robot
 from factorgraph_planner.scene import (
@@ -27,6 +28,7 @@ from factorgraph_planner.scene import (
     CylinderObstacle,
     MeshObstacle,
     Scene,
+    SimulationSpec,
     SphereObstacle,
 )
 from factorgraph_planner.trajectory import Trajectory
@@ -50,15 +52,28 @@ def _quiet():
 
 
 def _pybullet_urdf(robot: Robot) -> Path:
-    """A copy of the robot's URDF with package:// paths made absolute and a tiny inertia on
-    massless frame links (PyBullet would give each 1 kg)."""
+    """A copy of the robot's URDF for PyBullet, loaded without URDF_MERGE_FIXED_LINKS:
+    package:// paths made absolute, the links attached by fixed joints merged into their
+    parents here (`_merge_fixed_links`), and every body's inertia the one pinocchio's model
+    has (`_pinocchio_inertials`, the payload included), so the simulated robot has the
+    planner's dynamics (gravity torques agree with `RobotDynamics`; a test pins it).
+
+    PyBullet's own merging of fixed links drops the merged links' inertial origins: the
+    iCub's chest had its centre of mass 8 cm off and the torso pitch a 3.2 N m gravity
+    torque pinocchio does not have. Without merging, the iCub's 180 frame links exceed
+    what PyBullet can report link states for."""
     tree = ET.parse(robot.urdf_path)
     root = tree.getroot()
+    _merge_fixed_links(root, keep={robot.end_effector})
+    inertials = _pinocchio_inertials(robot)
     for link in root.iter("link"):
-        if link.find("inertial") is None:
-            inertial = ET.SubElement(link, "inertial")
-            ET.SubElement(inertial, "mass", value="1e-6")
-            ET.SubElement(inertial, "inertia", ixx="1e-9", iyy="1e-9", izz="1e-9", ixy="0", ixz="0", iyz="0")
+        name = link.get("name")
+        if name == robot.full_model.frames[1].name:
+            continue  # the fixed base: its inertia does not matter
+        for old in link.findall("inertial"):
+            link.remove(old)
+        mass, com, inertia = inertials.get(name, (1e-6, np.zeros(3), np.eye(3) * 1e-9))
+        _add_inertial(link, mass, com, inertia)
     for mesh in root.iter("mesh"):
         fn = mesh.get("filename", "")
         if fn.startswith("package://"):
@@ -67,9 +82,89 @@ def _pybullet_urdf(robot: Robot) -> Path:
                 if (Path(base) / rel).is_file():
                     mesh.set("filename", str(Path(base) / rel))
                     break
-    out = Path(tempfile.gettempdir()) / f"fgp_{robot.fingerprint}_pybullet.urdf"
+    out = Path(tempfile.gettempdir()) / f"fgp_{robot.fingerprint}_{robot.payload_kg:g}kg_pybullet.urdf"
     tree.write(out)
     return out
+
+
+def _origin(el: ET.Element | None) -> np.ndarray:
+    """The 4x4 transform of a URDF <origin> (xyz m, rpy rad: fixed-axis roll, pitch, yaw)."""
+    T = np.eye(4)
+    if el is not None:
+        T[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in el.get("rpy", "0 0 0").split()]).as_matrix()
+        T[:3, 3] = [float(v) for v in el.get("xyz", "0 0 0").split()]
+    return T
+
+
+def _set_origin(parent: ET.Element, T: np.ndarray) -> None:
+    """Write transform T as `parent`'s <origin> element."""
+    el = parent.find("origin")
+    if el is None:
+        el = ET.Element("origin")
+        parent.insert(0, el)
+    el.set("xyz", " ".join(f"{v:.12g}" for v in T[:3, 3]))
+    el.set("rpy", " ".join(f"{v:.12g}" for v in Rotation.from_matrix(T[:3, :3]).as_euler("xyz")))
+
+
+def _merge_fixed_links(root: ET.Element, keep: set[str]) -> None:
+    """Remove every fixed joint of a URDF tree (in place), merging its child link into the
+    parent: the child's visuals and collisions, and the joints it is the parent of, move to
+    the parent with their origins composed. Links named in `keep` (the end effector, whose
+    frame the simulator reads) stay. Inertials are dropped (pinocchio's merged ones replace
+    them)."""
+    links = {lk.get("name"): lk for lk in root.findall("link")}
+    joints = root.findall("joint")
+    by_parent: dict[str, list[ET.Element]] = {}
+    for j in joints:
+        by_parent.setdefault(j.find("parent").get("link"), []).append(j)
+    for j in joints:
+        child = j.find("child").get("link")
+        if j.get("type") != "fixed" or child in keep:
+            continue
+        parent = j.find("parent").get("link")
+        T = _origin(j.find("origin"))
+        link = links.pop(child)
+        for el in link.findall("visual") + link.findall("collision"):
+            _set_origin(el, T @ _origin(el.find("origin")))
+            links[parent].append(el)
+        for sub in by_parent.pop(child, []):
+            _set_origin(sub, T @ _origin(sub.find("origin")))
+            sub.find("parent").set("link", parent)
+            by_parent.setdefault(parent, []).append(sub)
+        root.remove(link)
+        root.remove(j)
+
+
+def _pinocchio_inertials(robot: Robot) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """The inertia of the body of every moving joint of the full model (its child link and
+    every link fixed to it; the payload on the end effector's body): link name ->
+    (mass kg, centre of mass in the link's frame m, rotational inertia about it kg m^2)."""
+    import pinocchio as pin
+
+    full = robot.full_model
+    inertias = [pin.Inertia(body) for body in full.inertias]
+    if robot.payload_kg > 0:
+        frame = full.frames[full.getFrameId(robot.end_effector)]
+        inertias[frame.parentJoint] += frame.placement.act(
+            pin.Inertia(robot.payload_kg, np.zeros(3), np.zeros((3, 3))))
+    out = {}
+    for frame in full.frames:
+        # the child link of joint j is the BODY frame whose parent frame is joint j's frame
+        if frame.type == pin.FrameType.BODY and frame.parentJoint > 0 \
+                and full.frames[frame.parentFrame].type == pin.FrameType.JOINT:
+            body = inertias[frame.parentJoint]
+            out[frame.name] = (float(body.mass), np.array(body.lever), np.array(body.inertia))
+    return out
+
+
+def _add_inertial(link: ET.Element, mass: float, com: np.ndarray, inertia: np.ndarray) -> None:
+    """Append an <inertial> (mass kg, origin at com m, inertia kg m^2 about it) to `link`."""
+    inertial = ET.SubElement(link, "inertial")
+    ET.SubElement(inertial, "origin", xyz=" ".join(f"{v:.9g}" for v in com), rpy="0 0 0")
+    ET.SubElement(inertial, "mass", value=f"{max(mass, 1e-6):.9g}")
+    i = inertia
+    ET.SubElement(inertial, "inertia", ixx=f"{i[0, 0]:.9g}", iyy=f"{i[1, 1]:.9g}", izz=f"{i[2, 2]:.9g}",
+                  ixy=f"{i[0, 1]:.9g}", ixz=f"{i[0, 2]:.9g}", iyz=f"{i[1, 2]:.9g}")
 
 
 @dataclass
@@ -124,7 +219,7 @@ class Simulation:
             self.body = pb.loadURDF(
                 str(_pybullet_urdf(robot)),
                 useFixedBase=True,
-                flags=pb.URDF_MERGE_FIXED_LINKS,
+                flags=pb.URDF_USE_INERTIA_FROM_FILE,  # else PyBullet recomputes inertias from the shapes
                 physicsClientId=c,
             )
         # place root_link's frame (not its inertial frame) at the offset
@@ -147,6 +242,9 @@ class Simulation:
             if n not in robot.joint_names
         }
         self.forces = [float(f) for f in robot.torque_limit]  # N m: the planner's torque limits (robot.py)
+        self.control = scene.simulation
+        self._qdd: tuple[Trajectory, np.ndarray] | None = None  # (trajectory, its accelerations)
+        self.damping = np.array([pb.getJointInfo(self.body, j, physicsClientId=c)[6] for j in self.planned])
         self.hand_link = next(
             (
                 j
@@ -266,8 +364,10 @@ class Simulation:
         """Put a scene obstacle into the running world (static; its contacts are recorded)."""
         self.obstacles[self._add_obstacle(obs)] = obs.name
 
-    def execute(self, traj: Trajectory, n_frames: int = 24, controller=None) -> SimulationRecord:
-        """Run `traj` under position control at its own rate; record what happened.
+    def execute(self, traj: Trajectory, n_frames: int = 24, controller=None,
+                control: SimulationSpec | None = None) -> SimulationRecord:
+        """Run `traj` at its own rate under the scene's control (`SimulationSpec`, or
+        `control`); record what happened.
 
         `controller(t, sim)`, when given, is called before every control step at time t (s);
         it may change the world (`add_obstacle`) and return a new trajectory to follow from
@@ -276,11 +376,17 @@ class Simulation:
             raise PlannerInputError(
                 f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}"
             )
+        control = control or self.control
         c = self.client
         self.set_configuration(traj.q[0])
         dt = float(np.mean(np.diff(traj.t))) if len(traj.t) > 1 else PHYSICS_DT
         sub = max(1, int(round(dt / PHYSICS_DT)))
         pb.setTimeStep(dt / sub, physicsClientId=c)
+        torque = control.control == "torque"
+        if torque:  # free the planned joints of PyBullet's velocity motors
+            pb.setJointMotorControlArray(self.body, self.planned, pb.VELOCITY_CONTROL,
+                                         forces=[0.0] * len(self.planned), physicsClientId=c)
+            dynamics = RobotDynamics(self.robot)
         held_j = list(self.held)
         held_q = [self.held[j] for j in held_j]
         frame_at = (
@@ -299,17 +405,18 @@ class Simulation:
             if following is not traj:
                 q_cmd, qd_cmd = following.sample(float(traj.t[k]))
                 rec.q_cmd[k] = q_cmd
-            pb.setJointMotorControlArray(
-                self.body,
-                self.planned,
-                pb.POSITION_CONTROL,
-                targetPositions=q_cmd.tolist(),
-                targetVelocities=qd_cmd.tolist(),
-                positionGains=[POSITION_GAIN] * len(self.planned),
-                velocityGains=[VELOCITY_GAIN] * len(self.planned),
-                forces=self.forces,
-                physicsClientId=c,
-            )
+            if not torque:
+                pb.setJointMotorControlArray(
+                    self.body,
+                    self.planned,
+                    pb.POSITION_CONTROL,
+                    targetPositions=q_cmd.tolist(),
+                    targetVelocities=qd_cmd.tolist(),
+                    positionGains=[POSITION_GAIN] * len(self.planned),
+                    velocityGains=[VELOCITY_GAIN] * len(self.planned),
+                    forces=self.forces,
+                    physicsClientId=c,
+                )
             if held_j:
                 pb.setJointMotorControlArray(
                     self.body,
@@ -320,7 +427,9 @@ class Simulation:
                     physicsClientId=c,
                 )
             touching = set()
-            for _ in range(sub):
+            for s in range(sub):
+                if torque:
+                    self._torque_step(following, float(traj.t[k]) + s * dt / sub, control, dynamics)
                 pb.stepSimulation(physicsClientId=c)
                 touching.update(self.contacts())
             if touching:
@@ -335,3 +444,26 @@ class Simulation:
                 rec.masks.append(mask)
                 rec.frame_steps.append(k)
         return rec
+
+    def _torque_step(
+        self, traj: Trajectory, t: float, control: SimulationSpec, dynamics: RobotDynamics
+    ) -> None:
+        """Command tau = tau_ff + kp (q_ref - q) + kd (qd_ref - qd) (N m, clipped to the
+        torque limits) for one physics step at time t (s): the reference sampled from
+        `traj`, tau_ff its inverse dynamics plus the joints' viscous damping."""
+        c = self.client
+        states = pb.getJointStates(self.body, self.planned, physicsClientId=c)
+        q = np.array([st[0] for st in states])
+        qd = np.array([st[1] for st in states])
+        q_ref, qd_ref = traj.sample(t)
+        tau = control.kp * (q_ref - q) + control.kd * (qd_ref - qd)
+        if control.feedforward:
+            if self._qdd is None or self._qdd[0] is not traj:
+                self._qdd = (traj, traj.accelerations())
+            qdd_ref = np.array([np.interp(t, traj.t, a) for a in self._qdd[1].T])
+            # gravity at the measured posture: with kp below the torso's gravity stiffness
+            # (about 20 N m/rad for the iCub's upper body) the reference's would tip it over
+            tau += dynamics.torques(q, qd_ref, qdd_ref)[0] + self.damping * qd_ref
+        tau = np.clip(tau, -dynamics.torque_limit, dynamics.torque_limit)
+        pb.setJointMotorControlArray(self.body, self.planned, pb.TORQUE_CONTROL, forces=tau.tolist(),
+                                     physicsClientId=c)

@@ -25,7 +25,9 @@ def test_plan_writes_trajectory_and_report(tmp_path):
     assert traj["q"].shape == (300, 10) and traj["t"].shape == (300,)
     assert list(traj["joint_names"])[:3] == ["torso_pitch", "torso_roll", "torso_yaw"]
     report = json.loads((out / "report.json").read_text())
+    assert (out / "limits.png").stat().st_size > 10_000  # velocity, acceleration, torque vs limits
     for key in (
+        "goal_ik_seeds",
         "success",
         "solve_time_s",
         "iterations",

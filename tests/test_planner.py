@@ -64,6 +64,22 @@ def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
     result = TrajectoryProblem.from_scene(far, robot=robot, world=World(far, robot)).solve(max_attempts=1)
     assert not result.success
     assert "unreachable" in result.report["reason"]
+    tried = result.report["goal_ik_seeds"]
+    assert tried > 1 and f"of {tried} seeds tried" in result.report["reason"]
+
+
+def test_goal_ik_restarts_find_the_goal_the_start_seed_misses():
+    """hard_05: IK from the start stops 1.2 cm from the target (tolerance 1 cm); the
+    restarts (via points, random seeds) find a collision-free goal within 2 mm."""
+    from factorgraph_planner.generated_scenes import hard_scenes
+
+    scene = next(s for s in hard_scenes() if s.name == "hard_05")
+    problem = TrajectoryProblem(scene)
+    _, err_start = solve_position_ik(problem.robot, problem.target, problem.q_start)
+    assert err_start > scene.target.tolerance
+    q, err = problem.goal_configuration()
+    assert err < 0.002 and problem.goal_ik_tried > 1
+    assert problem.world.distance(q)[0] >= scene.planning.clearance and not problem.world.self_collisions(q)
 
 
 def test_initialization_from_a_given_trajectory(seed_problem, seed_plan):

@@ -78,3 +78,44 @@ def test_simulate_cli_bad_trajectory(tmp_path):
         ],
     )
     assert res.exit_code == 2 and "no such trajectory file" in res.output
+
+
+def test_pybullet_bodies_have_pinocchios_inertia(sim, robot):
+    """Every simulated body has the mass and centre of mass pinocchio's model has (PyBullet's
+    own merging of fixed links dropped their inertial origins: the chest was 8 cm off)."""
+    import pinocchio as pin
+    import pybullet as pb
+
+    full = robot.full_model
+    data = full.createData()
+    rng = np.random.default_rng(3)
+    q = pin.neutral(full)
+    for name, j in sim.joint_index.items():
+        v = rng.uniform(-0.4, 0.4)
+        pb.resetJointState(sim.body, j, v, physicsClientId=sim.client)
+        q[full.idx_qs[full.getJointId(name)]] = v
+    pin.forwardKinematics(full, data, q)
+    for name, j in sim.joint_index.items():
+        i = full.getJointId(name)
+        mass = pb.getDynamicsInfo(sim.body, j, physicsClientId=sim.client)[0]
+        com = np.array(pb.getLinkState(sim.body, j, computeForwardKinematics=True,
+                                       physicsClientId=sim.client)[0]) - sim.offset
+        assert mass == pytest.approx(full.inertias[i].mass, rel=1e-6), name
+        assert np.allclose(com, data.oMi[i].act(full.inertias[i].lever), atol=1e-6), name
+    sim.set_configuration(np.asarray(sim.scene.robot.start))
+
+
+def test_torque_control_with_small_gains_tracks_the_plan(sim, seed_plan, seed_scene):
+    """tau = inverse dynamics + 10 (q_ref - q) + 1 (qd_ref - qd) follows the seed plan without
+    contact; without the feedforward the same gains cannot hold the arm up."""
+    from factorgraph_planner.scene import SimulationSpec
+
+    target = np.asarray(seed_scene.target.position)
+    torque = SimulationSpec(control="torque")
+    rep = sim.execute(seed_plan.trajectory, n_frames=0, control=torque).report(target)
+    bare = sim.execute(seed_plan.trajectory, n_frames=0,
+                       control=SimulationSpec(control="torque", feedforward=False)).report(target)
+    assert rep["contact_steps"] == 0, rep["contact_bodies"]
+    assert rep["tracking_error_max_rad"] < 0.05
+    assert rep["final_hand_error_m"] < 0.01
+    assert bare["tracking_error_max_rad"] > 5 * rep["tracking_error_max_rad"]
