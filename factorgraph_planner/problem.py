@@ -68,11 +68,15 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 # prior's gp_prior 1000 gave the seed scene mean_sq_jerk 0.29 (27 at weight 1); against it
 # the obstacle and self-collision hinges need 3e5 (at 1e5, 5 of 40 generated table scenes
 # ended 0.5-0.7 cm inside the 1 cm clearance; at 1e6 all verified but the median
-# mean_sq_jerk rose from 0.27 to 0.49). The constant-velocity prior keeps the weights its
-# plans were tuned with.
+# mean_sq_jerk rose from 0.27 to 0.49). Its goal_velocity of 1e4 let the seed plan arrive
+# at 0.23 rad/s; 1e8 holds the last state at rest (velocity and acceleration), which costs
+# one table scene and one hard one and raises the median mean_sq_jerk to 0.44. The
+# constant-velocity prior keeps the weights its plans were tuned with.
 PRIOR_WEIGHTS: dict[str, dict[str, float]] = {
     "constant_velocity": {"gp_prior": 1.0},
-    "constant_acceleration": {"gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 3e5},
+    "constant_acceleration": {
+        "gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 3e5, "goal_velocity": 1e8,
+    },
 }
 
 # continuation of the GP prior's weight: each attempt first solves with the prior's weight

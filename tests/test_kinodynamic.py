@@ -154,6 +154,9 @@ def test_jerk_prior_plan_is_smooth_and_within_its_limits(seed_plans, robot):
     assert qdd is not None and np.abs(np.diff(qdd, axis=0)).max() < 0.05
     # the constant-velocity plan's accelerations jump at its support states
     assert np.abs(np.diff(cv.trajectory.accelerations(), axis=0)).max() > 0.5
+    # it starts and ends at rest (the goal_velocity weight was once too weak: 0.23 rad/s)
+    end = plan.support_states[-1]
+    assert np.abs(end[robot.nq:]).max() < 1e-3
 
 
 def test_the_default_acceleration_limit_binds_the_jerk_prior_a_set_one_both(seed_plans, world, seed_scene):
