@@ -66,16 +66,17 @@ DEFAULT_WEIGHTS: dict[str, float] = {
 
 # the weights each prior changes from DEFAULT_WEIGHTS (its Qc has other units): the jerk
 # prior's gp_prior 1000 gave the seed scene mean_sq_jerk 0.29 (27 at weight 1); against it
-# the obstacle and self-collision hinges need 3e5 (at 1e5, 5 of 40 generated table scenes
-# ended 0.5-0.7 cm inside the 1 cm clearance; at 1e6 all verified but the median
-# mean_sq_jerk rose from 0.27 to 0.49). Its goal_velocity of 1e4 let the seed plan arrive
-# at 0.23 rad/s; 1e8 holds the last state at rest (velocity and acceleration), which costs
-# one table scene and one hard one and raises the median mean_sq_jerk to 0.44. The
-# constant-velocity prior keeps the weights its plans were tuned with.
+# the obstacle hinge needs 3e5 (at 1e5, 5 of 40 generated table scenes ended 0.5-0.7 cm
+# inside the 1 cm clearance; at 1e6 the median mean_sq_jerk doubled), and goal_velocity
+# 1e8 holds the last state at rest (at 1e4 the seed plan arrived at 0.23 rad/s). Its
+# self-collision stays at 1e5: at 3e5 the coarse spheres of the right hand and hip held
+# the torso back from the seed target (1.3 cm short). With these, the continuation and
+# the penalty escalation, all 61 generated scenes verify (BENCHMARKS.md, "Smoothness").
+# The constant-velocity prior keeps the weights its plans were tuned with.
 PRIOR_WEIGHTS: dict[str, dict[str, float]] = {
     "constant_velocity": {"gp_prior": 1.0},
     "constant_acceleration": {
-        "gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 3e5, "goal_velocity": 1e8,
+        "gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 1e5, "goal_velocity": 1e8,
     },
 }
 
@@ -101,9 +102,17 @@ OPTIMIZERS = ("lm", "dogleg", "gn")
 # held at their start distance, and the exact check verifies every step)
 SELF_COLLISION_SPHERE_RADIUS = 0.035
 
+# a plan that misses only the clearance (no contact) is solved once more with the hinge
+# families this many times heavier (`TrajectoryProblem._escalated`)
+PENALTY_ESCALATION = 10.0
+HINGE_FAMILIES = ("obstacle", "self_collision", "joint_limits", "velocity_limits", "acceleration_limits",
+                  "torque_limits")
+
 # goal IK restarts (`TrajectoryProblem.goal_restarts`): random seeds within the joint limits
-# tried besides the start and the via points' configurations, from a fixed generator
-GOAL_IK_RANDOM_SEEDS = 24
+# tried besides the start and the via points' configurations, from a fixed generator, in
+# rounds until one finds a collision-free goal
+GOAL_IK_RANDOM_SEEDS = 24  # per round, at most GOAL_IK_ROUNDS rounds
+GOAL_IK_ROUNDS = 4
 GOAL_IK_RNG_SEED = 20261218
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
@@ -370,32 +379,38 @@ class TrajectoryProblem:
             self.goal_ik_tried = tried
         return self._goal_ik[1], self._goal_ik[2]
 
-    def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS) -> tuple[np.ndarray, float, int]:
+    def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS,
+                      rounds: int = GOAL_IK_ROUNDS) -> tuple[np.ndarray, float, int]:
         """Goal IK from several seeds: the start first; if that misses the target's
         tolerance or collides (the exact World check of the configuration: obstacles within
         the scene's clearance, or self-contact), also from the IK of the via points
-        (`_via_configurations`) and from `random_seeds` configurations drawn uniformly
-        within the joint limits (a fixed generator, so a scene always gets the same goal).
-        Returns (q, error in metres, how many seeds were tried): the collision-free
-        solution within tolerance nearest the start in joint space, else the one with the
-        smallest error."""
+        (`_via_configurations`), then, round by round (at most `rounds`), from
+        `random_seeds` configurations drawn uniformly within the joint limits (a fixed
+        generator, so a scene always gets the same goal), until a round finds a
+        collision-free solution within tolerance. Returns (q, error in metres, how many
+        seeds were tried): the collision-free solution within tolerance nearest the start
+        in joint space, else the one with the smallest error."""
         r = self.robot
         tol = self.scene.target.tolerance
         q, err = solve_position_ik(r, self.target, self.q_start)
         if err <= tol and self._configuration_free(q):
             return q, err, 1
         rng = np.random.default_rng(GOAL_IK_RNG_SEED)
-        seeds = np.vstack([self._via_configurations(self.q_start)[2],
-                           rng.uniform(r.lower, r.upper, (random_seeds, r.nq))])
-        Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, np.tile(self.target, (len(seeds), 1)),
-                                       seeds, r.lower, r.upper, iterations=150)
-        Q, E = np.vstack([q[None], Q]), np.concatenate([[err], E])
-        order = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
-        for i in order:
-            if E[i] <= tol and self._configuration_free(Q[i]):
-                return Q[i], float(E[i]), len(Q)
-        i = int(np.argmin(E))
-        return Q[i], float(E[i]), len(Q)
+        Q_all, E_all = q[None], np.array([err])
+        seeds = self._via_configurations(self.q_start)[2]
+        for _ in range(rounds):
+            seeds = np.vstack([seeds, rng.uniform(r.lower, r.upper, (random_seeds, r.nq))])
+            targets = np.tile(self.target, (len(seeds), 1))
+            Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, targets, seeds, r.lower, r.upper,
+                                           iterations=150)
+            Q_all, E_all = np.vstack([Q_all, Q]), np.concatenate([E_all, E])
+            by_distance = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
+            for i in (i for i in by_distance if E[i] <= tol):
+                if self._configuration_free(Q[i]):
+                    return Q[i], float(E[i]), len(Q_all)
+            seeds = np.empty((0, r.nq))
+        i = int(np.argmin(E_all))
+        return Q_all[i], float(E_all[i]), len(Q_all)
 
     def _configuration_free(self, q: np.ndarray) -> bool:
         """q keeps the scene's clearance from every obstacle and has no self-contact (the
@@ -524,6 +539,30 @@ class TrajectoryProblem:
         X = np.array([result.atVector(k) for k in self.keys])
         return X, int(opt.iterations()), graph
 
+    @staticmethod
+    def _near_miss(check: CheckReport) -> bool:
+        """The plan fails only by coming closer than the clearance to an obstacle, without
+        touching it (nothing else: no contact, self-contact, limit or reach failure)."""
+        clearance_only = all(r.startswith("clearance below") for r in check.reasons)
+        return clearance_only and check.min_clearance_m > 0
+
+    def _escalated(self, X: np.ndarray, optimizer: str) -> tuple[np.ndarray, int]:
+        """Solve again from X with every hinge family (`HINGE_FAMILIES`: obstacles,
+        self-collision and the limits) `PENALTY_ESCALATION` times heavier (a penalty method's
+        next step: a near miss pressed the obstacle hinge into its margin, and a heavier
+        obstacle hinge alone pushes the joints past their limits), the weights restored
+        after. Returns (X, iterations)."""
+        hinges = [f for f in self.families if f.name in HINGE_FAMILIES]
+        weights = [f.weight for f in hinges]
+        try:
+            for f in hinges:
+                f.weight *= PENALTY_ESCALATION
+            X, its, _ = self.optimize(X, optimizer)
+        finally:
+            for f, w in zip(hinges, weights):
+                f.weight = w
+        return X, its
+
     def output_times(self, steps: int | None = None) -> np.ndarray:
         """The `steps` (default: the scene's) evenly spaced times (s) of a dense trajectory."""
         return np.linspace(0.0, self.scene.planning.duration, steps or self.scene.planning.steps)
@@ -594,6 +633,17 @@ class TrajectoryProblem:
                 check_time += time.perf_counter() - t2
                 if check.success:
                     break
+            if not check.success and self._near_miss(check):
+                t1 = time.perf_counter()
+                X_hard, its = self._escalated(X, optimizer)
+                traj_hard = self.dense(X_hard)
+                solve_time += time.perf_counter() - t1
+                iterations += its
+                t2 = time.perf_counter()
+                check_hard = self.world.check(traj_hard.t, traj_hard.q)
+                check_time += time.perf_counter() - t2
+                if check_hard.success:
+                    X, traj, check = X_hard, traj_hard, check_hard
             cost = self.total_cost(X)
             if best is None or (check.success, -cost) > (best[2].success, -best[3]):
                 best = (X, traj, check, cost, label, attempt + 1)

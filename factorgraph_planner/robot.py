@@ -105,9 +105,19 @@ class Robot:
         for name in fixed:
             if not full.existJointName(name):
                 raise PlannerInputError(f"unknown joint {name!r}", field=f"robot.fixed.{name}")
-        q_lock = pin.neutral(full)
+        # the joints not planned are held: at the scene's value, else at 0 within the limits
+        # (the iCub's r_elbow cannot be at 0: PyBullet held it at its 0.26 rad limit while
+        # the planner's model had 0, and the torso pitch felt the difference)
+        q_lock = np.clip(pin.neutral(full), full.lowerPositionLimit, full.upperPositionLimit)
         for name, value in fixed.items():
-            q_lock[full.idx_qs[full.getJointId(name)]] = value
+            k = full.idx_qs[full.getJointId(name)]
+            lo, hi = full.lowerPositionLimit[k], full.upperPositionLimit[k]
+            if not (np.isfinite(value) and lo - 1e-9 <= value <= hi + 1e-9):
+                raise PlannerInputError(
+                    f"held at {value} rad, outside the joint's limits [{lo:.4f}, {hi:.4f}]",
+                    field=f"robot.fixed.{name}",
+                )
+            q_lock[k] = value
         locked = [full.getJointId(n) for n in full.names[1:] if n not in joints]
         geom_full = pin.buildGeomFromUrdf(
             full, str(self.urdf_path), pin.GeometryType.COLLISION, package_dirs=self.package_dirs
@@ -115,7 +125,7 @@ class Robot:
         self.model, self.collision_model = pin.buildReducedModel(full, geom_full, locked, q_lock)
         self.data = self.model.createData()
         self.full_model = full
-        self.q_locked = q_lock
+        self.q_locked = q_lock  # every joint of the full model, the held ones at their values
         self.joint_names = list(joints)
         # reduced model keeps joint order of the URDF tree; map scene order <-> model order
         model_order = [self.model.getJointId(n) for n in joints]
@@ -143,7 +153,7 @@ class Robot:
                 pin.Inertia(self.payload_kg, np.zeros(3), np.zeros((3, 3))))
             self.data = self.model.createData()
         self.fingerprint = hashlib.sha1(
-            self.urdf_path.read_bytes() + repr((sorted(joints), sorted(fixed.items()))).encode()
+            self.urdf_path.read_bytes() + repr((sorted(joints), np.round(q_lock, 9).tolist())).encode()
         ).hexdigest()[:16]
         self._links: list[LinkGeometry] | None = None
 

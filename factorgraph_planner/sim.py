@@ -237,7 +237,7 @@ class Simulation:
             raise PlannerInputError(f"joints {missing} not movable in PyBullet's model", field="robot.joints")
         self.planned = [self.joint_index[n] for n in robot.joint_names]
         self.held = {
-            j: scene.robot.fixed.get(n, 0.0)
+            j: float(robot.q_locked[robot.full_model.idx_qs[robot.full_model.getJointId(n)]])
             for n, j in self.joint_index.items()
             if n not in robot.joint_names
         }

@@ -161,7 +161,9 @@ def _rows_per_interval(evaluator) -> np.ndarray:
 
 # the fused factor hands over an interval's rows as they are when they fit in 2 * 2n + 1,
 # else the triangular factor of their QR: through the table every interval needs the QR;
-# the plain problem's straight line has intervals of both kinds; held still, none needs it
+# the plain problem's straight line halfway to the goal has intervals of both kinds (the
+# whole way, with the right arm held at its elbow stop, every interval has too many rows);
+# held still, none needs it
 @pytest.mark.parametrize("case", ["through_table", "plain_line", "plain_still"])
 def test_fused_factors_linearize_to_the_families_gauss_newton_system(
     small_problem, plain_problem, states, case
@@ -170,7 +172,8 @@ def test_fused_factors_linearize_to_the_families_gauss_newton_system(
         p, X = small_problem, states
     else:
         p = plain_problem
-        q_end = p.goal_configuration()[0] if case == "plain_line" else np.asarray(p.scene.robot.start, float)
+        q_start = np.asarray(p.scene.robot.start, float)
+        q_end = 0.5 * (q_start + p.goal_configuration()[0]) if case == "plain_line" else q_start
         X = p.straight_line(q_end)
     graph, ev = build_graph(p.families, p.keys, X)
     values = gtsam.Values()

@@ -136,10 +136,13 @@ def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene
         replanner.update(1.5)
 
 
-def _bench_scenario(seed_problem, seed_plan, name):
-    from factorgraph_planner.scenarios import drop_scenarios
+def _bench_scenario(seed_problem, seed_plan, name, held_out: str | None = None):
+    """Drop scenario `name` of the benchmark's 20, or of the held-out set `held_out`."""
+    from factorgraph_planner.scenarios import drop_scenarios, held_out_scenarios
 
-    return next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == name)
+    pool = (held_out_scenarios(seed_problem, seed_plan)[held_out] if held_out
+            else drop_scenarios(seed_problem, seed_plan, n=20))
+    return next(s for s in pool if s.box.name == name)
 
 
 def _fresh_replanner(seed_scene, robot, world, seed_problem, seed_plan, **options) -> Replanner:
@@ -154,18 +157,19 @@ def _drop_update(args, scn, **options):
     return replanner, replanner.update(scn.t_event, add_obstacles=[scn.box])
 
 
-@pytest.mark.parametrize("name, reason, stage, optimizer", [
-    # event at 0.5 s, box 1.4 s ahead: the damped steps squeeze the hand between the box and
-    # the table (the Dogleg twin does no better); longer steps from the plan get clear
-    ("drop_0.5_1.4", "clearance", {"dogleg_fallback": False}, "proximal"),
-    # event at 2.0 s, box 2.6 s ahead: the damped steps leave the forearm 5 mm from the box;
-    # a Dogleg replanner of the same changed problem verifies (the wide steps, which come
-    # first by default, would too: switched off here)
-    ("drop_2.0_2.6", "clearance", {"wide_steps": 0}, "dogleg"),
+@pytest.mark.parametrize("name, held_out, reason, stage, optimizer", [
+    # event at 0.5 s, box 0.6 s ahead: the damped steps leave the hand within the clearance
+    # (the Dogleg twin does no better); longer steps from the plan get clear
+    ("drop_0.5_0.6", None, "clearance", {"dogleg_fallback": False}, "proximal"),
+    # held-out lead times, event at 4.0 s, box 1.2 s ahead: the damped steps stay within the
+    # clearance; a Dogleg replanner of the same changed problem verifies (the wide steps,
+    # which come first by default, are switched off here)
+    ("drop_4.0_1.2", "other_leads", "clearance", {"wide_steps": 0}, "dogleg"),
 ])
 def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
-                                                                   seed_plan, name, reason, stage, optimizer):
-    scn = _bench_scenario(seed_problem, seed_plan, name)
+                                                                   seed_plan, name, held_out, reason, stage,
+                                                                   optimizer):
+    scn = _bench_scenario(seed_problem, seed_plan, name, held_out)
     args = (seed_scene, robot, world, seed_problem, seed_plan)
     _, alone = _drop_update(args, scn, wide_steps=0, dogleg_fallback=False)
     assert not alone.success and reason in alone.check.reasons[0]
@@ -237,10 +241,10 @@ def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robo
 
 def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_early_check(
         seed_scene, robot, world, seed_problem, seed_plan):
-    # box 2.6 s ahead of the event at 1.0 s: the iterate after 3 steps does not verify, the
+    # box 1.0 s ahead of the event at 1.0 s: the iterate after 3 steps does not verify, the
     # one after 4 does; checked after each step from the early check on, the update stops
     # there (it made all 6 steps when only the 3rd and the last were checked)
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.0_2.6")
+    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.0_1.0")
     args = (seed_scene, robot, world, seed_problem, seed_plan)
     alone = {"max_iterations": 3, "early_check": None, "wide_steps": 0, "dogleg_fallback": False}
     _, three = _drop_update(args, scn, **alone)

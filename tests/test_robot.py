@@ -84,3 +84,22 @@ def test_urdf_path_loading(robot, seed_scene):
     q = np.asarray(seed_scene.robot.start)
     assert np.allclose(r2.frame_position(q), robot.frame_position(q))
     assert len(r2.links) == len(robot.links)  # package:// meshes resolved from the URDF's folders
+
+
+def test_held_joints_stay_within_their_limits(robot, seed_scene):
+    """A joint the scene does not set is held at 0 clipped into its limits (the iCub's
+    r_elbow at its 0.26 rad stop, where PyBullet holds it too); a value outside them is an
+    error naming the field."""
+    import pytest
+
+    from factorgraph_planner.errors import PlannerInputError
+    from factorgraph_planner.robot import Robot
+
+    full = robot.full_model
+    k = full.idx_qs[full.getJointId("r_elbow")]
+    assert robot.q_locked[k] == full.lowerPositionLimit[k] > 0.2
+    lo, hi = full.lowerPositionLimit, full.upperPositionLimit
+    assert np.all(robot.q_locked >= lo) and np.all(robot.q_locked <= hi)
+    bad = seed_scene.robot.model_copy(update={"fixed": {"r_elbow": 0.0}})
+    with pytest.raises(PlannerInputError, match=r"robot\.fixed\.r_elbow.*outside the joint's limits"):
+        Robot.from_spec(bad, seed_scene.source)
