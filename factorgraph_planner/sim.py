@@ -2,9 +2,11 @@
 
 A headless (DIRECT) world built from a scene: the iCub from its URDF with a fixed base, its
 root frame placed `root_height` metres above a floor (world frame = root frame shifted up,
-same axes), fixed links merged, the obstacles as static bodies and the target as a small
-red ball without collision. Planned joints follow the trajectory under position control
-(gains and force limits below, not teleporting), the other joints hold their fixed values.
+same axes), fixed links merged and every body given pinocchio's inertia (`_pybullet_urdf`),
+the obstacles as static bodies and the target as a small red ball without collision.
+Planned joints follow the trajectory under position control (gains and force limits below,
+not teleporting) or, with `simulation.control: torque`, under small-gain PD torques with
+the plan's inverse dynamics as feedforward; the other joints hold the robot's held values.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pybullet as pb
 from scipy.spatial.transform import Rotation
 
@@ -139,8 +142,6 @@ def _pinocchio_inertials(robot: Robot) -> dict[str, tuple[float, np.ndarray, np.
     """The inertia of the body of every moving joint of the full model (its child link and
     every link fixed to it; the payload on the end effector's body): link name ->
     (mass kg, centre of mass in the link's frame m, rotational inertia about it kg m^2)."""
-    import pinocchio as pin
-
     full = robot.full_model
     inertias = [pin.Inertia(body) for body in full.inertias]
     if robot.payload_kg > 0:

@@ -203,3 +203,26 @@ def test_acceleration_limit_comes_from_the_scene(seed_scene):
 
     spec = seed_scene.robot.model_copy(update={"acceleration_limit": 2.5})
     assert np.all(Robot.from_spec(spec).acceleration_limit == 2.5)
+
+
+def test_continuation_and_penalty_escalation_make_a_jerk_prior_plan_verify(monkeypatch):
+    """hard_14, one attempt: at the full prior weight from the straight line the forearm
+    stays in the table; from the continuation the plan misses only the clearance (0.9 cm),
+    and the escalated hinges take it out."""
+    import factorgraph_planner.problem as planning
+    from factorgraph_planner.generated_scenes import hard_scenes
+    from factorgraph_planner.problem import TrajectoryProblem
+
+    scene = next(s for s in hard_scenes() if s.name == "hard_14")
+    scene = scene.model_copy(update={"planning": scene.planning.model_copy(update={"prior": CA})})
+    problem = TrajectoryProblem.from_scene(scene)
+    assert problem.solve(max_attempts=1).success
+
+    monkeypatch.setattr(problem, "_near_miss", lambda check: False)
+    near = problem.solve(max_attempts=1)
+    assert not near.success and near.report["reason"].startswith("clearance below")
+    assert 0 < near.report["min_clearance_m"] < scene.planning.clearance
+
+    monkeypatch.setitem(planning.PRIOR_CONTINUATION, CA, None)
+    stuck = problem.solve(max_attempts=1)
+    assert not stuck.success and stuck.report["min_clearance_m"] < 0
