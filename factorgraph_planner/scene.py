@@ -220,8 +220,9 @@ class PlanningSpec(_Strict):
 class SimulationSpec(_Strict):
     """How PyBullet drives the planned joints. `position`: PyBullet's position motors (stiff,
     the default). `torque`: tau = tau_ff + kp (q_ref - q) + kd (qd_ref - qd) at every
-    physics step, with tau_ff the plan's inverse dynamics (pinocchio, gravity, the payload
-    and the URDF's joint damping) when `feedforward`, and small gains: kp N m/rad and kd
+    physics step, with tau_ff the plan's inverse dynamics when `feedforward` (pinocchio's
+    RNEA of the reference's velocity and acceleration with gravity at the measured posture,
+    the payload, and the URDF's joint damping), and small gains: kp N m/rad and kd
     N m s/rad for every joint (the order of the iCub's joint impedance)."""
 
     control: Literal["position", "torque"] = "position"
