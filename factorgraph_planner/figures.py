@@ -45,6 +45,16 @@ def save_overlay(path: Path, frames, masks, title: str | None = None, background
     return path
 
 
+def _save_figure(fig, path: Path, title: str | None = None, dpi: int = 90) -> Path:
+    """Title (if any), tight layout, write `path`, close the figure."""
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def save_gif(path: Path, frames: list[np.ndarray], fps: float = 8.0) -> Path:
     """Write an animated GIF of the frames (looping)."""
     imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
@@ -74,10 +84,7 @@ def save_joint_plot(
     for ax in axes[-1]:
         ax.set_xlabel("t (s)", fontsize=8)
     fig.supylabel("joint angle (rad); dotted: limits", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def save_limits_plot(
@@ -107,12 +114,7 @@ def save_limits_plot(
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=6, ncol=2, loc="upper right", title="joint (its limit)", title_fontsize=6)
     axes[-1].set_xlabel("t (s)", fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path, title)
 
 
 def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:
@@ -179,9 +181,4 @@ def save_hand_paths_plot(
         ax.set_ylabel(f"{names[1]} (m)")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path, title)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import gtsam
@@ -103,7 +104,7 @@ OPTIMIZERS = ("lm", "dogleg", "gn")
 SELF_COLLISION_SPHERE_RADIUS = 0.035
 
 # a plan that misses only the clearance (no contact) is solved once more with the hinge
-# families this many times heavier (`TrajectoryProblem._escalated`)
+# families this many times heavier (`TrajectoryProblem.solve`)
 PENALTY_ESCALATION = 10.0
 HINGE_FAMILIES = ("obstacle", "self_collision", "joint_limits", "velocity_limits", "acceleration_limits",
                   "torque_limits")
@@ -546,22 +547,31 @@ class TrajectoryProblem:
         clearance_only = all(r.startswith("clearance below") for r in check.reasons)
         return clearance_only and check.min_clearance_m > 0
 
-    def _escalated(self, X: np.ndarray, optimizer: str) -> tuple[np.ndarray, int]:
-        """Solve again from X with every hinge family (`HINGE_FAMILIES`: obstacles,
-        self-collision and the limits) `PENALTY_ESCALATION` times heavier (a penalty method's
-        next step: a near miss pressed the obstacle hinge into its margin, and a heavier
-        obstacle hinge alone pushes the joints past their limits), the weights restored
-        after. Returns (X, iterations)."""
-        hinges = [f for f in self.families if f.name in HINGE_FAMILIES]
-        weights = [f.weight for f in hinges]
+    @contextmanager
+    def _weights_scaled(self, names: tuple[str, ...], factor: float):
+        """The weights of the families named in `names` times `factor` inside the block,
+        restored after (the continuation of the GP prior, the penalty escalation of the
+        hinges, `HINGE_FAMILIES`)."""
+        scaled = [f for f in self.families if f.name in names]
+        saved = [f.weight for f in scaled]
         try:
-            for f in hinges:
-                f.weight *= PENALTY_ESCALATION
-            X, its, _ = self.optimize(X, optimizer)
+            for f in scaled:
+                f.weight *= factor
+            yield
         finally:
-            for f, w in zip(hinges, weights):
+            for f, w in zip(scaled, saved):
                 f.weight = w
-        return X, its
+
+    def _solve_verified(self, X: np.ndarray, optimizer: str, tol: float
+                        ) -> tuple[np.ndarray, Trajectory, CheckReport, int, float, float]:
+        """Optimize from X at relative tolerance `tol`, interpolate and check exactly:
+        (X, dense trajectory, its check, iterations, solve seconds, check seconds)."""
+        t1 = time.perf_counter()
+        X, its, _ = self.optimize(X, optimizer, relative_tolerance=tol)
+        traj = self.dense(X)
+        t2 = time.perf_counter()
+        check = self.world.check(traj.t, traj.q)
+        return X, traj, check, its, t2 - t1, time.perf_counter() - t2
 
     def output_times(self, steps: int | None = None) -> np.ndarray:
         """The `steps` (default: the scene's) evenly spaced times (s) of a dense trajectory."""
@@ -604,44 +614,38 @@ class TrajectoryProblem:
         else:
             candidates = self.initial_candidates()[:max_attempts]
         solve_time, check_time, iterations = time.perf_counter() - t0, 0.0, 0
-        gp = next((f for f in self.families if isinstance(f, GPPrior)), None)
         continuation = PRIOR_CONTINUATION[self.prior] if initial is None else None
+        if not any(isinstance(f, GPPrior) for f in self.families):
+            continuation = None
         best = None
         for attempt, (label, X0) in enumerate(candidates):
             if progress:
                 progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
             X = X0
-            if continuation is not None and gp is not None:
+            if continuation is not None:
                 t1 = time.perf_counter()
-                full, gp.weight = gp.weight, gp.weight * continuation
-                try:
+                with self._weights_scaled(("gp_prior",), continuation):
                     X, its, _ = self.optimize(X, optimizer, relative_tolerance=1e-2)
-                finally:
-                    gp.weight = full
                 solve_time += time.perf_counter() - t1
                 iterations += its
             # a coarse solve first; a plan that fails verification is refined once with a
             # tight tolerance before the next initialization is tried
             for tol in (1e-3, 1e-6):
-                t1 = time.perf_counter()
-                X, its, _ = self.optimize(X, optimizer, relative_tolerance=tol)
-                traj = self.dense(X)
-                solve_time += time.perf_counter() - t1
+                X, traj, check, its, dt_solve, dt_check = self._solve_verified(X, optimizer, tol)
+                solve_time += dt_solve
+                check_time += dt_check
                 iterations += its
-                t2 = time.perf_counter()
-                check = self.world.check(traj.t, traj.q)
-                check_time += time.perf_counter() - t2
                 if check.success:
                     break
             if not check.success and self._near_miss(check):
-                t1 = time.perf_counter()
-                X_hard, its = self._escalated(X, optimizer)
-                traj_hard = self.dense(X_hard)
-                solve_time += time.perf_counter() - t1
+                # a penalty method's next step: a near miss pressed the obstacle hinge into its
+                # margin, and a heavier obstacle hinge alone pushes the joints past their limits
+                with self._weights_scaled(HINGE_FAMILIES, PENALTY_ESCALATION):
+                    hard = self._solve_verified(X, optimizer, 1e-3)
+                X_hard, traj_hard, check_hard, its, dt_solve, dt_check = hard
+                solve_time += dt_solve
+                check_time += dt_check
                 iterations += its
-                t2 = time.perf_counter()
-                check_hard = self.world.check(traj_hard.t, traj_hard.q)
-                check_time += time.perf_counter() - t2
                 if check_hard.success:
                     X, traj, check = X_hard, traj_hard, check_hard
             cost = self.total_cost(X)
