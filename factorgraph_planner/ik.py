@@ -11,6 +11,10 @@ import numpy as np
 
 from factorgraph_planner.robot import Robot
 
+STALL_STEP_RAD = 1e-6
+"""An IK iteration that moves no joint more than this (rad) has reached its fixed point:
+the posture pull toward the seed balances the pull toward the target, or a limit holds."""
+
 
 def solve_position_ik(
     robot: Robot,
@@ -23,9 +27,12 @@ def solve_position_ik(
     damping: float = 1e-3,
     tol: float = 1e-4,
     posture_weight: float = 1e-3,
+    stall: float = STALL_STEP_RAD,
 ) -> tuple[np.ndarray, float]:
     """q near q0 putting `frame`'s origin (default: the end effector) at `target`, within
-    [lower, upper] (default: the joint limits). Returns (q, remaining error in metres)."""
+    [lower, upper] (default: the joint limits). Stops at `tol` (m), or when no joint moves
+    more than `stall` (rad) in an iteration (the fixed point of the posture pull or a
+    limit). Returns (q, remaining error in metres)."""
     lower = robot.lower if lower is None else lower
     upper = robot.upper if upper is None else upper
     q0 = np.clip(np.asarray(q0, float), lower, upper)
@@ -42,7 +49,12 @@ def solve_position_ik(
         # least squares with a small pull toward q0
         dq = np.linalg.solve(J.T @ J + (damping + posture_weight) * eye, J.T @ e + posture_weight * (q0 - q))
         step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
-        q = np.clip(q + step * dq, lower, upper)
+        q_next = np.clip(q + step * dq, lower, upper)
+        moved = np.abs(q_next - q).max()
+        q = q_next
+        if moved < stall:
+            err = float(np.linalg.norm(target - robot.frame_position(q, frame)))
+            break
     return q, err
 
 
@@ -57,9 +69,12 @@ def solve_position_ik_batch(
     damping: float = 1e-3,
     tol: float = 1e-4,
     posture_weight: float = 1e-3,
+    stall: float = STALL_STEP_RAD,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The same damped least squares for B targets (B, 3) at once, from q0 (B, n) or (n,),
-    with the batched kinematics `kin`. Returns q (B, n) and the errors (B,) in metres."""
+    with the batched kinematics `kin`; a row stops at `tol` or when it stalls (no joint
+    moved more than `stall` rad), and the loop when every row has. Returns q (B, n) and
+    the errors (B,) in metres."""
     targets = np.atleast_2d(np.asarray(targets, float))
     B = len(targets)
     q0 = np.clip(np.broadcast_to(np.asarray(q0, float), (B, len(lower))), lower, upper)
@@ -67,11 +82,12 @@ def solve_position_ik_batch(
     jid, pt = kin.frame_point(frame)
     eye = np.eye(q.shape[1])
     err = np.full(B, np.inf)
+    moving = np.ones(B, bool)
     for _ in range(iterations):
         c, J = kin.point_jacobians(q, np.array([jid]), pt[None])
         e = targets - c[:, 0]
         err = np.linalg.norm(e, axis=1)
-        todo = err >= tol
+        todo = (err >= tol) & moving
         if not todo.any():
             break
         Jm = J[:, 0]
@@ -79,5 +95,7 @@ def solve_position_ik_batch(
         rhs = np.einsum("bki,bk->bi", Jm, e) + posture_weight * (q0 - q)
         dq = np.linalg.solve(A, rhs[..., None])[..., 0]
         step = np.minimum(1.0, 0.3 / np.maximum(np.abs(dq).max(axis=1), 1e-12))
-        q = np.where(todo[:, None], np.clip(q + step[:, None] * dq, lower, upper), q)
+        q_next = np.where(todo[:, None], np.clip(q + step[:, None] * dq, lower, upper), q)
+        moving &= np.abs(q_next - q).max(axis=1) >= stall
+        q = q_next
     return q, err

@@ -172,6 +172,7 @@ class TrajectoryProblem:
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
         self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
+        self._vias: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         self.demo_prior_weight = 1.0  # used by add_demo_prior unless it is given a weight
@@ -488,7 +489,16 @@ class TrajectoryProblem:
 
     def _via_configurations(self, q_from: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Via points (V, 3) around the midpoint of the hand at q_from and the target, their
-        IK from q_from and the IK of the target from each (one batched solve each)."""
+        IK from q_from and the IK of the target from each (one batched solve each); the
+        last answer is kept for its (q_from, target), which the goal IK's restarts and the
+        initializations both ask for."""
+        key = np.concatenate([q_from, self.target]).tobytes()
+        if self._vias is None or self._vias[0] != key:
+            self._vias = (key, self._solve_vias(q_from))
+        return self._vias[1]
+
+    def _solve_vias(self, q_from: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_via_configurations` without its cache."""
         r, kin = self.robot, self.kinematics
         vias = 0.5 * (r.frame_position(q_from) + self.target) + _VIA_OFFSETS
         q_via, _ = solve_position_ik_batch(kin, r.end_effector, vias, q_from, r.lower, r.upper, iterations=60)

@@ -17,7 +17,7 @@ from factorgraph_planner.world import World
 
 
 def plan_scenes(scenes: list[Scene], prior: str, progress: Callable[[str], None] | None = None) -> list[dict]:
-    """One row per scene: name, prior, success, reason, solve_time_s, mean_sq_jerk,
+    """One row per scene: name, prior, success, reason, solve_time_s, iterations, mean_sq_jerk,
     max_joint_acceleration, max_torque_ratio, min_clearance_m. The scenes share one robot
     (the first scene's), its body spheres and one exact world (`World.with_scene`)."""
     robot = Robot.from_spec(scenes[0].robot, scenes[0].source)
@@ -32,7 +32,8 @@ def plan_scenes(scenes: list[Scene], prior: str, progress: Callable[[str], None]
         rep = result.report
         rows.append({
             "scene": scene.name, "prior": prior, "success": bool(result.success), "reason": rep["reason"],
-            "solve_time_s": rep["solve_time_s"], "mean_sq_jerk": rep["mean_sq_jerk"],
+            "solve_time_s": rep["solve_time_s"], "iterations": rep["iterations"],
+            "mean_sq_jerk": rep["mean_sq_jerk"],
             "max_joint_acceleration": rep["max_joint_acceleration"],
             "max_torque_ratio": rep["max_torque_ratio"], "min_clearance_m": rep["min_clearance_m"],
         })
