@@ -35,7 +35,7 @@ bench: $(STAMP) syslibs
 	mkdir -p out
 	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
 	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
-	$(PY) -m factorgraph_planner.bench_table out/benchmarks.json
+	$(PY) -m factorgraph_planner.evaluation.bench_table out/benchmarks.json
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check factorgraph_planner factors tests examples

@@ -1,5 +1,6 @@
 """Plan the seed scene (the iCub reaches over the table) and print what happened."""
 
+import sys
 from pathlib import Path
 
 from factorgraph_planner import Scene, TrajectoryProblem
@@ -18,3 +19,5 @@ print(f"final hand error {result.report['final_position_error_m'] * 100:.2f} cm"
 for name, cost in result.report["cost_by_family"].items():
     print(f"  {name:16s} {cost:10.3f}")
 print("trajectory:", result.trajectory.q.shape, "joint positions (rad) over", result.trajectory.t[-1], "s")
+if not result.success:
+    sys.exit("the plan did not verify")

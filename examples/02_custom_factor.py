@@ -1,6 +1,7 @@
 """Add a factor family of your own: keep the hand at least 12 cm above the tabletop plane
 during the second half of the reach, written as a residual of the states in a few lines."""
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -29,3 +30,5 @@ hand_z = [problem.robot.frame_position(q)[2] for q in result.support_states[K //
 print("success:", result.success, "|", result.report["reason"] or "verified")
 print("hand height at the later support states (m):", np.round(hand_z, 3))
 print("cost of the new family:", round(result.report["cost_by_family"]["hand_above_plane"], 6))
+if not (result.success and min(hand_z) >= plane_z - 0.005):  # a penalty: within 5 mm
+    sys.exit("the plan did not verify, or the hand stayed below the plane")

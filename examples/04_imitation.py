@@ -11,14 +11,14 @@ import sys
 from pathlib import Path
 
 from factorgraph_planner import Scene, TrajectoryProblem
-from factorgraph_planner.demos import load_demos
-from factorgraph_planner.imitation import align
-from factorgraph_planner.imitation_eval import hand_path, path_rms
+from factorgraph_planner.evaluation.imitation import hand_path, path_rms
+from factorgraph_planner.learning.demos import load_demos
+from factorgraph_planner.learning.imitation import align, learn_reach_primitive
 from factorgraph_planner.paths import data_dir
 
 demo_dir = data_dir() / "icub_reach_demos" / "middle"
 if not demo_dir.exists():
-    print(f"success: True | skipped: no demonstrations in {demo_dir} (set FGP_DATA_DIR)")
+    print(f"skipped: dataset absent: no demonstrations in {demo_dir} (set FGP_DATA_DIR)")
     sys.exit(0)
 
 scene = Scene.load(Path(__file__).resolve().parents[1] / "scenes" / "icub_heights_middle.yaml")
@@ -28,7 +28,8 @@ people = align(demos, 100).mean(axis=0)  # the people's mean hand path on the ph
 plain = TrajectoryProblem.from_scene(scene)
 without = plain.solve()
 imitating = TrajectoryProblem.from_scene(scene, robot=plain.robot, world=plain.world)
-imitating.add_demo_prior(demos, weight=1.0)  # DTW alignment, ProMP, conditioned on start/target
+# DTW alignment and a ProMP; the problem conditions it on its start and target
+imitating.add_demo_prior(learn_reach_primitive(demos), weight=1.0)
 result = imitating.solve()
 
 print("success:", result.success, "|", result.report["reason"] or "verified")
@@ -38,9 +39,9 @@ print(f"distance of the hand path to the people's mean: without prior {rms_witho
 print(f"with prior {rms_with * 100:.1f} cm")
 
 # a ball across the people's path: the plan goes around it and comes back to the path
-from factorgraph_planner.figures import save_hand_paths_plot  # noqa: E402
-from factorgraph_planner.imitation_eval import obstacle_across_path  # noqa: E402
+from factorgraph_planner.evaluation.imitation import obstacle_across_path  # noqa: E402
 from factorgraph_planner.paths import REPO_ROOT  # noqa: E402
+from factorgraph_planner.sim.figures import save_hand_paths_plot  # noqa: E402
 
 detour = obstacle_across_path(data_dir(), REPO_ROOT / "scenes")
 out = REPO_ROOT / "out" / "examples" / "04_imitation"
@@ -55,3 +56,5 @@ picture = save_hand_paths_plot(
 print(f"ball across the path: success {detour.success} | departs up to {detour.deviation.max() * 100:.1f} cm,"
       f" within {detour.deviation_from_free(0.7, 1.0) * 100:.1f} cm of the plan without the ball after 70 %"
       f" of the reach; picture: {picture}")
+if not (result.success and rms_with < rms_without and detour.success):
+    sys.exit("imitation fell short: a plan failed, or the prior did not bring the hand closer")

@@ -1,13 +1,14 @@
 """Inverse planning in a few lines: plan two reaches with hidden weights (the "expert"),
 learn the weights back from those plans, and plan a new reach with what was learned."""
 
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from factorgraph_planner import Scene, TrajectoryProblem
-from factorgraph_planner.inverse import Demonstration, learn_weights, stationary_point
-from factorgraph_planner.inverse_eval import TRUE_WEIGHTS, synthetic_scenes
+from factorgraph_planner.evaluation.inverse import TRUE_WEIGHTS, synthetic_scenes
+from factorgraph_planner.learning.inverse import Demonstration, learn_weights, stationary_point
 
 scene = Scene.load(Path(__file__).resolve().parents[1] / "scenes" / "icub_heights_middle.yaml")
 problem = TrajectoryProblem.from_scene(scene)
@@ -30,3 +31,5 @@ result = TrajectoryProblem.from_scene(
     new_scene, weights=learned.weights, robot=robot, spheres=spheres
 ).solve()
 print("success:", result.success, "|", result.report["reason"] or "verified")
+if not result.success:
+    sys.exit("the plan with the learned weights did not verify")

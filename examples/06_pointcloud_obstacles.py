@@ -1,11 +1,12 @@
 """See the board scene with a noisy depth camera in PyBullet, turn the point cloud into
 obstacle models (Open3D), plan against them and verify the plan on the true geometry."""
 
+import sys
 from pathlib import Path
 
 from factorgraph_planner import Scene, TrajectoryProblem
-from factorgraph_planner.perception import perceive_scene
-from factorgraph_planner.world import World
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.sim.camera import perceive_scene
 
 root = Path(__file__).resolve().parents[1]
 scene = Scene.load(root / "scenes" / "icub_board_reach.yaml")
@@ -30,3 +31,5 @@ print(
     f"min clearance to the true obstacles {truth.min_clearance_m * 100:.1f} cm; "
     f"picture: {out / 'perceived.png'}"
 )
+if not (result.success and truth.success):
+    sys.exit("the plan on the perceived scene did not verify on the true obstacles")

@@ -6,11 +6,11 @@ python-fcl geometry), `TrajectoryProblem` (factor families + GTSAM inference) an
 """
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.problem import DEFAULT_WEIGHTS, PlanResult, TrajectoryProblem
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.planning.problem import DEFAULT_WEIGHTS, PlanResult, TrajectoryProblem
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
-from factorgraph_planner.world import World
 
 __all__ = [
     "DEFAULT_WEIGHTS",

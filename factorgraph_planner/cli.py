@@ -18,6 +18,7 @@ import typer
 from rich.console import Console
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.learning.imitation import learn_reach_primitive
 
 app = typer.Typer(
     add_completion=False,
@@ -61,8 +62,8 @@ def plan_scene(
 ) -> dict:
     """Plan `scene` (with a demo prior learned from `demos` when given), write
     trajectory.npz and report.json into `out`, return the report."""
-    from factorgraph_planner.demos import load_demos
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.learning.demos import load_demos
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     with console.status("loading the robot and the world"):
         problem = TrajectoryProblem.from_scene(
@@ -70,7 +71,7 @@ def plan_scene(
         )
         if demos:
             loaded = [d for path in demos for d in load_demos(path)]
-            problem.add_demo_prior(loaded, weight=demo_weight)
+            problem.add_demo_prior(learn_reach_primitive(loaded), weight=demo_weight)
     with console.status("planning") as status:
         # restarts only help find a collision-free homotopy; without obstacles one is enough
         result = problem.solve(
@@ -80,7 +81,7 @@ def plan_scene(
         )
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
-    from factorgraph_planner import figures
+    from factorgraph_planner.sim import figures
 
     verdict = "verified" if result.success else "FAILED"
     limits = figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory, problem.dynamics,
@@ -99,10 +100,10 @@ def plan_perceived(scene, out: Path, **plan_options) -> dict:
     """Perceive `scene` with its depth camera (files in out/perception), plan against the
     perceived models, then verify the plan on the scene's true obstacles: `success` is
     the true check's verdict; the check against the perceived models is kept beside it."""
-    from factorgraph_planner.perception import perceive_scene
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.perception.pipeline import scene_world
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.sim.camera import perceive_scene
     from factorgraph_planner.trajectory import Trajectory
-    from factorgraph_planner.world import World
 
     seen_robot = Robot.from_spec(scene.robot, scene.source)
     with console.status("rendering and perceiving"):
@@ -110,7 +111,7 @@ def plan_perceived(scene, out: Path, **plan_options) -> dict:
     _print_perception(perception)
     report = plan_scene(perceived_scene, out, **plan_options)
     traj = Trajectory.load(out / "trajectory.npz")
-    truth = World(scene, seen_robot).check(traj.t, traj.q)
+    truth = scene_world(scene, seen_robot).check(traj.t, traj.q)
     report |= {
         "scene": scene.name,
         "perceived": True,
@@ -125,9 +126,9 @@ def plan_perceived(scene, out: Path, **plan_options) -> dict:
 def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
     """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
     the joint plot into `out`; return the simulation report."""
-    from factorgraph_planner import figures
-    from factorgraph_planner.robot import Robot
-    from factorgraph_planner.sim import Simulation
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.sim import figures
+    from factorgraph_planner.sim.simulation import Simulation
     from factorgraph_planner.trajectory import Trajectory
 
     traj = Trajectory.load(trajectory_path)
@@ -234,7 +235,7 @@ def perceive_cmd(
 ) -> None:
     """Render the scene's depth camera in PyBullet, build obstacle models from the cloud;
     write DIR/cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
-    from factorgraph_planner.perception import perceive_scene
+    from factorgraph_planner.sim.camera import perceive_scene
 
     with _bad_input_exits(), console.status("rendering and perceiving"):
         _, _, report = perceive_scene(_load(scene), out=out, noisy=not no_noise)
@@ -270,8 +271,8 @@ def react_cmd(
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with
     iSAM2 and switch to it without stopping. Writes react_report.json and the pictures."""
-    from factorgraph_planner import figures
-    from factorgraph_planner.react import parse_event, run_reactive
+    from factorgraph_planner.sim import figures
+    from factorgraph_planner.sim.react import parse_event, run_reactive
 
     with _bad_input_exits():
         sc = _load(scene)
@@ -325,8 +326,8 @@ def learn_cmd(
     a weights file a scene can name (`weights: weights.yaml`)."""
     import yaml
 
-    from factorgraph_planner.inverse import learn_weights
-    from factorgraph_planner.inverse_eval import demonstrations_from
+    from factorgraph_planner.learning.demonstrations import demonstrations_from
+    from factorgraph_planner.learning.inverse import learn_weights
 
     with _bad_input_exits():
         if len(scenes) not in (1, len(demos)):
@@ -377,13 +378,13 @@ def simulate_cmd(
 @app.command()
 def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None:
     """Print the scene, the robot summary and the start clearance."""
-    from factorgraph_planner.robot import Robot
-    from factorgraph_planner.world import World
+    from factorgraph_planner.perception.pipeline import scene_world
+    from factorgraph_planner.robot.model import Robot
 
     with _bad_input_exits():
         sc = _load(scene)
         robot = Robot.from_spec(sc.robot, sc.source)
-        world = World(sc, robot)
+        world = scene_world(sc, robot)
         world.validate_start()
         d, link, obs = world.start_clearance()
     console.print(f"scene {sc.name}: {len(sc.obstacles)} obstacles, target {list(sc.target.position)}")

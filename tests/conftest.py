@@ -21,21 +21,21 @@ def seed_scene():
 
 @pytest.fixture(scope="session")
 def robot(seed_scene):
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
 
     return Robot.from_spec(seed_scene.robot)
 
 
 @pytest.fixture(scope="session")
 def world(seed_scene, robot):
-    from factorgraph_planner.world import World
+    from factorgraph_planner.geometry.world import World
 
     return World(seed_scene, robot)
 
 
 @pytest.fixture(scope="session")
 def seed_problem(seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world)
 

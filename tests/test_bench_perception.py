@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from factorgraph_planner.perception_eval import evaluate_scan, scans
+from factorgraph_planner.evaluation.perception import evaluate_scan, scans
 from tests.conftest import shared_data
 
 pytestmark = pytest.mark.benchmark
@@ -31,7 +31,7 @@ def test_kinect_scan(benchmark):
 
 
 def test_simulated_seed_scene(benchmark, seed_scene, robot):
-    from factorgraph_planner.perception import perceive_scene
+    from factorgraph_planner.sim.camera import perceive_scene
 
     benchmark.group = "perception"
     seen = benchmark.pedantic(lambda: perceive_scene(seed_scene, robot), rounds=3, iterations=1)

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.replan import Replanner
-from factorgraph_planner.scenarios import drop_scenarios, held_out_scenarios, scratch_problem
+from factorgraph_planner.evaluation.scenarios import drop_scenarios, held_out_scenarios
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.planning.replan import Replanner, scratch_problem
 from factors.gp import interpolate
 
 pytestmark = pytest.mark.benchmark

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from factorgraph_planner.generated_scenes import hard_scenes, table_scenes
-from factorgraph_planner.smooth_eval import plan_scenes, summary
+from factorgraph_planner.evaluation.generated_scenes import hard_scenes, table_scenes
+from factorgraph_planner.evaluation.smoothness import plan_scenes, summary
 
 pytestmark = pytest.mark.benchmark
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.scene import BoxObstacle
 
 pytestmark = pytest.mark.benchmark
@@ -55,7 +55,7 @@ def test_support_states(benchmark, seed_scene, robot, world, support_states):
 @pytest.mark.parametrize("extra", [0, 2, 4, 8])
 def test_obstacles(benchmark, seed_scene, robot, extra):
     """The seed scene plus `extra` small boxes on the far side of the table (out of the way)."""
-    from factorgraph_planner.world import World
+    from factorgraph_planner.geometry.world import World
 
     benchmark.group = "obstacles"
     boxes = [

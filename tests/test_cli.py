@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 import yaml
 from typer.testing import CliRunner
 
 from factorgraph_planner.cli import app
+from factorgraph_planner.errors import PlannerInputError
 
 from .conftest import SCENES
 
@@ -133,11 +135,15 @@ def test_perceive_writes_the_cloud_the_scene_and_the_picture(tmp_path):
     picture = np.asarray(Image.open(out / "perceived.png").convert("L"), float)
     assert picture.std() > 5  # not a blank image
     # the written scene plans again from its files (the cloud is read back with its pose)
+    from factorgraph_planner.geometry.world import World
+    from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.scene import Scene
-    from factorgraph_planner.world import World
 
     perceived = Scene.load(out / "perceived_scene.yaml")
-    world = World(perceived, _robot())
+    with pytest.raises(PlannerInputError, match="no perception to model it") as err:
+        World(perceived, _robot())  # the geometry layer does not perceive by itself
+    assert err.value.field == "obstacles.0"
+    world = scene_world(perceived, _robot())
     assert [o.name for o in world.obstacles] == ["camera/table", "camera/object1"]
 
 
@@ -186,14 +192,14 @@ def test_learn_writes_weights_a_scene_can_use(tmp_path):
 
 
 def _robot():
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
     from factorgraph_planner.scene import Scene
 
     return Robot.from_spec(Scene.load(SCENES / "icub_board_reach.yaml").robot)
 
 
 def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
-    from factorgraph_planner.react import DEFAULT_LATENCY_S
+    from factorgraph_planner.sim.react import DEFAULT_LATENCY_S
 
     assert f"[default: ({DEFAULT_LATENCY_S})]" in runner.invoke(app, ["react", "--help"]).output
     out = tmp_path / "react"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.distance_field import Primitive, PrimitiveField
+from factorgraph_planner.geometry.distance_field import Primitive, PrimitiveField
 
 
 @pytest.mark.parametrize(

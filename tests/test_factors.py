@@ -12,7 +12,7 @@ from factors.gp import interpolate, interpolation, prior_whitener, process_covar
 
 @pytest.fixture(scope="module")
 def small_problem(seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     # the behaviour features of inverse planning switched on, so they are tested alike
     features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
@@ -146,7 +146,7 @@ def test_row_jacobians_hold_every_nonzero_row(small_problem, states):
 
 @pytest.fixture(scope="module")
 def plain_problem(seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     return TrajectoryProblem.from_scene(
         seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4
@@ -524,7 +524,7 @@ def test_compiled_tree_search_gives_the_level_by_level_terms(small_problem, rng)
     Jacobian rows as testing the tree level by level; a union of two fields has no compiled
     search and takes the level-by-level path (the same primitives split in two: the same
     terms)."""
-    from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField
+    from factorgraph_planner.geometry.distance_field import FieldUnion, Primitive, PrimitiveField
     from factors.obstacle import ObstacleClearance
 
     fam = small_problem.family("obstacle")

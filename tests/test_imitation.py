@@ -5,9 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.demos import Demonstration, load_demos, load_haptic_record, load_user_demo
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.imitation import ProMP, ReachPrimitive, align, reach_similarity, resample
+from factorgraph_planner.learning.demos import Demonstration, load_demos, load_haptic_record, load_user_demo
+from factorgraph_planner.learning.imitation import (
+    ProMP,
+    ReachPrimitive,
+    align,
+    learn_reach_primitive,
+    reach_similarity,
+    resample,
+)
 
 from .conftest import shared_data
 
@@ -151,7 +158,7 @@ def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
 
 @pytest.fixture(scope="module")
 def loso_rows():
-    from factorgraph_planner.imitation_eval import leave_one_subject_out
+    from factorgraph_planner.evaluation.imitation import leave_one_subject_out
     from factorgraph_planner.paths import REPO_ROOT
 
     return leave_one_subject_out(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
@@ -181,7 +188,7 @@ def test_leave_one_subject_out_prior_brings_plans_closer_to_people(loso_rows):
 
 
 def test_prior_generalizes_to_a_new_target_height():
-    from factorgraph_planner.imitation_eval import generalization
+    from factorgraph_planner.evaluation.imitation import generalization
     from factorgraph_planner.paths import REPO_ROOT
 
     res = generalization(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")
@@ -190,15 +197,15 @@ def test_prior_generalizes_to_a_new_target_height():
 
 
 def test_kinesthetic_demos_give_a_usable_prior():
-    from factorgraph_planner.imitation_eval import hand_path, path_rms
+    from factorgraph_planner.evaluation.imitation import hand_path, path_rms
     from factorgraph_planner.paths import REPO_ROOT
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
     from factorgraph_planner.scene import Scene
 
     demos = load_demos(shared_data("icub_kinesthetic_demos"))
     scene = Scene.load(REPO_ROOT / "scenes" / "icub_kinesthetic_front.yaml")
     problem = TrajectoryProblem.from_scene(scene)
-    problem.add_demo_prior(demos)
+    problem.add_demo_prior(learn_reach_primitive(demos))
     result = problem.solve()
     assert result.success, result.report["reason"]
     assert "demo_prior" in result.report["cost_by_family"]
@@ -206,7 +213,7 @@ def test_kinesthetic_demos_give_a_usable_prior():
 
 
 def test_plan_departs_from_the_demonstration_just_enough_around_a_ball_and_returns():
-    from factorgraph_planner.imitation_eval import obstacle_across_path
+    from factorgraph_planner.evaluation.imitation import obstacle_across_path
     from factorgraph_planner.paths import REPO_ROOT
 
     r = obstacle_across_path(shared_data("icub_reach_demos").parent, REPO_ROOT / "scenes")

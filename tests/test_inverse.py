@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.inverse import Demonstration, dense_jacobian, learn_weights
-from factorgraph_planner.inverse_eval import (
+from factorgraph_planner.evaluation.inverse import (
     TRUE_WEIGHTS,
     learn_from_subjects,
     synthetic_recovery,
     synthetic_scenes,
 )
-from factorgraph_planner.problem import TrajectoryProblem
+from factorgraph_planner.learning.inverse import Demonstration, dense_jacobian, learn_weights
+from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.scene import BoxObstacle, Scene
 from tests.conftest import SCENES, shared_data
 

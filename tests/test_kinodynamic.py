@@ -3,6 +3,8 @@ verification: definitions, Jacobians against numerical differentiation, plans.""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from scipy.integrate import quad_vec
@@ -17,7 +19,7 @@ CA = "constant_acceleration"
 
 @pytest.fixture(scope="module")
 def ca_problem(seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
     return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4,
@@ -136,7 +138,7 @@ def test_kinodynamic_families_need_the_jerk_prior(ca_problem):
 
 @pytest.fixture(scope="module")
 def seed_plans(seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     return {prior: TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, prior=prior).solve()
             for prior in (CA, "constant_velocity")}
@@ -184,7 +186,7 @@ def test_trajectory_keeps_its_accelerations(seed_plans, tmp_path):
 
 def test_a_torque_limit_that_cannot_be_met_fails_naming_joint_and_torque(seed_scene):
     # 20 kg in the hand: the torso needs more than its 60 N m (5 kg needs 0.36 of a limit)
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     heavy = seed_scene.model_copy(update={
         "robot": seed_scene.robot.model_copy(update={"payload_kg": 20.0}),
@@ -199,7 +201,7 @@ def test_a_torque_limit_that_cannot_be_met_fails_naming_joint_and_torque(seed_sc
 
 
 def test_acceleration_limit_comes_from_the_scene(seed_scene):
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
 
     spec = seed_scene.robot.model_copy(update={"acceleration_limit": 2.5})
     assert np.all(Robot.from_spec(spec).acceleration_limit == 2.5)
@@ -209,9 +211,8 @@ def test_continuation_and_penalty_escalation_make_a_jerk_prior_plan_verify(monke
     """hard_14, one attempt: at the full prior weight from the straight line the forearm
     stays in the table; from the continuation the plan misses only the clearance (0.9 cm),
     and the escalated hinges take it out."""
-    import factorgraph_planner.problem as planning
-    from factorgraph_planner.generated_scenes import hard_scenes
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.evaluation.generated_scenes import hard_scenes
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     scene = next(s for s in hard_scenes() if s.name == "hard_14")
     scene = scene.model_copy(update={"planning": scene.planning.model_copy(update={"prior": CA})})
@@ -223,6 +224,5 @@ def test_continuation_and_penalty_escalation_make_a_jerk_prior_plan_verify(monke
     assert not near.success and near.report["reason"].startswith("clearance below")
     assert 0 < near.report["min_clearance_m"] < scene.planning.clearance
 
-    monkeypatch.setitem(planning.PRIOR_CONTINUATION, CA, None)
-    stuck = problem.solve(max_attempts=1)
+    stuck = problem.solve(max_attempts=1, settings=replace(problem.settings, continuation=None))
     assert not stuck.success and stuck.report["min_clearance_m"] < 0

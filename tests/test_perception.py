@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from factorgraph_planner.distance_field import Primitive
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.grid_field import ConvexPolytope, GridSDF
-from factorgraph_planner.pointcloud import Cloud, read_cloud
+from factorgraph_planner.geometry.distance_field import Primitive
+from factorgraph_planner.geometry.grid_field import ConvexPolytope, GridSDF
+from factorgraph_planner.perception.pointcloud import Cloud, read_cloud
 from tests.conftest import SCENES, shared_data
 
 
@@ -48,7 +48,7 @@ def test_convex_polytope_is_exact_inside_and_a_lower_bound_outside():
 
 
 def test_real_kinect_scans_table_and_objects():
-    from factorgraph_planner.perception_eval import evaluate_folder, markdown_table
+    from factorgraph_planner.evaluation.perception import evaluate_folder, markdown_table
 
     rows = evaluate_folder(shared_data("pointclouds/mosd_learn"))
     print("\n" + markdown_table(rows))
@@ -63,7 +63,7 @@ def test_real_kinect_scans_table_and_objects():
 
 @pytest.fixture(scope="module")
 def seen_seed(seed_scene, robot):
-    from factorgraph_planner.perception import perceive_scene
+    from factorgraph_planner.sim.camera import perceive_scene
 
     return perceive_scene(seed_scene, robot)
 
@@ -81,7 +81,7 @@ def test_the_depth_camera_sees_the_table_and_not_the_robot(seen_seed, seed_scene
 
 
 def test_plan_against_the_perceived_table_is_verified_on_the_true_table(seen_seed, seed_scene, robot, world):
-    from factorgraph_planner.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import TrajectoryProblem
 
     _, perceived_scene, _ = seen_seed
     problem = TrajectoryProblem.from_scene(perceived_scene, robot=robot)
@@ -93,8 +93,8 @@ def test_plan_against_the_perceived_table_is_verified_on_the_true_table(seen_see
 
 
 def test_board_scene_object_is_found_and_enclosed(robot):
-    from factorgraph_planner.perception import perceive_scene
     from factorgraph_planner.scene import Scene
+    from factorgraph_planner.sim.camera import perceive_scene
 
     scene = Scene.load(SCENES / "icub_board_reach.yaml")
     seen, _, report = perceive_scene(scene, robot)
@@ -131,10 +131,9 @@ def test_bad_clouds_give_clear_messages(tmp_path):
 
 
 def test_a_camera_pose_that_sees_nothing_of_the_workspace_is_reported(tmp_path, seed_scene, robot):
-    from factorgraph_planner.perception import perceive
-    from factorgraph_planner.pointcloud import write_cloud
+    from factorgraph_planner.perception.pipeline import perceive, scene_world
+    from factorgraph_planner.perception.pointcloud import write_cloud
     from factorgraph_planner.scene import Scene
-    from factorgraph_planner.world import World
 
     plane = np.stack(np.meshgrid(np.linspace(-0.3, 0.3, 40), np.linspace(-0.3, 0.3, 40)), -1).reshape(-1, 2)
     cloud = Cloud.from_points(np.column_stack([plane, np.full(len(plane), 1.0)]))
@@ -150,7 +149,7 @@ def test_a_camera_pose_that_sees_nothing_of_the_workspace_is_reported(tmp_path, 
     ]
     scene = Scene.from_dict(raw, source=tmp_path / "scene.yaml")
     with pytest.raises(PlannerInputError, match="workspace") as err:
-        World(scene, robot)
+        scene_world(scene, robot)
     assert "obstacles.0" in str(err.value)
     raw["obstacles"][0]["camera_pose"] = [0, 0, 5]
     with pytest.raises(PlannerInputError, match="camera_pose"):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.ik import solve_position_ik
-from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.replan import Replanner
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.planning.replan import Replanner
+from factorgraph_planner.robot.ik import solve_position_ik
 from factorgraph_planner.scene import Scene
 
 from .conftest import SCENES
@@ -59,7 +59,7 @@ def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
     far = seed_scene.model_copy(
         update={"target": seed_scene.target.model_copy(update={"position": (-0.9, -0.1, 0.15)})}
     )
-    from factorgraph_planner.world import World
+    from factorgraph_planner.geometry.world import World
 
     result = TrajectoryProblem.from_scene(far, robot=robot, world=World(far, robot)).solve(max_attempts=1)
     assert not result.success
@@ -71,7 +71,7 @@ def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
 def test_goal_ik_restarts_find_the_goal_the_start_seed_misses():
     """hard_05: IK from the start stops 1.2 cm from the target (tolerance 1 cm); the
     restarts (via points, random seeds) find a collision-free goal within the tolerance."""
-    from factorgraph_planner.generated_scenes import hard_scenes
+    from factorgraph_planner.evaluation.generated_scenes import hard_scenes
 
     scene = next(s for s in hard_scenes() if s.name == "hard_05")
     problem = TrajectoryProblem(scene)
@@ -110,7 +110,9 @@ def test_gauss_newton_is_selectable(seed_problem, seed_plan):
     # selectable, and its result is verified like any other
     result = seed_problem.solve(optimizer="gn", initial=seed_plan.support_states)
     assert result.report["optimizer"] == "gn" and result.report["iterations"] >= 1
-    assert result.success == result.check.success
+    # its verdict is the exact check's, whichever way it goes: a check of its own agrees
+    recheck = seed_problem.world.check(result.trajectory.t, result.trajectory.q)
+    assert result.success == recheck.success and result.report["reason"] == recheck.as_dict()["reason"]
     with pytest.raises(ValueError, match="unknown optimizer"):
         seed_problem.optimize(seed_plan.support_states, "adam")
 
@@ -119,9 +121,9 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     """`warm_up_kernels` (called when a problem is made) compiles each numba kernel for the
     argument types the families (and the exact check) pass, so a timed solve or replanner
     update, or a check, compiles nothing more."""
-    from factorgraph_planner import check_kernels, sdf_kernels
-    from factorgraph_planner import kinematics_kernels as kk
-    from factorgraph_planner.kernel_warm_up import warm_up_kernels
+    from factorgraph_planner.geometry import check_kernels, sdf_kernels
+    from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
+    from factorgraph_planner.robot import kinematics_kernels as kk
     from factors import context, gp, graph, interval, limits, sphere_pairs
 
     warm_up_kernels()

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.replan import ANCHOR_SIGMA, Replanner
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner
 from factors.gp import interpolate
 
 
@@ -57,7 +57,7 @@ def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(seed_scene)
 
 def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(seed_scene, robot, world, seed_problem,
                                                                    seed_plan):
-    from factorgraph_planner.scenarios import drop_scenarios
+    from factorgraph_planner.evaluation.scenarios import drop_scenarios
 
     scn = drop_scenarios(seed_problem, seed_plan, n=1)[0]
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
@@ -77,7 +77,7 @@ def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, wo
     # an event at 1.5 s lies inside the interval (1.33 s, 2.0 s) and the box is 1 s ahead: with
     # the support state before the event fixed as well as the measured state, the state at
     # 2.0 s would be fixed too (the GP interpolation is invertible) and no update verified
-    from factorgraph_planner.scenarios import drop_scenarios
+    from factorgraph_planner.evaluation.scenarios import drop_scenarios
 
     scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.5_1.0")
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
@@ -123,7 +123,7 @@ def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene
     # indeterminate, in the damped steps and in the Dogleg twin alike: the update answers
     # with the plan before it and the reason, and the replanner refuses further updates
     # with a clear message instead of running a broken iSAM2
-    from factorgraph_planner import replan
+    from factorgraph_planner.planning import replan
 
     monkeypatch.setattr(replan, "PIN_SIGMA", 1e-9)
     scn = _bench_scenario(seed_problem, seed_plan, "drop_0.5_1.0")
@@ -138,7 +138,7 @@ def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene
 
 def _bench_scenario(seed_problem, seed_plan, name, held_out: str | None = None):
     """Drop scenario `name` of the benchmark's 20, or of the held-out set `held_out`."""
-    from factorgraph_planner.scenarios import drop_scenarios, held_out_scenarios
+    from factorgraph_planner.evaluation.scenarios import drop_scenarios, held_out_scenarios
 
     pool = (held_out_scenarios(seed_problem, seed_plan)[held_out] if held_out
             else drop_scenarios(seed_problem, seed_plan, n=20))
@@ -254,9 +254,9 @@ def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_earl
 
 
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
-    from factorgraph_planner.react import DEFAULT_LATENCY_S, run_reactive
+    from factorgraph_planner.geometry.world import World
     from factorgraph_planner.scene import Scene
-    from factorgraph_planner.world import World
+    from factorgraph_planner.sim.react import DEFAULT_LATENCY_S, run_reactive
     from tests.conftest import SCENES
 
     scene = Scene.load(SCENES / "icub_table_react.yaml")
@@ -279,7 +279,7 @@ def test_events_from_the_command_line_are_parsed_or_rejected_with_the_reason():
     import pytest
 
     from factorgraph_planner.errors import PlannerInputError
-    from factorgraph_planner.react import parse_event
+    from factorgraph_planner.sim.react import parse_event
 
     ev = parse_event("t=1.5: box [-0.3, -0.2, 0.15] size [0.05,0.05,0.05]")
     assert ev.t == 1.5 and ev.add.size == (0.05, 0.05, 0.05) and ev.add.position == (-0.3, -0.2, 0.15)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner.kinematics import BatchedKinematics
+from factorgraph_planner.robot.kinematics import BatchedKinematics
 
 
 def test_reduced_model_and_limits(robot, seed_scene):
@@ -78,7 +78,7 @@ def test_directional_jacobians_contract_the_point_jacobians(robot, rng):
 
 
 def test_urdf_path_loading(robot, seed_scene):
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
 
     r2 = Robot(seed_scene.robot.joints, model=None, urdf=robot.urdf_path)
     q = np.asarray(seed_scene.robot.start)
@@ -93,7 +93,7 @@ def test_held_joints_stay_within_their_limits(robot, seed_scene):
     import pytest
 
     from factorgraph_planner.errors import PlannerInputError
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
 
     full = robot.full_model
     k = full.idx_qs[full.getJointId("r_elbow")]

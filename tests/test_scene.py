@@ -88,7 +88,7 @@ def test_mesh_path_relative_to_scene(tmp_path):
 
 
 def test_unknown_joint_and_frame_are_named(seed_scene):
-    from factorgraph_planner.robot import Robot
+    from factorgraph_planner.robot.model import Robot
 
     spec = seed_scene.robot.model_copy(update={"joints": ["torso_pitch", "l_elbw"], "start": [0, 0.5]})
     with pytest.raises(PlannerInputError, match="unknown joint 'l_elbw'") as info:
@@ -101,7 +101,7 @@ def test_unknown_joint_and_frame_are_named(seed_scene):
 
 
 def test_start_outside_limits_and_in_collision(seed_scene, robot):
-    from factorgraph_planner.world import World
+    from factorgraph_planner.geometry.world import World
 
     start = list(seed_scene.robot.start)
     start[6] = 0.0  # l_elbow lower limit is 0.26 rad

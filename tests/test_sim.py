@@ -10,8 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from factorgraph_planner.cli import app, simulate_trajectory
-from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.sim import Simulation
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.sim.simulation import Simulation
 
 from .conftest import SCENES
 

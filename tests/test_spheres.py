@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner.spheres import fit_body_spheres
+from factorgraph_planner.robot.spheres import fit_body_spheres
 
 
 def test_spheres_cover_every_vertex_of_left_arm_and_torso(robot, tmp_path, monkeypatch):

@@ -6,8 +6,8 @@ import fcl
 import numpy as np
 import pytest
 
+from factorgraph_planner.geometry.world import obstacle_model
 from factorgraph_planner.scene import BoxObstacle, SphereObstacle
-from factorgraph_planner.world import obstacle_model
 
 
 def _dist(a, b) -> float:
@@ -198,7 +198,7 @@ def test_check_prefilters_match_their_numpy_forms(world, robot, rng):
     # the compiled bounding-sphere overlaps and relative-motion bounds of the self-collision
     # check: the same as the numpy expressions they replace, and the bound holds for every
     # mesh vertex of the moving link
-    from factorgraph_planner.check_kernels import overlapping_pairs
+    from factorgraph_planner.geometry.check_kernels import overlapping_pairs
 
     walk = np.cumsum(0.03 * rng.standard_normal((60, robot.nq)), axis=0)
     Q = np.clip(np.asarray(world.scene.robot.start) + walk, robot.lower, robot.upper)
@@ -226,7 +226,7 @@ def test_check_prefilters_match_their_numpy_forms(world, robot, rng):
 
 
 def test_ascending_gives_what_a_sorted_loop_reads(rng):
-    from factorgraph_planner.world import _ascending
+    from factorgraph_planner.geometry.world import _ascending
 
     values = rng.uniform(-0.1, 1.0, 500)
     for cut, limit in ((0.05, 0.2), (0.05, 0.01), (0.3, np.inf), (-1.0, 0.5)):

@@ -19,20 +19,21 @@ import fcl
 import numpy as np
 import trimesh
 
-from factorgraph_planner import kinematics_kernels
-from factorgraph_planner.check_kernels import overlapping_pairs, relative_motion
-from factorgraph_planner.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
-from factorgraph_planner.dynamics import RobotDynamics
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.grid_field import ConvexPolytope
-from factorgraph_planner.kinematics import BatchedKinematics
-from factorgraph_planner.kinodynamic import KinodynamicReport, check_kinodynamics
-from factorgraph_planner.perceived import PerceivedModels
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion
+from factorgraph_planner.geometry.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
+from factorgraph_planner.geometry.grid_field import ConvexPolytope
+from factorgraph_planner.geometry.perceived import PerceivedModels
+from factorgraph_planner.robot import kinematics_kernels
+from factorgraph_planner.robot.dynamics import RobotDynamics
+from factorgraph_planner.robot.kinematics import BatchedKinematics
+from factorgraph_planner.robot.kinodynamic import KinodynamicReport, check_kinodynamics
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import (
     BoxObstacle,
     CylinderObstacle,
     MeshObstacle,
+    PerceptionSpec,
     PointCloudObstacle,
     Scene,
     SphereObstacle,
@@ -186,12 +187,22 @@ class CheckReport:
 START_TOLERANCE_RAD = 1e-4  # how far the trajectory's first configuration may be from the start
 
 
-class World:
-    """Exact geometry of a scene for one robot, in python-fcl, plus the factors' SDF."""
+ObstaclePerceiver = Callable[[PointCloudObstacle, PerceptionSpec, "World", np.ndarray], object]
+"""Models a scene's point-cloud obstacle (its `PerceptionSpec`), with the robot's own points
+removed at the given configuration; returns an object whose `models` are
+`PerceivedModels`. `perception.pipeline.perceive_obstacle` is the package's."""
 
-    def __init__(self, scene: Scene, robot: Robot):
+
+class World:
+    """Exact geometry of a scene for one robot, in python-fcl, plus the factors' SDF.
+
+    Point-cloud obstacles need `perceive` (the perception layer above this one models them;
+    `perception.pipeline.scene_world` builds a World with it)."""
+
+    def __init__(self, scene: Scene, robot: Robot, perceive: ObstaclePerceiver | None = None):
         self.scene = scene
         self.robot = robot
+        self.perceive = perceive
         self.kin = BatchedKinematics(robot)
         self.dynamics = RobotDynamics(robot)
         self.links = robot.links
@@ -213,9 +224,7 @@ class World:
 
     def _set_obstacles(self, scene: Scene) -> None:
         """Build the exact obstacle models and the factors' field of `scene`; point-cloud
-        obstacles are perceived with the robot at the scene's start configuration."""
-        from factorgraph_planner.perception import perceive_obstacle
-
+        obstacles are perceived (`perceive`) with the robot at the scene's start configuration."""
         # the models of the world this one was copied from (`with_scene`), by obstacle spec:
         # an obstacle that did not change keeps its model (they are never moved)
         known = getattr(self, "_models_by_spec", [])
@@ -223,8 +232,14 @@ class World:
         self.obstacles, self.perceptions = [], []
         for i, obs in enumerate(scene.obstacles):
             if isinstance(obs, PointCloudObstacle):
+                if self.perceive is None:
+                    raise PlannerInputError(
+                        f"obstacle {obs.name!r} is a point cloud, and this World has no perception to "
+                        "model it: build it with factorgraph_planner.perception.pipeline.scene_world",
+                        file=str(scene.source) if scene.source else None, field=f"obstacles.{i}",
+                    )
                 try:
-                    seen = perceive_obstacle(obs, scene.perception, self, np.asarray(scene.robot.start))
+                    seen = self.perceive(obs, scene.perception, self, np.asarray(scene.robot.start))
                 except PlannerInputError as exc:
                     raise PlannerInputError(
                         exc.reason, file=exc.file or (str(scene.source) if scene.source else None),

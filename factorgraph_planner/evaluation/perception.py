@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from factorgraph_planner.pointcloud import read_cloud
-from factorgraph_planner.segmentation import SegmentationParams, segment_tabletop
+from factorgraph_planner.perception.pointcloud import read_cloud
+from factorgraph_planner.perception.segmentation import SegmentationParams, segment_tabletop
 
 
 @dataclass

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from factorgraph_planner.problem import PlanResult, TrajectoryProblem
-from factorgraph_planner.scene import BoxObstacle, Scene
+from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.scene import BoxObstacle
 
 
 @dataclass(frozen=True)
@@ -61,23 +61,3 @@ HELD_OUT_SETS = {
 def held_out_scenarios(problem: TrajectoryProblem, plan: PlanResult) -> dict[str, list[ReplanScenario]]:
     """Every scenario of each `HELD_OUT_SETS` entry (53 on the seed plan), by set name."""
     return {name: drop_scenarios(problem, plan, n=1000, **kw) for name, kw in HELD_OUT_SETS.items()}
-
-
-def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
-                    extra_obstacles=()) -> TrajectoryProblem:
-    """The same changed problem planned from scratch: start at the measured state
-    [q; qd (; qdd)] at t_now, the remaining duration, the scene's obstacles plus `extra_obstacles`."""
-    n = problem.robot.nq
-    sc: Scene = problem.scene
-    scene = sc.model_copy(update={
-        "robot": sc.robot.model_copy(update={"start": [float(v) for v in state_now[:n]]}),
-        "obstacles": list(sc.obstacles) + list(extra_obstacles),
-        "planning": sc.planning.model_copy(update={"duration": sc.planning.duration - t_now}),
-    })
-    fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
-                                         spheres=problem.spheres)
-    start = fresh.family("start_state")
-    start.qd_start = np.asarray(state_now[n : 2 * n], float)
-    if len(state_now) > 2 * n:
-        start.qdd_start = np.asarray(state_now[2 * n : 3 * n], float)
-    return fresh

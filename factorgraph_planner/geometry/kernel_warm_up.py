@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner import kinematics_kernels as kk
-from factorgraph_planner.check_kernels import overlapping_pairs, relative_motion
-from factorgraph_planner.sdf_kernels import tree_hinges, union_sdf
+from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion
+from factorgraph_planner.geometry.sdf_kernels import tree_hinges, union_sdf
+from factorgraph_planner.robot import kinematics_kernels as kk
 from factors.context import interpolate_points
 from factors.gp import interpolation_blocks, interpolation_operator
 from factors.graph import accumulate_information, scatter_rows

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.robot.model import Robot
 
-STALL_STEP_RAD = 1e-6
+STALL_STEP_RAD = 1e-8
 """An IK iteration that moves no joint more than this (rad) has reached its fixed point:
 the posture pull toward the seed balances the pull toward the target, or a limit holds."""
 

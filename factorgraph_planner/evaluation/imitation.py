@@ -18,16 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from factorgraph_planner.demos import Demonstration, load_demos
-from factorgraph_planner.ik import solve_position_ik
-from factorgraph_planner.imitation import align, resample
-from factorgraph_planner.problem import PlanResult, TrajectoryProblem
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.learning.demonstrations import PHASES, scene_between
+from factorgraph_planner.learning.demos import Demonstration, load_demos
+from factorgraph_planner.learning.imitation import align, learn_reach_primitive, resample
+from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import Scene, SphereObstacle
 from factorgraph_planner.trajectory import Trajectory
-from factorgraph_planner.world import World
-
-PHASES = 100
 
 
 def hand_path(robot: Robot, plan: PlanResult | Trajectory, m: int = PHASES) -> np.ndarray:
@@ -40,18 +38,6 @@ def hand_path(robot: Robot, plan: PlanResult | Trajectory, m: int = PHASES) -> n
 def path_rms(a: np.ndarray, b: np.ndarray) -> float:
     """RMS Euclidean distance (m) between two paths on the same phase grid."""
     return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
-
-
-def scene_between(scene: Scene, robot: Robot, start_hand: np.ndarray, target: np.ndarray) -> Scene:
-    """`scene` with the start configuration put (IK, from the scene's start) where the hand
-    is at `start_hand`, and the target at `target` (root frame, m)."""
-    q0, _ = solve_position_ik(robot, start_hand, np.asarray(scene.robot.start), iterations=1500)
-    return scene.model_copy(
-        update={
-            "robot": scene.robot.model_copy(update={"start": [float(v) for v in q0]}),
-            "target": scene.target.model_copy(update={"position": tuple(float(v) for v in target)}),
-        }
-    )
 
 
 @dataclass
@@ -83,7 +69,7 @@ def plan_pair(scene: Scene, robot: Robot, train: list[Demonstration], weight: fl
     world = World(scene, robot)
     plain = TrajectoryProblem.from_scene(scene, robot=robot, world=world).solve()
     problem = TrajectoryProblem.from_scene(scene, robot=robot, world=world)
-    problem.add_demo_prior(train, weight=weight)
+    problem.add_demo_prior(learn_reach_primitive(train), weight=weight)
     prior_mean, _ = problem.demo_promp.distribution(np.linspace(0.0, 1.0, PHASES))
     return plain, problem.solve(), prior_mean
 
@@ -134,7 +120,7 @@ def generalization(
     test_paths = align(load_demos(Path(data_dir) / "icub_reach_demos" / test_height), PHASES)
     ref = test_paths.mean(axis=0)
     problem = TrajectoryProblem.from_scene(scene, robot=robot)
-    problem.add_demo_prior(train, weight=weight)
+    problem.add_demo_prior(learn_reach_primitive(train), weight=weight)
     result = problem.solve()
     return {
         "success": result.success,
@@ -193,7 +179,7 @@ def obstacle_across_path(
     demos = load_demos(Path(data_dir) / "icub_reach_demos" / height)
     z = np.linspace(0.0, 1.0, PHASES)
     free = TrajectoryProblem.from_scene(scene, robot=robot)
-    free.add_demo_prior(demos)
+    free.add_demo_prior(learn_reach_primitive(demos))
     mean, _ = free.demo_promp.distribution(z)
     free_plan = free.solve()
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(mean, axis=0), axis=1))])
@@ -215,7 +201,7 @@ def obstacle_across_path(
     ball = ball_at(k)
     sc = scene_with(ball)
     problem = TrajectoryProblem.from_scene(sc, robot=robot)
-    problem.add_demo_prior(demos)
+    problem.add_demo_prior(learn_reach_primitive(demos))
     result = problem.solve()
     plan_hand = hand_path(robot, result)
     clearance = np.array([problem.world.distance(q)[0] for q in result.trajectory.q])

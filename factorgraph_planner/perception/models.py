@@ -10,23 +10,12 @@ themselves (python-fcl) and their half-spaces. Root frame, metres.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import trimesh
 
-from factorgraph_planner.grid_field import GridSDF
-from factorgraph_planner.segmentation import TabletopSegmentation
-
-
-@dataclass
-class PerceivedModels:
-    """Named closed convex meshes (root frame) and the grid SDF over them."""
-
-    names: list[str]
-    meshes: list[trimesh.Trimesh]
-    sdf: GridSDF
-    plane: np.ndarray
+from factorgraph_planner.geometry.grid_field import GridSDF
+from factorgraph_planner.geometry.perceived import PerceivedModels
+from factorgraph_planner.perception.segmentation import TabletopSegmentation
 
 
 def _plane_frame(normal: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.robot.model import Robot
 
 
 class RobotDynamics:

@@ -9,11 +9,11 @@ from collections.abc import Callable
 
 import numpy as np
 
-from factorgraph_planner.problem import TrajectoryProblem
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.robot.spheres import fit_body_spheres
 from factorgraph_planner.scene import Scene
-from factorgraph_planner.spheres import fit_body_spheres
-from factorgraph_planner.world import World
 
 
 def plan_scenes(scenes: list[Scene], prior: str, progress: Callable[[str], None] | None = None) -> list[dict]:

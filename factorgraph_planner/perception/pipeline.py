@@ -1,5 +1,6 @@
-"""From a sensor to obstacle models: the PyBullet depth camera, the robot self-filter and
-the perception pipeline that scene point-cloud obstacles and `fgplan perceive` run.
+"""From a sensor to obstacle models: the depth camera's model (pose, intrinsics, noise), the
+robot self-filter and the perception pipeline that scene point-cloud obstacles and `fgplan
+perceive` run (`sim.camera` renders the images in PyBullet).
 
 The camera's optical frame: z forward, x right, y down; its pose `root_T_camera` is in the
 robot's root frame. Depth is metres along the optical axis; no return is NaN.
@@ -7,20 +8,23 @@ robot's root frame. Depth is metres along the optical axis; no return is NaN.
 
 from __future__ import annotations
 
-import json
-import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import open3d as o3d
-import pybullet as pb
 
-from factorgraph_planner.perceived import PerceivedModels, build_models
-from factorgraph_planner.pointcloud import Cloud, Intrinsics, depth_to_cloud, read_cloud
-from factorgraph_planner.scene import CameraSpec, DepthNoiseSpec, PerceptionSpec, PointCloudObstacle
-from factorgraph_planner.segmentation import SegmentationParams, TabletopSegmentation, segment_tabletop
+from factorgraph_planner.geometry.perceived import PerceivedModels
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.perception.models import build_models
+from factorgraph_planner.perception.pointcloud import Cloud, Intrinsics, read_cloud
+from factorgraph_planner.perception.segmentation import (
+    SegmentationParams,
+    TabletopSegmentation,
+    segment_tabletop,
+)
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.scene import CameraSpec, DepthNoiseSpec, PerceptionSpec, PointCloudObstacle, Scene
 
 
 def camera_pose(spec: CameraSpec) -> np.ndarray:
@@ -42,26 +46,6 @@ def intrinsics(spec: CameraSpec) -> Intrinsics:
     return Intrinsics.from_fov(spec.width, spec.height, spec.vertical_fov_deg)
 
 
-def render_depth(client: int, spec: CameraSpec, world_offset: np.ndarray) -> np.ndarray:
-    """Depth image (H, W) metres, NaN where nothing is hit, from PyBullet's renderer.
-
-    `world_offset` is the root frame's origin in PyBullet's world frame."""
-    T = camera_pose(spec)
-    eye = T[:3, 3] + world_offset
-    view = pb.computeViewMatrix(
-        eye.tolist(), (eye + T[:3, 2]).tolist(), (-T[:3, 1]).tolist(), physicsClientId=client
-    )
-    proj = pb.computeProjectionMatrixFOV(
-        spec.vertical_fov_deg, spec.width / spec.height, spec.near, spec.far, physicsClientId=client
-    )
-    _, _, _, zbuf, _ = pb.getCameraImage(
-        spec.width, spec.height, view, proj, renderer=pb.ER_TINY_RENDERER, physicsClientId=client
-    )
-    zbuf = np.reshape(np.asarray(zbuf, float), (spec.height, spec.width))
-    depth = spec.far * spec.near / (spec.far - (spec.far - spec.near) * zbuf)
-    return np.where(zbuf >= 1.0 - 1e-7, np.nan, depth)
-
-
 def add_depth_noise(depth: np.ndarray, noise: DepthNoiseSpec) -> np.ndarray:
     """Time-of-flight-like noise: Gaussian, sigma0 + sigma_per_m2 * z^2, and dropouts (NaN)."""
     rng = np.random.default_rng(noise.seed)
@@ -69,22 +53,6 @@ def add_depth_noise(depth: np.ndarray, noise: DepthNoiseSpec) -> np.ndarray:
     noisy = depth + rng.standard_normal(depth.shape) * sigma
     noisy[rng.random(depth.shape) < noise.dropout] = np.nan
     return noisy
-
-
-def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
-    """The cloud a depth camera sees in a running `Simulation` (root frame pose attached).
-    The target marker (a visual-only ball) is moved out of sight while rendering."""
-    pos, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
-    pb.resetBasePositionAndOrientation(sim.target_body, [0, 0, -100], orn, physicsClientId=sim.client)
-    try:
-        depth = render_depth(sim.client, spec.camera, sim.offset)
-    finally:
-        pb.resetBasePositionAndOrientation(sim.target_body, pos, orn, physicsClientId=sim.client)
-    if noisy:
-        depth = add_depth_noise(depth, spec.noise)
-    return depth_to_cloud(
-        depth, intrinsics(spec.camera), camera_pose(spec.camera), source="PyBullet depth camera"
-    )
 
 
 def robot_filter(world, q: np.ndarray, margin: float):
@@ -191,48 +159,7 @@ def sdf_error(
     }
 
 
-def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = True):
-    """See `scene` with its depth camera in PyBullet (robot at the start configuration),
-    perceive it, and return (perception, the scene with its obstacles replaced by the seen
-    cloud, a report with counts, timings and the SDF's error against the true obstacles).
-    With `out`, write cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
-    import yaml
-
-    from factorgraph_planner.figures import save_perception_plot
-    from factorgraph_planner.pointcloud import camera_pose_vector, write_cloud
-    from factorgraph_planner.robot import Robot
-    from factorgraph_planner.sim import Simulation
-    from factorgraph_planner.world import World
-
-    robot = robot or Robot.from_spec(scene.robot, scene.source)
-    true_world = World(scene, robot)
-    t0 = time.perf_counter()
-    with Simulation(scene, robot) as sim:
-        cloud = capture(sim, scene.perception, noisy=noisy)
-    t1 = time.perf_counter()
-    seen = perceive(cloud, scene.perception, "camera", true_world, np.asarray(scene.robot.start))
-    t2 = time.perf_counter()
-    report = seen.summary() | {"render_s": t1 - t0, "perceive_s": t2 - t1, "noisy": noisy}
-    if true_world.obstacles:
-        lo, hi = (np.asarray(c, float) for c in scene.perception.workspace)
-        report["sdf_error"] = sdf_error(seen.models.sdf, true_world.field, lo, hi)
-    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="fgp_perceived_"))
-    cloud_file = write_cloud(cloud, out_dir / "cloud.pcd")
-    obstacle = PointCloudObstacle(
-        name="camera",
-        type="pointcloud",
-        file=cloud_file.resolve(),
-        camera_pose=camera_pose_vector(cloud.root_T_camera),
-    )
-    perceived = scene.model_copy(update={"obstacles": [obstacle], "name": f"{scene.name}_perceived"})
-    if out is not None:
-        data = perceived.model_dump(mode="json", exclude={"source"})
-        data["obstacles"][0]["file"] = "cloud.pcd"
-        (out_dir / "perceived_scene.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-        report["files"] = {
-            "cloud": str(cloud_file),
-            "scene": str(out_dir / "perceived_scene.yaml"),
-            "picture": str(save_perception_plot(out_dir / "perceived.png", seen)),
-        }
-        (out_dir / "perception.json").write_text(json.dumps(report, indent=2))
-    return seen, perceived, report
+def scene_world(scene: Scene, robot: Robot) -> World:
+    """The exact `World` of `scene` for `robot`, its point-cloud obstacles perceived
+    (`perceive_obstacle`, the robot's own points removed at the scene's start)."""
+    return World(scene, robot, perceive=perceive_obstacle)

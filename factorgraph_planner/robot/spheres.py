@@ -22,7 +22,7 @@ from scipy.cluster.vq import kmeans2
 from scipy.spatial import ConvexHull, cKDTree
 
 from factorgraph_planner.paths import cache_dir
-from factorgraph_planner.robot import LinkGeometry, Robot
+from factorgraph_planner.robot.model import LinkGeometry, Robot
 
 _VERSION = 4
 

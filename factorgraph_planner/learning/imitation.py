@@ -24,7 +24,8 @@ import numpy as np
 from dtaidistance import dtw_ndim
 from scipy.spatial.transform import Rotation
 
-from factorgraph_planner.demos import Demonstration
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.learning.demos import Demonstration
 
 
 def resample(demo: Demonstration, m: int) -> np.ndarray:
@@ -168,3 +169,12 @@ class ReachPrimitive:
         mapped onto them, then conditioned on both (within `std` m)."""
         M, t = reach_similarity(np.zeros(3), self.reach, start, target)
         return self.promp.transformed(M, t).for_reach(start, target, std)
+
+
+def learn_reach_primitive(demos, n_basis: int = 12, phases: int = 100) -> ReachPrimitive:
+    """The reach primitive of a set of demonstrations (hand paths in the root frame, metres):
+    aligned by DTW on `phases` phases, a ProMP of `n_basis` radial basis functions fitted in
+    the reach frame. `TrajectoryProblem.add_demo_prior` maps it onto a problem's reach."""
+    if not demos:
+        raise PlannerInputError("no demonstrations given for the demo prior", field="demos")
+    return ReachPrimitive.fit(align(list(demos), phases), n_basis=n_basis)

@@ -23,9 +23,9 @@ import pinocchio as pin
 import pybullet as pb
 from scipy.spatial.transform import Rotation
 
-from factorgraph_planner.dynamics import RobotDynamics
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.robot.dynamics import RobotDynamics
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import (
     BoxObstacle,
     CylinderObstacle,

@@ -9,15 +9,25 @@ from pathlib import Path
 
 import numpy as np
 
-from factorgraph_planner.demos import load_demos
-from factorgraph_planner.ik import solve_position_ik_batch
-from factorgraph_planner.imitation import align
-from factorgraph_planner.imitation_eval import PHASES, hand_path, path_rms, scene_between
-from factorgraph_planner.inverse import Demonstration, LearnedWeights, learn_weights, stationary_point
-from factorgraph_planner.problem import BEHAVIOUR_FEATURES, TrajectoryProblem, interpolate_trajectory
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.evaluation.imitation import hand_path, path_rms
+from factorgraph_planner.learning.demonstrations import (
+    FEATURE_WEIGHTS_ON,
+    PHASES,
+    rendition,
+    scene_between,
+)
+from factorgraph_planner.learning.demos import load_demos
+from factorgraph_planner.learning.imitation import align, learn_reach_primitive
+from factorgraph_planner.learning.inverse import (
+    Demonstration,
+    LearnedWeights,
+    learn_weights,
+    stationary_point,
+)
+from factorgraph_planner.planning.problem import BEHAVIOUR_FEATURES, TrajectoryProblem
+from factorgraph_planner.robot.ik import solve_position_ik_batch
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import BoxObstacle, Scene
-from factorgraph_planner.trajectory import Trajectory
 
 # the hidden weights of the synthetic experiments (theta_gp = 1 fixes the scale)
 TRUE_WEIGHTS = {
@@ -27,7 +37,7 @@ TRUE_WEIGHTS = {
     "preferred_clearance": 50.0,
     "elbow_height": 10.0,
 }
-FEATURE_WEIGHTS_ON = {f: 1.0 for f in BEHAVIOUR_FEATURES}  # features present, for learning
+
 
 
 def synthetic_scenes(base: Scene, robot: Robot, n: int, seed: int) -> list[Scene]:
@@ -214,19 +224,6 @@ def demo_states(problem: TrajectoryProblem, path: np.ndarray) -> np.ndarray:
     return problem.states_from_waypoints(problem.context.times, q)
 
 
-RENDITION_WEIGHT = 100.0  # demo-prior weight of the robot's rendition of a person's reach
-
-
-def rendition(scene: Scene, robot: Robot, demos) -> np.ndarray:
-    """The robot's closest feasible rendition of a person's reaches: the support states of
-    the plan whose demo prior (fitted on `demos` alone) outweighs smoothness a hundredfold.
-    IK along the hand path gives joint paths no smooth planner produces (kinks where the IK
-    branch turns); the rendition is a trajectory of the planner's own kind."""
-    p = TrajectoryProblem.from_scene(scene, robot=robot)
-    p.add_demo_prior(demos, weight=RENDITION_WEIGHT)
-    return p.solve().support_states
-
-
 @dataclass
 class RealRow:
     """One held-out subject at one height: RMS (m) of the plan to that subject's mean path
@@ -274,7 +271,7 @@ def learn_from_subjects(
                 ref = means[(h, s)]
                 sc = scene_between(scenes[h], robot, ref[0], ref[-1])
                 p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
-                p.add_demo_prior(others[h])
+                p.add_demo_prior(learn_reach_primitive(others[h]))
                 train.append(
                     Demonstration(
                         p, rendition(sc, robot, [d for d in demos[h] if d.subject == s]), f"{h}/{s}"
@@ -296,11 +293,11 @@ def learn_from_subjects(
             say(f"{h} / {held}: planning with default and learned weights")
             default = TrajectoryProblem.from_scene(sc, robot=robot).solve()
             with_prior = TrajectoryProblem.from_scene(sc, robot=robot)
-            with_prior.add_demo_prior(others[h])
+            with_prior.add_demo_prior(learn_reach_primitive(others[h]))
             prior_plan = with_prior.solve()
             p = TrajectoryProblem.from_scene(sc, weights=plan_w, robot=robot)
             if learned.weights.get("demo_prior", 0.0) > 0:
-                p.add_demo_prior(others[h], weight=learned.weights["demo_prior"])
+                p.add_demo_prior(learn_reach_primitive(others[h]), weight=learned.weights["demo_prior"])
             learned_plan = p.solve()
             rows.append(
                 RealRow(
@@ -316,23 +313,3 @@ def learn_from_subjects(
     return rows, learned_by_subject
 
 
-def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) -> list[Demonstration]:
-    """Demonstrations for `learn_weights` from a file or folder: a trajectory .npz (joint
-    space, as `fgplan plan` writes) is used as is; hand paths (haptic records, kinesthetic
-    logs, CSV/NPZ of t,x,y,z) become the robot's rendition of them in `scene` moved to their
-    mean start and end, with a demo prior fitted on them among the features."""
-    path = Path(path)
-    robot = robot or Robot.from_spec(scene.robot, scene.source)
-    if path.suffix == ".npz" and "q" in np.load(path).files:
-        traj = Trajectory.load(path)
-        start = [float(v) for v in traj.q[0]]
-        sc = scene.model_copy(update={"robot": scene.robot.model_copy(update={"start": start})})
-        p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
-        X = interpolate_trajectory(traj, p.context.times, robot.nq, p.context.order)
-        return [Demonstration(p, X, str(path))]
-    demos = load_demos(path)
-    mean = align(demos, PHASES).mean(axis=0)
-    sc = scene_between(scene, robot, mean[0], mean[-1])
-    p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
-    p.add_demo_prior(demos)
-    return [Demonstration(p, rendition(sc, robot, demos), f"{path} (rendition of {len(demos)})")]

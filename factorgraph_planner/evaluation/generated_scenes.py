@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.paths import REPO_ROOT
+from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import Scene
-from factorgraph_planner.world import World
 
-SEED_SCENE = Path(__file__).resolve().parent.parent / "scenes" / "icub_table_reach.yaml"
+SEED_SCENE = REPO_ROOT / "scenes" / "icub_table_reach.yaml"
 TABLE_SEED, HARD_SEED = 20261218, 20261219
 GOAL_CLEARANCE = 0.03  # m, goal configuration to every obstacle
 START_CLEARANCE = 0.02  # m

@@ -25,10 +25,10 @@ from dataclasses import dataclass, replace
 import gtsam
 import numpy as np
 
-from factorgraph_planner.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.geometry.world import CheckReport
+from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
-from factorgraph_planner.world import CheckReport
 from factors import FactorFamily, GPPrior, GraphBuilder, ObstacleClearance, Reach
 from factors.gp import apply_interpolation, interpolated_parts, interpolation_operator, per_joint
 
@@ -567,3 +567,24 @@ class Replanner:
         grid = interpolated_parts(self._grid_operator, self.X)
         q, qd, *qdd = (np.concatenate([a, b[s:]]) for a, b in zip(now, grid))
         return Trajectory(t, q, qd, tuple(p.robot.joint_names), qdd[0] if qdd else None)
+
+
+def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
+                    extra_obstacles=()) -> TrajectoryProblem:
+    """The same changed problem planned from scratch, the replanner's fallback: start at the
+    measured state [q; qd (; qdd)] at t_now (s), the remaining duration, the scene's
+    obstacles plus `extra_obstacles`."""
+    n = problem.robot.nq
+    sc: Scene = problem.scene
+    scene = sc.model_copy(update={
+        "robot": sc.robot.model_copy(update={"start": [float(v) for v in state_now[:n]]}),
+        "obstacles": list(sc.obstacles) + list(extra_obstacles),
+        "planning": sc.planning.model_copy(update={"duration": sc.planning.duration - t_now}),
+    })
+    fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
+                                         spheres=problem.spheres)
+    start = fresh.family("start_state")
+    start.qd_start = np.asarray(state_now[n : 2 * n], float)
+    if len(state_now) > 2 * n:
+        start.qdd_start = np.asarray(state_now[2 * n : 3 * n], float)
+    return fresh

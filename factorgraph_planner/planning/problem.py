@@ -13,20 +13,21 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.ik import solve_position_ik, solve_position_ik_batch
-from factorgraph_planner.kernel_warm_up import warm_up_kernels
-from factorgraph_planner.kinematics import BatchedKinematics
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
+from factorgraph_planner.geometry.world import CheckReport, World
+from factorgraph_planner.perception.pipeline import scene_world
+from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
+from factorgraph_planner.robot.kinematics import BatchedKinematics
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.robot.spheres import BodySpheres, fit_body_spheres, self_collision_sphere_pairs
 from factorgraph_planner.scene import Scene
-from factorgraph_planner.spheres import BodySpheres, fit_body_spheres, self_collision_sphere_pairs
 from factorgraph_planner.trajectory import Trajectory
-from factorgraph_planner.world import CheckReport, World
 from factors import (
     AccelerationLimits,
     ElbowHeight,
@@ -39,6 +40,7 @@ from factors import (
     Reach,
     SelfCollision,
     StartState,
+    TaskSpaceDemoPrior,
     TorqueLimits,
     TorsoVelocity,
     TrajectoryContext,
@@ -81,12 +83,61 @@ PRIOR_WEIGHTS: dict[str, dict[str, float]] = {
     },
 }
 
-# continuation of the GP prior's weight: each attempt first solves with the prior's weight
-# times this fraction (loosely, so obstacles can push the path out of the table it starts
-# in), then with the full weight from there. At the jerk prior's full weight a straight
-# line through a table top stays there (10 of 40 generated table scenes failed); the
-# constant-velocity prior's plans were tuned without a continuation and keep none.
-PRIOR_CONTINUATION = {"constant_velocity": None, "constant_acceleration": 0.01}
+
+@dataclass(frozen=True)
+class Damping:
+    """Levenberg-Marquardt's damping schedule: the initial lambda, and the factor it grows
+    by after a rejected step and shrinks by after an accepted one (GTSAM's defaults)."""
+
+    initial: float = 1e-5
+    factor: float = 10.0
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """How `TrajectoryProblem.solve` optimizes and what it does when a plan fails its check.
+
+    Attributes:
+        damping: Levenberg-Marquardt's damping in the solves at the full weights.
+        max_iterations: of each optimization.
+        tolerances: relative decreases of the cost at which the optimization stops: the
+            first solve of an attempt, then the refinement of a plan that fails its check.
+        continuation: each attempt first solves with the GP prior's weight times this
+            fraction, loosely, so obstacles can push the path out of a table its
+            initialization crosses; None: no such solve. Skipped when an initial trajectory
+            is given.
+        continuation_tolerance: the relative decrease that ends that loose solve.
+        continuation_iterations: its iteration cap.
+        continuation_damping: its damping (the hinges dominate it: small steps' damping).
+        penalty_escalation: a plan that misses only the clearance, touching nothing, is
+            solved once more with the hinge families (`HINGE_FAMILIES`) this many times
+            heavier (a penalty method's next step); None: never.
+    """
+
+    damping: Damping = Damping()
+    max_iterations: int = 100
+    tolerances: tuple[float, ...] = (1e-3, 1e-6)
+    continuation: float | None = None
+    continuation_tolerance: float = 1e-2
+    continuation_iterations: int = 100
+    continuation_damping: Damping = Damping()
+    penalty_escalation: float | None = 10.0
+
+
+# Each prior's settings. The constant-velocity prior's are GTSAM's defaults, with which its
+# plans were tuned. At the jerk prior's full weight a straight line through a table top
+# stays there (10 of 40 generated table scenes failed without the continuation). Its loose
+# solve capped at 8 iterations, and the full-weight solves started at lambda 0.1 with
+# factor 3 (fewer rejected steps), took the median solve of the 61 generated scenes from
+# 0.43 / 0.48 s to 0.39-0.43 / 0.37-0.39 s (table / hard, two runs), every scene still
+# verified; that damping in the loose solve too left hard_14's straight line in the table
+# (BENCHMARKS.md).
+SOLVE_SETTINGS: dict[str, SolveSettings] = {
+    "constant_velocity": SolveSettings(),
+    "constant_acceleration": SolveSettings(
+        damping=Damping(initial=0.1, factor=3.0), continuation=0.01, continuation_iterations=8
+    ),
+}
 
 # the hard families: constraints during inverse planning, never fitted (theta_coll >> theta_i)
 HARD_FAMILIES = (
@@ -103,9 +154,7 @@ OPTIMIZERS = ("lm", "dogleg", "gn")
 # held at their start distance, and the exact check verifies every step)
 SELF_COLLISION_SPHERE_RADIUS = 0.035
 
-# a plan that misses only the clearance (no contact) is solved once more with the hinge
-# families this many times heavier (`TrajectoryProblem.solve`)
-PENALTY_ESCALATION = 10.0
+# the families a penalty escalation makes heavier (`SolveSettings.penalty_escalation`)
 HINGE_FAMILIES = ("obstacle", "self_collision", "joint_limits", "velocity_limits", "acceleration_limits",
                   "torque_limits")
 
@@ -168,7 +217,7 @@ class TrajectoryProblem:
         warm_up_kernels()  # compiled once per process, never inside a timed solve
         self.scene = scene
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
-        self.world = world or World(scene, self.robot)
+        self.world = world or scene_world(scene, self.robot)
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
         self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
@@ -185,6 +234,7 @@ class TrajectoryProblem:
             order = prior_order(self.prior)
         except ValueError as exc:
             raise PlannerInputError(str(exc), field="planning.prior") from None
+        self.settings: SolveSettings = SOLVE_SETTINGS[self.prior]  # `solve`'s unless it is given others
         self.context = TrajectoryContext(
             times, self.robot.nq, np.full(self.robot.nq, qc), interp_per_interval, order
         )
@@ -310,21 +360,16 @@ class TrajectoryProblem:
             fixed=self.kinematics.fixed_to_root(body.joint_ids),
         )
 
-    def add_demo_prior(self, demos, weight: float | None = None, n_basis: int = 12, std: float = 1e-3):
-        """Add the task-space demo prior learned from `demos` (Demonstrations): DTW-aligned,
-        a ProMP fitted in the reach frame (`imitation.ReachPrimitive`), mapped onto this
-        problem's start hand position and target and conditioned on them (within `std` m),
-        its mean and covariance at each support state's phase. The
-        weight defaults to the scene's `demo_prior` weight (1 when it sets none)."""
+    def add_demo_prior(self, primitive, weight: float | None = None, std: float = 1e-3):
+        """Add the task-space demo prior of a reach primitive learned from demonstrations
+        (`learning.imitation.learn_reach_primitive`: a ProMP in the reach frame; anything
+        with its `for_reach(start, target, std)`), mapped onto this problem's start hand
+        position and target and conditioned on them (within `std` m), its mean and
+        covariance at each support state's phase. The weight defaults to the scene's
+        `demo_prior` weight (1 when it sets none)."""
         weight = self.demo_prior_weight if weight is None else weight
-        from factorgraph_planner.imitation import ReachPrimitive, align
-        from factors import TaskSpaceDemoPrior
-
-        if not demos:
-            raise PlannerInputError("no demonstrations given for the demo prior", field="demos")
-        promp = ReachPrimitive.fit(align(list(demos), 100), n_basis=n_basis)
         hand0 = self.robot.frame_position(self.q_start)
-        self.demo_promp = promp.for_reach(hand0, self.target, std)
+        self.demo_promp = primitive.for_reach(hand0, self.target, std)
         means, covs = self.demo_promp.distribution(self.context.times / self.context.times[-1])
         jid, pt = self.kinematics.frame_point(self.robot.end_effector)
         return self.add(TaskSpaceDemoPrior(self.kinematics, jid, pt, means, covs, weight=weight))
@@ -520,8 +565,10 @@ class TrajectoryProblem:
         optimizer: str = "lm",
         max_iterations: int = 100,
         relative_tolerance: float = 1e-3,
+        damping: Damping | None = None,
     ) -> tuple[np.ndarray, int, gtsam.NonlinearFactorGraph]:
-        """MAP support states from X0 with GTSAM; returns (X, iterations, graph)."""
+        """MAP support states from X0 with GTSAM; returns (X, iterations, graph).
+        Levenberg-Marquardt's `damping` defaults to the problem's settings'."""
         if optimizer not in OPTIMIZERS:
             raise PlannerInputError(
                 f"unknown optimizer {optimizer!r}; one of {OPTIMIZERS}", field="planning.optimizer"
@@ -531,7 +578,10 @@ class TrajectoryProblem:
         for k, x in zip(self.keys, X0):
             values.insert(k, x)
         if optimizer == "lm":
+            damping = damping or self.settings.damping
             params = gtsam.LevenbergMarquardtParams()
+            params.setlambdaInitial(damping.initial)
+            params.setlambdaFactor(damping.factor)
             params.setMaxIterations(max_iterations)
             params.setRelativeErrorTol(relative_tolerance)
             params.setAbsoluteErrorTol(1e-8)
@@ -572,16 +622,17 @@ class TrajectoryProblem:
             for f, w in zip(scaled, saved):
                 f.weight = w
 
-    def _solve_verified(self, X: np.ndarray, optimizer: str, tol: float
-                        ) -> tuple[np.ndarray, Trajectory, CheckReport, int, float, float]:
+    def _solve_verified(self, X: np.ndarray, optimizer: str, tol: float, settings: SolveSettings,
+                        tally: _Tally) -> tuple[np.ndarray, Trajectory, CheckReport]:
         """Optimize from X at relative tolerance `tol`, interpolate and check exactly:
-        (X, dense trajectory, its check, iterations, solve seconds, check seconds)."""
+        (X, dense trajectory, its check); the times and iterations go to `tally`."""
         t1 = time.perf_counter()
-        X, its, _ = self.optimize(X, optimizer, relative_tolerance=tol)
+        X, its, _ = self.optimize(X, optimizer, settings.max_iterations, tol, settings.damping)
         traj = self.dense(X)
         t2 = time.perf_counter()
         check = self.world.check(traj.t, traj.q)
-        return X, traj, check, its, t2 - t1, time.perf_counter() - t2
+        tally.add(its, t2 - t1, time.perf_counter() - t2)
+        return X, traj, check
 
     def output_times(self, steps: int | None = None) -> np.ndarray:
         """The `steps` (default: the scene's) evenly spaced times (s) of a dense trajectory."""
@@ -602,73 +653,84 @@ class TrajectoryProblem:
         max_attempts: int = 4,
         progress: Callable[[str], None] | None = None,
         all_attempts: bool = False,
+        settings: SolveSettings | None = None,
     ) -> PlanResult:
         """Optimize, interpolate and verify. Tries initializations in order of their
         sphere-model cost until one verifies (at most `max_attempts`); with `all_attempts`
         it solves from all `max_attempts` of them and keeps the cheapest verified plan (a
         multi-start search for the best local optimum). A given `initial` (support states
-        (K, 2n) or a Trajectory) is used alone."""
+        (K, d) or a Trajectory) is used alone. `settings` (default: the problem's, its
+        prior's `SOLVE_SETTINGS`) say how each attempt optimizes (`attempt`)."""
         optimizer = optimizer or self.scene.planning.optimizer
+        settings = settings or self.settings
         t0 = time.perf_counter()
-        if initial is not None:
-            if isinstance(initial, Trajectory):
-                X0 = interpolate_trajectory(initial, self.context.times, self.robot.nq, self.context.order)
-            else:
-                X0 = np.asarray(initial, float)
-            if X0.shape != (self.context.n_states, self.context.state_dim):
-                raise PlannerInputError(
-                    f"initial states must be {(self.context.n_states, self.context.state_dim)}, "
-                    f"got {X0.shape}"
-                )
-            candidates = [("given", X0)]
-        else:
-            candidates = self.initial_candidates()[:max_attempts]
-        solve_time, check_time, iterations = time.perf_counter() - t0, 0.0, 0
-        continuation = PRIOR_CONTINUATION[self.prior] if initial is None else None
-        if not any(isinstance(f, GPPrior) for f in self.families):
-            continuation = None
+        candidates = self.initializations(initial, max_attempts)
+        tally = _Tally(solve_time=time.perf_counter() - t0)
+        if initial is not None or not any(isinstance(f, GPPrior) for f in self.families):
+            settings = replace(settings, continuation=None)
         best = None
         for attempt, (label, X0) in enumerate(candidates):
             if progress:
                 progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
-            X = X0
-            if continuation is not None:
-                t1 = time.perf_counter()
-                with self._weights_scaled(("gp_prior",), continuation):
-                    X, its, _ = self.optimize(X, optimizer, relative_tolerance=1e-2)
-                solve_time += time.perf_counter() - t1
-                iterations += its
-            # a coarse solve first; a plan that fails verification is refined once with a
-            # tight tolerance before the next initialization is tried
-            for tol in (1e-3, 1e-6):
-                X, traj, check, its, dt_solve, dt_check = self._solve_verified(X, optimizer, tol)
-                solve_time += dt_solve
-                check_time += dt_check
-                iterations += its
-                if check.success:
-                    break
-            if not check.success and self._near_miss(check):
-                # a penalty method's next step: a near miss pressed the obstacle hinge into its
-                # margin, and a heavier obstacle hinge alone pushes the joints past their limits
-                with self._weights_scaled(HINGE_FAMILIES, PENALTY_ESCALATION):
-                    hard = self._solve_verified(X, optimizer, 1e-3)
-                X_hard, traj_hard, check_hard, its, dt_solve, dt_check = hard
-                solve_time += dt_solve
-                check_time += dt_check
-                iterations += its
-                if check_hard.success:
-                    X, traj, check = X_hard, traj_hard, check_hard
+            X, traj, check = self.attempt(X0, optimizer, settings, tally)
             cost = self.total_cost(X)
             if best is None or (check.success, -cost) > (best[2].success, -best[3]):
                 best = (X, traj, check, cost, label, attempt + 1)
             if check.success and not all_attempts:
                 break
-        X, traj, check, cost, label, attempt = best
-        q = traj.q
+        return self._result(*best, optimizer, tally)
+
+    def initializations(self, initial: np.ndarray | Trajectory | None, max_attempts: int
+                        ) -> list[tuple[str, np.ndarray]]:
+        """The labelled initial support states `solve` tries: the given `initial` alone
+        (support states (K, d), or a Trajectory sampled at the support times), else the
+        first `max_attempts` of `initial_candidates`."""
+        if initial is None:
+            return self.initial_candidates()[:max_attempts]
+        if isinstance(initial, Trajectory):
+            X0 = interpolate_trajectory(initial, self.context.times, self.robot.nq, self.context.order)
+        else:
+            X0 = np.asarray(initial, float)
+        if X0.shape != (self.context.n_states, self.context.state_dim):
+            raise PlannerInputError(
+                f"initial states must be {(self.context.n_states, self.context.state_dim)}, got {X0.shape}"
+            )
+        return [("given", X0)]
+
+    def attempt(self, X0: np.ndarray, optimizer: str, settings: SolveSettings,
+                tally: _Tally | None = None) -> tuple[np.ndarray, Trajectory, CheckReport]:
+        """One initialization's way to a verified plan: the loose solve of the
+        continuation (if `settings` have one), a solve at each of the `tolerances` until
+        the plan verifies, and a penalty escalation of a near miss. Returns the support
+        states, the dense trajectory and its exact check; times go to `tally`."""
+        tally = tally or _Tally()
+        X = X0
+        if settings.continuation is not None:
+            t1 = time.perf_counter()
+            with self._weights_scaled(("gp_prior",), settings.continuation):
+                X, its, _ = self.optimize(X, optimizer, settings.continuation_iterations,
+                                          settings.continuation_tolerance, settings.continuation_damping)
+            tally.add(its, time.perf_counter() - t1, 0.0)
+        for tol in settings.tolerances:
+            X, traj, check = self._solve_verified(X, optimizer, tol, settings, tally)
+            if check.success:
+                return X, traj, check
+        if settings.penalty_escalation is not None and self._near_miss(check):
+            # a near miss pressed the obstacle hinge into its margin, and a heavier obstacle
+            # hinge alone pushes the joints past their limits: all hinges get heavier
+            with self._weights_scaled(HINGE_FAMILIES, settings.penalty_escalation):
+                hard = self._solve_verified(X, optimizer, settings.tolerances[0], settings, tally)
+            if hard[2].success:
+                return hard
+        return X, traj, check
+
+    def _result(self, X: np.ndarray, traj: Trajectory, check: CheckReport, cost: float, label: str,
+                attempt: int, optimizer: str, tally: _Tally) -> PlanResult:
+        """The PlanResult of the chosen attempt, its report with the solve's figures."""
         report = check.as_dict() | {
-            "solve_time_s": solve_time,
-            "verify_time_s": check_time,
-            "iterations": iterations,
+            "solve_time_s": tally.solve_time,
+            "verify_time_s": tally.check_time,
+            "iterations": tally.iterations,
             "attempts": attempt,
             "initialization": label,
             "optimizer": optimizer,
@@ -676,7 +738,7 @@ class TrajectoryProblem:
             "steps": len(traj.t),
             "final_cost": cost,
             "cost_by_family": self.cost_by_family(X),
-            "torso_excursion_rad": _torso_excursion(self.robot.joint_names, q),
+            "torso_excursion_rad": _torso_excursion(self.robot.joint_names, traj.q),
             "jerk_rms": traj.jerk_rms(),
             "mean_sq_jerk": traj.mean_sq_jerk(),
             "prior": self.prior,
@@ -690,6 +752,20 @@ class TrajectoryProblem:
                 report["reason"] or ""
             )
         return PlanResult(traj, self.context.times.copy(), X, check, report)
+
+
+@dataclass
+class _Tally:
+    """What a solve spent: optimizing and interpolating (s), checking (s), iterations."""
+
+    solve_time: float = 0.0
+    check_time: float = 0.0
+    iterations: int = 0
+
+    def add(self, iterations: int, solve_time: float, check_time: float) -> None:
+        self.iterations += iterations
+        self.solve_time += solve_time
+        self.check_time += check_time
 
 
 def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int, order: int = 2) -> np.ndarray:

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from factorgraph_planner.robot import Robot  # noqa: E402
+from factorgraph_planner.robot.model import Robot  # noqa: E402
 from factorgraph_planner.trajectory import Trajectory  # noqa: E402
 
 
@@ -94,7 +94,7 @@ def save_limits_plot(
     of its limit (|qd| / velocity limit, |qdd| / acceleration limit, |tau| / torque limit;
     1 is the limit), as the kinodynamic check measures them: central differences of the
     dense positions and pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`)."""
-    from factorgraph_planner.kinodynamic import derivatives
+    from factorgraph_planner.robot.kinodynamic import derivatives
 
     qd, qdd = derivatives(planned.t, planned.q)
     tau = dynamics.torques(planned.q, qd, qdd)

@@ -127,10 +127,9 @@ def run_reactive(
     `events`) with an iSAM2 update switched in `latency` seconds after the event. With
     `fallback`, an update that does not verify is replaced by a plan of the rest from
     scratch (same latency budget; the reaction records which one answered)."""
-    from factorgraph_planner.problem import TrajectoryProblem
-    from factorgraph_planner.replan import Replanner
-    from factorgraph_planner.scenarios import scratch_problem
-    from factorgraph_planner.sim import Simulation
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.replan import Replanner, scratch_problem
+    from factorgraph_planner.sim.simulation import Simulation
 
     say = progress or (lambda _m: None)
     pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)

@@ -28,7 +28,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize, nnls
 
-from factorgraph_planner.problem import BEHAVIOUR_FEATURES, HARD_FAMILIES, TrajectoryProblem
+from factorgraph_planner.planning.problem import BEHAVIOUR_FEATURES, HARD_FAMILIES, TrajectoryProblem
 
 LEARNABLE = ("gp_prior", *BEHAVIOUR_FEATURES, "demo_prior")
 METHODS = ("kkt", "maxent")

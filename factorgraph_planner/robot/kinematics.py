@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from factorgraph_planner import kinematics_kernels as kk
-from factorgraph_planner.robot import Robot
+from factorgraph_planner.robot import kinematics_kernels as kk
+from factorgraph_planner.robot.model import Robot
 from factors.arrays import same_array
 
 

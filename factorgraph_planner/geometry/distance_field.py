@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from factorgraph_planner.sdf_kernels import KIND_CODES, tree_hinges, union_sdf
+from factorgraph_planner.geometry.sdf_kernels import KIND_CODES, tree_hinges, union_sdf
 from factors.obstacle import SphereTree
 
 Hinges = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # (b, s, h, gradient) of `tree_hinges`

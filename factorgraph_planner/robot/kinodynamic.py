@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from factorgraph_planner.dynamics import RobotDynamics
+from factorgraph_planner.robot.dynamics import RobotDynamics
 
 LIMIT_TOLERANCE = 1e-3  # relative: a ratio up to 1 + this passes (finite-difference noise)
 

@@ -1,0 +1,2 @@
+"""Inference: the trajectory problem and its solve (`problem`), and the iSAM2 replanner
+(`replan`)."""

@@ -1,0 +1,165 @@
+"""The package's layers: imports run from a stage to the stages below it, never up, and no
+module imports itself back through others.
+
+The order is the data flow's: the shared types (`errors`, `paths`, `scene`, `trajectory`),
+then `robot`, `geometry`, `perception`, `planning`, `learning`, `sim`, `evaluation`, and
+`cli` with the package's `__init__` on top; `factors` (the factor library) imports nothing
+of `factorgraph_planner`. Every import counts, also one inside a function: a lazy import
+hides a cycle from Python, not from this test. `test_a_planted_cycle_is_found` and
+`test_a_planted_upward_import_is_found` check that the checker itself fails when it should.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+from factorgraph_planner.paths import REPO_ROOT
+
+PACKAGE = "factorgraph_planner"
+LAYERS = ("base", "robot", "geometry", "perception", "planning", "learning", "sim", "evaluation", "top")
+BASE_MODULES = {"errors", "paths", "scene", "trajectory"}
+TOP_MODULES = {"cli", "__init__"}
+
+
+def module_imports(root: Path, package: str) -> dict[str, set[str]]:
+    """For each module of `package` under `root` (dotted name), the modules of the same
+    package it imports anywhere in its body (a `from package.x import name` that names a
+    submodule counts as that submodule)."""
+    pkg_dir = root / package
+    modules = {}
+    for path in sorted(pkg_dir.rglob("*.py")):
+        parts = path.relative_to(root).with_suffix("").parts
+        modules[".".join(parts)] = path
+    out: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [f"{node.module}.{a.name}" if f"{node.module}.{a.name}" in modules else node.module
+                           for a in node.names]
+            else:
+                continue
+            for t in targets:
+                if t == package or t.startswith(package + "."):
+                    while t not in modules and "." in t:
+                        t = t.rsplit(".", 1)[0]
+                    if t in modules and t != name:
+                        deps.add(t)
+        out[name] = deps
+    return out
+
+
+def layer_of(module: str) -> tuple[int, str]:
+    """(layer index, group) of a dotted module of the package: its stage and, for the
+    stages, the subpackage (imports within a group are free)."""
+    parts = module.split(".")[1:] or ["__init__"]
+    head = parts[0] if len(parts) > 1 else parts[0]
+    if len(parts) == 1:
+        if head in BASE_MODULES:
+            return 0, "base"
+        if head in TOP_MODULES:
+            return len(LAYERS) - 1, "top"
+        raise AssertionError(f"{module}: a top-level module outside the layers; put it in a stage")
+    if head == "__init__":
+        return len(LAYERS) - 1, "top"
+    if head not in LAYERS:
+        raise AssertionError(f"{module}: subpackage {head!r} is not one of the layers {LAYERS}")
+    return LAYERS.index(head), head
+
+
+def upward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """'a -> b' for each import of a module b in a later layer than a's, or in another
+    subpackage of the same layer."""
+    bad = []
+    for a, deps in graph.items():
+        la, ga = layer_of(a)
+        for b in sorted(deps):
+            lb, gb = layer_of(b)
+            if lb > la or (lb == la and gb != ga and ga != "top"):
+                bad.append(f"{a} -> {b}")
+    return bad
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of `graph` (one path per strongly connected set of modules)."""
+    index, low, stack, on, found = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_runs_against_the_layers():
+    graph = module_imports(REPO_ROOT, PACKAGE)
+    assert len(graph) > 30
+    assert upward_imports(graph) == []
+
+
+def test_no_import_cycles():
+    assert cycles(module_imports(REPO_ROOT, PACKAGE)) == []
+
+
+def test_factors_import_nothing_of_the_framework():
+    for path in sorted((REPO_ROOT / "factors").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            assert not any(n.split(".")[0] == PACKAGE for n in names), path.name
+
+
+def _plant(tmp_path: Path, files: dict[str, str]) -> dict[str, set[str]]:
+    for rel, text in files.items():
+        path = tmp_path / PACKAGE / rel
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    return module_imports(tmp_path, PACKAGE)
+
+
+def test_a_planted_cycle_is_found(tmp_path):
+    graph = _plant(tmp_path, {
+        "__init__.py": "",
+        "geometry/__init__.py": "",
+        "geometry/world.py": "def f():\n    from factorgraph_planner.geometry import field\n",
+        "geometry/field.py": "from factorgraph_planner.geometry.world import f\n",
+    })
+    assert cycles(graph) == [[f"{PACKAGE}.geometry.field", f"{PACKAGE}.geometry.world"]]
+    assert upward_imports(graph) == []
+
+
+def test_a_planted_upward_import_is_found(tmp_path):
+    graph = _plant(tmp_path, {
+        "__init__.py": "",
+        "geometry/__init__.py": "",
+        "perception/__init__.py": "",
+        "perception/pipeline.py": "",
+        "geometry/world.py": "def f():\n    from factorgraph_planner.perception.pipeline import g\n",
+    })
+    assert upward_imports(graph) == [f"{PACKAGE}.geometry.world -> {PACKAGE}.perception.pipeline"]
+    assert cycles(graph) == []
