@@ -198,6 +198,7 @@ def test_a_torque_limit_that_cannot_be_met_fails_naming_joint_and_torque(seed_sc
     assert "torque limit exceeded:" in reason and " N m" in reason
     assert any(j in reason for j in heavy.robot.joints)
     assert plan.report["max_torque_ratio"] > 1.0
+    assert "torque_limit" in plan.report["failures"]
 
 
 def test_acceleration_limit_comes_from_the_scene(seed_scene):

@@ -46,6 +46,9 @@ def test_without_obstacles_the_plan_hits_the_table(seed_scene, robot, world):
     assert not result.success
     assert "table" in result.report["reason"] and result.report["colliding_steps"] > 0
     assert result.report["final_position_error_m"] <= 0.01  # it reaches, through the table
+    # the same failure as a code, one per reason
+    assert result.report["failures"][0] == "clearance"
+    assert len(result.check.failures) == len(result.check.reasons)
 
 
 def test_board_scene_plans_successfully():

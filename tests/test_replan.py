@@ -4,11 +4,13 @@ update-time goal: BENCHMARKS.md)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from factorgraph_planner.planning.problem import TrajectoryProblem
-from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner
+from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner, ReplanSettings
 from factors.gp import interpolate
 
 
@@ -212,6 +214,12 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
         Replanner(seed_problem, initial=seed_plan, prior_damping=-1.0)
     with pytest.raises(ValueError, match="early_check"):
         Replanner(seed_problem, initial=seed_plan, early_check=0)
+    # settings as one object, keyword options on top of them
+    r = Replanner(seed_problem, initial=seed_plan, settings=ReplanSettings(detours=0), wide_steps=0)
+    assert (r.detours, r.wide_steps, r.dogleg_fallback) == (0, 0, True)
+    # the anchor follows the optimizer unless it is given, also on settings made from others
+    assert replace(ReplanSettings(), optimizer="gn").sigma == ANCHOR_SIGMA["gn"]
+    assert ReplanSettings(optimizer="gn", anchor_sigma=0.5).sigma == 0.5
 
 
 @pytest.mark.parametrize("name", ["drop_0.5_2.6", "drop_1.5_2.2"])

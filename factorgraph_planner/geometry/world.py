@@ -14,6 +14,7 @@ import bisect
 import copy
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import fcl
 import numpy as np
@@ -143,9 +144,26 @@ def obstacle_model(obs) -> ObstacleModel:
     return ObstacleModel(obs.name, obj, prim, p, radius)
 
 
+class Failure(StrEnum):
+    """What a check found wrong, one code per reason (`CheckReport.failures`, beside the
+    sentences of `reasons`): for code that decides on a failure without reading sentences."""
+
+    NON_FINITE = "non_finite"
+    CLEARANCE = "clearance"
+    SELF_COLLISION = "self_collision"
+    JOINT_LIMIT = "joint_limit"
+    VELOCITY_LIMIT = "velocity_limit"
+    ACCELERATION_LIMIT = "acceleration_limit"
+    TORQUE_LIMIT = "torque_limit"
+    START = "start"
+    TARGET = "target"
+    SOLVER = "solver"  # the optimizer gave up (the replanner's iSAM2 could not eliminate)
+
+
 @dataclass
 class CheckReport:
-    """The exact verification of a trajectory. `success` only if every check passed."""
+    """The exact verification of a trajectory. `success` only if every check passed;
+    `reasons` says in words what failed and `failures` the same as codes, one per reason."""
 
     success: bool
     reasons: list[str]
@@ -163,6 +181,14 @@ class CheckReport:
     checked_configurations: int
     extra: dict = field(default_factory=dict)
     kinodynamics: KinodynamicReport | None = None  # accelerations and torques (None: not checked)
+    failures: list[Failure] = field(default_factory=list)
+
+    def add(self, failure: Failure, reason: str, first: bool = False) -> None:
+        """Record a failure found after the check (at the front with `first`)."""
+        at = 0 if first else len(self.reasons)
+        self.reasons.insert(at, reason)
+        self.failures.insert(at, failure)
+        self.success = False
 
     def as_dict(self) -> dict:
         """JSON-ready dict."""
@@ -181,10 +207,24 @@ class CheckReport:
             "joint_limit_violation_rad": self.joint_limit_violation_rad,
             "velocity_limit_ratio": self.velocity_limit_ratio,
             "checked_configurations": self.checked_configurations,
+            "failures": [f.value for f in self.failures],
         } | (self.kinodynamics.as_dict() if self.kinodynamics else {})
 
 
 START_TOLERANCE_RAD = 1e-4  # how far the trajectory's first configuration may be from the start
+
+
+@dataclass
+class _ObstacleContacts:
+    """What a check found between links and obstacles: the smallest distance (m), its
+    (link, obstacle) pair and trajectory step, and the steps and obstacles closer than the
+    clearance."""
+
+    min_d: float = float("inf")
+    min_pair: tuple[str, str] = ("", "")
+    min_step: int = -1
+    colliding: set[int] = field(default_factory=set)
+    colliding_obs: set[str] = field(default_factory=set)
 
 
 ObstaclePerceiver = Callable[[PointCloudObstacle, PerceptionSpec, "World", np.ndarray], object]
@@ -423,94 +463,54 @@ class World:
         It must begin at `start` (default: the scene's start configuration). With
         `fail_fast` the collision checks stop at the first violation: `success` is the
         same, but the counts and the minimum clearance of a failed report are only what
-        was found by then (`extra["fail_fast"]` says so)."""
+        was found by then (`extra["fail_fast"]` says so). The stages: obstacles
+        (`_obstacle_contacts`), self-collision, joint and velocity limits (`_limit_findings`),
+        accelerations and torques (`check_kinodynamics`), start and goal (`_end_findings`)."""
         scene, robot = self.scene, self.robot
         clearance = scene.planning.clearance if clearance is None else clearance
         q = np.asarray(q, float)
         t = np.asarray(t, float)
-        reasons: list[str] = []
         if q.ndim != 2 or q.shape[1] != robot.nq or len(t) != len(q):
             raise PlannerInputError(f"trajectory shape {q.shape} does not match {robot.nq} joints")
         if not np.isfinite(q).all():
-            return self._failed(["trajectory contains NaN or infinite values"], len(q))
+            return self._failed(Failure.NON_FINITE, "trajectory contains NaN or infinite values", len(q))
         # dense configurations: subdivide steps where link bounding spheres move > clearance/2
         Q = self._densify(q, max(clearance, 0.005) / 2)
         R, p = self._joint_frames(Q)
         step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
-        min_d, min_pair, min_step = float("inf"), ("", ""), -1
-        colliding: set[int] = set()
-        colliding_obs: set[str] = set()
-        if self.obstacles:
-            bounds = self._bounds(R, p)
-            n_links, n_obs = bounds.shape[1:]
-            flat_bounds = bounds.ravel()
-            # the loop reads Python scalars (numpy's per-element indexing costs microseconds);
-            # the lambda reads the smallest distance found so far (late binding is the point)
-            for flat in _ascending(flat_bounds, clearance, lambda: min_d):  # noqa: B023
-                lb = float(flat_bounds[flat])
-                if lb >= clearance and lb >= min_d:
-                    break  # no remaining pair can collide or lower the minimum
-                b, rest = divmod(flat, n_links * n_obs)
-                i, k = divmod(rest, n_obs)
-                step = int(step_of[b])
-                if lb >= min_d and step in colliding and self.obstacles[k].name in colliding_obs:
-                    continue
-                hull = self._hull_bound(i, k, R[b], p[b])
-                if hull >= clearance and hull >= min_d:
-                    continue  # this pair can neither collide nor lower the minimum
-                d = self._exact(i, k, R[b], p[b])
-                if d < min_d:
-                    min_d, min_pair, min_step = d, (self.links[i].name, self.obstacles[k].name), step
-                if d < clearance:
-                    colliding.add(step)
-                    colliding_obs.add(self.obstacles[k].name)
-                    if fail_fast:
-                        break
-        if colliding:
+        reasons: list[str] = []
+        failures: list[Failure] = []
+        obs = self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
+        if obs.colliding:
+            failures.append(Failure.CLEARANCE)
             reasons.append(
-                f"clearance below {clearance:.3f} m at {len(colliding)} steps "
-                f"(min {min_d:.4f} m, {min_pair[0]} vs {min_pair[1]}); "
-                f"obstacles: {', '.join(sorted(colliding_obs))}"
+                f"clearance below {clearance:.3f} m at {len(obs.colliding)} steps "
+                f"(min {obs.min_d:.4f} m, {obs.min_pair[0]} vs {obs.min_pair[1]}); "
+                f"obstacles: {', '.join(sorted(obs.colliding_obs))}"
             )
-        hits = [] if fail_fast and colliding else self._self_collisions(R, p, first_only=fail_fast)
+        hits = [] if fail_fast and obs.colliding else self._self_collisions(R, p, first_only=fail_fast)
         self_steps = {int(step_of[b]) for b, _ in hits}
         self_pairs = {pair for _, pair in hits}
         if self_steps:
+            failures.append(Failure.SELF_COLLISION)
             reasons.append(f"self-collision at {len(self_steps)} steps: {sorted(self_pairs)[:3]}")
-        below = np.maximum(robot.lower - q, 0).max()
-        above = np.maximum(q - robot.upper, 0).max()
-        limit_violation = float(max(below, above))
-        if limit_violation > 1e-6:
-            reasons.append(f"joint limits exceeded by {limit_violation:.4f} rad")
-        qd = np.diff(q, axis=0) / np.diff(t)[:, None] if len(q) > 1 else np.zeros((1, robot.nq))
-        vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
-        if vel_ratio > 1.0 + 1e-3:
-            reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
+        limit_violation, qd, vel_ratio = self._limit_findings(t, q, reasons, failures)
         # torques always; accelerations where the plan could meet their limit: a limit the
         # scene sets, or the default one with the jerk prior (whose families enforce it)
         enforce_acc = (scene.robot.acceleration_limit is not None
                        or scene.planning.prior == "constant_acceleration")
         kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
         reasons += kino.reasons
-        start = np.asarray(scene.robot.start if start is None else start, float)
-        start_err = float(np.abs(q[0] - start).max())
-        if start_err > START_TOLERANCE_RAD:
-            reasons.append(f"trajectory does not begin at the start (off by {start_err:.2e} rad)")
-        hand = robot.frame_position(q[-1])
-        final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
-        if final_err > scene.target.tolerance:
-            reasons.append(
-                f"final end-effector error {final_err:.4f} m exceeds the tolerance "
-                f"{scene.target.tolerance:.4f} m"
-            )
+        failures += [Failure(f) for f in kino.failures]
+        final_err = self._end_findings(q, start, reasons, failures)
         return CheckReport(
             success=not reasons,
             reasons=reasons,
-            min_clearance_m=float(min_d),
-            min_clearance_pair=min_pair,
-            min_clearance_step=min_step,
-            colliding_steps=len(colliding),
-            colliding_obstacles=sorted(colliding_obs),
+            min_clearance_m=float(obs.min_d),
+            min_clearance_pair=obs.min_pair,
+            min_clearance_step=obs.min_step,
+            colliding_steps=len(obs.colliding),
+            colliding_obstacles=sorted(obs.colliding_obs),
             self_collision_steps=len(self_steps),
             self_collision_pairs=sorted(self_pairs),
             final_position_error_m=final_err,
@@ -520,12 +520,92 @@ class World:
             checked_configurations=len(Q),
             extra={"fail_fast": True} if fail_fast and reasons else {},
             kinodynamics=kino,
+            failures=failures,
         )
 
-    def _failed(self, reasons: list[str], n: int) -> CheckReport:
+    def _obstacle_contacts(self, R: np.ndarray, p: np.ndarray, step_of: np.ndarray, clearance: float,
+                           fail_fast: bool) -> _ObstacleContacts:
+        """The exact link-obstacle distances a check needs, at the dense configurations'
+        joint frames (R, p): pairs in ascending order of their bounding-sphere bound, each
+        settled by the bound, then the link's convex hull, then its mesh, until no pair left
+        can collide or lower the minimum (`step_of`: each configuration's trajectory step)."""
+        found = _ObstacleContacts()
+        if not self.obstacles:
+            return found
+        bounds = self._bounds(R, p)
+        n_links, n_obs = bounds.shape[1:]
+        flat_bounds = bounds.ravel()
+        # the loop reads Python scalars (numpy's per-element indexing costs microseconds);
+        # the lambda reads the smallest distance found so far (late binding is the point)
+        for flat in _ascending(flat_bounds, clearance, lambda: found.min_d):
+            lb = float(flat_bounds[flat])
+            if lb >= clearance and lb >= found.min_d:
+                break  # no remaining pair can collide or lower the minimum
+            b, rest = divmod(flat, n_links * n_obs)
+            i, k = divmod(rest, n_obs)
+            step = int(step_of[b])
+            name = self.obstacles[k].name
+            if lb >= found.min_d and step in found.colliding and name in found.colliding_obs:
+                continue
+            hull = self._hull_bound(i, k, R[b], p[b])
+            if hull >= clearance and hull >= found.min_d:
+                continue  # this pair can neither collide nor lower the minimum
+            d = self._exact(i, k, R[b], p[b])
+            if d < found.min_d:
+                found.min_d, found.min_step = d, step
+                found.min_pair = (self.links[i].name, self.obstacles[k].name)
+            if d < clearance:
+                found.colliding.add(step)
+                found.colliding_obs.add(self.obstacles[k].name)
+                if fail_fast:
+                    break
+        return found
+
+    def _limit_findings(self, t: np.ndarray, q: np.ndarray, reasons: list[str], failures: list[Failure]
+                        ) -> tuple[float, np.ndarray, float]:
+        """Joint and velocity limits of the trajectory's steps (finite differences): the
+        largest violation (rad), the velocities (N-1, n) and the largest |qd| / limit; a
+        reason appended for each violated one."""
+        robot = self.robot
+        below = np.maximum(robot.lower - q, 0).max()
+        above = np.maximum(q - robot.upper, 0).max()
+        limit_violation = float(max(below, above))
+        if limit_violation > 1e-6:
+            failures.append(Failure.JOINT_LIMIT)
+            reasons.append(f"joint limits exceeded by {limit_violation:.4f} rad")
+        qd = np.diff(q, axis=0) / np.diff(t)[:, None] if len(q) > 1 else np.zeros((1, robot.nq))
+        vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
+        if vel_ratio > 1.0 + 1e-3:
+            failures.append(Failure.VELOCITY_LIMIT)
+            reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
+        return limit_violation, qd, vel_ratio
+
+    def _end_findings(self, q: np.ndarray, start: np.ndarray | None, reasons: list[str],
+                      failures: list[Failure]) -> float:
+        """The trajectory begins at `start` (default: the scene's) and ends at the target
+        within its tolerance; a reason appended for each that fails. Returns the final
+        end-effector error (m)."""
+        scene = self.scene
+        start = np.asarray(scene.robot.start if start is None else start, float)
+        start_err = float(np.abs(q[0] - start).max())
+        if start_err > START_TOLERANCE_RAD:
+            failures.append(Failure.START)
+            reasons.append(f"trajectory does not begin at the start (off by {start_err:.2e} rad)")
+        hand = self.robot.frame_position(q[-1])
+        final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
+        if final_err > scene.target.tolerance:
+            failures.append(Failure.TARGET)
+            reasons.append(
+                f"final end-effector error {final_err:.4f} m exceeds the tolerance "
+                f"{scene.target.tolerance:.4f} m"
+            )
+        return final_err
+
+    def _failed(self, failure: Failure, reason: str, n: int) -> CheckReport:
         nan = float("nan")
         return CheckReport(
-            success=False, reasons=reasons, min_clearance_m=nan, min_clearance_pair=("", ""),
+            success=False, reasons=[reason], failures=[failure], min_clearance_m=nan,
+            min_clearance_pair=("", ""),
             min_clearance_step=-1, colliding_steps=n, colliding_obstacles=[], self_collision_steps=0,
             self_collision_pairs=[], final_position_error_m=nan, max_joint_velocity=nan,
             joint_limit_violation_rad=nan, velocity_limit_ratio=nan, checked_configurations=0,

@@ -28,6 +28,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize, nnls
 
+from factorgraph_planner.geometry.world import Failure
 from factorgraph_planner.planning.problem import BEHAVIOUR_FEATURES, HARD_FAMILIES, TrajectoryProblem
 
 LEARNABLE = ("gp_prior", *BEHAVIOUR_FEATURES, "demo_prior")
@@ -198,7 +199,7 @@ def check_demonstration(demo: Demonstration) -> str | None:
     p = demo.problem
     traj = p.dense(np.asarray(demo.X, float))
     check = p.world.check(traj.t, traj.q, start=traj.q[0])
-    hard = [r for r in check.reasons if not r.startswith("final end-effector error")]
+    hard = [r for r, f in zip(check.reasons, check.failures) if f is not Failure.TARGET]
     return "; ".join(hard) or None
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
-from factorgraph_planner.geometry.world import CheckReport, World
+from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
 from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -385,6 +385,30 @@ class TrajectoryProblem:
             q.append(solve_position_ik(r, m, q[-1], iterations=100)[0])
         return self.states_from_waypoints(self.context.times, np.array(q))
 
+    def add_obstacles(self, obstacles) -> list[FactorFamily]:
+        """Add obstacles (scene obstacle specs, root frame) to the scene and the exact world,
+        and hand the obstacle families (the hard hinge and the preferred clearance alike)
+        the new distance field. Returns the families whose data changed: their cached
+        evaluations are stale (`BatchEvaluator.invalidate`)."""
+        self.scene = self.scene.model_copy(update={"obstacles": list(self.scene.obstacles) + list(obstacles)})
+        self.world = self.world.with_scene(self.scene)
+        changed = [f for f in self.families if isinstance(f, ObstacleClearance)]
+        for fam in changed:
+            fam.field = self.world.field
+        return changed
+
+    def move_target(self, target: np.ndarray) -> list[FactorFamily]:
+        """Move the reach target to `target` (m, root frame) in the scene, the world and the
+        reach family. Returns the families whose data changed (the reach family)."""
+        target = np.asarray(target, float)
+        self.scene = self.scene.model_copy(update={"target": self.scene.target.model_copy(
+            update={"position": tuple(target.tolist())})})
+        self.world = self.world.with_scene(self.scene)
+        self.target = target
+        reach = next(f for f in self.families if isinstance(f, Reach))
+        reach.target = target
+        return [reach]
+
     def add(self, family: FactorFamily) -> FactorFamily:
         """Add a factor family (it is bound to this problem's time grid)."""
         if any(f.name == family.name for f in self.families):
@@ -604,7 +628,7 @@ class TrajectoryProblem:
     def _near_miss(check: CheckReport) -> bool:
         """The plan fails only by coming closer than the clearance to an obstacle, without
         touching it (nothing else: no contact, self-contact, limit or reach failure)."""
-        clearance_only = all(r.startswith("clearance below") for r in check.reasons)
+        clearance_only = all(f is Failure.CLEARANCE for f in check.failures)
         return clearance_only and check.min_clearance_m > 0
 
     @contextmanager

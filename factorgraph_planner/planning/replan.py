@@ -25,11 +25,11 @@ from dataclasses import dataclass, replace
 import gtsam
 import numpy as np
 
-from factorgraph_planner.geometry.world import CheckReport
+from factorgraph_planner.geometry.world import CheckReport, Failure
 from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
-from factors import FactorFamily, GPPrior, GraphBuilder, ObstacleClearance, Reach
+from factors import FactorFamily, GPPrior, GraphBuilder
 from factors.gp import apply_interpolation, interpolated_parts, interpolation_operator, per_joint
 
 REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
@@ -56,6 +56,74 @@ def _elimination_failure(exc: RuntimeError, t_now: float) -> str:
     return f"iSAM2 could not eliminate the update for t = {t_now:.3f} s ({message.splitlines()[0]})"
 
 
+@dataclass(frozen=True)
+class ReplanSettings:
+    """How a `Replanner` updates; each default is the one the replanning benchmark chose
+    (figures in BENCHMARKS.md and docs/benchmark-log.md, "Incremental replanning").
+
+    Attributes:
+        optimizer: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a prior
+            of sigma `anchor_sigma` on every free state centred on the current estimate (a
+            proximal-point / fixed-lambda Levenberg-Marquardt step: one evaluation pass per
+            step, no trial points), plus `prior_damping` times the GP prior's own cost of
+            the step; "dogleg": iSAM2's Dogleg with the isotropic prior fixed on the plan
+            before the update; "gn": iSAM2's Gauss-Newton with that fixed prior.
+        anchor_sigma: that prior's sigma (rad, rad/s; 0: none, not for "proximal"); None:
+            the optimizer's `ANCHOR_SIGMA`.
+        prior_damping: the proximal term's multiple of the GP prior's metric (as in CHOMP's
+            covariant update: a step that bends the motion costs more than one that moves
+            a stretch of it smoothly); 0: the isotropic damping only.
+        max_iterations: iSAM2 steps per update (and per detour).
+        early_check: the damped steps' iterate is also checked after this many steps and
+            after each later one, the first that verifies is the answer (None: only the
+            last).
+        relinearize_threshold: iSAM2's (rad, rad/s), for "dogleg" and "gn" (the proximal
+            steps hand it quadratic models, which it never relinearizes).
+        wide_steps, wide_sigma: when the damped steps do not verify, the update starts
+            again from the plan before it with up to `wide_steps` steps of the weaker
+            damping `wide_sigma` (0 steps: no such stage).
+        dogleg_fallback: then the same update by a Dogleg twin of the replanner.
+        detours: then up to this many via-point detours when a new obstacle blocks the
+            plan (0: local updates only).
+        guide_sigma: how hard "dogleg" and "gn" pull toward a detour (rad, rad/s; the
+            proximal steps restart on it instead).
+    """
+
+    optimizer: str = "proximal"
+    anchor_sigma: float | None = None
+    prior_damping: float = PRIOR_DAMPING
+    max_iterations: int = 6
+    early_check: int | None = 3
+    relinearize_threshold: float = 1e-3
+    wide_steps: int = 40
+    wide_sigma: float = 0.1
+    dogleg_fallback: bool = True
+    detours: int = 3
+    guide_sigma: float = 0.05
+
+    def __post_init__(self):
+        if self.optimizer not in REPLAN_OPTIMIZERS:
+            raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {self.optimizer!r}")
+        if not (np.isfinite(self.sigma) and self.sigma >= 0):
+            raise ValueError(f"anchor_sigma must be finite and >= 0, got {self.anchor_sigma}")
+        if self.optimizer == "proximal" and not self.sigma:
+            raise ValueError("the proximal optimizer needs anchor_sigma > 0 (its damping)")
+        if self.wide_steps < 0 or (self.wide_steps > 0 and not (self.wide_sigma and self.wide_sigma > 0)):
+            raise ValueError(f"wide_steps must be >= 0 and wide_sigma > 0, got {self.wide_steps}, "
+                             f"{self.wide_sigma}")
+        if self.max_iterations < 1:
+            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if self.early_check is not None and self.early_check < 1:
+            raise ValueError(f"early_check must be None or >= 1, got {self.early_check}")
+        if not (np.isfinite(self.prior_damping) and self.prior_damping >= 0):
+            raise ValueError(f"prior_damping must be finite and >= 0, got {self.prior_damping}")
+
+    @property
+    def sigma(self) -> float:
+        """The anchor's sigma in effect: `anchor_sigma`, or the optimizer's `ANCHOR_SIGMA`."""
+        return ANCHOR_SIGMA[self.optimizer] if self.anchor_sigma is None else self.anchor_sigma
+
+
 @dataclass
 class ReplanUpdate:
     """The plan after an update: the dense trajectory from `t_now` on and its check."""
@@ -77,62 +145,24 @@ class Replanner:
     """An iSAM2-backed plan of `problem` that takes updates while the robot moves."""
 
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
-                 relinearize_threshold: float = 1e-3, max_iterations: int = 6, optimizer: str = "proximal",
-                 anchor_sigma: float | None = None, detours: int = 3, guide_sigma: float = 0.05,
-                 dogleg_fallback: bool = True, wide_sigma: float = 0.1, wide_steps: int = 40,
-                 prior_damping: float = PRIOR_DAMPING, early_check: int | None = 3):
-        """`optimizer`: "proximal" (default): iSAM2 Gauss-Newton steps, each damped by a
-        prior of sigma `anchor_sigma` (rad, rad/s; None: `ANCHOR_SIGMA` of the optimizer) on
-        every free state centred on the current estimate (a proximal-point /
-        fixed-lambda Levenberg-Marquardt step, one evaluation pass per step and no trial
-        points), plus `prior_damping` times the GP
-        prior's own cost of the step (the prior's metric, as in CHOMP's covariant update: a
-        step that bends the motion costs more than one that moves a stretch of it smoothly,
-        so a new obstacle moves the whole stretch near it and fewer steps reach a plan that
-        verifies; 0: the isotropic damping only); "dogleg": iSAM2's Dogleg, with the
-        isotropic prior fixed on the plan before the update; "gn": iSAM2's Gauss-Newton
-        with that fixed prior (0: none). `max_iterations`: iSAM2 steps per update (and per
-        detour). `relinearize_threshold` (rad, rad/s): iSAM2's, for the dogleg and gn
-        variants (the proximal steps hand it quadratic models, which it never relinearizes).
-        `detours`: how many via-point detours an update may try when a new obstacle blocks
-        the plan (0: local updates only); `guide_sigma` (rad, rad/s): how hard the dogleg
-        and gn variants pull toward them (proximal steps restart on them instead).
-        `dogleg_fallback`: when a proximal update does not verify, make it again with a
-        Dogleg twin of this replanner before trying detours.
-        The support states before the interval of an update's `t_now` are fixed; the one
-        just before `t_now` stays free (the measured state holds the motion there).
-        `wide_steps`, `wide_sigma`: when the damped steps do not verify, the update starts
-        again from the plan before it with up to `wide_steps` steps of the weaker damping
-        `wide_sigma` (checked every few steps, `_wide`), before the Dogleg twin and the
-        detours (0: no such stage).
-        `early_check`: the damped steps' iterate is also checked after this many steps (of
-        `max_iterations`) and after each later one; the first that verifies is the update's
-        answer (None: only the last).
-        Figures for each choice on 20 scenarios in BENCHMARKS.md."""
-        if optimizer not in REPLAN_OPTIMIZERS:
-            raise ValueError(f"optimizer must be one of {REPLAN_OPTIMIZERS}, got {optimizer!r}")
-        if anchor_sigma is None:
-            anchor_sigma = ANCHOR_SIGMA[optimizer]
-        if not (np.isfinite(anchor_sigma) and anchor_sigma >= 0):
-            raise ValueError(f"anchor_sigma must be finite and >= 0, got {anchor_sigma}")
-        if optimizer == "proximal" and not anchor_sigma:
-            raise ValueError("the proximal optimizer needs anchor_sigma > 0 (its damping)")
-        if wide_steps < 0 or (wide_steps > 0 and not (wide_sigma and wide_sigma > 0)):
-            raise ValueError(f"wide_steps must be >= 0 and wide_sigma > 0, got {wide_steps}, {wide_sigma}")
-        if max_iterations < 1:
-            raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
-        if early_check is not None and early_check < 1:
-            raise ValueError(f"early_check must be None or >= 1, got {early_check}")
-        if not (np.isfinite(prior_damping) and prior_damping >= 0):
-            raise ValueError(f"prior_damping must be finite and >= 0, got {prior_damping}")
+                 settings: ReplanSettings | None = None, **options):
+        """A replanner of `problem` from the plan `initial` (default: `problem.solve()`),
+        updating as `settings` say (default `ReplanSettings()`); keyword `options` change
+        single fields of them (`Replanner(p, detours=0)`). The support states before the
+        interval of an update's `t_now` are fixed; the one just before `t_now` stays free
+        (the measured state holds the motion there)."""
+        settings = replace(settings or ReplanSettings(), **options)
+        self.settings = settings
+        optimizer, anchor_sigma = settings.optimizer, settings.sigma
+        relinearize_threshold, prior_damping = settings.relinearize_threshold, settings.prior_damping
+        self.dogleg_fallback = settings.dogleg_fallback
+        self.wide_sigma, self.wide_steps = settings.wide_sigma, settings.wide_steps
+        self.detours = settings.detours
+        self.guide_sigma = settings.guide_sigma
+        self.max_iterations = settings.max_iterations
+        self.early_check = settings.early_check
         self.problem = problem
         self._noise: dict[float, gtsam.noiseModel.Isotropic] = {}
-        self.dogleg_fallback = dogleg_fallback
-        self.wide_sigma, self.wide_steps = wide_sigma, wide_steps
-        self.detours = detours
-        self.guide_sigma = guide_sigma
-        self.max_iterations = max_iterations
-        self.early_check = early_check
         self._prior_info = self._prior_metric(prior_damping)
         self._damping_info: dict[tuple, np.ndarray] = {}
         # the dense output grid's interpolation operator, once (`_remaining`), and t_now's
@@ -207,7 +237,8 @@ class Replanner:
     def _family(self, cls):
         return next((f for f in self.problem.families if isinstance(f, cls)), None)
 
-    def _state_at(self, t: float) -> np.ndarray:
+    def state_at(self, t: float) -> np.ndarray:
+        """The planned state [q; qd (; qdd)] at time t (s, on this replanner's clock)."""
         return apply_interpolation(self._operator_at(t), self.X)[0]
 
     def _operator_at(self, t: float) -> np.ndarray:
@@ -226,24 +257,53 @@ class Replanner:
         frame); return the updated plan from t_now on. A failed update's check is the full
         report of what is wrong. When iSAM2 gives up eliminating (GTSAM's indeterminate
         system) and the Dogleg twin cannot make the update either, the answer is the plan
-        before it, with that reason first; such a replanner raises on further updates."""
+        before it, with that reason first; such a replanner raises on further updates.
+
+        The stages: the new factors (`_hold_the_past`, `_changed_intervals`), iSAM2's damped
+        steps (`_steps_after`), then the fallbacks of an update that does not verify (the
+        Dogleg twin, `_dogleg_twin`; the detours, `_guided`)."""
         if self._broken:
             raise RuntimeError(f"{self._broken}; this replanner's iSAM2 cannot take more updates: make a new "
                                "Replanner from the current plan")
         t0 = time.perf_counter()
         self._verify_time = 0.0
-        p = self.problem
-        ctx = p.context
-        times = ctx.times
-        K = ctx.n_states
-        T = times[-1]
-        t_now = min(max(float(t_now), 0.0), float(T))
+        times, K = self.problem.context.times, self.problem.context.n_states
+        t_now = min(max(float(t_now), 0.0), float(times[-1]))
         k = int(min(np.searchsorted(times, t_now, side="right") - 1, K - 2))
-        now = self._operator_at(t_now)  # (o, o K): the GP mean at t_now from the support states
-        x_meas = self._state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
+        x_meas = self.state_at(t_now) if measured_state is None else np.asarray(measured_state, float)
         k_before, self._k = self._k, k
-        new = gtsam.NonlinearFactorGraph()
-        remove: list[int] = []
+        new, remove = gtsam.NonlinearFactorGraph(), []
+        measurement_at, n_anchors = self._hold_the_past(new, remove, t_now, k, x_meas)
+        changed_list = self._changed_intervals(new, remove, k, k_before, add_obstacles, target)
+        X_before = self.X.copy()
+        traj, check, iterations = self._steps_after(new, remove, measurement_at, n_anchors, changed_list,
+                                                    X_before, t_now)
+        if (not check.success or self._broken) and self.optimizer == "proximal" and self.dogleg_fallback:
+            answer = self._dogleg_twin(X_before, t_now, x_meas)  # a fresh iSAM2: it also repairs a broken one
+            if answer is not None:
+                traj, check, its = answer
+                iterations += its
+        if not check.success and add_obstacles and self.detours and not self._broken:
+            try:
+                traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+            except RuntimeError as exc:
+                self._broken = _elimination_failure(exc, t_now)
+        if not check.success:  # the update's answer gets the full report of what is wrong
+            check = self._check(traj, fail_fast=False)
+            if self._broken:
+                check.add(Failure.SOLVER, self._broken, first=True)
+        verify = self._verify_time
+        elapsed = time.perf_counter() - t0 - verify
+        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+
+    def _hold_the_past(self, new: gtsam.NonlinearFactorGraph, remove: list[int], t_now: float, k: int,
+                       x_meas: np.ndarray) -> tuple[int, int]:
+        """Add to `new` the pins of the support states before the interval k of t_now, the
+        measured state at t_now (replacing the last one's, listed in `remove`) and, for the
+        optimizers that keep them, the anchors toward the plan. Returns the measurement's
+        position in `new` and the number of anchors after it."""
+        p, ctx = self.problem, self.problem.context
+        K = ctx.n_states
         pin = self._isotropic(PIN_SIGMA)
         # the support states before the interval of t_now are fixed; x_k stays free: with
         # x_k fixed too, the measurement below would fix x_{k+1} as well (Psi is
@@ -255,6 +315,7 @@ class Replanner:
         # the measured state at t_now: Lambda x_k + Psi x_{k+1} = x_meas (a linear factor)
         if self.measurement_index is not None:
             remove.append(self.measurement_index)
+        now = self._operator_at(t_now)  # (o, o K): the GP mean at t_now from the support states
         # Lambda's and Psi's per-joint blocks are the operator's entries for x_k and x_{k+1}
         A1, A2 = (per_joint(now[:, [c * K + j for c in range(ctx.order)]], ctx.n_joints) for j in (k, k + 1))
         jf = gtsam.JacobianFactor(p.keys[k], A1, p.keys[k + 1], A2, x_meas, pin)
@@ -270,32 +331,29 @@ class Replanner:
             n_anchors = len(anchors)
             for f in anchors:
                 new.add(f)
+        return measurement_at, n_anchors
+
+    def _changed_intervals(self, new: gtsam.NonlinearFactorGraph, remove: list[int], k: int, k_before: int,
+                           add_obstacles, target: np.ndarray | None) -> list[int]:
+        """Change the problem (`TrajectoryProblem.add_obstacles`, `move_target`; the
+        families whose data changed forget their cached rows) and add to `new` the
+        factors of the intervals to swap (their old ones listed in `remove`): for the
+        proximal steps every interval that was free before this update, linearized at the
+        plan; for the others the intervals the change touches. Returns those intervals."""
+        p = self.problem
+        K = p.context.n_states
         changed: set[int] = set()
         stale: list[FactorFamily] = []  # the families whose data change (their cached rows are forgotten)
         if add_obstacles:
-            scene = p.scene.model_copy(update={"obstacles": list(p.scene.obstacles) + list(add_obstacles)})
-            p.scene = scene
-            p.world = p.world.with_scene(scene)
-            for fam in p.families:  # the hard hinge and the preferred clearance alike
-                if isinstance(fam, ObstacleClearance):
-                    fam.field = p.world.field
-                    stale.append(fam)
+            stale += p.add_obstacles(add_obstacles)
             changed |= set(range(k, K - 1))
         if target is not None:
-            target = np.asarray(target, float)
-            p.scene = p.scene.model_copy(update={"target": p.scene.target.model_copy(
-                update={"position": tuple(target.tolist())})})
-            p.world = p.world.with_scene(p.scene)
-            p.target = target
-            reach = self._family(Reach)
-            reach.target = target
-            stale.append(reach)
+            stale += p.move_target(target)
             changed.add(K - 2)
         if stale:  # the other families' rows at the plan stay cached
             self.builder.evaluator.invalidate(stale)
         if self.optimizer == "proximal":
-            # every interval that was free before this update, linearized at the plan now
-            # (the last step's factors were linearized one step before it)
+            # the last step's factors were linearized one step before it
             changed_list = self._intervals_from(k_before)
             swapped = self.builder.linearized_factors(self.X, changed_list,
                                                       self._damping(self.anchor_sigma, smooth=True))
@@ -306,8 +364,15 @@ class Replanner:
             if i in self.interval_index:
                 remove.append(self.interval_index[i])
             new.add(f)
+        return changed_list
+
+    def _steps_after(self, new: gtsam.NonlinearFactorGraph, remove: list[int], measurement_at: int,
+                     n_anchors: int, changed_list: list[int], X_before: np.ndarray, t_now: float
+                     ) -> tuple[Trajectory, CheckReport, int]:
+        """Hand iSAM2 the update's factors, then its damped steps (`_damped`) and, when they
+        do not verify, the wide ones (`_wide`). If iSAM2 gives up eliminating, the plan
+        before the update stands and the replanner is marked broken."""
         hold, self._hold_theta = self._hold_theta, None
-        X_before = self.X.copy()
         try:
             res = self.isam.update(new, gtsam.Values(), remove, None, hold)
             idx = list(res.getNewFactorsIndices())
@@ -324,23 +389,7 @@ class Replanner:
             self.X, iterations = X_before, 0
             traj = self._remaining(t_now)
             check = self._check(traj)
-        if (not check.success or self._broken) and self.optimizer == "proximal" and self.dogleg_fallback:
-            answer = self._dogleg_twin(X_before, t_now, x_meas)  # a fresh iSAM2: it also repairs a broken one
-            if answer is not None:
-                traj, check, its = answer
-                iterations += its
-        if not check.success and add_obstacles and self.detours and not self._broken:
-            try:
-                traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
-            except RuntimeError as exc:
-                self._broken = _elimination_failure(exc, t_now)
-        if not check.success:  # the update's answer gets the full report of what is wrong
-            check = self._check(traj, fail_fast=False)
-            if self._broken:
-                check.reasons.insert(0, self._broken)
-        verify = self._verify_time
-        elapsed = time.perf_counter() - t0 - verify
-        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+        return traj, check, iterations
 
     def _damped(self, t_now: float) -> tuple[Trajectory, CheckReport, int]:
         """The update's damped steps (the first is made): up to `max_iterations`, the

@@ -27,6 +27,8 @@ class KinodynamicReport:
     max_torque_nm: float
     max_torque_time_s: float
     reasons: list[str] = field(default_factory=list)
+    # a code per reason: "acceleration_limit" or "torque_limit"
+    failures: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         """JSON-ready dict (no reasons: the check report joins them)."""
@@ -61,13 +63,15 @@ def check_kinodynamics(t: np.ndarray, q: np.ndarray, dynamics: RobotDynamics,
     ratio = np.abs(tau) / dynamics.torque_limit
     k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     name = dynamics.joint_names[j]
-    reasons = []
+    reasons, failures = [], []
     if enforce_acceleration and acc_ratio > 1 + LIMIT_TOLERANCE:
+        failures.append("acceleration_limit")
         ja = int(np.argmax(acc.max(axis=0)))
         reasons.append(f"acceleration limit exceeded: {dynamics.joint_names[ja]} reaches "
                        f"{acc[:, ja].max():.2f} rad/s^2 ({acc_ratio:.2f} x the limit)")
     if ratio[k, j] > 1 + LIMIT_TOLERANCE:
+        failures.append("torque_limit")
         reasons.append(f"torque limit exceeded: {name} needs {abs(tau[k, j]):.2f} N m at t = {t[k]:.2f} s, "
                        f"its limit is {dynamics.torque_limit[j]:.1f} N m ({ratio[k, j]:.2f} x)")
     return KinodynamicReport(float(acc.max()) if len(acc) else 0.0, acc_ratio, float(ratio[k, j]), name,
-                             float(tau[k, j]), float(t[k]), reasons)
+                             float(tau[k, j]), float(t[k]), reasons, failures)

@@ -20,7 +20,10 @@ import numpy as np
 import pybullet as pb
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.planning.replan import Replanner, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
+from factorgraph_planner.sim.simulation import Simulation
 from factorgraph_planner.trajectory import Trajectory
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -126,27 +129,16 @@ def run_reactive(
     """Plan `scene`, execute it in PyBullet and answer each event (default: the scene's
     `events`) with an iSAM2 update switched in `latency` seconds after the event. With
     `fallback`, an update that does not verify is replaced by a plan of the rest from
-    scratch (same latency budget; the reaction records which one answered)."""
-    from factorgraph_planner.planning.problem import TrajectoryProblem
-    from factorgraph_planner.planning.replan import Replanner, scratch_problem
-    from factorgraph_planner.sim.simulation import Simulation
-
+    scratch (same latency budget; the reaction records which one answered). The stages:
+    the events checked (`_pending_events`), the plan, each event applied to the simulated
+    world (`_apply_event`) and answered (`_answer`), the run's report (`_run_report`)."""
     say = progress or (lambda _m: None)
-    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
-    if not pending:
-        raise PlannerInputError("no events: give --event or list `events` in the scene", field="events")
+    pending = _pending_events(scene, events, latency)
     horizon = scene.planning.duration
-    late = [e.t for e in pending if e.t + latency >= horizon]
-    if late:
-        raise PlannerInputError(
-            f"events at t = {late} s leave no time before the end of the reach ({horizon} s) "
-            f"with a latency of {latency} s",
-            field="events",
-        )
     say("planning the reach")
     problem = TrajectoryProblem.from_scene(scene)
     plan = problem.solve()
-    active = {"replanner": Replanner(problem, initial=plan), "offset": 0.0}
+    active = _Active(Replanner(problem, initial=plan), 0.0)
     reactions: list[Reaction] = []
     switches: list[tuple[float, Trajectory]] = []
     target = np.asarray(scene.target.position, float)
@@ -156,45 +148,10 @@ def run_reactive(
         while pending and t >= pending[0].t - 1e-9:
             ev = pending.pop(0)
             t_switch = min(t + latency, horizon)
-            if ev.add is not None:
-                sim.add_obstacle(ev.add)
-                change = f"{ev.add.type} {ev.add.name} at {list(ev.add.position)}"
-            else:
-                target = np.asarray(ev.target, float)
-                _, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
-                pb.resetBasePositionAndOrientation(
-                    sim.target_body, (sim.offset + target).tolist(), orn, physicsClientId=sim.client
-                )
-                change = f"target to {list(ev.target)}"
+            change, target = _apply_event(sim, ev, target)
             say(f"t = {t:.2f} s: {change}; updating for t = {t_switch:.2f} s")
-            t0 = time.perf_counter()
-            rp, offset = active["replanner"], active["offset"]
-            upd = rp.update(
-                t_switch - offset, add_obstacles=[ev.add] if ev.add is not None else (), target=ev.target
-            )
-            traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
-            computed = upd.update_time_s
-            reason = "; ".join(upd.check.reasons) or None
-            if not ok and fallback:
-                # the update does not verify: plan the rest from the predicted state instead
-                say(f"t = {t:.2f} s: the update does not verify ({reason}); replanning the rest")
-                try:
-                    fresh_problem = scratch_problem(
-                        rp.problem, rp._state_at(t_switch - offset), t_switch - offset
-                    )
-                except PlannerInputError as exc:  # the old plan runs into the obstacle first
-                    reason = f"no plan from the state at the switch: {exc.reason}"
-                else:
-                    fresh = fresh_problem.solve()
-                    traj, ok, method = _shifted(fresh.trajectory, t_switch), fresh.success, "from scratch"
-                    computed += fresh.report["solve_time_s"]
-                    reason = fresh.report["reason"]
-                    active.update(replanner=Replanner(fresh_problem, initial=fresh), offset=t_switch)
-            wall = time.perf_counter() - t0
-            reactions.append(
-                Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
-                         method)
-            )
+            reaction, traj = _answer(active, ev, t, t_switch, change, latency, fallback, say)
+            reactions.append(reaction)
             switches.append((t_switch, traj))
         if switches and t >= switches[0][0] - 1e-9:
             return switches.pop(0)[1]
@@ -206,14 +163,91 @@ def run_reactive(
     executed = Trajectory(
         rec.t, rec.q_cmd, np.gradient(rec.q_cmd, rec.t, axis=0), plan.trajectory.joint_names
     )
-    sim_report = rec.report(target)
+    report = _run_report(scene, plan, reactions, rec.report(target), latency, target)
+    return ReactiveRun(scene, plan.success, executed, reactions, rec, problem.robot, report)
+
+
+@dataclass
+class _Active:
+    """The replanner whose plan the robot follows, and the time (s) its plan starts at."""
+
+    replanner: Replanner
+    offset: float
+
+
+def _pending_events(scene: Scene, events: list[EventSpec] | None, latency: float) -> list[EventSpec]:
+    """The events (default: the scene's) in time order; each must leave time for its
+    answer before the end of the reach."""
+    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
+    if not pending:
+        raise PlannerInputError("no events: give --event or list `events` in the scene", field="events")
+    horizon = scene.planning.duration
+    late = [e.t for e in pending if e.t + latency >= horizon]
+    if late:
+        raise PlannerInputError(
+            f"events at t = {late} s leave no time before the end of the reach ({horizon} s) "
+            f"with a latency of {latency} s",
+            field="events",
+        )
+    return pending
+
+
+def _apply_event(sim, ev: EventSpec, target: np.ndarray) -> tuple[str, np.ndarray]:
+    """Make the event happen in the simulated world: an obstacle appears, or the target
+    (its marker) moves. Returns what changed, in words, and the target (m, root frame)."""
+    if ev.add is not None:
+        sim.add_obstacle(ev.add)
+        return f"{ev.add.type} {ev.add.name} at {list(ev.add.position)}", target
+    target = np.asarray(ev.target, float)
+    _, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
+    pb.resetBasePositionAndOrientation(
+        sim.target_body, (sim.offset + target).tolist(), orn, physicsClientId=sim.client
+    )
+    return f"target to {list(ev.target)}", target
+
+
+def _answer(active: _Active, ev: EventSpec, t: float, t_switch: float, change: str, latency: float,
+            fallback: bool, say: Callable[[str], None]) -> tuple[Reaction, Trajectory]:
+    """The answer to an event at t for the switch at t_switch (s): the active replanner's
+    update, or, when it does not verify and `fallback` is on, a plan of the rest from
+    scratch from the predicted state at the switch (which then becomes the active
+    replanner's). Returns the reaction and the trajectory to switch to (absolute times)."""
+    t0 = time.perf_counter()
+    rp, offset = active.replanner, active.offset
+    upd = rp.update(t_switch - offset, add_obstacles=[ev.add] if ev.add is not None else (), target=ev.target)
+    traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
+    computed = upd.update_time_s
+    reason = "; ".join(upd.check.reasons) or None
+    if not ok and fallback:
+        # the update does not verify: plan the rest from the predicted state instead
+        say(f"t = {t:.2f} s: the update does not verify ({reason}); replanning the rest")
+        try:
+            fresh_problem = scratch_problem(rp.problem, rp.state_at(t_switch - offset), t_switch - offset)
+        except PlannerInputError as exc:  # the old plan runs into the obstacle first
+            reason = f"no plan from the state at the switch: {exc.reason}"
+        else:
+            fresh = fresh_problem.solve()
+            traj, ok, method = _shifted(fresh.trajectory, t_switch), fresh.success, "from scratch"
+            computed += fresh.report["solve_time_s"]
+            reason = fresh.report["reason"]
+            active.replanner, active.offset = Replanner(fresh_problem, initial=fresh), t_switch
+    wall = time.perf_counter() - t0
+    reaction = Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
+                        method)
+    return reaction, traj
+
+
+def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict, latency: float,
+                target: np.ndarray) -> dict:
+    """`react_report.json`'s content: the run succeeds when the plan and every reaction
+    verified in time, nothing touched and the hand ended within `HAND_TOLERANCE_M`."""
     ok = (
         plan.success
         and all(r.verified and r.in_time for r in reactions)
         and sim_report["contact_steps"] == 0
         and sim_report["final_hand_error_m"] <= HAND_TOLERANCE_M
     )
-    report = {
+    return {
         "scene": scene.name,
         "success": ok,
         "initial_plan_success": plan.success,
@@ -222,4 +256,3 @@ def run_reactive(
         "reactions": [r.as_dict() for r in reactions],
         "target": target.tolist(),
     } | sim_report
-    return ReactiveRun(scene, plan.success, executed, reactions, rec, problem.robot, report)
