@@ -153,8 +153,7 @@ class Replanner:
         (the measured state holds the motion there)."""
         settings = replace(settings or ReplanSettings(), **options)
         self.settings = settings
-        optimizer, anchor_sigma = settings.optimizer, settings.sigma
-        relinearize_threshold, prior_damping = settings.relinearize_threshold, settings.prior_damping
+        optimizer = settings.optimizer
         self.dogleg_fallback = settings.dogleg_fallback
         self.wide_sigma, self.wide_steps = settings.wide_sigma, settings.wide_steps
         self.detours = settings.detours
@@ -163,7 +162,7 @@ class Replanner:
         self.early_check = settings.early_check
         self.problem = problem
         self._noise: dict[float, gtsam.noiseModel.Isotropic] = {}
-        self._prior_info = self._prior_metric(prior_damping)
+        self._prior_info = self._prior_metric(settings.prior_damping)
         self._damping_info: dict[tuple, np.ndarray] = {}
         # the dense output grid's interpolation operator, once (`_remaining`), and t_now's
         self._grid = problem.output_times()
@@ -175,6 +174,34 @@ class Replanner:
         self.initial = result
         self.X = result.support_states.copy()
         self.builder = GraphBuilder(problem.families, problem.keys, self.X)
+        self.optimizer = optimizer
+        params = self._start_isam2(optimizer, settings.relinearize_threshold)
+        # a weak prior toward the current plan on every future state: it damps iSAM2's
+        # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
+        # (the proximal steps add it to the intervals' models, the other optimizers keep
+        # anchor factors, `anchor_index`)
+        self.anchor_sigma = settings.sigma
+        self.anchor_index: dict[int, int] = {}
+        self.pinned: set[int] = {0}
+        self._verify_time = 0.0
+        self._broken: str | None = None  # why iSAM2 gave up in an update (it then takes no more)
+        self.measurement_index: int | None = None
+        self._k = 0
+        # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
+        # the seed plan, whose hinges make that model poor): the first update keeps every
+        # linearization point on the plan instead of relinearizing there (these keys, once;
+        # the proximal steps never relinearize)
+        self._hold_theta: gtsam.KeyList | None = None
+        if params.enableRelinearization:
+            self._hold_theta = gtsam.KeyList()
+            for key in problem.keys:
+                self._hold_theta.push_back(key)
+
+    def _start_isam2(self, optimizer: str, relinearize_threshold: float) -> gtsam.ISAM2Params:
+        """Make `isam` and hand it the plan's graph (the native factors and the fused
+        interval factors at the support states `X`); `interval_index` says where each
+        interval's factor sits. Returns the iSAM2 parameters used."""
+        problem = self.problem
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(relinearize_threshold)
         params.relinearizeSkip = 1
@@ -188,7 +215,6 @@ class Replanner:
         # anchors): reuse the removed factors' slots, so a long reactive run keeps a graph
         # of constant size
         params.findUnusedFactorSlots = True
-        self.optimizer = optimizer
         params.setOptimizationParams(
             gtsam.ISAM2DoglegParams() if optimizer == "dogleg" else gtsam.ISAM2GaussNewtonParams())
         self.isam = gtsam.ISAM2(params)
@@ -207,26 +233,7 @@ class Replanner:
         res = self.isam.update(graph, values)
         idx = list(res.getNewFactorsIndices())
         self.interval_index = dict(zip(intervals, idx[graph.size() - len(intervals):]))
-        # a weak prior toward the current plan on every future state: it damps iSAM2's
-        # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
-        # (the proximal steps add it to the intervals' models, the other optimizers keep
-        # anchor factors, `anchor_index`)
-        self.anchor_sigma = anchor_sigma
-        self.anchor_index: dict[int, int] = {}
-        self.pinned: set[int] = {0}
-        self._verify_time = 0.0
-        self._broken: str | None = None  # why iSAM2 gave up in an update (it then takes no more)
-        self.measurement_index: int | None = None
-        self._k = 0
-        # iSAM2's delta is now the undamped Gauss-Newton step from the plan (0.3-0.9 rad on
-        # the seed plan, whose hinges make that model poor): the first update keeps every
-        # linearization point on the plan instead of relinearizing there (these keys, once;
-        # the proximal steps never relinearize)
-        self._hold_theta: gtsam.KeyList | None = None
-        if params.enableRelinearization:
-            self._hold_theta = gtsam.KeyList()
-            for key in problem.keys:
-                self._hold_theta.push_back(key)
+        return params
 
     # --- helpers -------------------------------------------------------------------------
     @property
