@@ -54,7 +54,7 @@ def test_real_kinect_scans_table_and_objects():
     print("\n" + markdown_table(rows))
     assert len(rows) == 10
     assert min(r.table_iou for r in rows) >= 0.95
-    # the dataset's model-free ground truth: disjoint parts counted apart (see perception_eval)
+    # the dataset's model-free ground truth: disjoint parts counted apart (see evaluation/perception.py)
     assert sum(r.found == r.segments for r in rows) >= 9
     # stacked boxes (learn17, learn21) are split at their concave crease, not merged
     by_scan = {r.scan: r for r in rows}
