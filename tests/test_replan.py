@@ -177,7 +177,7 @@ def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, r
     assert not alone.success and reason in alone.check.reasons[0]
     helped, update = _drop_update(args, scn, **stage)
     assert update.success, update.check.reasons
-    assert helped.optimizer == optimizer and update.iterations > helped.max_iterations
+    assert helped.settings.optimizer == optimizer and update.iterations > helped.settings.max_iterations
     # the replanner carries on from there: a later update is an ordinary one of its kind
     later = helped.update(scn.t_event + 0.5)
     assert later.success and later.trajectory.t[0] == scn.t_event + 0.5
@@ -205,7 +205,7 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
         Replanner(seed_problem, initial=seed_plan, optimizer="gn", anchor_sigma=float("nan"))
     # each optimizer's own default: the damping of the proximal steps, the others' fixed prior
     for optimizer, sigma in ANCHOR_SIGMA.items():
-        assert Replanner(seed_problem, initial=seed_plan, optimizer=optimizer).anchor_sigma == sigma
+        assert Replanner(seed_problem, initial=seed_plan, optimizer=optimizer).settings.sigma == sigma
     with pytest.raises(ValueError, match="wide_steps"):
         Replanner(seed_problem, initial=seed_plan, wide_steps=-1)
     with pytest.raises(ValueError, match="wide_sigma"):
@@ -216,7 +216,7 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
         Replanner(seed_problem, initial=seed_plan, early_check=0)
     # settings as one object, keyword options on top of them
     r = Replanner(seed_problem, initial=seed_plan, settings=ReplanSettings(detours=0), wide_steps=0)
-    assert (r.detours, r.wide_steps, r.dogleg_fallback) == (0, 0, True)
+    assert (r.settings.detours, r.settings.wide_steps, r.settings.dogleg_fallback) == (0, 0, True)
     # the anchor follows the optimizer unless it is given, also on settings made from others
     assert replace(ReplanSettings(), optimizer="gn").sigma == ANCHOR_SIGMA["gn"]
     assert ReplanSettings(optimizer="gn", anchor_sigma=0.5).sigma == 0.5
@@ -242,9 +242,9 @@ def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robo
     scn = _bench_scenario(seed_problem, seed_plan, "drop_1.5_1.4")
     args = (seed_scene, robot, world, seed_problem, seed_plan)
     replanner, early = _drop_update(args, scn)
-    assert early.success and early.iterations == replanner.early_check == 3
+    assert early.success and early.iterations == replanner.settings.early_check == 3
     _, late = _drop_update(args, scn, early_check=None)
-    assert late.success and late.iterations == replanner.max_iterations
+    assert late.success and late.iterations == replanner.settings.max_iterations
 
 
 def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_early_check(
@@ -258,7 +258,7 @@ def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_earl
     _, three = _drop_update(args, scn, **alone)
     assert not three.success
     replanner, update = _drop_update(args, scn)
-    assert update.success and update.iterations == 4 < replanner.max_iterations
+    assert update.success and update.iterations == 4 < replanner.settings.max_iterations
 
 
 def test_reactive_run_goes_around_a_box_that_appears_mid_reach():

@@ -154,12 +154,6 @@ class Replanner:
         settings = replace(settings or ReplanSettings(), **options)
         self.settings = settings
         optimizer = settings.optimizer
-        self.dogleg_fallback = settings.dogleg_fallback
-        self.wide_sigma, self.wide_steps = settings.wide_sigma, settings.wide_steps
-        self.detours = settings.detours
-        self.guide_sigma = settings.guide_sigma
-        self.max_iterations = settings.max_iterations
-        self.early_check = settings.early_check
         self.problem = problem
         self._noise: dict[float, gtsam.noiseModel.Isotropic] = {}
         self._prior_info = self._prior_metric(settings.prior_damping)
@@ -174,13 +168,11 @@ class Replanner:
         self.initial = result
         self.X = result.support_states.copy()
         self.builder = GraphBuilder(problem.families, problem.keys, self.X)
-        self.optimizer = optimizer
         params = self._start_isam2(optimizer, settings.relinearize_threshold)
         # a weak prior toward the current plan on every future state: it damps iSAM2's
         # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
         # (the proximal steps add it to the intervals' models, the other optimizers keep
         # anchor factors, `anchor_index`)
-        self.anchor_sigma = settings.sigma
         self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
         self._verify_time = 0.0
@@ -285,12 +277,13 @@ class Replanner:
         X_before = self.X.copy()
         traj, check, iterations = self._steps_after(new, remove, measurement_at, n_anchors, changed_list,
                                                     X_before, t_now)
-        if (not check.success or self._broken) and self.optimizer == "proximal" and self.dogleg_fallback:
+        st = self.settings
+        if (not check.success or self._broken) and st.optimizer == "proximal" and st.dogleg_fallback:
             answer = self._dogleg_twin(X_before, t_now, x_meas)  # a fresh iSAM2: it also repairs a broken one
             if answer is not None:
                 traj, check, its = answer
                 iterations += its
-        if not check.success and add_obstacles and self.detours and not self._broken:
+        if not check.success and add_obstacles and st.detours and not self._broken:
             try:
                 traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
             except RuntimeError as exc:
@@ -332,8 +325,8 @@ class Replanner:
         measurement_at = new.size()
         new.add(gtsam.LinearContainerFactor(jf, zero))
         n_anchors = 0
-        if self.anchor_sigma and self.optimizer != "proximal":  # proximal: in the interval models
-            anchors, replaced = self._anchors(self.X, self.anchor_sigma)
+        if self.settings.sigma and self.settings.optimizer != "proximal":  # proximal: in the interval models
+            anchors, replaced = self._anchors(self.X, self.settings.sigma)
             remove += replaced
             n_anchors = len(anchors)
             for f in anchors:
@@ -359,11 +352,11 @@ class Replanner:
             changed.add(K - 2)
         if stale:  # the other families' rows at the plan stay cached
             self.builder.evaluator.invalidate(stale)
-        if self.optimizer == "proximal":
+        if self.settings.optimizer == "proximal":
             # the last step's factors were linearized one step before it
             changed_list = self._intervals_from(k_before)
             swapped = self.builder.linearized_factors(self.X, changed_list,
-                                                      self._damping(self.anchor_sigma, smooth=True))
+                                                      self._damping(self.settings.sigma, smooth=True))
         else:
             changed_list = sorted(i for i in changed if i in self.interval_index)
             swapped = [self.builder.interval_factor(i) for i in changed_list]
@@ -388,7 +381,7 @@ class Replanner:
             for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
                 self.interval_index[i] = fi
             traj, check, iterations = self._damped(t_now)
-            if not check.success and self.optimizer == "proximal" and self.wide_steps:
+            if not check.success and self.settings.optimizer == "proximal" and self.settings.wide_steps:
                 traj, check, its = self._wide(X_before, t_now)
                 iterations += its
         except RuntimeError as exc:  # iSAM2 gave up eliminating: the plan before the update stands
@@ -403,8 +396,8 @@ class Replanner:
         iterate checked after `early_check` steps and after each later one; the first that
         verifies (or the last) is the answer (a step after a verified iterate would only
         cost time)."""
-        last = self.max_iterations
-        stops = range(min(self.early_check or last, last), last + 1)
+        last = self.settings.max_iterations
+        stops = range(min(self.settings.early_check or last, last), last + 1)
         done = 1
         for n in stops:
             want = n - done
@@ -423,11 +416,12 @@ class Replanner:
         self._proximal_step(X_before, RESTART_SIGMA, smooth=False)
         iterations, done = 1, 0
         while True:
-            n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.wide_steps - done)
-            traj, check, its = self._steps_then_check(t_now, n, self.wide_sigma, smooth=False)
+            n = min(WIDE_CHECK_EVERY if done else WIDE_FIRST_CHECK, self.settings.wide_steps - done)
+            traj, check, its = self._steps_then_check(t_now, n, self.settings.wide_sigma, smooth=False)
             done += n
             iterations += its
-            if check.success or its < n or done >= self.wide_steps:  # verified, settled or out of steps
+            # verified, settled or out of steps
+            if check.success or its < n or done >= self.settings.wide_steps:
                 return traj, check, iterations
 
     def _steps_then_check(self, t_now: float, n: int, sigma: float | None = None,
@@ -471,8 +465,8 @@ class Replanner:
         or iSAM2 steps of the other optimizers. The estimate and the steps made."""
         X_prev, its = self._estimate(), 0
         for _ in range(n):
-            if self.optimizer == "proximal":
-                self._proximal_step(X_prev, sigma or self.anchor_sigma, smooth=smooth)
+            if self.settings.optimizer == "proximal":
+                self._proximal_step(X_prev, sigma or self.settings.sigma, smooth=smooth)
             else:
                 self.isam.update()
             its += 1
@@ -490,8 +484,8 @@ class Replanner:
         `_pull` for the others), iterate from there and keep the first detour that
         verifies. Every step is an iSAM2 update of the same graph."""
         n = self.problem.context.n_joints
-        for _, Xc in self.problem.detours(self.X, k, t_now, x_meas[:n])[: self.detours]:
-            X, its = self._restart(Xc) if self.optimizer == "proximal" else self._pull(Xc, k)
+        for _, Xc in self.problem.detours(self.X, k, t_now, x_meas[:n])[: self.settings.detours]:
+            X, its = self._restart(Xc) if self.settings.optimizer == "proximal" else self._pull(Xc, k)
             iterations += its
             self.X = X
             traj_c = self._remaining(t_now)
@@ -505,7 +499,7 @@ class Replanner:
         """One step with the proximal terms on the detour Xc (sigma RESTART_SIGMA) moves
         the estimate there, a warm restart inside the same iSAM2; then damped steps from it."""
         self._proximal_step(Xc, RESTART_SIGMA)
-        X, its = self._iterate(self.max_iterations)
+        X, its = self._iterate(self.settings.max_iterations)
         return X, its + 1
 
     def _pull(self, Xc: np.ndarray, k: int) -> tuple[np.ndarray, int]:
@@ -514,19 +508,19 @@ class Replanner:
         re-anchor on the detoured plan, iterate again."""
         p = self.problem
         K = p.context.n_states
-        guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.guide_sigma)
+        guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.settings.guide_sigma)
         pulls = gtsam.NonlinearFactorGraph()
         for j in range(k + 1, K):
             pulls.add(gtsam.PriorFactorVector(p.keys[j], Xc[j], guide))
         remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j >= k]
         res = self.isam.update(pulls, gtsam.Values(), remove)
         pull_index = list(res.getNewFactorsIndices())
-        X, its = self._iterate(self.max_iterations - 1)
-        if self.anchor_sigma:
-            self._reanchor(X, self.anchor_sigma, also_remove=pull_index)
+        X, its = self._iterate(self.settings.max_iterations - 1)
+        if self.settings.sigma:
+            self._reanchor(X, self.settings.sigma, also_remove=pull_index)
         else:
             self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), pull_index)
-        X, its2 = self._iterate(self.max_iterations - 1)
+        X, its2 = self._iterate(self.settings.max_iterations - 1)
         return X, its + its2 + 2
 
     def _anchors(self, X: np.ndarray, sigma: float) -> tuple[list[gtsam.PriorFactorVector], list[int]]:
