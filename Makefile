@@ -28,8 +28,9 @@ syslibs:
 demo: $(STAMP) syslibs
 	$(VENV)/bin/fgplan demo --out out/demo
 
+# one pytest worker per core (pytest-xdist); a worker that runs out of tests takes some of another's
 test: $(STAMP) syslibs
-	$(PY) -m pytest -q -m "not benchmark"
+	$(PY) -m pytest -q -n auto --dist worksteal -m "not benchmark"
 
 bench: $(STAMP) syslibs
 	mkdir -p out

@@ -27,8 +27,8 @@ problem.add(StateResidual("hand_above_plane", hand_above_plane, weight=1e5, stat
 result = problem.solve()
 
 hand_z = [problem.robot.frame_position(q)[2] for q in result.support_states[K // 2 : K - 1, :n]]
-print("success:", result.success, "|", result.report["reason"] or "verified")
+print("success:", result.success, "|", result.report.reason or "verified")
 print("hand height at the later support states (m):", np.round(hand_z, 3))
-print("cost of the new family:", round(result.report["cost_by_family"]["hand_above_plane"], 6))
+print("cost of the new family:", round(result.report.cost_by_family["hand_above_plane"], 6))
 if not (result.success and min(hand_z) >= plane_z - 0.005):  # a penalty: within 5 mm
     sys.exit("the plan did not verify, or the hand stayed below the plane")

@@ -2,8 +2,8 @@
 
 The public API: `Scene` (YAML scenes), `Robot` (pinocchio model), `World` (exact
 python-fcl geometry), `TrajectoryProblem` (factor families + GTSAM inference, its
-`SolveSettings`) and `PlanResult`, and the iSAM2 `Replanner` with its `ReplanSettings`.
-Frames: the robot's root frame; units metres, radians, seconds.
+`SolveSettings`) and `PlanResult` with its typed `PlanReport`, and the iSAM2 `Replanner`
+with its `ReplanSettings`. Frames: the robot's root frame; units metres, radians, seconds.
 """
 
 from factorgraph_planner.errors import PlannerInputError
@@ -16,13 +16,16 @@ from factorgraph_planner.planning.problem import (
     TrajectoryProblem,
 )
 from factorgraph_planner.planning.replan import Replanner, ReplanSettings
+from factorgraph_planner.planning.report import PlanReport, PlanStatus
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
 
 __all__ = [
     "DEFAULT_WEIGHTS",
+    "PlanReport",
     "PlanResult",
+    "PlanStatus",
     "PlannerInputError",
     "ReplanSettings",
     "Replanner",

@@ -7,7 +7,6 @@ Exit status: 0 success, 1 the plan failed the exact verification (files still wr
 from __future__ import annotations
 
 import json
-import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -86,7 +85,7 @@ def plan_scene(
     verdict = "verified" if result.success else "FAILED"
     limits = figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory, problem.dynamics,
                                       title=f"{scene.name}: {problem.prior} prior, {verdict}")
-    report = result.report | {
+    report = result.report.as_dict() | {
         "scene": scene.name,
         "no_obstacles": no_obstacles,
         "demos": [str(p) for p in demos or []],
@@ -417,8 +416,3 @@ def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out
         _print_sim(simulate_trajectory(sc, ablation / "trajectory.npz", ablation, label="no obstacles"))
     console.print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out.resolve()}")
     raise typer.Exit(0 if report["success"] else 1)
-
-
-def main() -> None:  # pragma: no cover
-    """Console entry point."""
-    sys.exit(app())

@@ -212,8 +212,9 @@ class PlanningSpec(_Strict):
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
     support_states: int = Field(default=10, ge=3)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
-    # the constant-velocity prior stays the default until the replanner's, the imitation's and
-    # inverse planning's tuned figures are remade with the jerk prior (issue 28's note)
+    # the constant-velocity prior is the default: the replanner's update time, imitation's
+    # and inverse planning's figures are tuned with it; the jerk prior (C2 plans, slower
+    # solves: BENCHMARKS.md) is chosen here
     prior: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
 
 

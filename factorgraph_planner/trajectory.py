@@ -58,21 +58,6 @@ class Trajectory:
         qd = np.array([np.interp(t, self.t, self.qd[:, j]) for j in range(self.qd.shape[1])])
         return q, qd
 
-    @staticmethod
-    def splice(head: Trajectory, tail: Trajectory) -> Trajectory:
-        """`head` up to where `tail` starts, then `tail` (what a replanned robot executed)."""
-        keep = head.t < tail.t[0] - 1e-9
-        qdd = None
-        if head.qdd is not None and tail.qdd is not None:
-            qdd = np.vstack([head.qdd[keep], tail.qdd])
-        return Trajectory(
-            np.concatenate([head.t[keep], tail.t]),
-            np.vstack([head.q[keep], tail.q]),
-            np.vstack([head.qd[keep], tail.qd]),
-            head.joint_names,
-            qdd,
-        )
-
     def jerk_rms(self) -> float:
         """RMS joint jerk (rad/s^3) by finite differences, a smoothness measure."""
         if len(self.t) < 4:

@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from factors.interval import IntervalFamily
+from factors.weights import DEFAULT_WEIGHTS
 
 
 @numba.njit(cache=True)
@@ -81,7 +82,7 @@ class JointLimits(_BoxHinge):
     name = "joint_limits"
     offset = 0
 
-    def __init__(self, lower, upper, margin: float = 0.02, weight: float = 1e4):
+    def __init__(self, lower, upper, margin: float = 0.02, weight: float = DEFAULT_WEIGHTS["joint_limits"]):
         super().__init__(lower, upper, margin, weight)
 
 
@@ -91,7 +92,7 @@ class VelocityLimits(_BoxHinge):
     name = "velocity_limits"
     offset = 1
 
-    def __init__(self, limit, margin: float = 0.05, weight: float = 1e3):
+    def __init__(self, limit, margin: float = 0.05, weight: float = DEFAULT_WEIGHTS["velocity_limits"]):
         limit = np.asarray(limit, float)
         super().__init__(-limit, limit, margin, weight)
 
@@ -104,6 +105,7 @@ class AccelerationLimits(_BoxHinge):
     offset = 2
     min_order = 3
 
-    def __init__(self, limit, margin: float = 0.1, weight: float = 1e3):
+    def __init__(self, limit, margin: float = 0.1,
+                 weight: float = DEFAULT_WEIGHTS["acceleration_limits"]):
         limit = np.asarray(limit, float)
         super().__init__(-limit, limit, margin, weight)

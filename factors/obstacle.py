@@ -18,6 +18,7 @@ import numpy as np
 
 from factors.interval import IntervalFamily
 from factors.protocols import BodyPointKinematics, DistanceField
+from factors.weights import DEFAULT_WEIGHTS
 
 SUBGROUP_SIZE = 4  # spheres per sub-group (the bounding test between a link's and a sphere's)
 
@@ -103,7 +104,7 @@ class ObstacleClearance(IntervalFamily):
         sphere_centres: np.ndarray,
         sphere_radii: np.ndarray,
         epsilon: float = 0.03,
-        weight: float = 1e4,
+        weight: float = DEFAULT_WEIGHTS["obstacle"],
         sphere_groups: np.ndarray | None = None,
         name: str | None = None,
     ):

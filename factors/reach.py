@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from factors.family import FactorFamily, RowJacobian
+from factors.weights import DEFAULT_WEIGHTS
 
 
 class Reach(FactorFamily):
@@ -21,7 +22,7 @@ class Reach(FactorFamily):
         ee_joint: int,
         ee_point: np.ndarray,
         target,
-        weight: float = 1e6,
+        weight: float = DEFAULT_WEIGHTS["reach"],
         approach_axis=None,
         approach_direction=None,
         frame_rotation=None,

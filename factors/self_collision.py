@@ -9,6 +9,7 @@ from factors.interval import IntervalFamily
 from factors.obstacle import bounding_groups
 from factors.protocols import BodyPointKinematics
 from factors.sphere_pairs import PairRuns, PlacedSpheres, penetrating_pairs
+from factors.weights import DEFAULT_WEIGHTS
 
 
 class SelfCollision(IntervalFamily):
@@ -24,7 +25,7 @@ class SelfCollision(IntervalFamily):
         sphere_radii: np.ndarray,
         pairs: np.ndarray,
         epsilon: float | np.ndarray = 0.01,
-        weight: float = 1e5,
+        weight: float = DEFAULT_WEIGHTS["self_collision"],
         sphere_groups: np.ndarray | None = None,
         fixed: np.ndarray | None = None,
     ):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from factors.family import LinearFamily
+from factors.weights import DEFAULT_WEIGHTS
 
 
 class StartState(LinearFamily):
@@ -13,7 +14,8 @@ class StartState(LinearFamily):
 
     name = "start_state"
 
-    def __init__(self, q_start, qd_start=None, weight: float = 1e10, qdd_start=None):
+    def __init__(self, q_start, qd_start=None, weight: float = DEFAULT_WEIGHTS["start_state"],
+                 qdd_start=None):
         super().__init__(weight)
         self.q_start = np.asarray(q_start, float)
         self.qd_start = np.zeros_like(self.q_start) if qd_start is None else np.asarray(qd_start, float)
@@ -36,7 +38,7 @@ class GoalVelocity(LinearFamily):
 
     name = "goal_velocity"
 
-    def __init__(self, weight: float = 1e4):
+    def __init__(self, weight: float = DEFAULT_WEIGHTS["goal_velocity"]):
         super().__init__(weight)
 
     def groups(self) -> np.ndarray:

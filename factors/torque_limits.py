@@ -14,6 +14,7 @@ import numpy as np
 
 from factors.interval import IntervalFamily
 from factors.protocols import InverseDynamics
+from factors.weights import DEFAULT_WEIGHTS
 
 
 class TorqueLimits(IntervalFamily):
@@ -25,7 +26,8 @@ class TorqueLimits(IntervalFamily):
     points_per_interval = 3
     min_order = 3  # torques need the accelerations
 
-    def __init__(self, dynamics: InverseDynamics, margin: float = 0.05, weight: float = 1e4):
+    def __init__(self, dynamics: InverseDynamics, margin: float = 0.05,
+                 weight: float = DEFAULT_WEIGHTS["torque_limits"]):
         super().__init__(weight)
         if not 0 <= margin < 1:
             raise ValueError(f"torque_limits: margin must be in [0, 1), got {margin}")

@@ -1,4 +1,5 @@
-"""Shared fixtures: the seed scene, its robot, world and default problem (built once)."""
+"""Shared fixtures: the seed scene, its robot, world and default problem (built once), and
+the toy arm's scene for the factor and graph tests."""
 
 from __future__ import annotations
 
@@ -43,6 +44,15 @@ def seed_problem(seed_scene, robot, world):
 @pytest.fixture(scope="session")
 def seed_plan(seed_problem):
     return seed_problem.solve()
+
+
+@pytest.fixture(scope="session")
+def toy_scene(tmp_path_factory):
+    """The four-joint toy arm's scene (`tests/toy_robot.py`): a box on its straight path."""
+    from factorgraph_planner.scene import Scene
+    from tests.toy_robot import write_toy_scene
+
+    return Scene.load(write_toy_scene(tmp_path_factory.mktemp("toy_arm")))
 
 
 @pytest.fixture

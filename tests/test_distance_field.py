@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from factorgraph_planner.geometry.distance_field import Primitive, PrimitiveField
+from tests.jacobians import assert_jacobian
 
 
 @pytest.mark.parametrize(
@@ -26,7 +27,7 @@ def test_gradient_matches_finite_differences(kind, half, rng):
     )
     ok = np.abs(np.linalg.norm(num, axis=1) - 1) < 1e-3  # away from the medial axis / edges
     assert ok.mean() > 0.9
-    assert np.allclose(g[ok], num[ok], atol=1e-4)
+    assert_jacobian(g[ok], num[ok], atol=1e-4, what=f"{kind} distance gradient")
 
 
 def test_box_values():

@@ -8,73 +8,67 @@ import pytest
 
 from factors import StateResidual, build_graph
 from factors.gp import interpolate, interpolation, prior_whitener, process_covariance, transition
+from tests.jacobians import assert_family_jacobian
+
+# the behaviour features of inverse planning switched on, so they are tested alike
+FEATURES = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
 
 
-@pytest.fixture(scope="module")
-def small_problem(seed_scene, robot, world):
+def _small(scene, **kw):
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
-    # the behaviour features of inverse planning switched on, so they are tested alike
-    features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
-    return TrajectoryProblem.from_scene(
-        seed_scene, robot=robot, world=world, support_states=4, interp_per_interval=4, weights=features
-    )
+    return TrajectoryProblem.from_scene(scene, support_states=4, interp_per_interval=4, weights=FEATURES,
+                                        **kw)
 
 
-@pytest.fixture(scope="module")
-def states(small_problem):
-    """A straight line through the table (hinges active) with some velocity noise."""
-    p = small_problem
+def _noisy_line(p):
+    """A straight line through the obstacles (hinges active) with some velocity noise."""
     q_goal, _ = p.goal_configuration()
     X = p.straight_line(q_goal)
     X[1:, p.robot.nq :] += np.random.default_rng(0).normal(scale=0.3, size=X[1:, p.robot.nq :].shape)
     return X
 
 
-def _numerical(fam, X, eps=1e-6):
-    groups = fam.groups()
-    r0, _ = fam.evaluate(X, jacobian=False)
-    J = np.zeros(r0.shape + (groups.shape[1] * X.shape[1],))
-    d = X.shape[1]
-    for j in range(groups.shape[1]):
-        for k in range(d):
-            for g, grp in enumerate(groups):
-                Xp, Xm = X.copy(), X.copy()
-                Xp[grp[j], k] += eps
-                Xm[grp[j], k] -= eps
-                J[g, :, j * d + k] = (fam.evaluate(Xp, False)[0][g] - fam.evaluate(Xm, False)[0][g]) / (
-                    2 * eps
-                )
-    return J
+@pytest.fixture(scope="module")
+def small_problem(seed_scene, robot, world):
+    """The seed scene on the iCub, four support states."""
+    return _small(seed_scene, robot=robot, world=world)
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "gp_prior",
-        "start_state",
-        "goal_velocity",
-        "reach",
-        "obstacle",
-        "self_collision",
-        "joint_limits",
-        "velocity_limits",
-        "torso_velocity",
-        "hand_path",
-        "preferred_clearance",
-        "elbow_height",
-    ],
-)
-def test_jacobian_matches_numerical(small_problem, states, name):
-    fam = small_problem.family(name)
+@pytest.fixture(scope="module")
+def states(small_problem):
+    """A straight line through the table (hinges active) with some velocity noise."""
+    return _noisy_line(small_problem)
+
+
+@pytest.fixture(scope="module")
+def toy_problem(toy_scene):
+    """The toy arm's scene (a box on its straight path), four support states."""
+    return _small(toy_scene)
+
+
+@pytest.fixture(scope="module")
+def toy_states(toy_problem):
+    """A straight line through the toy's box with some velocity noise."""
+    return _noisy_line(toy_problem)
+
+
+FAMILIES = ["gp_prior", "start_state", "goal_velocity", "reach", "obstacle", "self_collision", "joint_limits",
+            "velocity_limits", "torso_velocity", "hand_path", "preferred_clearance", "elbow_height"]
+
+
+# every family on the toy arm, and on the iCub, whose kinematics and geometry are the real ones
+@pytest.mark.parametrize("arm", ["toy", "icub"])
+@pytest.mark.parametrize("name", FAMILIES)
+def test_jacobian_matches_numerical(request, arm, name):
+    p, X = (request.getfixturevalue(f) for f in
+            (("toy_problem", "toy_states") if arm == "toy" else ("small_problem", "states")))
+    fam = p.family(name)
     if name == "joint_limits":
-        states = states.copy()
-        states[2, 6] = small_problem.robot.upper[6] + 0.05
-    r, J = fam.evaluate(states, jacobian=True)
-    num = _numerical(fam, states)
-    assert J.shape == num.shape
-    scale = max(1.0, np.abs(num).max())
-    assert np.allclose(J, num, atol=1e-5 * scale), np.abs(J - num).max()
+        X = X.copy()
+        j = min(6, p.robot.nq - 1)
+        X[2, j] = p.robot.upper[j] + 0.05
+    r, _ = assert_family_jacobian(fam, X, atol=1e-5, relative=True)
     if name in ("obstacle", "reach", "joint_limits"):
         assert np.abs(r).max() > 0  # the test point exercises the residual
 
@@ -99,9 +93,8 @@ def test_reach_with_approach_axis(small_problem, states):
     )
     ctx = small_problem.context
     fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
-    r, J = fam.evaluate(states)
+    r, _ = assert_family_jacobian(fam, states)
     assert r.shape == (1, 6)
-    assert np.allclose(J, _numerical(fam, states), atol=1e-6)
 
 
 def test_gradient_is_the_derivative_of_cost(small_problem, states):
@@ -288,8 +281,7 @@ def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
     analytic = StateResidual("mine2", fn, weight=2.0, jac=jac, states=[-1])
     for fam in (numeric, analytic):
         fam.bind(TrajectoryContext(ctx.times, n, ctx.qc))
-        r, J = fam.evaluate(states)
-        assert np.allclose(J, _numerical(fam, states), atol=1e-6)
+        assert_family_jacobian(fam, states)
     assert analytic.groups().tolist() == [[ctx.n_states - 1]]
 
 

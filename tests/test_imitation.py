@@ -15,6 +15,7 @@ from factorgraph_planner.learning.imitation import (
     reach_similarity,
     resample,
 )
+from tests.jacobians import assert_family_jacobian
 
 from .conftest import shared_data
 
@@ -130,7 +131,7 @@ def test_reach_similarity_and_transformed_promp():
 
 
 def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
-    from factors import TaskSpaceDemoPrior, TrajectoryContext, numerical_jacobian
+    from factors import TaskSpaceDemoPrior, TrajectoryContext
 
     p = seed_problem
     ctx = p.context
@@ -143,13 +144,7 @@ def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
     fam = TaskSpaceDemoPrior(kin, jid, pt, means, covs, weight=2.0)
     fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc))
     X = p.straight_line(p.goal_configuration()[0])
-    r, J = fam.evaluate(X)
-    for g in (0, K // 2, K - 1):
-
-        def residual(x, g=g):
-            return fam.evaluate(np.vstack([X[:g], x[None], X[g + 1:]]), False)[0][g]
-
-        assert np.allclose(J[g], numerical_jacobian(residual, X[g]), atol=1e-6)
+    assert_family_jacobian(fam, X)
     # the cost is the Gaussian's Mahalanobis term
     hand = kin.point_positions(X[:, :ctx.n_joints], np.array([jid]), pt[None])[:, 0]
     maha = sum((hand[k] - means[k]) @ np.linalg.inv(covs[k]) @ (hand[k] - means[k]) for k in range(K))
@@ -197,7 +192,7 @@ def test_prior_generalizes_to_a_new_target_height():
 
 
 def test_kinesthetic_demos_give_a_usable_prior():
-    from factorgraph_planner.evaluation.imitation import hand_path, path_rms
+    from factorgraph_planner.learning.imitation import hand_path, path_rms
     from factorgraph_planner.paths import REPO_ROOT
     from factorgraph_planner.planning.problem import TrajectoryProblem
     from factorgraph_planner.scene import Scene

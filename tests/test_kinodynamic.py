@@ -9,27 +9,26 @@ import numpy as np
 import pytest
 from scipy.integrate import quad_vec
 
-from factors import AccelerationLimits, TorqueLimits, TrajectoryContext
+from factors import AccelerationLimits, TorqueLimits, TrajectoryContext, numerical_jacobian
 from factors.gp import interpolate, interpolation, process_covariance, transition
-
-from .test_factors import _numerical
+from tests.jacobians import assert_family_jacobian, assert_jacobian
 
 CA = "constant_acceleration"
 
 
-@pytest.fixture(scope="module")
-def ca_problem(seed_scene, robot, world):
+FEATURES = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
+
+
+def _ca_small(scene, **kw):
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
-    features = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
-    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4,
-                                        interp_per_interval=4, weights=features, prior=CA)
+    return TrajectoryProblem.from_scene(scene, support_states=4, interp_per_interval=4, weights=FEATURES,
+                                        prior=CA, **kw)
 
 
-@pytest.fixture(scope="module")
-def ca_states(ca_problem):
-    """A straight line through the table with velocities and accelerations past their limits."""
-    p = ca_problem
+def _past_the_limits(p):
+    """A straight line through the obstacles with velocities and accelerations past their
+    limits."""
     q_goal, _ = p.goal_configuration()
     X = p.straight_line(q_goal)
     n = p.robot.nq
@@ -37,6 +36,31 @@ def ca_states(ca_problem):
     X[1:, n:2 * n] += rng.normal(scale=0.6, size=(len(X) - 1, n))
     X[1:, 2 * n:] += rng.normal(scale=6.0, size=(len(X) - 1, n))
     return X
+
+
+@pytest.fixture(scope="module")
+def ca_problem(seed_scene, robot, world):
+    """The seed scene on the iCub with the jerk prior, four support states."""
+    return _ca_small(seed_scene, robot=robot, world=world)
+
+
+@pytest.fixture(scope="module")
+def ca_states(ca_problem):
+    """A straight line through the table with velocities and accelerations past their limits."""
+    return _past_the_limits(ca_problem)
+
+
+@pytest.fixture(scope="module")
+def ca_toy(toy_scene):
+    """The toy arm's scene with the jerk prior and states past the limits."""
+    p = _ca_small(toy_scene)
+    return p, _past_the_limits(p)
+
+
+def _arm(request, arm):
+    if arm == "toy":
+        return request.getfixturevalue("ca_toy")
+    return request.getfixturevalue("ca_problem"), request.getfixturevalue("ca_states")
 
 
 def test_constant_acceleration_covariance_and_blocks_are_the_definition():
@@ -81,28 +105,30 @@ def test_jerk_prior_interpolates_constant_acceleration_exactly_and_is_c2(rng):
     assert np.allclose((b[:n] - a[:n]) / (2 * h), mid[n:2 * n], atol=1e-5)
 
 
+@pytest.mark.parametrize("arm", ["toy", "icub"])
 @pytest.mark.parametrize("name", ["gp_prior", "start_state", "goal_velocity", "reach", "obstacle",
                                   "self_collision", "joint_limits", "velocity_limits", "acceleration_limits",
                                   "torso_velocity", "hand_path", "elbow_height"])
-def test_family_jacobians_with_the_jerk_prior(ca_problem, ca_states, name):
-    fam = ca_problem.family(name)
-    r, J = fam.evaluate(ca_states)
-    assert J.shape[-1] == fam.groups().shape[1] * 3 * ca_problem.robot.nq
-    assert np.allclose(J, _numerical(fam, ca_states), atol=1e-5)
+def test_family_jacobians_with_the_jerk_prior(request, arm, name):
+    problem, X = _arm(request, arm)
+    fam = problem.family(name)
+    r, J = assert_family_jacobian(fam, X, atol=1e-5)
+    assert J.shape[-1] == fam.groups().shape[1] * 3 * problem.robot.nq
     if name in ("acceleration_limits", "velocity_limits"):
         assert np.abs(r).sum() > 0  # the states exceed these limits, so the test means something
 
 
-def test_torque_family_is_the_inverse_dynamics_over_the_limits(ca_problem, ca_states):
-    dyn = ca_problem.dynamics
+@pytest.mark.parametrize("arm", ["toy", "icub"])
+def test_torque_family_is_the_inverse_dynamics_over_the_limits(request, arm):
+    problem, X = _arm(request, arm)
+    dyn = problem.dynamics
     fam = TorqueLimits(dyn, margin=0.9, weight=1.0)  # 10 % of the limits: many terms active
-    fam.bind(ca_problem.context)
-    r, J = fam.evaluate(ca_states)
-    assert (r > 0).sum() >= 5
-    assert np.allclose(J, _numerical(fam, ca_states), atol=1e-5)
+    fam.bind(problem.context)
+    r, _ = assert_family_jacobian(fam, X, atol=1e-5)
+    assert (r != 0).sum() >= 5
     # the hinge terms are the torques' excess over the bound, from pinocchio directly
-    ctx = ca_problem.context
-    S = ctx.interval_states(ca_states, fam.points_per_interval)
+    ctx = problem.context
+    S = ctx.interval_states(X, fam.points_per_interval)
     n = ctx.n_joints
     tau = dyn.torques(S[:, :n], S[:, n:2 * n], S[:, 2 * n:])
     ratio = tau / dyn.torque_limit
@@ -116,14 +142,14 @@ def test_torque_derivatives_are_pinocchios_analytic_ones(ca_problem, rng):
     n = dyn.n_joints
     Q, V, A = (rng.normal(0, s, (3, n)) for s in (0.4, 0.5, 1.0))
     tau, dq, dv, da = dyn.torque_derivatives(Q, V, A)
-    eps = 1e-6
-    for which, D in enumerate((dq, dv, da)):
-        for k in range(n):
-            args_p, args_m = [Q.copy(), V.copy(), A.copy()], [Q.copy(), V.copy(), A.copy()]
-            args_p[which][:, k] += eps
-            args_m[which][:, k] -= eps
-            num = (dyn.torques(*args_p) - dyn.torques(*args_m)) / (2 * eps)
-            assert np.allclose(D[:, :, k], num, atol=1e-6)
+    for b in range(len(Q)):
+        for which, D in enumerate((dq, dv, da)):
+            def torques(x, b=b, which=which):
+                args = [Q[b:b + 1].copy(), V[b:b + 1].copy(), A[b:b + 1].copy()]
+                args[which] = x[None]
+                return dyn.torques(*args)[0]
+
+            assert_jacobian(D[b], numerical_jacobian(torques, (Q, V, A)[which][b]), what=f"d tau / d {which}")
     assert np.allclose(da, np.swapaxes(da, 1, 2))  # the mass matrix, made symmetric
 
 

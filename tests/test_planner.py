@@ -5,17 +5,33 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from factorgraph_planner.geometry.world import Failure
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.planning.replan import Replanner
+from factorgraph_planner.planning.report import PlanStatus
 from factorgraph_planner.robot.ik import solve_position_ik
 from factorgraph_planner.scene import Scene
 
 from .conftest import SCENES
 
 
+@pytest.mark.parametrize("prior", ["constant_velocity", "constant_acceleration"])
+def test_the_toy_arm_plans_around_its_box(toy_scene, prior):
+    """The planner is not the iCub's alone: on the four-joint toy arm the straight path hits
+    the box, and the plan of either prior goes around it and verifies."""
+    p = TrajectoryProblem.from_scene(toy_scene, prior=prior)
+    straight = p.dense(p.straight_line(p.goal_configuration()[0]))
+    assert "box" in p.world.check(straight.t, straight.q).colliding_obstacles
+    plan = p.solve()
+    assert plan.success, plan.report["reason"]
+    assert plan.report["min_clearance_m"] >= toy_scene.planning.clearance
+    assert plan.report["final_position_error_m"] <= toy_scene.target.tolerance
+
+
 def test_seed_scene_plans_successfully(seed_plan, seed_scene, robot):
     rep = seed_plan.report
     assert seed_plan.success, rep["reason"]
+    assert rep.status is PlanStatus.VERIFIED and rep.reason is None and rep.as_dict()["status"] == "verified"
     assert rep["min_clearance_m"] >= seed_scene.planning.clearance
     assert rep["final_position_error_m"] <= 0.01
     assert rep["joint_limit_violation_rad"] == 0.0 and rep["velocity_limit_ratio"] <= 1.0
@@ -46,8 +62,9 @@ def test_without_obstacles_the_plan_hits_the_table(seed_scene, robot, world):
     assert not result.success
     assert "table" in result.report["reason"] and result.report["colliding_steps"] > 0
     assert result.report["final_position_error_m"] <= 0.01  # it reaches, through the table
-    # the same failure as a code, one per reason
-    assert result.report["failures"][0] == "clearance"
+    # the same failure as a code, one per reason, and the report's status
+    assert result.report["failures"][0] == "clearance" and result.report.failures[0] is Failure.CLEARANCE
+    assert result.report.status is PlanStatus.FAILED and not result.report.success
     assert len(result.check.failures) == len(result.check.reasons)
 
 
@@ -67,6 +84,8 @@ def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
     result = TrajectoryProblem.from_scene(far, robot=robot, world=World(far, robot)).solve(max_attempts=1)
     assert not result.success
     assert "unreachable" in result.report["reason"]
+    assert result.report.status is PlanStatus.UNREACHABLE
+    assert result.report.as_dict()["status"] == "unreachable"
     tried = result.report["goal_ik_seeds"]
     assert tried > 1 and f"of {tried} seeds tried" in result.report["reason"]
 

@@ -1,6 +1,6 @@
 """The iSAM2 replanner: a moved target mid-reach is handled by an update; the reactive
-PyBullet run goes around a box that appears on the path (issue 5 stays open on the
-update-time goal: BENCHMARKS.md)."""
+PyBullet run goes around a box that appears on the path; updates' steps, damping and
+fallbacks against the plans they must equal."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from factors.gp import interpolate
 
 def test_moved_target_is_reached_after_an_update(seed_scene):
     # the seed scene with the idle right arm held away from the hip: hanging at zero it sits
-    # 6.5 mm from the hip, and the updates' torso motion pushes it through (issue 5's note)
+    # 6.5 mm from the hip, and the updates' torso motion pushes it through
     scene = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
         update={"fixed": {"r_shoulder_roll": 0.35, "r_elbow": 0.6}})})
     problem = TrajectoryProblem.from_scene(scene)

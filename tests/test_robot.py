@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from factorgraph_planner.robot.kinematics import BatchedKinematics
+from factors import numerical_jacobian
+from tests.jacobians import assert_jacobian
 
 
 def test_reduced_model_and_limits(robot, seed_scene):
@@ -27,15 +29,7 @@ def test_collision_geometry_of_moving_links(robot):
 
 def test_frame_jacobian_matches_finite_differences(robot, rng):
     q = rng.uniform(robot.lower, robot.upper)
-    J = robot.frame_jacobian(q)[:3]
-    eps = 1e-6
-    num = np.column_stack(
-        [
-            (robot.frame_position(q + eps * e) - robot.frame_position(q - eps * e)) / (2 * eps)
-            for e in np.eye(robot.nq)
-        ]
-    )
-    assert np.allclose(J, num, atol=1e-6)
+    assert_jacobian(robot.frame_jacobian(q)[:3], numerical_jacobian(robot.frame_position, q), what="l_hand")
 
 
 def test_batched_kinematics_matches_pinocchio(robot, rng):

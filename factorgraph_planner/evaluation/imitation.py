@@ -21,23 +21,10 @@ import numpy as np
 from factorgraph_planner.geometry.world import World
 from factorgraph_planner.learning.demonstrations import PHASES, scene_between
 from factorgraph_planner.learning.demos import Demonstration, load_demos
-from factorgraph_planner.learning.imitation import align, learn_reach_primitive, resample
-from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
+from factorgraph_planner.learning.imitation import align, hand_path, learn_reach_primitive, path_rms
+from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import Scene, SphereObstacle
-from factorgraph_planner.trajectory import Trajectory
-
-
-def hand_path(robot: Robot, plan: PlanResult | Trajectory, m: int = PHASES) -> np.ndarray:
-    """The end-effector path (m, 3) of a plan or a trajectory on the phase grid (root frame, m)."""
-    traj = plan.trajectory if isinstance(plan, PlanResult) else plan
-    hand = np.array([robot.frame_position(q) for q in traj.q])
-    return resample(Demonstration(traj.t, hand), m)
-
-
-def path_rms(a: np.ndarray, b: np.ndarray) -> float:
-    """RMS Euclidean distance (m) between two paths on the same phase grid."""
-    return float(np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))))
 
 
 @dataclass
@@ -79,9 +66,11 @@ def leave_one_subject_out(
 ) -> list[LosoRow]:
     """The leave-one-subject-out table over the haptic reach demonstrations."""
     rows = []
+    robot = None
     for height in heights:
         scene = Scene.load(scenes_dir / f"icub_heights_{height}.yaml")
-        robot = Robot.from_spec(scene.robot, scene.source)
+        # the height scenes differ in their start configuration only: one robot for all
+        robot = robot or Robot.from_spec(scene.robot, scene.source)
         demos = load_demos(Path(data_dir) / "icub_reach_demos" / height)
         for subject in sorted({d.subject for d in demos}):
             if progress:
@@ -99,7 +88,7 @@ def leave_one_subject_out(
                     path_rms(prior_mean, ref),
                     plain.success,
                     prior.success,
-                    prior.report["final_position_error_m"],
+                    prior.check.final_position_error_m,
                 )
             )
     return rows
@@ -124,7 +113,7 @@ def generalization(
     result = problem.solve()
     return {
         "success": result.success,
-        "final_error_m": result.report["final_position_error_m"],
+        "final_error_m": result.check.final_position_error_m,
         "rms_to_test_mean_m": path_rms(hand_path(robot, result), ref),
         "rms_of_test_demos_to_their_mean_m": float(np.mean([path_rms(p, ref) for p in test_paths])),
     }
@@ -207,12 +196,12 @@ def obstacle_across_path(
     clearance = np.array([problem.world.distance(q)[0] for q in result.trajectory.q])
     return DetourReport(
         success=result.success,
-        reason=result.report["reason"],
+        reason=result.report.reason,
         ball_centre=mean[k].copy(),
         ball_radius=radius,
         ball_phase=float(z[k]),
         clearance=clearance,
-        final_error_m=result.report["final_position_error_m"],
+        final_error_m=result.check.final_position_error_m,
         plan_hand=plan_hand,
         prior_mean=mean,
         free_hand=hand_path(robot, free_plan),

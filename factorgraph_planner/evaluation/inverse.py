@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 
-from factorgraph_planner.evaluation.imitation import hand_path, path_rms
 from factorgraph_planner.learning.demonstrations import (
     FEATURE_WEIGHTS_ON,
     PHASES,
@@ -17,7 +16,7 @@ from factorgraph_planner.learning.demonstrations import (
     scene_between,
 )
 from factorgraph_planner.learning.demos import load_demos
-from factorgraph_planner.learning.imitation import align, learn_reach_primitive
+from factorgraph_planner.learning.imitation import align, hand_path, learn_reach_primitive, path_rms
 from factorgraph_planner.learning.inverse import (
     Demonstration,
     LearnedWeights,
@@ -25,7 +24,6 @@ from factorgraph_planner.learning.inverse import (
     stationary_point,
 )
 from factorgraph_planner.planning.problem import BEHAVIOUR_FEATURES, TrajectoryProblem
-from factorgraph_planner.robot.ik import solve_position_ik_batch
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import BoxObstacle, Scene
 
@@ -182,7 +180,7 @@ def synthetic_recovery(
                 res = p.solve(all_attempts=True)
             else:
                 # from the expert's own initialization (the basin the expert ended in)
-                X0 = dict(p.initial_candidates()).get(expert.report["initialization"])
+                X0 = dict(p.initial_candidates()).get(expert.report.initialization)
                 res = p.solve(initial=X0) if X0 is not None else p.solve()
             # both converged (the plans stop at a relative decrease of 1e-3)
             X, _, _ = p.optimize(res.support_states, relative_tolerance=CONVERGED_TOL)
@@ -208,22 +206,6 @@ def synthetic_recovery(
 
 
 # --- real demonstrations --------------------------------------------------------------------
-def demo_states(problem: TrajectoryProblem, path: np.ndarray) -> np.ndarray:
-    """Support states (K, d) that follow a demonstrated hand path (m, 3) on the problem's
-    time grid: batched IK at each support time's phase (seeded from the start), velocities
-    from the GP interpolation of those waypoints."""
-    K = problem.context.n_states
-    phase = np.linspace(0.0, 1.0, K)
-    idx = np.round(phase * (len(path) - 1)).astype(int)
-    r = problem.robot
-    seeds = np.tile(problem.q_start, (K, 1))
-    q, _ = solve_position_ik_batch(
-        problem.kinematics, r.end_effector, path[idx], seeds, r.lower, r.upper, iterations=150
-    )
-    q[0] = problem.q_start
-    return problem.states_from_waypoints(problem.context.times, q)
-
-
 @dataclass
 class RealRow:
     """One held-out subject at one height: RMS (m) of the plan to that subject's mean path
@@ -260,6 +242,10 @@ def learn_from_subjects(
         for h in heights
         for s in subjects
     }
+    # each subject's scene (start and target moved to its mean path) and the robot's
+    # rendition of its reaches are the same in every fold that trains on it: made once
+    between = {key: scene_between(scenes[key[0]], robot, ref[0], ref[-1]) for key, ref in means.items()}
+    renditions: dict[tuple[str, str], np.ndarray] = {}
     rows, learned_by_subject = [], {}
     for held in subjects:
         others = {h: [d for d in demos[h] if d.subject != held] for h in heights}
@@ -268,15 +254,12 @@ def learn_from_subjects(
             for s in subjects:
                 if s == held:
                     continue
-                ref = means[(h, s)]
-                sc = scene_between(scenes[h], robot, ref[0], ref[-1])
+                sc = between[(h, s)]
+                if (h, s) not in renditions:
+                    renditions[(h, s)] = rendition(sc, robot, [d for d in demos[h] if d.subject == s])
                 p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
                 p.add_demo_prior(learn_reach_primitive(others[h]))
-                train.append(
-                    Demonstration(
-                        p, rendition(sc, robot, [d for d in demos[h] if d.subject == s]), f"{h}/{s}"
-                    )
-                )
+                train.append(Demonstration(p, renditions[(h, s)], f"{h}/{s}"))
         say(f"learning without {held} from {len(train)} mean paths")
         t0 = time.perf_counter()
         learned = learn_weights(train, method)
@@ -288,8 +271,7 @@ def learn_from_subjects(
         }
         plan_w = learned_weights_for_planning(learned)
         for h in heights:
-            ref = means[(h, held)]
-            sc = scene_between(scenes[h], robot, ref[0], ref[-1])
+            ref, sc = means[(h, held)], between[(h, held)]
             say(f"{h} / {held}: planning with default and learned weights")
             default = TrajectoryProblem.from_scene(sc, robot=robot).solve()
             with_prior = TrajectoryProblem.from_scene(sc, robot=robot)

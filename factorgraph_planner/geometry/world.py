@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bisect
 import copy
+import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -55,6 +56,21 @@ def _convex_hull(mesh: trimesh.Trimesh) -> fcl.Convex:
     faces = np.asarray(hull.faces)
     flat = np.hstack([np.full((len(faces), 1), 3), faces]).ravel()
     return fcl.Convex(np.asarray(hull.vertices, float), len(faces), flat)
+
+
+_LINK_SHAPES: weakref.WeakKeyDictionary[Robot, tuple[list[fcl.BVHModel], list[fcl.Convex]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def link_shapes(robot: Robot) -> tuple[list[fcl.BVHModel], list[fcl.Convex]]:
+    """Each of `robot.links`' meshes as an fcl BVH and its convex hull, in the link's joint
+    frame: built once per robot (a second for the iCub's 39 links) and shared by every World
+    of it, since a shape never changes; each World places its own CollisionObjects of them."""
+    if robot not in _LINK_SHAPES:
+        links = robot.links
+        _LINK_SHAPES[robot] = ([_bvh(lk.mesh) for lk in links], [_convex_hull(lk.mesh) for lk in links])
+    return _LINK_SHAPES[robot]
 
 
 HULL_TOLERANCE_M = 1e-5  # GJK's convergence slack: a hull distance minus this is a lower bound
@@ -246,11 +262,11 @@ class World:
         self.kin = BatchedKinematics(robot)
         self.dynamics = RobotDynamics(robot)
         self.links = robot.links
-        self._link_geoms = [_bvh(lk.mesh) for lk in self.links]
-        self._link_objects = [fcl.CollisionObject(g) for g in self._link_geoms]
+        meshes, hulls = link_shapes(robot)
+        self._link_objects = [fcl.CollisionObject(g) for g in meshes]
         # each link's convex hull contains its mesh: its distance to an obstacle bounds the
         # mesh's from below, and most exact queries of a check can be skipped on it
-        self._hull_objects = [fcl.CollisionObject(_convex_hull(lk.mesh)) for lk in self.links]
+        self._hull_objects = [fcl.CollisionObject(h) for h in hulls]
         self._link_joint = np.array([lk.joint_id for lk in self.links], np.int64)
         # bounding sphere of each link in its joint frame
         self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links], float)

@@ -302,7 +302,9 @@ def _maxent(terms: list[_Terms], features, A, scale, ref, others):
     reduced = []
     for t in terms:
         N = t.free
-        reduced.append((N.T @ t.grads[:, active], np.einsum("da,ide,eb->iab", N, t.hessians[active], N)))
+        # N^T H_i N for each feature as two batched matrix products (a three-operand einsum
+        # without a contraction order loops over all four indices: 50 s for ten demos)
+        reduced.append((N.T @ t.grads[:, active], N.T @ (t.hessians[active] @ N)))
     t0, _ = nnls(A[:, others] / scale[others], -A[:, ref])  # start from the KKT solution
     start = np.ones(m)
     start[1:] = np.maximum(t0 / scale[others], 1e-6)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -22,6 +22,7 @@ from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
+from factorgraph_planner.planning.report import PlanReport
 from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
@@ -48,40 +49,7 @@ from factors import (
     build_graph,
 )
 from factors.gp import interpolate, prior_order
-
-DEFAULT_WEIGHTS: dict[str, float] = {
-    "gp_prior": 1.0,  # the default prior's (constant velocity); PRIOR_WEIGHTS gives each prior's
-    "start_state": 1e10,
-    "goal_velocity": 1e4,
-    "reach": 1e7,
-    "obstacle": 1e5,
-    "joint_limits": 1e5,
-    "velocity_limits": 1e4,
-    "acceleration_limits": 1e4,
-    "torque_limits": 1e5,
-    "self_collision": 1e5,
-    # behaviour features (inverse planning learns them); off unless a scene or caller sets them
-    "torso_velocity": 0.0,
-    "hand_path": 0.0,
-    "preferred_clearance": 0.0,
-    "elbow_height": 0.0,
-}
-
-# the weights each prior changes from DEFAULT_WEIGHTS (its Qc has other units): the jerk
-# prior's gp_prior 1000 gave the seed scene mean_sq_jerk 0.29 (27 at weight 1); against it
-# the obstacle hinge needs 3e5 (at 1e5, 5 of 40 generated table scenes ended 0.5-0.7 cm
-# inside the 1 cm clearance; at 1e6 the median mean_sq_jerk doubled), and goal_velocity
-# 1e8 holds the last state at rest (at 1e4 the seed plan arrived at 0.23 rad/s). Its
-# self-collision stays at 1e5: at 3e5 the coarse spheres of the right hand and hip held
-# the torso back from the seed target (1.3 cm short). With these, the continuation and
-# the penalty escalation, all 61 generated scenes verify (BENCHMARKS.md, "Smoothness").
-# The constant-velocity prior keeps the weights its plans were tuned with.
-PRIOR_WEIGHTS: dict[str, dict[str, float]] = {
-    "constant_velocity": {"gp_prior": 1.0},
-    "constant_acceleration": {
-        "gp_prior": 1000.0, "obstacle": 3e5, "self_collision": 1e5, "goal_velocity": 1e8,
-    },
-}
+from factors.weights import DEFAULT_WEIGHTS, default_weights
 
 
 @dataclass(frozen=True)
@@ -181,13 +149,14 @@ _VIA_OFFSETS = np.array(
 
 @dataclass
 class PlanResult:
-    """A plan: the dense trajectory, its exact verification and a report (JSON-ready)."""
+    """A plan: the dense trajectory, its exact verification and the solve's `PlanReport`
+    (its `as_dict()` is report.json)."""
 
     trajectory: Trajectory
     support_times: np.ndarray
     support_states: np.ndarray
     check: CheckReport
-    report: dict = field(default_factory=dict)
+    report: PlanReport
 
     @property
     def success(self) -> bool:
@@ -265,7 +234,7 @@ class TrajectoryProblem:
                 f"unknown factor families {sorted(unknown)}; known: {sorted(DEFAULT_WEIGHTS)}",
                 file=str(scene.source) if scene.source else None, field="weights",
             )
-        w = DEFAULT_WEIGHTS | PRIOR_WEIGHTS[problem.prior] | given
+        w = default_weights(problem.prior) | given
         robot, kin = problem.robot, problem.kinematics
         problem.add(GPPrior(weight=w["gp_prior"]))
         problem.add(StartState(problem.q_start, weight=w["start_state"]))
@@ -751,30 +720,15 @@ class TrajectoryProblem:
     def _result(self, X: np.ndarray, traj: Trajectory, check: CheckReport, cost: float, label: str,
                 attempt: int, optimizer: str, tally: _Tally) -> PlanResult:
         """The PlanResult of the chosen attempt, its report with the solve's figures."""
-        report = check.as_dict() | {
-            "solve_time_s": tally.solve_time,
-            "verify_time_s": tally.check_time,
-            "iterations": tally.iterations,
-            "attempts": attempt,
-            "initialization": label,
-            "optimizer": optimizer,
-            "support_states": self.context.n_states,
-            "steps": len(traj.t),
-            "final_cost": cost,
-            "cost_by_family": self.cost_by_family(X),
-            "torso_excursion_rad": _torso_excursion(self.robot.joint_names, traj.q),
-            "jerk_rms": traj.jerk_rms(),
-            "mean_sq_jerk": traj.mean_sq_jerk(),
-            "prior": self.prior,
-        }
         _, ik_err = self.goal_configuration()
-        report["goal_ik_error_m"] = ik_err
-        report["goal_ik_seeds"] = self.goal_ik_tried
-        if not check.success and ik_err > self.scene.target.tolerance:
-            report["reason"] = (f"target unreachable: the closest IK solution of {self.goal_ik_tried} seeds "
-                                f"tried is {ik_err:.3f} m away; ") + (
-                report["reason"] or ""
-            )
+        report = PlanReport(
+            check, solve_time_s=tally.solve_time, verify_time_s=tally.check_time, iterations=tally.iterations,
+            attempts=attempt, initialization=label, optimizer=optimizer, support_states=self.context.n_states,
+            steps=len(traj.t), final_cost=cost, cost_by_family=self.cost_by_family(X),
+            torso_excursion_rad=_torso_excursion(self.robot.joint_names, traj.q), jerk_rms=traj.jerk_rms(),
+            mean_sq_jerk=traj.mean_sq_jerk(), prior=self.prior, goal_ik_error_m=ik_err,
+            goal_ik_seeds=self.goal_ik_tried, target_tolerance_m=self.scene.target.tolerance,
+        )
         return PlanResult(traj, self.context.times.copy(), X, check, report)
 
 

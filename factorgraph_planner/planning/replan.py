@@ -36,6 +36,11 @@ REPLAN_OPTIMIZERS = ("proximal", "dogleg", "gn")
 RESTART_SIGMA = 1e-5  # rad, rad/s: anchors that move the estimate onto a detour in one step
 PIN_SIGMA = 1e-5  # rad, rad/s: how tightly executed states and the measurement are held
 DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
+# a Replanner's settings and what its updates change, as opposed to what it derives from its
+# problem alone (`problem`, the output grid and its interpolation): a Dogleg twin that
+# verified hands these over (`Replanner._adopt`); the prior's metric follows the settings
+ISAM2_STATE = ("settings", "_prior_info", "initial", "builder", "X", "isam", "interval_index",
+               "measurement_index", "_hold_theta", "_broken", "_k", "_now_operator")
 # rad, rad/s: the default anchor sigma per optimizer (the damping of the proximal steps; the
 # fixed prior on the plan before the update of the others, the Dogleg twin's too)
 ANCHOR_SIGMA = {"proximal": 0.1, "dogleg": 0.03, "gn": 0.03}
@@ -446,9 +451,17 @@ class Replanner:
         if not upd.success:
             self._verify_time = verify
             return None
-        self.__dict__.update(twin.__dict__)
+        self._adopt(twin)
         self._verify_time = verify
         return upd.trajectory, upd.check, upd.iterations
+
+    def _adopt(self, twin: Replanner) -> None:
+        """Take over a twin's iSAM2 state (`ISAM2_STATE`: its settings, graph, estimate and
+        bookkeeping); the problem and the output grid are the same objects in both."""
+        if twin.problem is not self.problem:
+            raise ValueError("a replanner adopts only the state of a twin of its own problem")
+        for name in ISAM2_STATE:
+            setattr(self, name, getattr(twin, name))
 
     def _check(self, traj: Trajectory, fail_fast: bool = True) -> CheckReport:
         """The exact check of a remaining trajectory; its time is kept apart from the

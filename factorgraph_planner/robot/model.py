@@ -202,11 +202,6 @@ class Robot:
         J = pin.computeFrameJacobian(self.model, self.data, self.to_model_q(q), fid, pin.LOCAL_WORLD_ALIGNED)
         return self.from_model_v(J)
 
-    def joint_placements(self, q: np.ndarray) -> list[pin.SE3]:
-        """root_M_joint for every joint of the reduced model (index 0: the root)."""
-        pin.forwardKinematics(self.model, self.data, self.to_model_q(q))
-        return [pin.SE3(m) for m in self.data.oMi]
-
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         """Boolean per joint: lower <= q <= upper."""
         return (q >= self.lower - tol) & (q <= self.upper + tol)

@@ -108,8 +108,9 @@ class ReactiveRun:
 
 
 HAND_TOLERANCE_M = 0.02
-# seconds from an event to the switch: about 4x the wall time of the reactive scene's
-# update with its verification (0.13 s, BENCHMARKS.md); a plan from scratch may need more
+# seconds from an event to the switch: several times the wall time of an update with its
+# verification (BENCHMARKS.md, "Replanning"), so the switch does not wait on a slow one; a
+# plan from scratch may need more
 DEFAULT_LATENCY_S = 0.5
 
 
@@ -228,8 +229,8 @@ def _answer(active: _Active, ev: EventSpec, t: float, t_switch: float, change: s
         else:
             fresh = fresh_problem.solve()
             traj, ok, method = _shifted(fresh.trajectory, t_switch), fresh.success, "from scratch"
-            computed += fresh.report["solve_time_s"]
-            reason = fresh.report["reason"]
+            computed += fresh.report.solve_time_s
+            reason = fresh.report.reason
             active.replanner, active.offset = Replanner(fresh_problem, initial=fresh), t_switch
     wall = time.perf_counter() - t0
     reaction = Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
@@ -251,7 +252,7 @@ def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict,
         "scene": scene.name,
         "success": ok,
         "initial_plan_success": plan.success,
-        "initial_plan_reason": plan.report["reason"],
+        "initial_plan_reason": plan.report.reason,
         "latency_budget_s": latency,
         "reactions": [r.as_dict() for r in reactions],
         "target": target.tolist(),
