@@ -28,13 +28,13 @@ syslibs:
 demo: $(STAMP) syslibs
 	$(VENV)/bin/fgplan demo --out out/demo
 
-# one pytest worker per core (pytest-xdist); a worker that runs out of tests takes some of another's
+# one pytest worker per core (pytest-xdist), handed one test at a time, the long ones first
 test: $(STAMP) syslibs
-	$(PY) -m pytest -q -n auto --dist worksteal -m "not benchmark"
+	$(PY) -m pytest -q -n auto --dist load --maxschedchunk 1 -m "not benchmark"
 
 bench: $(STAMP) syslibs
 	mkdir -p out
-	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
+	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py tests/test_bench_inverse.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
 	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
 	$(PY) -m factorgraph_planner.evaluation.bench_table out/benchmarks.json
 

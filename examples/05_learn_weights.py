@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from factorgraph_planner import Scene, TrajectoryProblem
-from factorgraph_planner.learning.inverse import Demonstration, learn_weights, stationary_point
+from factorgraph_planner.learning.inverse import DemonstratedPlan, learn_weights, stationary_point
 from factorgraph_planner.scene import BoxObstacle
 
 # the expert's hidden weights of the behaviour features (the GP prior's 1 fixes the scale)
@@ -34,7 +34,7 @@ demos = []
 for shift in ([0.02, -0.03, 0.01], [-0.01, 0.04, -0.02]):
     expert = TrajectoryProblem.from_scene(variation(shift), weights=HIDDEN, robot=robot, spheres=spheres)
     X, _ = stationary_point(expert, expert.solve().support_states)  # optimal, as KKT assumes
-    demos.append(Demonstration(expert, X, f"target moved {shift}"))
+    demos.append(DemonstratedPlan(expert, X, f"target moved {shift}"))
 
 learned = learn_weights(demos, method="kkt")  # inverse KKT; method="maxent" for max. entropy
 for name, value in learned.weights.items():

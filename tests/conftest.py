@@ -13,6 +13,18 @@ from factorgraph_planner.paths import REPO_ROOT, data_dir
 SCENES = REPO_ROOT / "scenes"
 
 
+def pytest_collection_modifyitems(config, items):
+    """Tests marked `long(seconds=...)` run first, longest first, the others after them in
+    their usual order: `make test`'s workers (pytest-xdist, one test at a time) then end
+    about together instead of one of them starting a long test last."""
+
+    def expected(item) -> float:
+        mark = item.get_closest_marker("long")
+        return mark.kwargs.get("seconds", 1.0) if mark else 0.0
+
+    items.sort(key=lambda item: -expected(item))
+
+
 @pytest.fixture(scope="session")
 def seed_scene():
     from factorgraph_planner.scene import Scene

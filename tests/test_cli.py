@@ -121,6 +121,7 @@ def test_plan_with_demos(tmp_path):
     assert res.exit_code == 2 and "no such demonstration" in res.output
 
 
+@pytest.mark.long(seconds=17)
 def test_perceive_writes_the_cloud_the_scene_and_the_picture(tmp_path):
     from PIL import Image
 
@@ -198,6 +199,7 @@ def _robot():
     return Robot.from_spec(Scene.load(SCENES / "icub_board_reach.yaml").robot)
 
 
+@pytest.mark.long(seconds=12)
 def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     from factorgraph_planner.sim.react import DEFAULT_LATENCY_S
 

@@ -15,6 +15,7 @@ EXAMPLES = sorted((REPO_ROOT / "examples").glob("*.py"))
 SKIP_LINE = "skipped: dataset absent"
 
 
+@pytest.mark.long(seconds=10)
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.name)
 def test_example_runs(script):
     res = subprocess.run(

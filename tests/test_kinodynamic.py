@@ -234,6 +234,7 @@ def test_acceleration_limit_comes_from_the_scene(seed_scene):
     assert np.all(Robot.from_spec(spec).acceleration_limit == 2.5)
 
 
+@pytest.mark.long(seconds=14)
 def test_continuation_and_penalty_escalation_make_a_jerk_prior_plan_verify(monkeypatch):
     """hard_14, one attempt: at the full prior weight from the straight line the forearm
     stays in the table; from the continuation the plan misses only the clearance (0.9 cm),

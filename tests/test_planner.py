@@ -90,6 +90,7 @@ def test_unreachable_target_reports_the_reason(seed_scene, robot, world):
     assert tried > 1 and f"of {tried} seeds tried" in result.report["reason"]
 
 
+@pytest.mark.long(seconds=11)
 def test_goal_ik_restarts_find_the_goal_the_start_seed_misses():
     """hard_05: IK from the start stops 1.2 cm from the target (tolerance 1 cm); the
     restarts (via points, random seeds) find a collision-free goal within the tolerance."""

@@ -40,6 +40,7 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     assert replanner.scene.target.position == tuple(new_target)
 
 
+@pytest.mark.long(seconds=9)
 def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(seed_scene):
     # with the reach as the only nonlinear family its group sits in the last interval: the
     # proximal steps still give every free interval a model (a zero one with the damping),

@@ -53,6 +53,7 @@ def _not_blank(path):
     return img
 
 
+@pytest.mark.long(seconds=10)
 def test_simulate_writes_pictures(seed_scene, seed_plan, tmp_path):
     seed_plan.trajectory.save(tmp_path / "trajectory.npz")
     rep = simulate_trajectory(seed_scene, tmp_path / "trajectory.npz", tmp_path)

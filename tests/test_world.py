@@ -106,6 +106,7 @@ def test_hull_bounds_are_below_the_exact_distances(world, robot, rng):
             assert world._hull_bound(i, 0, R[b], p[b]) <= world._exact(i, 0, R[b], p[b])
 
 
+@pytest.mark.long(seconds=9)
 def test_check_reports_the_exact_minimum_clearance(world, seed_plan):
     # the bounds only skip queries that cannot lower the minimum: it equals the brute-force
     # minimum over every checked configuration, link and obstacle

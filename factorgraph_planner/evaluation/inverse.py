@@ -18,7 +18,7 @@ from factorgraph_planner.learning.demonstrations import (
 from factorgraph_planner.learning.demos import load_demos
 from factorgraph_planner.learning.imitation import align, hand_path, learn_reach_primitive, path_rms
 from factorgraph_planner.learning.inverse import (
-    Demonstration,
+    DemonstratedPlan,
     LearnedWeights,
     learn_weights,
     stationary_point,
@@ -161,7 +161,7 @@ def synthetic_recovery(
     say("expert plans on the test scenes")
     test = expert_plans(synthetic_scenes(base, robot, n_test, seed=2), true_weights, robot, spheres, polish=0,
                         multi_start=multi_start)
-    demos = [Demonstration(p, X, sc.name) for sc, p, X, _ in train]
+    demos = [DemonstratedPlan(p, X, sc.name) for sc, p, X, _ in train]
     rows = []
     v_true = np.array([true_weights[f] for f in true_weights])
     for method in methods:
@@ -259,7 +259,7 @@ def learn_from_subjects(
                     renditions[(h, s)] = rendition(sc, robot, [d for d in demos[h] if d.subject == s])
                 p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
                 p.add_demo_prior(learn_reach_primitive(others[h]))
-                train.append(Demonstration(p, renditions[(h, s)], f"{h}/{s}"))
+                train.append(DemonstratedPlan(p, renditions[(h, s)], f"{h}/{s}"))
         say(f"learning without {held} from {len(train)} mean paths")
         t0 = time.perf_counter()
         learned = learn_weights(train, method)

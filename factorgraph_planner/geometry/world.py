@@ -16,6 +16,7 @@ import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import NamedTuple
 
 import fcl
 import numpy as np
@@ -161,8 +162,8 @@ def obstacle_model(obs) -> ObstacleModel:
 
 
 class Failure(StrEnum):
-    """What a check found wrong, one code per reason (`CheckReport.failures`, beside the
-    sentences of `reasons`): for code that decides on a failure without reading sentences."""
+    """What a check found wrong, a code beside each sentence (`Finding`): for code that
+    decides on a failure without reading sentences."""
 
     NON_FINITE = "non_finite"
     CLEARANCE = "clearance"
@@ -176,13 +177,19 @@ class Failure(StrEnum):
     SOLVER = "solver"  # the optimizer gave up (the replanner's iSAM2 could not eliminate)
 
 
+class Finding(NamedTuple):
+    """One thing a check found wrong: its code and its sentence."""
+
+    failure: Failure
+    reason: str
+
+
 @dataclass
 class CheckReport:
     """The exact verification of a trajectory. `success` only if every check passed;
-    `reasons` says in words what failed and `failures` the same as codes, one per reason."""
+    `findings` are what failed, each a code and a sentence (`failures`, `reasons`)."""
 
     success: bool
-    reasons: list[str]
     min_clearance_m: float
     min_clearance_pair: tuple[str, str]
     min_clearance_step: int
@@ -197,13 +204,21 @@ class CheckReport:
     checked_configurations: int
     extra: dict = field(default_factory=dict)
     kinodynamics: KinodynamicReport | None = None  # accelerations and torques (None: not checked)
-    failures: list[Failure] = field(default_factory=list)
+    findings: list[Finding] = field(default_factory=list)
+
+    @property
+    def reasons(self) -> list[str]:
+        """What failed, in words, one sentence per finding."""
+        return [f.reason for f in self.findings]
+
+    @property
+    def failures(self) -> list[Failure]:
+        """What failed, as codes, one per finding."""
+        return [f.failure for f in self.findings]
 
     def add(self, failure: Failure, reason: str, first: bool = False) -> None:
         """Record a failure found after the check (at the front with `first`)."""
-        at = 0 if first else len(self.reasons)
-        self.reasons.insert(at, reason)
-        self.failures.insert(at, failure)
+        self.findings.insert(0 if first else len(self.findings), Finding(failure, reason))
         self.success = False
 
     def as_dict(self) -> dict:
@@ -494,34 +509,31 @@ class World:
         Q = self._densify(q, max(clearance, 0.005) / 2)
         R, p = self._joint_frames(Q)
         step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
-        reasons: list[str] = []
-        failures: list[Failure] = []
+        findings: list[Finding] = []
         obs = self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
         if obs.colliding:
-            failures.append(Failure.CLEARANCE)
-            reasons.append(
+            findings.append(Finding(
+                Failure.CLEARANCE,
                 f"clearance below {clearance:.3f} m at {len(obs.colliding)} steps "
                 f"(min {obs.min_d:.4f} m, {obs.min_pair[0]} vs {obs.min_pair[1]}); "
-                f"obstacles: {', '.join(sorted(obs.colliding_obs))}"
-            )
+                f"obstacles: {', '.join(sorted(obs.colliding_obs))}",
+            ))
         hits = [] if fail_fast and obs.colliding else self._self_collisions(R, p, first_only=fail_fast)
         self_steps = {int(step_of[b]) for b, _ in hits}
         self_pairs = {pair for _, pair in hits}
         if self_steps:
-            failures.append(Failure.SELF_COLLISION)
-            reasons.append(f"self-collision at {len(self_steps)} steps: {sorted(self_pairs)[:3]}")
-        limit_violation, qd, vel_ratio = self._limit_findings(t, q, reasons, failures)
+            findings.append(Finding(Failure.SELF_COLLISION,
+                                    f"self-collision at {len(self_steps)} steps: {sorted(self_pairs)[:3]}"))
+        limit_violation, qd, vel_ratio = self._limit_findings(t, q, findings)
         # torques always; accelerations where the plan could meet their limit: a limit the
         # scene sets, or the default one with the jerk prior (whose families enforce it)
         enforce_acc = (scene.robot.acceleration_limit is not None
                        or scene.planning.prior == "constant_acceleration")
         kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
-        reasons += kino.reasons
-        failures += [Failure(f) for f in kino.failures]
-        final_err = self._end_findings(q, start, reasons, failures)
+        findings += [Finding(Failure(f), r) for f, r in zip(kino.failures, kino.reasons)]
+        final_err = self._end_findings(q, start, findings)
         return CheckReport(
-            success=not reasons,
-            reasons=reasons,
+            success=not findings,
             min_clearance_m=float(obs.min_d),
             min_clearance_pair=obs.min_pair,
             min_clearance_step=obs.min_step,
@@ -534,9 +546,9 @@ class World:
             joint_limit_violation_rad=limit_violation,
             velocity_limit_ratio=vel_ratio,
             checked_configurations=len(Q),
-            extra={"fail_fast": True} if fail_fast and reasons else {},
+            extra={"fail_fast": True} if fail_fast and findings else {},
             kinodynamics=kino,
-            failures=failures,
+            findings=findings,
         )
 
     def _obstacle_contacts(self, R: np.ndarray, p: np.ndarray, step_of: np.ndarray, clearance: float,
@@ -577,50 +589,49 @@ class World:
                     break
         return found
 
-    def _limit_findings(self, t: np.ndarray, q: np.ndarray, reasons: list[str], failures: list[Failure]
+    def _limit_findings(self, t: np.ndarray, q: np.ndarray, findings: list[Finding]
                         ) -> tuple[float, np.ndarray, float]:
         """Joint and velocity limits of the trajectory's steps (finite differences): the
         largest violation (rad), the velocities (N-1, n) and the largest |qd| / limit; a
-        reason appended for each violated one."""
+        finding appended for each violated one."""
         robot = self.robot
         below = np.maximum(robot.lower - q, 0).max()
         above = np.maximum(q - robot.upper, 0).max()
         limit_violation = float(max(below, above))
         if limit_violation > 1e-6:
-            failures.append(Failure.JOINT_LIMIT)
-            reasons.append(f"joint limits exceeded by {limit_violation:.4f} rad")
+            findings.append(Finding(Failure.JOINT_LIMIT,
+                                    f"joint limits exceeded by {limit_violation:.4f} rad"))
         qd = np.diff(q, axis=0) / np.diff(t)[:, None] if len(q) > 1 else np.zeros((1, robot.nq))
         vel_ratio = float((np.abs(qd) / robot.velocity_limit).max())
         if vel_ratio > 1.0 + 1e-3:
-            failures.append(Failure.VELOCITY_LIMIT)
-            reasons.append(f"velocity limit exceeded ({vel_ratio:.2f} x the limit)")
+            findings.append(Finding(Failure.VELOCITY_LIMIT,
+                                    f"velocity limit exceeded ({vel_ratio:.2f} x the limit)"))
         return limit_violation, qd, vel_ratio
 
-    def _end_findings(self, q: np.ndarray, start: np.ndarray | None, reasons: list[str],
-                      failures: list[Failure]) -> float:
+    def _end_findings(self, q: np.ndarray, start: np.ndarray | None, findings: list[Finding]) -> float:
         """The trajectory begins at `start` (default: the scene's) and ends at the target
-        within its tolerance; a reason appended for each that fails. Returns the final
+        within its tolerance; a finding appended for each that fails. Returns the final
         end-effector error (m)."""
         scene = self.scene
         start = np.asarray(scene.robot.start if start is None else start, float)
         start_err = float(np.abs(q[0] - start).max())
         if start_err > START_TOLERANCE_RAD:
-            failures.append(Failure.START)
-            reasons.append(f"trajectory does not begin at the start (off by {start_err:.2e} rad)")
+            findings.append(Finding(Failure.START,
+                                    f"trajectory does not begin at the start (off by {start_err:.2e} rad)"))
         hand = self.robot.frame_position(q[-1])
         final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
         if final_err > scene.target.tolerance:
-            failures.append(Failure.TARGET)
-            reasons.append(
+            findings.append(Finding(
+                Failure.TARGET,
                 f"final end-effector error {final_err:.4f} m exceeds the tolerance "
-                f"{scene.target.tolerance:.4f} m"
-            )
+                f"{scene.target.tolerance:.4f} m",
+            ))
         return final_err
 
     def _failed(self, failure: Failure, reason: str, n: int) -> CheckReport:
         nan = float("nan")
         return CheckReport(
-            success=False, reasons=[reason], failures=[failure], min_clearance_m=nan,
+            success=False, findings=[Finding(failure, reason)], min_clearance_m=nan,
             min_clearance_pair=("", ""),
             min_clearance_step=-1, colliding_steps=n, colliding_obstacles=[], self_collision_steps=0,
             self_collision_pairs=[], final_position_error_m=nan, max_joint_velocity=nan,

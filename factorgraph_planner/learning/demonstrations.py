@@ -11,7 +11,7 @@ import numpy as np
 
 from factorgraph_planner.learning.demos import load_demos
 from factorgraph_planner.learning.imitation import align, learn_reach_primitive
-from factorgraph_planner.learning.inverse import Demonstration
+from factorgraph_planner.learning.inverse import DemonstratedPlan
 from factorgraph_planner.planning.problem import BEHAVIOUR_FEATURES, TrajectoryProblem, interpolate_trajectory
 from factorgraph_planner.robot.ik import solve_position_ik
 from factorgraph_planner.robot.model import Robot
@@ -49,7 +49,7 @@ def rendition(scene: Scene, robot: Robot, demos) -> np.ndarray:
     return p.solve().support_states
 
 
-def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) -> list[Demonstration]:
+def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) -> list[DemonstratedPlan]:
     """Demonstrations for `learn_weights` from a file or folder: a trajectory .npz (joint
     space, as `fgplan plan` writes) is used as is; hand paths (haptic records, kinesthetic
     logs, CSV/NPZ of t,x,y,z) become the robot's rendition of them in `scene` moved to their
@@ -62,10 +62,10 @@ def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) ->
         sc = scene.model_copy(update={"robot": scene.robot.model_copy(update={"start": start})})
         p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
         X = interpolate_trajectory(traj, p.context.times, robot.nq, p.context.order)
-        return [Demonstration(p, X, str(path))]
+        return [DemonstratedPlan(p, X, str(path))]
     demos = load_demos(path)
     mean = align(demos, PHASES).mean(axis=0)
     sc = scene_between(scene, robot, mean[0], mean[-1])
     p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
     p.add_demo_prior(learn_reach_primitive(demos))
-    return [Demonstration(p, rendition(sc, robot, demos), f"{path} (rendition of {len(demos)})")]
+    return [DemonstratedPlan(p, rendition(sc, robot, demos), f"{path} (rendition of {len(demos)})")]

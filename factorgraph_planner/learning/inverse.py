@@ -36,8 +36,9 @@ METHODS = ("kkt", "maxent")
 
 
 @dataclass
-class Demonstration:
-    """Support states X (K, 2n) demonstrated in `problem` (whose families give the features)."""
+class DemonstratedPlan:
+    """Support states X (K, 2n) demonstrated in `problem` (whose families give the features):
+    a joint-space plan, where `learning.demos.Demonstration` is a demonstrated hand path."""
 
     problem: TrajectoryProblem
     X: np.ndarray
@@ -148,7 +149,7 @@ class _Terms:
     free: np.ndarray
 
 
-def _terms(demo: Demonstration, features: list[str]) -> _Terms:
+def _terms(demo: DemonstratedPlan, features: list[str]) -> _Terms:
     p, X = demo.problem, np.asarray(demo.X, float)
     d = X.shape[1]
     free = slice(d, None)  # the start state is pinned
@@ -193,24 +194,24 @@ def _project_out(C: np.ndarray, M: np.ndarray) -> np.ndarray:
     return M - U @ (U.T @ M)
 
 
-def check_demonstration(demo: Demonstration) -> str | None:
+def check_demonstration(demo: DemonstratedPlan) -> str | None:
     """Why a demonstration violates a hard constraint (exact check of its dense trajectory,
     clearance, limits, self-collision; the reach is not required), or None."""
     p = demo.problem
     traj = p.dense(np.asarray(demo.X, float))
     check = p.world.check(traj.t, traj.q, start=traj.q[0])
-    hard = [r for r, f in zip(check.reasons, check.failures) if f is not Failure.TARGET]
+    hard = [f.reason for f in check.findings if f.failure is not Failure.TARGET]
     return "; ".join(hard) or None
 
 
-def _features_of(demos: list[Demonstration]) -> list[str]:
+def _features_of(demos: list[DemonstratedPlan]) -> list[str]:
     names = [{f.name for f in d.problem.families} for d in demos]
     common = set.intersection(*names)
     return [f for f in LEARNABLE if f in common]
 
 
 def learn_weights(
-    demos: list[Demonstration],
+    demos: list[DemonstratedPlan],
     method: str = "kkt",
     features: list[str] | None = None,
     progress=None,
