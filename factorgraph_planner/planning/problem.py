@@ -397,6 +397,10 @@ class TrajectoryProblem:
                 return f
         raise KeyError(name)
 
+    def family_of(self, cls: type[FactorFamily]) -> FactorFamily | None:
+        """The first family that is a `cls` (e.g. the GP prior, whatever its name), or None."""
+        return next((f for f in self.families if isinstance(f, cls)), None)
+
     # --- costs ---------------------------------------------------------------------------
     def cost_by_family(self, X: np.ndarray) -> dict[str, float]:
         """Weighted cost of each family at support states X (K, 2n)."""
@@ -659,7 +663,7 @@ class TrajectoryProblem:
         t0 = time.perf_counter()
         candidates = self.initializations(initial, max_attempts)
         tally = _Tally(solve_time=time.perf_counter() - t0)
-        if initial is not None or not any(isinstance(f, GPPrior) for f in self.families):
+        if initial is not None or self.family_of(GPPrior) is None:
             settings = replace(settings, continuation=None)
         best = None
         for attempt, (label, X0) in enumerate(candidates):

@@ -238,9 +238,6 @@ class Replanner:
         """The scene as the replanner knows it now (with the obstacles added so far)."""
         return self.problem.scene
 
-    def _family(self, cls):
-        return next((f for f in self.problem.families if isinstance(f, cls)), None)
-
     def state_at(self, t: float) -> np.ndarray:
         """The planned state [q; qd (; qdd)] at time t (s, on this replanner's clock)."""
         return apply_interpolation(self._operator_at(t), self.X)[0]
@@ -602,7 +599,7 @@ class Replanner:
         """The information (K-1, 2 * 2n, 2 * 2n) of `damping` times the GP prior's cost on a
         step (dx_i, dx_{i+1}): E^T E with E = sqrt(damping * weight) W [Phi, -I] per interval
         (None without a GP prior or damping)."""
-        prior = self._family(GPPrior)
+        prior = self.problem.family_of(GPPrior)
         if not damping or prior is None or not prior.weight:
             return None
         A, _ = prior.blocks()
