@@ -6,8 +6,10 @@ Exit status: 0 success, 1 the plan failed the exact verification (files still wr
 
 from __future__ import annotations
 
-import json
+import os
+import tempfile
 import time
+import traceback
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
@@ -15,9 +17,11 @@ from typing import Annotated
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.learning.imitation import learn_reach_primitive
+from factorgraph_planner.outputs import prepare_output_file, prepare_outputs, write_json, write_text
 
 app = typer.Typer(
     add_completion=False,
@@ -29,25 +33,38 @@ console = Console(stderr=True, soft_wrap=True)
 
 @contextmanager
 def _bad_input_exits():
+    """The commands' one error path: bad input exits 2 with its message (printed as it is,
+    never read as markup); Ctrl-C exits 130 with one line; any other exception exits 3 with
+    one line and the log file that holds its traceback."""
     try:
         yield
     except PlannerInputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print("[red]error:[/red]", escape(str(exc)))
         raise typer.Exit(2) from None
+    except KeyboardInterrupt:
+        console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
+        raise typer.Exit(130) from None
+    except (typer.Exit, typer.Abort):
+        raise
+    except Exception as exc:
+        fd, log = tempfile.mkstemp(prefix="fgplan-error-", suffix=".log")
+        with os.fdopen(fd, "w") as f:
+            traceback.print_exc(file=f)
+        console.print("[red]unexpected error[/red]:", escape(f"{type(exc).__name__}: {exc}"),
+                      escape(f"(traceback in {log})"))
+        raise typer.Exit(3) from None
+
+
+PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png")
+SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
+REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
+PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
 
 
 def _load(scene_path: Path):
     from factorgraph_planner.scene import Scene
 
     return Scene.load(scene_path)
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
 
 
 def plan_scene(
@@ -91,7 +108,7 @@ def plan_scene(
         "demos": [str(p) for p in demos or []],
         "files": {"trajectory": str(out / "trajectory.npz"), "limits": str(limits)},
     }
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    write_json(out / "report.json", report)
     return report
 
 
@@ -118,7 +135,7 @@ def plan_perceived(scene, out: Path, **plan_options) -> dict:
         "perception": perception,
     }
     report |= truth.as_dict()
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    write_json(out / "report.json", report)
     return report
 
 
@@ -132,7 +149,6 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
 
     traj = Trajectory.load(trajectory_path)
     robot = Robot.from_spec(scene.robot, scene.source)
-    out.mkdir(parents=True, exist_ok=True)
     target = np.asarray(scene.target.position)
     control = scene.simulation
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
@@ -154,7 +170,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
         "joints": figures.save_joint_plot(out / "joints.png", robot, traj, rec.q),
     }
     report["files"] = {k: str(v) for k, v in files.items()}
-    (out / "sim_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    write_json(out / "sim_report.json", report)
     return report
 
 
@@ -185,7 +201,7 @@ def _print_report(report: dict, out: Path) -> None:
         f"torso excursion {report['torso_excursion_rad']:.3f} rad"
     )
     if not ok:
-        console.print(f"reason: {report['reason']}")
+        console.print("reason:", escape(str(report["reason"])))
     files = [*report.get("files", {}).values(), str(out / "report.json")]
     console.print(f"wrote {', '.join(files)}")
 
@@ -212,6 +228,9 @@ def plan(
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
+        prepare_outputs(out, PLAN_OUTPUTS + (SIM_OUTPUTS if simulate else ()), [scene, *(demos or [])])
+        if perceived:
+            prepare_outputs(out / "perception", PERCEIVE_OUTPUTS, [scene], option="--out (its perception/)")
         if perceived:
             report = plan_perceived(sc, out, demos=demos, demo_weight=demo_weight)
         else:
@@ -237,6 +256,7 @@ def perceive_cmd(
     from factorgraph_planner.sim.camera import perceive_scene
 
     with _bad_input_exits(), console.status("rendering and perceiving"):
+        prepare_outputs(out, PERCEIVE_OUTPUTS, [scene])
         _, _, report = perceive_scene(_load(scene), out=out, noisy=not no_noise)
     _print_perception(report)
 
@@ -276,11 +296,11 @@ def react_cmd(
     with _bad_input_exits():
         sc = _load(scene)
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
+        prepare_outputs(out, REACT_OUTPUTS, [scene])
         with console.status("reactive run") as status:
             timing = {} if latency is None else {"latency": latency}  # None: run_reactive's default
             run = run_reactive(sc, events, progress=lambda m: status.update(m), **timing)
     rec, report = run.record, run.report
-    out.mkdir(parents=True, exist_ok=True)
     title = (
         f"{sc.name} (reactive): hand error {report['final_hand_error_m'] * 100:.1f} cm, "
         f"{report['contact_steps']} contact steps"
@@ -293,7 +313,7 @@ def react_cmd(
         "joints": str(figures.save_joint_plot(out / "joints.png", run.record_robot, run.executed, rec.q)),
     }
     run.executed.save(out / "executed.npz")
-    (out / "react_report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    write_json(out / "react_report.json", report)
     for r in report["reactions"]:
         console.print(
             f"t = {r['t_event']:.2f} s: {r['change']}; update {r['update_time_s'] * 1e3:.1f} ms by "
@@ -334,6 +354,7 @@ def learn_cmd(
                 f"give one scene for all demonstrations or one per --demos ({len(demos)}), got {len(scenes)}",
                 field="--scenes",
             )
+        prepare_output_file(out, [*scenes, *demos])
         loaded = [_load(s) for s in scenes]
         pairs = [(d, loaded[0] if len(loaded) == 1 else loaded[i]) for i, d in enumerate(demos)]
         with console.status("turning the demonstrations into trajectories"):
@@ -352,8 +373,7 @@ def learn_cmd(
         "kkt_residual" if method == "kkt" else "negative_log_likelihood": learned.residual,
         "seconds": learned.seconds,
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(yaml.safe_dump(record, sort_keys=False))
+    write_text(out, yaml.safe_dump(record, sort_keys=False))
     for name, value in learned.weights.items():
         note = learned.undetermined.get(name)
         console.print(f"  {name:20s} {value:10.4g}" + (f"  [yellow]{note}[/]" if note else ""))
@@ -370,7 +390,9 @@ def simulate_cmd(
 ) -> None:
     """Execute a planned trajectory in PyBullet; write the report and the pictures."""
     with _bad_input_exits():
-        report = simulate_trajectory(_load(scene), trajectory, out)
+        sc = _load(scene)
+        prepare_outputs(out, SIM_OUTPUTS, [scene, trajectory])
+        report = simulate_trajectory(sc, trajectory, out)
     _print_sim(report)
 
 
@@ -406,6 +428,8 @@ def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out
     show(scene_path)
     with _bad_input_exits():
         sc = _load(scene_path)
+        prepare_outputs(out, PLAN_OUTPUTS + SIM_OUTPUTS)
+        prepare_outputs(out / "no_obstacles", PLAN_OUTPUTS + SIM_OUTPUTS, option="--out (its no_obstacles/)")
         report = plan_scene(sc, out)
         _print_report(report, out)
         _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out, label="plan"))

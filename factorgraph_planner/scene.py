@@ -26,15 +26,9 @@ from factorgraph_planner.errors import PlannerInputError
 Vec3 = tuple[float, float, float]
 
 
-def _finite(values: list[float] | tuple[float, ...] | float, what: str) -> None:
-    items = values if isinstance(values, (list, tuple)) else [values]
-    for v in items:
-        if not math.isfinite(v):
-            raise ValueError(f"{what} must be finite, got {v}")
-
-
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # every number of a scene finite: an infinite tolerance or a NaN height would reach a verdict
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 DEFAULT_ACCELERATION_LIMIT = 4.0  # rad/s^2, every joint, where a scene gives none
@@ -56,24 +50,11 @@ class RobotSpec(_Strict):
     payload_kg: float = Field(default=0.0, ge=0, allow_inf_nan=False)  # a point mass held at the end effector
     root_height: float = 0.6  # metres of the root above the floor, for simulation only
 
-    @field_validator("start")
-    @classmethod
-    def _start_finite(cls, v: list[float]) -> list[float]:
-        _finite(v, "start")
-        return v
-
-    @field_validator("fixed")
-    @classmethod
-    def _fixed_finite(cls, v: dict[str, float]) -> dict[str, float]:
-        _finite(list(v.values()), "fixed joint values")
-        return v
-
     @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
     def _limit_positive(cls, v: float | list[float] | None, info) -> float | list[float] | None:
         if v is None:
             return v
-        _finite(v, info.field_name)
         items = v if isinstance(v, list) else [v]
         if any(x <= 0 for x in items):
             unit = "rad/s" if info.field_name == "velocity_limit" else "rad/s^2"
@@ -117,23 +98,11 @@ class TargetSpec(_Strict):
     position: Vec3
     tolerance: float = Field(default=0.01, gt=0)
 
-    @field_validator("position")
-    @classmethod
-    def _pos_finite(cls, v: Vec3) -> Vec3:
-        _finite(list(v), "position")
-        return v
-
 
 class _Placed(_Strict):
     name: str
     position: Vec3
     rpy: Vec3 = (0.0, 0.0, 0.0)
-
-    @field_validator("position", "rpy")
-    @classmethod
-    def _placed_finite(cls, v: Vec3) -> Vec3:
-        _finite(list(v), "value")
-        return v
 
 
 class BoxObstacle(_Placed):
@@ -145,7 +114,6 @@ class BoxObstacle(_Placed):
     @field_validator("size")
     @classmethod
     def _size_positive(cls, v: Vec3) -> Vec3:
-        _finite(list(v), "size")
         if any(s <= 0 for s in v):
             raise ValueError(f"size must be positive, got {list(v)}")
         return v
@@ -192,7 +160,6 @@ class PointCloudObstacle(_Placed):
         if v is not None:
             if len(v) != 6:
                 raise ValueError(f"camera_pose is [x, y, z, roll, pitch, yaw], got {len(v)} numbers")
-            _finite(v, "camera_pose")
         return v
 
 
@@ -314,8 +281,6 @@ class EventSpec(_Strict):
     def _one_change(self) -> EventSpec:
         if (self.add is None) == (self.target is None):
             raise ValueError("an event either adds an obstacle (`add`) or moves the target (`target`)")
-        if self.target is not None:
-            _finite(list(self.target), "target")
         return self
 
 

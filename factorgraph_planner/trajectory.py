@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.outputs import atomic_path
 
 
 @dataclass(frozen=True)
@@ -22,10 +23,15 @@ class Trajectory:
     joint_names: tuple[str, ...]
     qdd: np.ndarray | None = None
 
-    def save(self, path: str | Path) -> None:
-        """Write `t`, `q`, `qd`, `qdd` (when known) and `joint_names` to an .npz file."""
+    def save(self, path: str | Path) -> Path:
+        """Write `t`, `q`, `qd`, `qdd` (when known) and `joint_names` to an .npz file (the
+        suffix added if missing, as numpy does), atomically; returns its path."""
+        path = Path(path)
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         extra = {} if self.qdd is None else {"qdd": self.qdd}
-        np.savez(path, t=self.t, q=self.q, qd=self.qd, joint_names=np.array(self.joint_names), **extra)
+        with atomic_path(path) as tmp:
+            np.savez(tmp, t=self.t, q=self.q, qd=self.qd, joint_names=np.array(self.joint_names), **extra)
+        return path
 
     def accelerations(self) -> np.ndarray:
         """qdd (N, n) rad/s^2: the plan's own, else central differences of qd."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -43,6 +44,40 @@ def test_plan_writes_trajectory_and_report(tmp_path):
     ):
         assert key in report
     assert report["success"] is True and report["reason"] is None
+
+
+def _strict_json(path):
+    """The file parsed as strict JSON: Infinity or NaN, which standard parsers reject, fail."""
+    def refuse(constant):
+        raise AssertionError(f"{path.name} holds {constant}, which is not JSON")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_a_scene_without_obstacles_writes_strict_json(tmp_path):
+    raw = yaml.safe_load((SCENES / "icub_table_reach.yaml").read_text())
+    raw["obstacles"] = []
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(yaml.safe_dump(raw))
+    res = runner.invoke(app, ["plan", str(bare), "--out", str(tmp_path / "o"), "--steps", "100"])
+    assert res.exit_code == 0, res.output
+    report = _strict_json(tmp_path / "o" / "report.json")
+    # nothing within reach of the check: the clearance has no finite value, and says so by null
+    assert report["success"] is True and report["min_clearance_m"] is None
+    assert not [p for p in (tmp_path / "o").iterdir() if p.name.endswith(".tmp")]  # written atomically
+
+
+def test_an_infinite_tolerance_earns_no_success(seed_scene, robot):
+    """A scene built in Python skips the schema (which refuses it): the check refuses the
+    verdict itself, so a target 14 cm out of reach is not "reached"."""
+    from factorgraph_planner.geometry.world import Failure, World
+
+    far = seed_scene.model_copy(update={"target": seed_scene.target.model_copy(
+        update={"position": (-0.9, -0.1, 0.15), "tolerance": float("inf")})})
+    q = np.tile(np.asarray(far.robot.start), (5, 1))
+    check = World(far, robot).check(np.linspace(0, 1, 5), q)
+    assert not check.success and Failure.TARGET in check.failures
+    assert "not a finite number" in check.reasons[-1]
 
 
 def test_no_obstacles_exits_1_naming_the_table(tmp_path):
@@ -219,3 +254,69 @@ def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     assert all((out / name).is_file() for name in ("overlay.png", "reach.gif", "joints.png", "executed.npz"))
     res = runner.invoke(app, ["react", scene, "--out", str(out)])  # no --event, no `events` in the scene
     assert res.exit_code == 2 and "events" in res.output
+
+
+SEED = SCENES / "icub_table_reach.yaml"
+
+
+def _earlier_good_plan(folder):
+    """A folder holding an earlier run's outputs, its report saying success."""
+    folder.mkdir(parents=True)
+    (folder / "report.json").write_text(json.dumps({"success": True}))
+    (folder / "trajectory.npz").write_bytes(b"an earlier plan")
+
+
+def test_an_interrupted_run_leaves_no_report_and_no_partial_file(tmp_path, monkeypatch):
+    from factorgraph_planner.trajectory import Trajectory
+
+    out = tmp_path / "plan"
+    _earlier_good_plan(out)
+    real_save = Trajectory.save
+
+    def interrupted(self, path):  # Ctrl-C halfway through writing the trajectory
+        real_save(self, path)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Trajectory, "save", interrupted)
+    res = runner.invoke(app, ["plan", str(SEED), "--out", str(out), "--steps", "50"])
+    assert res.exit_code == 130 and "interrupted" in res.output
+    assert not (out / "report.json").exists()  # the earlier report does not vouch for this run
+    assert not [p for p in out.iterdir() if p.name.endswith((".tmp.npz", ".tmp.json"))]
+
+
+def test_a_crash_exits_3_with_the_log_and_leaves_no_stale_report(tmp_path, monkeypatch):
+    from factorgraph_planner.sim import figures
+
+    out = tmp_path / "plan"
+    _earlier_good_plan(out)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("the plotting library broke")
+
+    monkeypatch.setattr(figures, "save_limits_plot", broken)
+    res = runner.invoke(app, ["plan", str(SEED), "--out", str(out), "--steps", "50"])
+    assert res.exit_code == 3 and "RuntimeError: the plotting library broke" in res.output
+    log = res.output.split("traceback in ")[1].split(")")[0].strip()
+    assert "Traceback" in Path(log).read_text()
+    # no report vouches for the folder; the trajectory there, if any, is this run's own
+    assert not (out / "report.json").exists()
+    assert (out / "trajectory.npz").read_bytes() != b"an earlier plan"
+
+
+def test_outputs_that_are_inputs_or_files_are_refused_before_any_work(tmp_path):
+    scene = tmp_path / "scene.yaml"
+    scene.write_text((SCENES / "icub_heights_middle.yaml").read_text())
+    before = scene.read_text()
+    res = runner.invoke(app, ["learn", "--demos", str(tmp_path), "--scenes", str(scene), "--out", str(scene)])
+    assert res.exit_code == 2 and "--out" in res.output and "also an input" in res.output
+    assert scene.read_text() == before
+    a_file = tmp_path / "taken"
+    a_file.write_text("not a folder")
+    res = runner.invoke(app, ["plan", str(SCENES / "icub_table_reach.yaml"), "--out", str(a_file)])
+    assert res.exit_code == 2 and "is a file, not a folder" in res.output
+
+
+def test_messages_are_printed_as_they_are_not_as_markup(tmp_path):
+    odd = tmp_path / "a[/x]b" / "[bold]scene.yaml"
+    res = runner.invoke(app, ["plan", str(odd)])
+    assert res.exit_code == 2 and "a[/x]b" in res.output and "[bold]scene.yaml" in res.output

@@ -1,10 +1,10 @@
 """The package's layers: imports run from a stage to the stages below it, never up, and no
 module imports itself back through others.
 
-The order is the data flow's: the shared types (`errors`, `paths`, `scene`, `trajectory`),
-then `robot`, `geometry`, `perception`, `planning`, `learning`, `sim`, `evaluation`, and
-`cli` with the package's `__init__` on top; `factors` (the factor library) imports nothing
-of `factorgraph_planner`. Every import counts, also one inside a function: a lazy import
+The order is the data flow's: the shared types (`errors`, `outputs`, `paths`, `scene`,
+`trajectory`), then `robot`, `geometry`, `perception`, `planning`, `learning`, `sim`,
+`evaluation`, and `cli` with the package's `__init__` on top; `factors` (the factor library)
+imports nothing of `factorgraph_planner`. Every import counts, also one inside a function: a lazy import
 hides a cycle from Python, not from this test. `test_a_planted_cycle_is_found` and
 `test_a_planted_upward_import_is_found` check that the checker itself fails when it should.
 """
@@ -18,7 +18,7 @@ from factorgraph_planner.paths import REPO_ROOT
 
 PACKAGE = "factorgraph_planner"
 LAYERS = ("base", "robot", "geometry", "perception", "planning", "learning", "sim", "evaluation", "top")
-BASE_MODULES = {"errors", "paths", "scene", "trajectory"}
+BASE_MODULES = {"errors", "outputs", "paths", "scene", "trajectory"}
 TOP_MODULES = {"cli", "__init__"}
 
 

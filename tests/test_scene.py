@@ -47,16 +47,22 @@ def _error(raw: dict) -> PlannerInputError:
         (lambda r: r["robot"].update(start=[0.0] * 9), "robot", "start has 9 values"),
         (lambda r: r["robot"].update(velocity_limit=[1.0] * 3), "robot", "velocity_limit has 3"),
         (lambda r: r["robot"].update(velocity_limit=-1.0), "robot.velocity_limit", "positive"),
-        (lambda r: r["target"].update(position=[math.nan, 0, 0]), "target.position", "finite"),
+        (lambda r: r["target"].update(position=[math.nan, 0, 0]), "target.position.0", "finite"),
         (lambda r: r["target"].update(position=[0, 0]), "target.position.2", "Field required"),
         (lambda r: r["obstacles"][0].update(size=[0.5, -0.9, 0.03]), "obstacles.0.box.size", "positive"),
-        (lambda r: r["obstacles"][0].update(position=[0, math.inf, 0]), "obstacles.0.box.position", "finite"),
+        (lambda r: r["obstacles"][0].update(position=[0, math.inf, 0]), "obstacles.0.box.position.1",
+         "finite"),
         (lambda r: r["obstacles"][0].update(type="cone"), "obstacles.0", "type"),
         (lambda r: r.pop("target"), "target", "Field required"),
         (lambda r: r["planning"].update(steps=1), "planning.steps", "greater than or equal to 2"),
         (lambda r: r["planning"].update(duration=0), "planning.duration", "greater than 0"),
         (lambda r: r["robot"].update(colour="red"), "robot.colour", "Extra inputs"),
         (lambda r: r["robot"].update(joints=["torso_pitch"] * 10), "robot", "listed twice"),
+        # every number finite, also where no range is given: an infinite tolerance would
+        # make any plan "reach" its target
+        (lambda r: r["target"].update(tolerance=math.inf), "target.tolerance", "finite"),
+        (lambda r: r["robot"].update(root_height=math.nan), "robot.root_height", "finite"),
+        (lambda r: r.update(perception={"sdf_spacing": math.inf}), "perception.sdf_spacing", "finite"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):

@@ -620,11 +620,14 @@ class World:
                                     f"trajectory does not begin at the start (off by {start_err:.2e} rad)"))
         hand = self.robot.frame_position(q[-1])
         final_err = float(np.linalg.norm(hand - np.asarray(scene.target.position)))
-        if final_err > scene.target.tolerance:
+        tolerance = scene.target.tolerance
+        if not np.isfinite(tolerance):  # a scene built in Python skips the schema's check
+            findings.append(Finding(Failure.TARGET,
+                                    f"the target tolerance {tolerance} is not a finite number"))
+        elif not final_err <= tolerance:  # a NaN error fails too
             findings.append(Finding(
                 Failure.TARGET,
-                f"final end-effector error {final_err:.4f} m exceeds the tolerance "
-                f"{scene.target.tolerance:.4f} m",
+                f"final end-effector error {final_err:.4f} m exceeds the tolerance {tolerance:.4f} m",
             ))
         return final_err
 

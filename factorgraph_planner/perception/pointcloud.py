@@ -17,6 +17,7 @@ import open3d as o3d
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.outputs import atomic_path
 
 SUPPORTED_SUFFIXES = (".pcd", ".ply")
 
@@ -129,7 +130,9 @@ def write_cloud(cloud: Cloud, path: str | Path) -> Path:
     if cloud.labels is not None:
         pcd.point.label = o3d.core.Tensor(cloud.labels.astype(np.int32).reshape(-1, 1))
     path.parent.mkdir(parents=True, exist_ok=True)
-    o3d.t.io.write_point_cloud(str(path), pcd)
+    with atomic_path(path) as tmp:
+        if not o3d.t.io.write_point_cloud(str(tmp), pcd):
+            raise OSError(f"Open3D could not write {path}")
     return path
 
 

@@ -8,7 +8,6 @@ robot's root frame. Depth is metres along the optical axis; no return is NaN.
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pybullet as pb
 
+from factorgraph_planner.outputs import write_json, write_text
 from factorgraph_planner.perception.pipeline import (
     add_depth_noise,
     camera_pose,
@@ -98,11 +98,11 @@ def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = Tru
     if out is not None:
         data = perceived.model_dump(mode="json", exclude={"source"})
         data["obstacles"][0]["file"] = "cloud.pcd"
-        (out_dir / "perceived_scene.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+        write_text(out_dir / "perceived_scene.yaml", yaml.safe_dump(data, sort_keys=False))
         report["files"] = {
             "cloud": str(cloud_file),
             "scene": str(out_dir / "perceived_scene.yaml"),
             "picture": str(save_perception_plot(out_dir / "perceived.png", seen)),
         }
-        (out_dir / "perception.json").write_text(json.dumps(report, indent=2))
+        write_json(out_dir / "perception.json", report)
     return seen, perceived, report

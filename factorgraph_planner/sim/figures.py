@@ -12,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from factorgraph_planner.outputs import atomic_path  # noqa: E402
 from factorgraph_planner.robot.model import Robot  # noqa: E402
 from factorgraph_planner.trajectory import Trajectory  # noqa: E402
 
@@ -38,10 +39,12 @@ def save_overlay(path: Path, frames, masks, title: str | None = None, background
         ax.imshow(img)
         ax.axis("off")
         fig.suptitle(title, fontsize=9, y=0.99)
-        fig.savefig(path, dpi=100)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=100)
         plt.close(fig)
     else:
-        imageio.imwrite(path, img)
+        with atomic_path(path) as tmp:
+            imageio.imwrite(tmp, img)
     return path
 
 
@@ -50,14 +53,16 @@ def _save_figure(fig, path: Path, title: str | None = None, dpi: int = 90) -> Pa
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
     plt.close(fig)
     return path
 
 
 def save_gif(path: Path, frames: list[np.ndarray], fps: float = 8.0) -> Path:
     """Write an animated GIF of the frames (looping)."""
-    imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)
+    with atomic_path(path) as tmp:
+        imageio.mimsave(tmp, frames, duration=1000.0 / fps, loop=0)
     return path
 
 
@@ -155,7 +160,8 @@ def save_perception_plot(path: Path, perception, title: str | None = None, max_p
     fig.suptitle(title or f"{len(seg.objects)} objects on the table; models: {', '.join(models.names)}")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
