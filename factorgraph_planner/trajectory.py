@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,13 +51,30 @@ class Trajectory:
         try:
             data = np.load(path)
             t, q, names = data["t"], data["q"], tuple(str(s) for s in data["joint_names"])
-        except (KeyError, ValueError, OSError) as exc:
+        except (KeyError, ValueError, OSError, IndexError, TypeError, zipfile.BadZipFile) as exc:
             raise PlannerInputError(f"not a trajectory file ({exc})", file=str(path)) from None
-        if q.ndim != 2 or len(t) != len(q) or q.shape[1] != len(names):
-            raise PlannerInputError(f"inconsistent shapes t {t.shape}, q {q.shape}", file=str(path))
-        qd = data["qd"] if "qd" in data else np.gradient(q, t, axis=0)
+        if t.ndim != 1 or q.ndim != 2 or len(t) != len(q) or q.shape[1] != len(names) or len(t) < 2:
+            raise PlannerInputError(f"inconsistent shapes t {t.shape}, q {q.shape}, {len(names)} joint names "
+                                    "(at least 2 samples)", file=str(path))
+        qd = data["qd"] if "qd" in data else None
         qdd = data["qdd"] if "qdd" in data else None
-        return Trajectory(t, q, qd, names, qdd)
+        for name, a in (("t", t), ("q", q), ("qd", qd), ("qdd", qdd)):
+            if a is None:
+                continue
+            want = t.shape if name == "t" else q.shape
+            if a.shape != want:
+                raise PlannerInputError(f"has shape {a.shape}, expected {want}", file=str(path), field=name)
+            if not np.issubdtype(a.dtype, np.number):
+                raise PlannerInputError(f"holds {a.dtype}, not numbers", file=str(path), field=name)
+            bad = ~np.isfinite(a.reshape(len(a), -1)).all(axis=1)
+            if bad.any():
+                raise PlannerInputError(f"non-finite values at {int(bad.sum())} samples, the first at "
+                                        f"sample {int(np.argmax(bad))}", file=str(path), field=name)
+        if not np.all(np.diff(t) > 0):
+            k = int(np.argmax(np.diff(t) <= 0))
+            raise PlannerInputError(f"time does not increase at sample {k + 1} ({t[k]} then {t[k + 1]} s)",
+                                    file=str(path), field="t")
+        return Trajectory(t, q, np.gradient(q, t, axis=0) if qd is None else qd, names, qdd)
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """q and qd (n,) at time t (s), linear between samples, held beyond the ends."""

@@ -320,3 +320,36 @@ def test_messages_are_printed_as_they_are_not_as_markup(tmp_path):
     odd = tmp_path / "a[/x]b" / "[bold]scene.yaml"
     res = runner.invoke(app, ["plan", str(odd)])
     assert res.exit_code == 2 and "a[/x]b" in res.output and "[bold]scene.yaml" in res.output
+
+
+def _joint_trajectory(path, spoil):
+    """A 20-sample trajectory of the seed scene's joints, spoiled by `spoil`."""
+    from factorgraph_planner.scene import Scene
+    from factorgraph_planner.trajectory import Trajectory
+
+    scene = Scene.load(SEED)
+    t = np.linspace(0.0, 1.0, 20)
+    q = np.tile(np.asarray(scene.robot.start), (20, 1))
+    traj = Trajectory(t, q, np.zeros_like(q), tuple(scene.robot.joints))
+    spoil(traj)
+    traj.save(path)
+    return path
+
+
+@pytest.mark.parametrize("spoil, words", [
+    (lambda tr: tr.q.__setitem__((5, 2), np.nan), "q: non-finite values at 1 samples, the first at sample 5"),
+    (lambda tr: tr.t.__setitem__(7, 0.1), "t: time does not increase at sample 7"),
+])
+def test_a_broken_trajectory_is_refused_by_simulate_and_learn(tmp_path, spoil, words):
+    bad = _joint_trajectory(tmp_path / "bad.npz", spoil)
+    res = runner.invoke(app, ["simulate", str(SEED), "--trajectory", str(bad), "--out", str(tmp_path / "s")])
+    assert res.exit_code == 2 and words in res.output, res.output
+    res = runner.invoke(app, ["learn", "--demos", str(bad), "--scenes", str(SEED), "--out",
+                              str(tmp_path / "w.yaml")])
+    assert res.exit_code == 2 and words in res.output, res.output
+    renamed = tmp_path / "array.npz"  # a .npy renamed .npz
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    (tmp_path / "array.npy").rename(renamed)
+    res = runner.invoke(app, ["simulate", str(SEED), "--trajectory", str(renamed), "--out",
+                              str(tmp_path / "s")])
+    assert res.exit_code == 2 and "not a trajectory file" in res.output

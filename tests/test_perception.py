@@ -154,3 +154,18 @@ def test_a_camera_pose_that_sees_nothing_of_the_workspace_is_reported(tmp_path, 
     raw["obstacles"][0]["camera_pose"] = [0, 0, 5]
     with pytest.raises(PlannerInputError, match="camera_pose"):
         Scene.from_dict(raw, source=tmp_path / "scene.yaml")
+
+
+def test_a_truncated_pcd_is_refused(tmp_path, rng):
+    """Open3D reads a .pcd whose body holds fewer points than its header announces and fills
+    the rest with whatever memory held; the reader refuses it, naming both counts."""
+    header = ["VERSION 0.7", "FIELDS x y z", "SIZE 4 4 4", "TYPE F F F", "COUNT 1 1 1", "WIDTH 2000",
+              "HEIGHT 1", "VIEWPOINT 0 0 0 1 0 0 0", "POINTS 2000", "DATA ascii"]
+    rows = [f"{x:.5f} {y:.5f} {z:.5f}" for x, y, z in rng.normal(size=(2000, 3))]
+    full, cut = tmp_path / "full.pcd", tmp_path / "cut.pcd"
+    full.write_text("\n".join(header + rows) + "\n")
+    cut.write_text("\n".join(header + rows[:700]) + "\n")
+    assert len(read_cloud(full).points) == 2000
+    with pytest.raises(PlannerInputError, match="announces 2000 points, the file holds 700") as err:
+        read_cloud(cut)
+    assert str(cut) in str(err.value)

@@ -99,6 +99,40 @@ class Cloud:
         )
 
 
+def _check_pcd_body(path: Path) -> None:
+    """A .pcd's body holds the points its header announces (`POINTS`): Open3D fills a
+    truncated file's missing points with whatever memory held, different on each read."""
+    with path.open("rb") as f:
+        header: dict[str, list[str]] = {}
+        while True:
+            line = f.readline()
+            if not line:
+                raise PlannerInputError("not a PCD file: its header has no DATA line", file=str(path))
+            words = line.decode("ascii", "replace").split()
+            if words and not words[0].startswith("#"):
+                header[words[0].upper()] = words[1:]
+            if words and words[0].upper() == "DATA":
+                break
+        body = f.read()
+    try:
+        n = int(header["POINTS"][0])
+        kind = header["DATA"][0].lower()
+        counts = header.get("COUNT", ["1"] * len(header["SIZE"]))
+        size = sum(int(a) * int(b) for a, b in zip(header["SIZE"], counts))
+    except (KeyError, IndexError, ValueError):
+        raise PlannerInputError("not a PCD file: POINTS, SIZE or DATA missing from its header",
+                                file=str(path)) from None
+    if kind == "ascii":
+        found = sum(1 for row in body.splitlines() if row.strip())
+    elif kind == "binary":
+        found = len(body) // max(size, 1)
+    else:  # binary_compressed: Open3D checks the compressed block's own sizes
+        return
+    if found < n:
+        raise PlannerInputError(f"truncated: the header announces {n} points, the file holds {found}",
+                                file=str(path))
+
+
 def read_cloud(path: str | Path, camera_pose: list[float] | np.ndarray | None = None) -> Cloud:
     """Read a `.pcd` or `.ply` file with Open3D (tensor reader: extra fields such as `label`
     kept). `camera_pose` is where the sensor was, in the root frame."""
@@ -109,6 +143,8 @@ def read_cloud(path: str | Path, camera_pose: list[float] | np.ndarray | None = 
         )
     if not path.is_file():
         raise PlannerInputError("point cloud file not found", file=str(path))
+    if path.suffix.lower() == ".pcd":
+        _check_pcd_body(path)
     pcd = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in pcd.point or len(pcd.point.positions) == 0:
         raise PlannerInputError("the point cloud is empty (no points could be read)", file=str(path))
