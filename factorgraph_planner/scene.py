@@ -175,9 +175,9 @@ class PlanningSpec(_Strict):
     a C2 trajectory) or `constant_velocity` (white noise on acceleration, [q; qd], C1)."""
 
     duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
-    steps: int = Field(default=600, ge=2)
+    steps: int = Field(default=600, ge=2, le=100_000)  # the bounds of the work a scene may ask for
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
-    support_states: int = Field(default=10, ge=3)
+    support_states: int = Field(default=10, ge=3, le=1000)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
     # the constant-velocity prior is the default: the replanner's update time, imitation's
     # and inverse planning's figures are tuned with it; the jerk prior (C2 plans, slower
@@ -242,15 +242,52 @@ class PerceptionSpec(_Strict):
         return self
 
 
+MAX_YAML_BYTES = 2_000_000  # a scene of a thousand obstacles is about 0.1 MB
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader, refusing a key given twice in one mapping (YAML keeps the last)."""
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            twice = key in seen
+        except TypeError:  # an unhashable key: construct_mapping says so
+            break
+        if twice:
+            raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice",
+                                                    key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+
 def read_yaml(path: str | Path, what: str):
-    """The parsed YAML of a file, or a PlannerInputError naming it (`what`: for the message)."""
+    """The parsed YAML of a file, or a PlannerInputError naming it (`what`: for the message):
+    UTF-8 text of at most MAX_YAML_BYTES, no key given twice in a mapping."""
     path = Path(path)
     if not path.is_file():
         raise PlannerInputError(f"no such {what} file", file=str(path))
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise PlannerInputError(f"the file has {size / 1e6:.1f} MB; a {what} file may have at most "
+                                f"{MAX_YAML_BYTES / 1e6:.0f} MB", file=str(path))
     try:
-        return yaml.safe_load(path.read_text())
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PlannerInputError(f"not UTF-8 text (byte {exc.start}): a {what} file is YAML",
+                                file=str(path)) from None
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a safe loader)
     except yaml.YAMLError as exc:
         raise PlannerInputError(f"not valid YAML: {exc}", file=str(path)) from None
+    except RecursionError:
+        raise PlannerInputError("not a scene: its YAML is nested too deeply", file=str(path)) from None
 
 
 def load_weights(path: str | Path) -> dict[str, float]:
@@ -291,7 +328,7 @@ class Scene(_Strict):
     description: str = ""
     robot: RobotSpec
     target: TargetSpec
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=1000)
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     perception: PerceptionSpec = Field(default_factory=PerceptionSpec)

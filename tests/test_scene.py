@@ -63,6 +63,11 @@ def _error(raw: dict) -> PlannerInputError:
         (lambda r: r["target"].update(tolerance=math.inf), "target.tolerance", "finite"),
         (lambda r: r["robot"].update(root_height=math.nan), "robot.root_height", "finite"),
         (lambda r: r.update(perception={"sdf_spacing": math.inf}), "perception.sdf_spacing", "finite"),
+        # bounds on the work a scene may ask for, well above any real use, stated in the message
+        (lambda r: r["planning"].update(steps=10_000_000), "planning.steps", "less than or equal to 100000"),
+        (lambda r: r["planning"].update(support_states=10_000), "planning.support_states",
+         "less than or equal to 1000"),
+        (lambda r: r.update(obstacles=r["obstacles"] * 1001), "obstacles", "at most 1000"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):
@@ -121,3 +126,20 @@ def test_start_outside_limits_and_in_collision(seed_scene, robot):
     with pytest.raises(PlannerInputError, match="start configuration is in collision") as info:
         World(scene, robot).validate_start()
     assert info.value.field == "robot.start"
+
+
+SEED_TEXT = (SCENES / "icub_table_reach.yaml").read_text()
+
+
+@pytest.mark.parametrize(("content", "words"), [
+    (SEED_TEXT + "\nname: again\n", "the key 'name' is given twice"),  # YAML would keep the last
+    (SEED_TEXT.encode("utf-16"), "not UTF-8 text"),
+    ("a: " + "[" * 20_000 + "]" * 20_000 + "\n", "nested too deeply"),
+    (SEED_TEXT + "#" * 2_100_000, "may have at most 2 MB"),
+])
+def test_a_file_that_is_no_scene_is_refused_with_the_reason(tmp_path, content, words):
+    path = tmp_path / "scene.yaml"
+    path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    with pytest.raises(PlannerInputError, match=words) as info:
+        Scene.load(path)
+    assert str(path) in str(info.value)
