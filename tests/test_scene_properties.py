@@ -1,0 +1,85 @@
+"""Property: a mutated scene is either loaded (and its World built) or refused with the
+project's input error, naming a field; never another exception (hypothesis)."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import pytest
+import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.scene import Scene
+from tests.conftest import SCENES
+
+SEEDS = ("icub_table_reach.yaml", "icub_board_reach.yaml")
+RAW = {name: yaml.safe_load((SCENES / name).read_text()) for name in SEEDS}
+
+weird = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e308, -1e-308, 10**12, math.nan, math.inf, -math.inf]),
+    st.integers(min_value=-(10**6), max_value=10**6),
+    st.text(max_size=12),
+    st.none(),
+    st.booleans(),
+    st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=7),
+    st.dictionaries(st.text(max_size=6), st.integers(), max_size=3),
+)
+
+
+def _paths(node, prefix=()):
+    """Every path (keys and indices) to a node of the raw scene."""
+    yield prefix
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from _paths(v, (*prefix, k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _paths(v, (*prefix, i))
+
+
+PATHS = {name: [p for p in _paths(raw) if p] for name, raw in RAW.items()}
+
+
+@st.composite
+def mutated_scenes(draw):
+    """A seed scene with one node replaced by a weird value, or deleted."""
+    name = draw(st.sampled_from(SEEDS))
+    raw = copy.deepcopy(RAW[name])
+    path = draw(st.sampled_from(PATHS[name]))
+    parent = raw
+    for key in path[:-1]:
+        parent = parent[key]
+    if draw(st.booleans()) and isinstance(parent, dict):
+        del parent[path[-1]]
+    else:
+        parent[path[-1]] = draw(weird)
+    return name, path, raw
+
+
+@pytest.fixture(scope="module")
+def seed_worlds(robot):
+    """The seed scenes' robot (the same spec in both): mutations of other sections are built
+    into a World with it."""
+    return {name: Scene.from_dict(raw, source=SCENES / name) for name, raw in RAW.items()}
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(case=mutated_scenes())
+def test_a_mutated_scene_loads_or_is_refused_by_name(case, robot, seed_worlds):
+    name, path, raw = case
+    try:
+        scene = Scene.from_dict(raw, source=SCENES / name)
+    except PlannerInputError as exc:
+        assert exc.field or exc.file, exc  # the message says where
+        return
+    if scene.robot != seed_worlds[name].robot:
+        return  # a changed robot section: its model is loaded by `Robot.from_spec` (test_robot)
+    try:
+        World(scene, robot)
+    except PlannerInputError as exc:
+        assert exc.field or exc.file, exc
