@@ -1,7 +1,8 @@
 """`fgplan`: a thin command-line layer over the Python API.
 
 Exit status: 0 success, 1 the plan failed the exact verification (files still written),
-2 bad input (a one-line message naming the file, the field and the reason).
+2 bad input (a one-line message naming the file, the field and the reason), 3 an
+unexpected error (one line and the log file with its traceback), 130 Ctrl-C.
 """
 
 from __future__ import annotations
@@ -149,6 +150,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
 
     traj = Trajectory.load(trajectory_path)
     robot = Robot.from_spec(scene.robot, scene.source)
+    out.mkdir(parents=True, exist_ok=True)
     target = np.asarray(scene.target.position)
     control = scene.simulation
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
@@ -231,7 +233,6 @@ def plan(
         prepare_outputs(out, PLAN_OUTPUTS + (SIM_OUTPUTS if simulate else ()), [scene, *(demos or [])])
         if perceived:
             prepare_outputs(out / "perception", PERCEIVE_OUTPUTS, [scene], option="--out (its perception/)")
-        if perceived:
             report = plan_perceived(sc, out, demos=demos, demo_weight=demo_weight)
         else:
             report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
