@@ -230,6 +230,8 @@ def plan(
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
+        if demo_weight is not None and not (np.isfinite(demo_weight) and demo_weight >= 0):
+            raise PlannerInputError(f"must be a finite number >= 0, got {demo_weight}", field="--demo-weight")
         prepare_outputs(out, PLAN_OUTPUTS + (SIM_OUTPUTS if simulate else ()), [scene, *(demos or [])])
         if perceived:
             prepare_outputs(out / "perception", PERCEIVE_OUTPUTS, [scene], option="--out (its perception/)")
@@ -297,6 +299,8 @@ def react_cmd(
     with _bad_input_exits():
         sc = _load(scene)
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
+        if latency is not None and not (np.isfinite(latency) and 0 <= latency <= 60):
+            raise PlannerInputError(f"must be between 0 and 60 s, got {latency}", field="--latency")
         prepare_outputs(out, REACT_OUTPUTS, [scene])
         with console.status("reactive run") as status:
             timing = {} if latency is None else {"latency": latency}  # None: run_reactive's default

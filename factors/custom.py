@@ -34,19 +34,35 @@ class StateResidual(FactorFamily):
         self.eps = eps
 
     def groups(self) -> np.ndarray:
-        """The selected states (negative indices count from the end)."""
+        """The selected states (negative indices count from the end); an index outside the
+        K support states is an error, not a silent wrap."""
         K = self.ctx.n_states
-        s = np.arange(K) if self._states is None else np.mod(self._states, K)
-        return s[:, None]
+        if self._states is None:
+            return np.arange(K)[:, None]
+        bad = self._states[(self._states >= K) | (self._states < -K)]
+        if len(bad):
+            raise ValueError(f"family {self.name!r}: states {bad.tolist()} outside the {K} support states")
+        return np.mod(self._states, K)[:, None]
 
     def evaluate(self, X: np.ndarray, jacobian: bool = True):
-        """r (G, m) and dr/dx (G, m, d): analytic if `jac` was given, else numerical."""
+        """r (G, m) and dr/dx (G, m, d): analytic if `jac` was given, else numerical. The
+        user's functions must return exactly those shapes (a transposed residual is an
+        error, not reshaped into the wrong rows)."""
         Xs = X[self.groups()[:, 0]]
-        r = np.asarray(self.fn(Xs), float).reshape(len(Xs), -1)
+        r = np.asarray(self.fn(Xs), float)
+        if r.ndim == 1 and len(Xs) == 1:
+            r = r[None]
+        if r.ndim != 2 or r.shape[0] != len(Xs):
+            raise ValueError(f"family {self.name!r}: fn returned shape {r.shape} for {len(Xs)} states; "
+                             f"it must be ({len(Xs)}, m)")
         if not jacobian:
             return r, None
         if self.jac is not None:
-            return r, np.asarray(self.jac(Xs), float).reshape(r.shape + (X.shape[1],))
+            J = np.asarray(self.jac(Xs), float)
+            if J.shape != r.shape + (X.shape[1],):
+                raise ValueError(f"family {self.name!r}: jac returned shape {J.shape}, expected "
+                                 f"{r.shape + (X.shape[1],)}")
+            return r, J
         J = np.empty(r.shape + (X.shape[1],))
         for k in range(X.shape[1]):
             e = np.zeros(X.shape[1])

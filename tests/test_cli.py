@@ -353,3 +353,14 @@ def test_a_broken_trajectory_is_refused_by_simulate_and_learn(tmp_path, spoil, w
     res = runner.invoke(app, ["simulate", str(SEED), "--trajectory", str(renamed), "--out",
                               str(tmp_path / "s")])
     assert res.exit_code == 2 and "not a trajectory file" in res.output
+
+
+@pytest.mark.parametrize("args, field", [
+    (["plan", str(SEED), "--demo-weight", "-1"], "--demo-weight"),
+    (["plan", str(SEED), "--demo-weight", "nan"], "--demo-weight"),
+    (["react", str(SEED), "--latency", "-1"], "--latency"),
+    (["react", str(SEED), "--latency", "nan"], "--latency"),
+])
+def test_option_values_out_of_range_exit_2_naming_the_option(tmp_path, args, field):
+    res = runner.invoke(app, [*args, "--out", str(tmp_path / "o")])
+    assert res.exit_code == 2 and field in res.output, res.output

@@ -542,3 +542,19 @@ def test_compiled_tree_search_gives_the_level_by_level_terms(small_problem, rng)
     assert made[0]._active_spheres(Q)[0].size == len(compiled[0])
     for a, b in zip(compiled[:4], made[1].hinge_terms(S, True)[:4]):
         assert np.array_equal(a, b)
+
+
+def test_a_custom_residual_says_what_is_wrong_with_its_states_or_shapes(toy_problem, toy_states):
+    from factors import TrajectoryContext
+
+    ctx = toy_problem.context
+    n, K = ctx.n_joints, ctx.n_states
+    bound = TrajectoryContext(ctx.times, n, ctx.qc)
+    far = StateResidual("far", lambda X: X[:, :1], states=[K + 5])
+    far.bind(bound)
+    with pytest.raises(ValueError, match=rf"states \[{K + 5}\] outside the {K} support states"):
+        far.groups()
+    flipped = StateResidual("flipped", lambda X: X[:, :2].T)  # (2, K): transposed
+    flipped.bind(bound)
+    with pytest.raises(ValueError, match=r"fn returned shape \(2, 4\) for 4 states"):
+        flipped.evaluate(toy_states)

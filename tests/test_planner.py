@@ -160,3 +160,12 @@ def test_kernel_warm_up_compiles_what_a_solve_uses(seed_scene, robot, world):
     problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world, support_states=4)
     Replanner(problem, initial=problem.solve()).update(1.0)
     assert [list(k.signatures) for k in kernels] == before
+
+
+@pytest.mark.parametrize("value", [float("nan"), -1.0, float("inf"), "heavy"])
+def test_a_weight_that_is_no_finite_non_negative_number_is_refused(toy_scene, value):
+    from factorgraph_planner.errors import PlannerInputError
+
+    with pytest.raises(PlannerInputError, match="finite number >= 0") as err:
+        TrajectoryProblem.from_scene(toy_scene, weights={"hand_path": value})
+    assert err.value.field == "weights.hand_path"
