@@ -205,11 +205,19 @@ class CameraSpec(_Strict):
 
     position: Vec3 = (-1.0, 0.0, 0.55)
     look_at: Vec3 = (-0.35, 0.0, 0.0)
-    width: int = Field(default=320, ge=8)
-    height: int = Field(default=240, ge=8)
+    width: int = Field(default=320, ge=8, le=4096)
+    height: int = Field(default=240, ge=8, le=4096)
     vertical_fov_deg: float = Field(default=60.0, gt=1, lt=170)
     near: float = Field(default=0.1, gt=0)
     far: float = Field(default=3.0, gt=0)
+
+    @model_validator(mode="after")
+    def _near_before_far(self) -> CameraSpec:
+        if self.near >= self.far:
+            raise ValueError(f"near ({self.near} m) must be closer than far ({self.far} m)")
+        if all(abs(a - b) < 1e-9 for a, b in zip(self.position, self.look_at)):
+            raise ValueError("the camera looks at its own position")
+        return self
 
 
 class DepthNoiseSpec(_Strict):
@@ -219,7 +227,7 @@ class DepthNoiseSpec(_Strict):
     sigma0: float = Field(default=0.002, ge=0)
     sigma_per_m2: float = Field(default=0.002, ge=0)
     dropout: float = Field(default=0.02, ge=0, lt=1)
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=2**32 - 1)  # numpy's seeds
 
 
 class PerceptionSpec(_Strict):

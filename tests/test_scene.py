@@ -68,6 +68,10 @@ def _error(raw: dict) -> PlannerInputError:
         (lambda r: r["planning"].update(support_states=10_000), "planning.support_states",
          "less than or equal to 1000"),
         (lambda r: r.update(obstacles=r["obstacles"] * 1001), "obstacles", "at most 1000"),
+        (lambda r: r.update(perception={"camera": {"near": 2.0, "far": 1.0}}), "perception.camera",
+         "must be closer than far"),
+        (lambda r: r.update(perception={"noise": {"seed": -1}}), "perception.noise.seed",
+         "greater than or equal to 0"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):
