@@ -141,6 +141,13 @@ class MeshObstacle(_Placed):
     file: Path
     scale: float | Vec3 = 1.0
 
+    @field_validator("scale")
+    @classmethod
+    def _scale_positive(cls, v: float | Vec3) -> float | Vec3:
+        if any(x <= 0 for x in (v if isinstance(v, tuple) else (v,))):
+            raise ValueError(f"scale must be positive, got {v}")
+        return v
+
 
 class PointCloudObstacle(_Placed):
     """A point cloud file (.pcd/.ply) turned into obstacle models by the perception module.

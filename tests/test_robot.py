@@ -97,3 +97,16 @@ def test_held_joints_stay_within_their_limits(robot, seed_scene):
     bad = seed_scene.robot.model_copy(update={"fixed": {"r_elbow": 0.0}})
     with pytest.raises(PlannerInputError, match=r"robot\.fixed\.r_elbow.*outside the joint's limits"):
         Robot.from_spec(bad, seed_scene.source)
+
+
+def test_a_file_that_is_no_urdf_is_refused_naming_the_field(tmp_path):
+    import pytest
+
+    from factorgraph_planner.errors import PlannerInputError
+    from factorgraph_planner.robot.model import Robot
+
+    bad = tmp_path / "arm.urdf"
+    bad.write_text("<robot><link></robot>")
+    with pytest.raises(PlannerInputError, match="arm.urdf is not a URDF pinocchio can read") as err:
+        Robot(["shoulder"], model=None, urdf=bad)
+    assert err.value.field == "robot.urdf"

@@ -72,6 +72,8 @@ def _error(raw: dict) -> PlannerInputError:
          "must be closer than far"),
         (lambda r: r.update(perception={"noise": {"seed": -1}}), "perception.noise.seed",
          "greater than or equal to 0"),
+        (lambda r: r["obstacles"].append({"name": "m", "type": "mesh", "file": "x.stl", "position": [0, 0, 0],
+                                          "scale": 0.0}), "obstacles.1.mesh.scale", "positive"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):

@@ -6,7 +6,7 @@ import fcl
 import numpy as np
 import pytest
 
-from factorgraph_planner.geometry.world import obstacle_model
+from factorgraph_planner.geometry.world import World, obstacle_model
 from factorgraph_planner.scene import BoxObstacle, SphereObstacle
 
 
@@ -234,3 +234,21 @@ def test_ascending_gives_what_a_sorted_loop_reads(rng):
         got = list(_ascending(values, cut, lambda limit=limit: limit))
         order = np.argsort(values, kind="stable")
         assert got == [int(i) for i in order if values[i] < max(cut, limit)]
+
+
+@pytest.mark.parametrize("content, words", [
+    ("this is not a mesh\n", "the mesh has no triangles"),  # a text .stl trimesh reads as nothing
+    ("", "the mesh has no triangles"),
+])
+def test_a_mesh_file_that_holds_no_mesh_is_refused_naming_the_obstacle(tmp_path, seed_scene, robot, content,
+                                                                         words):
+    from factorgraph_planner.errors import PlannerInputError
+    from factorgraph_planner.scene import MeshObstacle
+
+    bad = tmp_path / "part.stl"
+    bad.write_text(content)
+    mesh = MeshObstacle(type="mesh", name="part", file=bad, position=(-0.3, 0.2, 0.3))
+    scene = seed_scene.model_copy(update={"obstacles": [*seed_scene.obstacles, mesh]})
+    with pytest.raises(PlannerInputError, match=words) as err:
+        World(scene, robot)
+    assert err.value.field == "obstacles.1" and str(bad) in str(err.value)

@@ -144,7 +144,7 @@ def obstacle_model(obs) -> ObstacleModel:
         prim = Primitive(obs.name, "cylinder", R, p, np.array([obs.radius, obs.radius, obs.length / 2]))
         radius = float(np.hypot(obs.radius, obs.length / 2))
     elif isinstance(obs, MeshObstacle):
-        mesh = trimesh.load(obs.file, force="mesh")
+        mesh = _read_mesh(obs.file)
         mesh.apply_scale(obs.scale if isinstance(obs.scale, float) else np.asarray(obs.scale))
         geom = _bvh(mesh)
         obb = mesh.bounding_box_oriented
@@ -159,6 +159,20 @@ def obstacle_model(obs) -> ObstacleModel:
     else:
         obj = fcl.CollisionObject(geom, fcl.Transform(R, p))
     return ObstacleModel(obs.name, obj, prim, p, radius)
+
+
+def _read_mesh(path) -> trimesh.Trimesh:
+    """A mesh obstacle's triangles, or an input error saying why the file gives none."""
+    try:
+        mesh = trimesh.load(path, force="mesh")
+    except Exception as exc:  # trimesh raises many kinds on a file that is not a mesh
+        raise PlannerInputError(f"not a mesh trimesh can read ({type(exc).__name__}: {exc})",
+                                file=str(path)) from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise PlannerInputError("the mesh has no triangles", file=str(path))
+    if not np.isfinite(mesh.vertices).all():
+        raise PlannerInputError("the mesh has non-finite vertices", file=str(path))
+    return mesh
 
 
 class Failure(StrEnum):
@@ -321,7 +335,13 @@ class World:
             else:
                 model = next((m for spec, m in known if spec == obs), None)
                 if model is None:
-                    model = obstacle_model(obs)
+                    try:
+                        model = obstacle_model(obs)
+                    except PlannerInputError as exc:
+                        raise PlannerInputError(
+                            exc.reason, file=exc.file or (str(scene.source) if scene.source else None),
+                            field=exc.field or f"obstacles.{i}",
+                        ) from None
                 self._models_by_spec.append((obs, model))
                 self.obstacles.append(model)
         self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])

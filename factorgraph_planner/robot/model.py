@@ -92,7 +92,12 @@ class Robot:
         payload_kg: float = 0.0,
     ):
         self.urdf_path, self.package_dirs = resolve_urdf(model, urdf)
-        full = pin.buildModelFromUrdf(str(self.urdf_path))
+        try:
+            full = pin.buildModelFromUrdf(str(self.urdf_path))
+        except (RuntimeError, ValueError) as exc:
+            raise PlannerInputError(f"{self.urdf_path.name} is not a URDF pinocchio can read: "
+                                    f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}",
+                                    field="robot.urdf") from None
         fixed = dict(fixed or {})
         for i, name in enumerate(joints):
             if not full.existJointName(name):
