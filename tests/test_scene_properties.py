@@ -83,3 +83,29 @@ def test_a_mutated_scene_loads_or_is_refused_by_name(case, robot, seed_worlds):
         World(scene, robot)
     except PlannerInputError as exc:
         assert exc.field or exc.file, exc
+
+
+numbers = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-(10**9), 10**9)).map(str)
+vectors = st.lists(numbers, min_size=0, max_size=4).map(lambda v: "[" + ",".join(v) + "]")
+event_texts = st.one_of(
+    st.text(max_size=40),
+    st.builds(lambda t, kind, p, rest: f"t={t}: {kind} {p} {rest}", numbers,
+              st.sampled_from(["box", "sphere", "target", "cone", ""]), vectors,
+              st.one_of(st.just(""), vectors.map(lambda v: f"size {v}"), numbers.map(lambda r: f"radius {r}"),
+                        st.text(max_size=10))),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(text=event_texts)
+def test_an_event_on_the_command_line_is_read_or_refused_by_name(text):
+    """`fgplan react --event TEXT`'s parser: an event, or the input error naming --event."""
+    from factorgraph_planner.scene import EventSpec
+    from factorgraph_planner.sim.react import parse_event
+
+    try:
+        event = parse_event(text, 0)
+    except PlannerInputError as exc:
+        assert exc.field == "--event 1", exc
+        return
+    assert isinstance(event, EventSpec) and math.isfinite(event.t)
