@@ -18,6 +18,10 @@ class PlannerInputError(ValueError):
 
     def in_file(self, file: str | None) -> PlannerInputError:
         """The same error, naming `file` when it did not name one yet."""
-        if self.file or not file:
+        return self.located(file=file)
+
+    def located(self, file: str | None = None, field: str | None = None) -> PlannerInputError:
+        """The same error, naming `file` and `field` where it did not name them yet."""
+        if (self.file or not file) and (self.field or not field):
             return self
-        return PlannerInputError(self.reason, file=file, field=self.field)
+        return PlannerInputError(self.reason, file=self.file or file, field=self.field or field)

@@ -316,35 +316,30 @@ class World:
         self._models_by_spec: list[tuple[object, ObstacleModel]] = []
         self.obstacles, self.perceptions = [], []
         for i, obs in enumerate(scene.obstacles):
-            if isinstance(obs, PointCloudObstacle):
-                if self.perceive is None:
-                    raise PlannerInputError(
-                        f"obstacle {obs.name!r} is a point cloud, and this World has no perception to "
-                        "model it: build it with factorgraph_planner.perception.pipeline.scene_world",
-                        file=str(scene.source) if scene.source else None, field=f"obstacles.{i}",
-                    )
-                try:
-                    seen = self.perceive(obs, scene.perception, self, np.asarray(scene.robot.start))
-                except PlannerInputError as exc:
-                    raise PlannerInputError(
-                        exc.reason, file=exc.file or (str(scene.source) if scene.source else None),
-                        field=exc.field or f"obstacles.{i}",
-                    ) from None
-                self.perceptions.append(seen)
-                self.obstacles.extend(perceived_obstacle_models(seen.models))
-            else:
-                model = next((m for spec, m in known if spec == obs), None)
-                if model is None:
-                    try:
-                        model = obstacle_model(obs)
-                    except PlannerInputError as exc:
-                        raise PlannerInputError(
-                            exc.reason, file=exc.file or (str(scene.source) if scene.source else None),
-                            field=exc.field or f"obstacles.{i}",
-                        ) from None
-                self._models_by_spec.append((obs, model))
-                self.obstacles.append(model)
+            try:
+                self._model_obstacle(obs, scene, known)
+            except PlannerInputError as exc:
+                raise exc.located(str(scene.source) if scene.source else None, f"obstacles.{i}") from None
         self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])
+
+    def _model_obstacle(self, obs, scene: Scene, known: list[tuple[object, ObstacleModel]]) -> None:
+        """Add one obstacle's models: perceived from a point cloud, the model of the world this
+        one was copied from when the spec is the same, else built from the spec."""
+        if isinstance(obs, PointCloudObstacle):
+            if self.perceive is None:
+                raise PlannerInputError(
+                    f"obstacle {obs.name!r} is a point cloud, and this World has no perception to "
+                    "model it: build it with factorgraph_planner.perception.pipeline.scene_world"
+                )
+            seen = self.perceive(obs, scene.perception, self, np.asarray(scene.robot.start))
+            self.perceptions.append(seen)
+            self.obstacles.extend(perceived_obstacle_models(seen.models))
+            return
+        model = next((m for spec, m in known if spec == obs), None)
+        if model is None:
+            model = obstacle_model(obs)
+        self._models_by_spec.append((obs, model))
+        self.obstacles.append(model)
 
     # --- placement of links --------------------------------------------------------------
     def _joint_frames(self, Q: np.ndarray):
