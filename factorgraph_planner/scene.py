@@ -8,6 +8,7 @@ file, the field (dotted path) and what is wrong.
 from __future__ import annotations
 
 import math
+import numbers
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -311,14 +312,14 @@ def load_weights(path: str | Path) -> dict[str, float]:
     raw = raw.get("weights", raw) if isinstance(raw, dict) else raw
     if not isinstance(raw, dict):
         raise PlannerInputError("weights must be a mapping family -> value", file=str(path), field="weights")
-    out = {}
-    for name, value in raw.items():
-        if not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-            raise PlannerInputError(
-                f"must be a finite number >= 0, got {value!r}", file=str(path), field=f"weights.{name}"
-            )
-        out[str(name)] = float(value)
-    return out
+    return {str(name): check_weight(value, f"weights.{name}", str(path)) for name, value in raw.items()}
+
+
+def check_weight(value, field: str, file: str | None = None) -> float:
+    """A factor weight as a float: a finite number >= 0, else the input error naming `field`."""
+    if not isinstance(value, numbers.Real) or not math.isfinite(value) or value < 0:
+        raise PlannerInputError(f"must be a finite number >= 0, got {value!r}", file=file, field=field)
+    return float(value)
 
 
 class EventSpec(_Strict):

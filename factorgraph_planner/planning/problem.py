@@ -27,7 +27,7 @@ from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_ba
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.robot.spheres import BodySpheres, fit_body_spheres, self_collision_sphere_pairs
-from factorgraph_planner.scene import Scene
+from factorgraph_planner.scene import Scene, check_weight
 from factorgraph_planner.trajectory import Trajectory
 from factors import (
     AccelerationLimits,
@@ -225,23 +225,17 @@ class TrajectoryProblem:
         """The default problem of a scene: every family at its default (or given) weight."""
         problem = cls(scene, **kwargs)
         problem.world.validate_start()
-        given = scene.family_weights() | (weights or {})
-        # the demo prior needs demonstrations: its weight waits for add_demo_prior
-        problem.demo_prior_weight = float(given.pop("demo_prior", 1.0))
-        unknown = set(given) - set(DEFAULT_WEIGHTS)
         where = str(scene.source) if scene.source else None
+        given = {name: check_weight(value, f"weights.{name}", where)
+                 for name, value in (scene.family_weights() | (weights or {})).items()}
+        # the demo prior needs demonstrations: its weight waits for add_demo_prior
+        problem.demo_prior_weight = given.pop("demo_prior", 1.0)
+        unknown = set(given) - set(DEFAULT_WEIGHTS)
         if unknown:
             raise PlannerInputError(
                 f"unknown factor families {sorted(unknown)}; known: {sorted(DEFAULT_WEIGHTS)}",
                 file=where, field="weights",
             )
-        for name, value in given.items():
-            if not _non_negative(value):
-                raise PlannerInputError(f"must be a finite number >= 0, got {value!r}", file=where,
-                                        field=f"weights.{name}")
-        if not _non_negative(problem.demo_prior_weight):
-            raise PlannerInputError(f"must be a finite number >= 0, got {problem.demo_prior_weight}",
-                                    file=where, field="weights.demo_prior")
         w = default_weights(problem.prior) | given
         robot, kin = problem.robot, problem.kinematics
         problem.add(GPPrior(weight=w["gp_prior"]))
@@ -763,14 +757,6 @@ def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int, order: i
     accelerations) at `times`, linearly interpolated between its samples."""
     parts = [traj.q, traj.qd] + ([traj.accelerations()] if order >= 3 else [])
     return np.hstack([np.stack([np.interp(times, traj.t, a[:, j]) for j in range(n)], axis=1) for a in parts])
-
-
-def _non_negative(value) -> bool:
-    """A finite number >= 0 (a weight)."""
-    try:
-        return bool(np.isfinite(float(value)) and float(value) >= 0)
-    except (TypeError, ValueError):
-        return False
 
 
 def _torso_excursion(names: list[str], q: np.ndarray) -> float:
