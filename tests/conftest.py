@@ -67,6 +67,19 @@ def toy_scene(tmp_path_factory):
     return Scene.load(write_toy_scene(tmp_path_factory.mktemp("toy_arm")))
 
 
+# the behaviour features of inverse planning switched on, so the factor tests cover them too
+FEATURES = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
+
+
+def four_state_problem(scene, **kw):
+    """The factor and Jacobian tests' problem of `scene`: four support states, four
+    interpolated points per interval, every behaviour feature on (`kw` to from_scene)."""
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+
+    return TrajectoryProblem.from_scene(scene, support_states=4, interp_per_interval=4, weights=FEATURES,
+                                        **kw)
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)

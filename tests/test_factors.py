@@ -8,17 +8,8 @@ import pytest
 
 from factors import StateResidual, build_graph
 from factors.gp import interpolate, interpolation, prior_whitener, process_covariance, transition
+from tests.conftest import four_state_problem
 from tests.jacobians import assert_family_jacobian
-
-# the behaviour features of inverse planning switched on, so they are tested alike
-FEATURES = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
-
-
-def _small(scene, **kw):
-    from factorgraph_planner.planning.problem import TrajectoryProblem
-
-    return TrajectoryProblem.from_scene(scene, support_states=4, interp_per_interval=4, weights=FEATURES,
-                                        **kw)
 
 
 def _noisy_line(p):
@@ -32,7 +23,7 @@ def _noisy_line(p):
 @pytest.fixture(scope="module")
 def small_problem(seed_scene, robot, world):
     """The seed scene on the iCub, four support states."""
-    return _small(seed_scene, robot=robot, world=world)
+    return four_state_problem(seed_scene, robot=robot, world=world)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +35,7 @@ def states(small_problem):
 @pytest.fixture(scope="module")
 def toy_problem(toy_scene):
     """The toy arm's scene (a box on its straight path), four support states."""
-    return _small(toy_scene)
+    return four_state_problem(toy_scene)
 
 
 @pytest.fixture(scope="module")

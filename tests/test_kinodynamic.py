@@ -11,19 +11,10 @@ from scipy.integrate import quad_vec
 
 from factors import AccelerationLimits, TorqueLimits, TrajectoryContext, numerical_jacobian
 from factors.gp import interpolate, interpolation, process_covariance, transition
+from tests.conftest import four_state_problem
 from tests.jacobians import assert_family_jacobian, assert_jacobian
 
 CA = "constant_acceleration"
-
-
-FEATURES = {"torso_velocity": 1.0, "hand_path": 1.0, "preferred_clearance": 1.0, "elbow_height": 1.0}
-
-
-def _ca_small(scene, **kw):
-    from factorgraph_planner.planning.problem import TrajectoryProblem
-
-    return TrajectoryProblem.from_scene(scene, support_states=4, interp_per_interval=4, weights=FEATURES,
-                                        prior=CA, **kw)
 
 
 def _past_the_limits(p):
@@ -41,7 +32,7 @@ def _past_the_limits(p):
 @pytest.fixture(scope="module")
 def ca_problem(seed_scene, robot, world):
     """The seed scene on the iCub with the jerk prior, four support states."""
-    return _ca_small(seed_scene, robot=robot, world=world)
+    return four_state_problem(seed_scene, robot=robot, world=world, prior=CA)
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +44,7 @@ def ca_states(ca_problem):
 @pytest.fixture(scope="module")
 def ca_toy(toy_scene):
     """The toy arm's scene with the jerk prior and states past the limits."""
-    p = _ca_small(toy_scene)
+    p = four_state_problem(toy_scene, prior=CA)
     return p, _past_the_limits(p)
 
 
