@@ -82,20 +82,26 @@ class Trajectory:
         qd = np.array([np.interp(t, self.t, self.qd[:, j]) for j in range(self.qd.shape[1])])
         return q, qd
 
-    def jerk_rms(self) -> float:
-        """RMS joint jerk (rad/s^3) by finite differences, a smoothness measure."""
+    def jerk(self) -> np.ndarray:
+        """Joint jerk (N - 3, n) in rad/s^3 by finite differences: six times the third
+        divided difference of q over each four consecutive samples, which on evenly spaced
+        samples is the third difference of q over dt^3, and stays a jerk where the steps
+        differ (a replanned trajectory's first sample is the update's time, off the grid)."""
         if len(self.t) < 4:
-            return 0.0
-        dt = float(np.mean(np.diff(self.t)))
-        jerk = np.diff(self.q, n=3, axis=0) / dt**3
-        return float(np.sqrt(np.mean(jerk**2)))
+            return np.zeros((0, self.q.shape[1]))
+        dd = self.q
+        for order in (1, 2, 3):  # divided differences f[t_k, ..., t_{k+order}]
+            dd = np.diff(dd, axis=0) / (self.t[order:] - self.t[:-order])[:, None]
+        return 6.0 * dd
+
+    def jerk_rms(self) -> float:
+        """RMS joint jerk (rad/s^3) by finite differences (`jerk`), a smoothness measure."""
+        jerk = self.jerk()
+        return float(np.sqrt(np.mean(jerk**2))) if len(jerk) else 0.0
 
     def mean_sq_jerk(self) -> float:
-        """Mean over the samples of the sum over joints of the squared jerk, (rad/s^3)^2: the
-        third finite difference of q over dt^3 (dt the mean sample step), the smoothness
-        figure users compare planners by."""
-        if len(self.t) < 4:
-            return 0.0
-        dt = float(np.mean(np.diff(self.t)))
-        jerk = np.diff(self.q, n=3, axis=0) / dt**3
-        return float(np.mean(np.sum(jerk**2, axis=1)))
+        """Mean over the samples of the sum over joints of the squared jerk (`jerk`),
+        (rad/s^3)^2: on evenly spaced samples the third finite difference of q over dt^3,
+        the smoothness figure users compare planners by."""
+        jerk = self.jerk()
+        return float(np.mean(np.sum(jerk**2, axis=1))) if len(jerk) else 0.0

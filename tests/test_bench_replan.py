@@ -127,3 +127,47 @@ def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_
     benchmark.extra_info.update(info)
     print(benchmark.extra_info)
     assert sum(a.shape[1] for a in rows.values()) == sum(len(s) for s in sets.values()) >= 50
+
+
+def test_replan_with_the_jerk_prior(benchmark, seed_scene, robot, world):
+    # the jerk prior's seed plan and its own scenarios (20 drops, the held-out sets): the
+    # default replanner (its prior's REPLAN_SETTINGS: updates at the reaction weight) per
+    # set, on the 20 drops also at the planning weight (gp_scale 1) and from scratch (once);
+    # success (in every round), median update and the reactions' median mean squared jerk
+    benchmark.group = "replanning"
+
+    def jerk_problem(spheres=None):
+        return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                            spheres=spheres, prior="constant_acceleration")
+
+    problem = jerk_problem()
+    plan = problem.solve()
+    assert plan.success
+    sets = {"drop": drop_scenarios(problem, plan, n=20)} | held_out_scenarios(problem, plan)
+    runs = [(name, "reaction", {}) for name in sets] + [("drop", "planning_weight", {"gp_scale": 1.0})]
+    rows = {(name, tag): np.zeros((ROUNDS, len(sets[name]), 3)) for name, tag, _ in runs}
+
+    def run_all():
+        for r in range(ROUNDS):
+            for name, tag, options in runs:
+                for s, scn in enumerate(sets[name]):
+                    replanner = Replanner(jerk_problem(problem.spheres), initial=plan, **options)
+                    upd = replanner.update(scn.t_event, add_obstacles=[scn.box])
+                    rows[name, tag][r, s] = (upd.update_time_s, upd.success, upd.trajectory.mean_sq_jerk())
+
+    benchmark.pedantic(run_all, rounds=1, iterations=1)
+    scratch = [_from_scratch(problem, plan, scn) for scn in sets["drop"]]
+    info = {"rounds": ROUNDS, "seed_plan_mean_sq_jerk": plan.report["mean_sq_jerk"],
+            "drop_scratch_successes": sum(f.success for f in scratch),
+            "drop_median_scratch_s": float(np.median([f.report["solve_time_s"] for f in scratch]))}
+    for (name, tag), a in rows.items():
+        ok = (a[:, :, 1] > 0).all(axis=0)
+        info |= {
+            f"{name}_{tag}_scenarios": a.shape[1],
+            f"{name}_{tag}_successes": int(ok.sum()),
+            f"{name}_{tag}_median_update_s": float(np.median(_per_scenario(a[:, :, 0]))),
+            f"{name}_{tag}_median_mean_sq_jerk_verified": float(np.median(a[0, ok, 2])) if ok.any() else None,
+        }
+    benchmark.extra_info.update(info)
+    print(benchmark.extra_info)
+    assert info["drop_reaction_scenarios"] == 20

@@ -201,6 +201,70 @@ def test_trajectory_keeps_its_accelerations(seed_plans, tmp_path):
     assert np.array_equal(back.qdd, traj.qdd) and back.mean_sq_jerk() == traj.mean_sq_jerk()
 
 
+def test_jerk_is_the_third_derivative_on_even_and_uneven_samples():
+    from factorgraph_planner.trajectory import Trajectory
+
+    # q = a t^3 / 6 + t^2 has jerk a everywhere; the uneven grid is a replanned
+    # trajectory's (its first sample the update's time, just before the grid's next)
+    a = np.array([1.5, -4.0])
+    for t in (np.linspace(0.0, 2.0, 201), np.concatenate([[0.5037], np.linspace(0.51, 2.0, 150)])):
+        q = a * t[:, None] ** 3 / 6 + t[:, None] ** 2
+        traj = Trajectory(t, q, np.gradient(q, t, axis=0), ("a", "b"))
+        assert np.allclose(traj.jerk(), a, rtol=1e-5)
+        assert traj.mean_sq_jerk() == pytest.approx(float(a @ a), rel=1e-5)
+    # on even samples it is the third difference over dt^3, the figure users compare
+    t = np.linspace(0.0, 1.0, 50)
+    q = np.sin(3 * t)[:, None]
+    traj = Trajectory(t, q, q, ("a",))
+    assert np.allclose(traj.jerk(), np.diff(q, n=3, axis=0) / (t[1] - t[0]) ** 3, rtol=1e-9)
+
+
+def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(ca_problem):
+    # the seed scene says constant velocity; the problem was given the jerk prior
+    from factorgraph_planner.planning.replan import scratch_problem
+
+    n = ca_problem.robot.nq
+    x_now = np.concatenate([ca_problem.q_start, np.full(n, 0.1), np.full(n, -0.2)])
+    fresh = scratch_problem(ca_problem, x_now, 1.0)
+    assert ca_problem.scene.planning.prior != CA and fresh.prior == CA
+    start = fresh.family("start_state")
+    assert np.allclose(start.qd_start, 0.1) and np.allclose(start.qdd_start, -0.2)
+
+
+@pytest.mark.long(seconds=4)
+def test_jerk_prior_replanner_dodges_at_its_reaction_weight(seed_plans, seed_scene, robot, world):
+    # a box dropped 1.4 s ahead of the moving hand: at the jerk prior's planning weight
+    # (1000) the update cannot dodge it, at the reaction weight (REPLAN_SETTINGS) it does,
+    # still far smoother than the constant-velocity prior's plans (thousands)
+    from factorgraph_planner.evaluation.scenarios import drop_scenarios
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.replan import REPLAN_SETTINGS, Replanner
+
+    plan = seed_plans[CA]
+
+    def fresh():
+        return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                            prior=CA)
+
+    problem = fresh()
+    scenarios = {s.box.name: s for s in drop_scenarios(problem, plan)}
+    planning_weight = problem.family("gp_prior").weight
+    reaction_weight = planning_weight * REPLAN_SETTINGS[CA].gp_scale
+    box = scenarios["drop_1.5_1.4"]
+    smooth = Replanner(fresh(), initial=plan, gp_scale=1.0).update(box.t_event, add_obstacles=[box.box])
+    replanner = Replanner(problem, initial=plan)
+    assert problem.family("gp_prior").weight == reaction_weight < planning_weight
+    update = replanner.update(box.t_event, add_obstacles=[box.box])
+    assert update.success and not smooth.success
+    assert update.trajectory.mean_sq_jerk() < 100.0
+    # a box 0.5 s ahead is too close even so: the fallbacks (the Dogleg twin on the same
+    # problem, the detours) run, and none scales the weight again
+    close = scenarios["drop_0.5_1.0"]
+    other = fresh()
+    failed = Replanner(other, initial=plan).update(close.t_event, add_obstacles=[close.box])
+    assert not failed.success and other.family("gp_prior").weight == reaction_weight
+
+
 def test_a_torque_limit_that_cannot_be_met_fails_naming_joint_and_torque(seed_scene):
     # 20 kg in the hand: the torso needs more than its 60 N m (5 kg needs 0.36 of a limit)
     from factorgraph_planner.planning.problem import TrajectoryProblem

@@ -92,6 +92,9 @@ class ReplanSettings:
             plan (0: local updates only).
         guide_sigma: how hard "dogleg" and "gn" pull toward a detour (rad, rad/s; the
             proximal steps restart on it instead).
+        gp_scale: the GP prior's weight in the updates is the problem's times this: a
+            reaction trades some of the planned smoothness for room to dodge what appeared
+            (the replanner sets it on its problem when built; 1: the planning weight).
     """
 
     optimizer: str = "proximal"
@@ -105,6 +108,7 @@ class ReplanSettings:
     dogleg_fallback: bool = True
     detours: int = 3
     guide_sigma: float = 0.05
+    gp_scale: float = 1.0
 
     def __post_init__(self):
         if self.optimizer not in REPLAN_OPTIMIZERS:
@@ -122,11 +126,26 @@ class ReplanSettings:
             raise ValueError(f"early_check must be None or >= 1, got {self.early_check}")
         if not (np.isfinite(self.prior_damping) and self.prior_damping >= 0):
             raise ValueError(f"prior_damping must be finite and >= 0, got {self.prior_damping}")
+        if not (np.isfinite(self.gp_scale) and self.gp_scale > 0):
+            raise ValueError(f"gp_scale must be finite and > 0, got {self.gp_scale}")
 
     @property
     def sigma(self) -> float:
         """The anchor's sigma in effect: `anchor_sigma`, or the optimizer's `ANCHOR_SIGMA`."""
         return ANCHOR_SIGMA[self.optimizer] if self.anchor_sigma is None else self.anchor_sigma
+
+
+# Each GP prior's update settings. The jerk prior plans at gp_prior 1000 (factors/weights.py);
+# at that weight its updates on the replanning benchmark's 20 scenarios verified 2 (median
+# 220 ms, most of it in the fallbacks), and planning the changed problem from scratch 5: a
+# box 0.5-1 s ahead of a hand in motion cannot be dodged that smoothly. Updates at weight 1
+# verified 15 (median 8-11 ms), at 0.3 17 (7-8 ms), the reaction's mean squared jerk
+# 6.5 and 19.5 (rad/s^3)^2 against the seed plan's 0.5 and the constant-velocity
+# updates' 3640 (BENCHMARKS.md).
+REPLAN_SETTINGS: dict[str, ReplanSettings] = {
+    "constant_velocity": ReplanSettings(),
+    "constant_acceleration": ReplanSettings(gp_scale=1e-3),
+}
 
 
 @dataclass
@@ -152,14 +171,22 @@ class Replanner:
     def __init__(self, problem: TrajectoryProblem, initial: PlanResult | None = None,
                  settings: ReplanSettings | None = None, **options):
         """A replanner of `problem` from the plan `initial` (default: `problem.solve()`),
-        updating as `settings` say (default `ReplanSettings()`); keyword `options` change
-        single fields of them (`Replanner(p, detours=0)`). The support states before the
-        interval of an update's `t_now` are fixed; the one just before `t_now` stays free
-        (the measured state holds the motion there)."""
-        settings = replace(settings or ReplanSettings(), **options)
+        updating as `settings` say (default: its prior's `REPLAN_SETTINGS`); keyword
+        `options` change single fields of them (`Replanner(p, detours=0)`). The support
+        states before the interval of an update's `t_now` are fixed; the one just before
+        `t_now` stays free (the measured state holds the motion there).
+
+        The replanner owns its problem: its updates add their obstacles to it, and it
+        scales the problem's GP prior weight by `settings.gp_scale` here (so build each
+        replanner on a problem of its own, as `TrajectoryProblem.from_scene` makes)."""
+        settings = replace(settings or REPLAN_SETTINGS[problem.prior], **options)
         self.settings = settings
         optimizer = settings.optimizer
         self.problem = problem
+        result = initial or problem.solve()
+        gp = problem.family_of(GPPrior)
+        if gp is not None:
+            gp.weight *= settings.gp_scale
         self._noise: dict[float, gtsam.noiseModel.Isotropic] = {}
         self._prior_info = self._prior_metric(settings.prior_damping)
         self._damping_info: dict[tuple, np.ndarray] = {}
@@ -169,7 +196,6 @@ class Replanner:
         self._now_operator: tuple[float, np.ndarray] | None = None
         K = problem.context.n_states
         self._x_keys = list(problem.keys) == [gtsam.symbol("x", i) for i in range(K)]
-        result = initial or problem.solve()
         self.initial = result
         self.X = result.support_states.copy()
         self.builder = GraphBuilder(problem.families, problem.keys, self.X)
@@ -442,7 +468,7 @@ class Replanner:
         replanner becomes it (later updates are Dogleg updates); its time is the update's."""
         start = replace(self.initial, support_states=X_before)
         twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
-                         detours=0, dogleg_fallback=False)
+                         detours=0, dogleg_fallback=False, gp_scale=1.0)  # the weight is scaled already
         upd = twin.update(t_now, measured_state=x_meas)
         verify = self._verify_time + upd.verify_time_s
         if not upd.success:
@@ -633,7 +659,8 @@ def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: fl
                     extra_obstacles=()) -> TrajectoryProblem:
     """The same changed problem planned from scratch, the replanner's fallback: start at the
     measured state [q; qd (; qdd)] at t_now (s), the remaining duration, the scene's
-    obstacles plus `extra_obstacles`."""
+    obstacles plus `extra_obstacles`, the problem's GP prior (also when it was given
+    apart from the scene)."""
     n = problem.robot.nq
     sc: Scene = problem.scene
     scene = sc.model_copy(update={
@@ -642,7 +669,7 @@ def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: fl
         "planning": sc.planning.model_copy(update={"duration": sc.planning.duration - t_now}),
     })
     fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
-                                         spheres=problem.spheres)
+                                         spheres=problem.spheres, prior=problem.prior)
     start = fresh.family("start_state")
     start.qd_start = np.asarray(state_now[n : 2 * n], float)
     if len(state_now) > 2 * n:
