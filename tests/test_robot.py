@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import trimesh
 
 from factorgraph_planner.robot.kinematics import BatchedKinematics
+from factorgraph_planner.robot.model import Robot
 from factors import numerical_jacobian
 from tests.jacobians import assert_jacobian
+from tests.toy_robot import JOINTS, urdf_text
 
 
 def test_reduced_model_and_limits(robot, seed_scene):
@@ -110,3 +114,43 @@ def test_a_file_that_is_no_urdf_is_refused_naming_the_field(tmp_path):
     with pytest.raises(PlannerInputError, match="arm.urdf is not a URDF pinocchio can read") as err:
         Robot(["shoulder"], model=None, urdf=bad)
     assert err.value.field == "robot.urdf"
+
+
+@pytest.mark.long(seconds=3)
+def test_link_geometry_read_from_the_cache_is_the_one_built(robot, tmp_path, monkeypatch):
+    from factorgraph_planner.robot.link_geometry import robot_links
+
+    monkeypatch.setenv("FGP_CACHE_DIR", str(tmp_path))
+    built = robot_links(robot)  # an empty cache: built from the URDF, then written
+    assert len(list(tmp_path.glob("links-*.npz"))) == 1
+    cached = robot_links(robot)
+    assert len(cached) == len(built) == 39
+    for a, b in zip(built, cached):
+        assert (a.name, a.joint_id, a.radius) == (b.name, b.joint_id, b.radius)
+        assert np.array_equal(a.joint_M_geom.homogeneous, b.joint_M_geom.homogeneous)
+        for x, y in ((a.mesh.vertices, b.mesh.vertices), (a.mesh.faces, b.mesh.faces), (a.centre, b.centre),
+                     (a.hull_vertices, b.hull_vertices), (a.hull_faces, b.hull_faces)):
+            assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def _toy_with_mesh_hand(folder, mesh) -> Robot:
+    """The toy arm with its hand's collision box replaced by the mesh file `mesh` (written)."""
+    hand = folder / "hand.stl"
+    mesh.export(hand)
+    urdf = folder / "toy_mesh.urdf"
+    urdf.write_text(urdf_text().replace('<box size="0.08 0.04 0.02"/>', f'<mesh filename="{hand}"/>', 1))
+    return Robot(JOINTS, model=None, urdf=urdf)
+
+
+def test_link_geometry_is_built_again_when_a_mesh_changes_or_the_cache_is_bad(tmp_path, monkeypatch):
+    monkeypatch.setenv("FGP_CACHE_DIR", str(tmp_path / "cache"))
+
+    def hand_faces(robot):
+        return len(next(lk for lk in robot.links if lk.name == "l_hand").mesh.faces)
+
+    assert hand_faces(_toy_with_mesh_hand(tmp_path, trimesh.creation.box((0.08, 0.04, 0.02)))) == 12
+    # the same URDF, the mesh file rewritten: the cache's record of it no longer holds
+    assert hand_faces(_toy_with_mesh_hand(tmp_path, trimesh.creation.icosphere(1, 0.03))) == 80
+    (cache,) = (tmp_path / "cache").glob("links-*.npz")
+    cache.write_bytes(b"not a cache")
+    assert hand_faces(Robot(JOINTS, model=None, urdf=tmp_path / "toy_mesh.urdf")) == 80

@@ -51,26 +51,39 @@ def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
     return model
 
 
-def _convex_hull(mesh: trimesh.Trimesh) -> fcl.Convex:
-    """The convex hull of a mesh as an fcl shape (GJK: far cheaper to query than the mesh)."""
-    hull = mesh.convex_hull
-    faces = np.asarray(hull.faces)
+def _convex_hull(vertices: np.ndarray, faces: np.ndarray) -> fcl.Convex:
+    """A convex hull (vertices, triangles) as an fcl shape (GJK: far cheaper to query than
+    the mesh)."""
     flat = np.hstack([np.full((len(faces), 1), 3), faces]).ravel()
-    return fcl.Convex(np.asarray(hull.vertices, float), len(faces), flat)
+    return fcl.Convex(np.asarray(vertices, float), len(faces), flat)
 
 
-_LINK_SHAPES: weakref.WeakKeyDictionary[Robot, tuple[list[fcl.BVHModel], list[fcl.Convex]]] = (
-    weakref.WeakKeyDictionary()
-)
+class LinkShapes:
+    """The fcl shapes of `robot.links`, in each link's joint frame: the convex hulls, built
+    at once, and the meshes' BVHs, each built the first time a query needs it (a link that
+    never comes near an obstacle or another link never needs its mesh; building all of the
+    iCub's takes a second)."""
+
+    def __init__(self, robot: Robot):
+        self.links = robot.links
+        self.hulls = [_convex_hull(lk.hull_vertices, lk.hull_faces) for lk in self.links]
+        self._meshes: list[fcl.BVHModel | None] = [None] * len(self.links)
+
+    def mesh(self, i: int) -> fcl.BVHModel:
+        """Link i's mesh as an fcl BVH."""
+        if self._meshes[i] is None:
+            self._meshes[i] = _bvh(self.links[i].mesh)
+        return self._meshes[i]
 
 
-def link_shapes(robot: Robot) -> tuple[list[fcl.BVHModel], list[fcl.Convex]]:
-    """Each of `robot.links`' meshes as an fcl BVH and its convex hull, in the link's joint
-    frame: built once per robot (a second for the iCub's 39 links) and shared by every World
-    of it, since a shape never changes; each World places its own CollisionObjects of them."""
+_LINK_SHAPES: weakref.WeakKeyDictionary[Robot, LinkShapes] = weakref.WeakKeyDictionary()
+
+
+def link_shapes(robot: Robot) -> LinkShapes:
+    """The robot's `LinkShapes`, one per robot, shared by every World of it (a shape never
+    changes); each World places its own CollisionObjects of them."""
     if robot not in _LINK_SHAPES:
-        links = robot.links
-        _LINK_SHAPES[robot] = ([_bvh(lk.mesh) for lk in links], [_convex_hull(lk.mesh) for lk in links])
+        _LINK_SHAPES[robot] = LinkShapes(robot)
     return _LINK_SHAPES[robot]
 
 
@@ -291,15 +304,15 @@ class World:
         self.kin = BatchedKinematics(robot)
         self.dynamics = RobotDynamics(robot)
         self.links = robot.links
-        meshes, hulls = link_shapes(robot)
-        self._link_objects = [fcl.CollisionObject(g) for g in meshes]
+        self._shapes = link_shapes(robot)
+        self._link_objects: list[fcl.CollisionObject | None] = [None] * len(self.links)  # made when needed
         # each link's convex hull contains its mesh: its distance to an obstacle bounds the
         # mesh's from below, and most exact queries of a check can be skipped on it
-        self._hull_objects = [fcl.CollisionObject(h) for h in hulls]
+        self._hull_objects = [fcl.CollisionObject(h) for h in self._shapes.hulls]
         self._link_joint = np.array([lk.joint_id for lk in self.links], np.int64)
         # bounding sphere of each link in its joint frame
-        self._link_centre = np.array([lk.mesh.bounding_sphere.primitive.center for lk in self.links], float)
-        self._link_radius = np.array([lk.mesh.bounding_sphere.primitive.radius for lk in self.links])
+        self._link_centre = np.array([lk.centre for lk in self.links], float)
+        self._link_radius = np.array([lk.radius for lk in self.links])
         self.moving = np.where(self._link_joint > 0)[0]
         self.self_pairs, self.excluded_pairs = self._self_collision_pairs()
         # the self-collision prefilter's inputs, contiguous as its compiled loop takes them
@@ -349,7 +362,12 @@ class World:
         """Link i's fcl object (its mesh, or with `hull` its convex hull) placed at the joint
         frames (R, p) of one configuration."""
         j = self._link_joint[i]
-        obj = (self._hull_objects if hull else self._link_objects)[i]
+        if hull:
+            obj = self._hull_objects[i]
+        else:
+            obj = self._link_objects[i]
+            if obj is None:
+                obj = self._link_objects[i] = fcl.CollisionObject(self._shapes.mesh(i))
         obj.setTransform(fcl.Transform(R[j], p[j]))
         return obj
 
@@ -385,6 +403,10 @@ class World:
         """Links a and b within `tol` metres of each other at joint frames (R, p)."""
         c = self._link_centres(R[None], p[None])[0]
         if np.linalg.norm(c[a] - c[b]) > self._link_radius[a] + self._link_radius[b] + tol:
+            return False
+        # the hulls contain the meshes: hulls apart by more than tol, meshes too
+        ha, hb = self._link_object(a, R, p, hull=True), self._link_object(b, R, p, hull=True)
+        if _hull_lower_bound(ha, hb) > tol:
             return False
         oa, ob = self._link_object(a, R, p), self._link_object(b, R, p)
         return fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult()) <= tol

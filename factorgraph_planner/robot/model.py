@@ -8,14 +8,13 @@ Style follows pinocchio: an immutable `model` plus a scratch `data`.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import trimesh
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.robot.link_geometry import LinkGeometry, robot_links
 from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, RobotSpec
 
 # joint-torque limits (N m) by joint family, for URDFs whose `effort` is a placeholder (the
@@ -57,16 +56,6 @@ def resolve_urdf(model_name: str | None, urdf: Path | None) -> tuple[Path, list[
     # share/iCub/robots/<name>/model.urdf; meshes are package://iCub/meshes/...
     share = path.parents[3]
     return path, [str(share)]
-
-
-@dataclass(frozen=True)
-class LinkGeometry:
-    """A collision mesh of one link, vertices in the frame of its parent joint (metres)."""
-
-    name: str
-    joint_id: int  # joint of the reduced model that carries it (0: the fixed root)
-    joint_M_geom: pin.SE3
-    mesh: trimesh.Trimesh  # already in the joint frame (placement and scale applied)
 
 
 class Robot:
@@ -124,13 +113,12 @@ class Robot:
                 )
             q_lock[k] = value
         locked = [full.getJointId(n) for n in full.names[1:] if n not in joints]
-        geom_full = pin.buildGeomFromUrdf(
-            full, str(self.urdf_path), pin.GeometryType.COLLISION, package_dirs=self.package_dirs
-        )
-        self.model, self.collision_model = pin.buildReducedModel(full, geom_full, locked, q_lock)
+        # the collision geometry waits for `links` (and mostly comes from the cache)
+        self.model = pin.buildReducedModel(full, locked, q_lock)
         self.data = self.model.createData()
         self.full_model = full
         self.q_locked = q_lock  # every joint of the full model, the held ones at their values
+        self.locked_joints = locked  # the full model's ids of the joints held at q_locked
         self.joint_names = list(joints)
         # reduced model keeps joint order of the URDF tree; map scene order <-> model order
         model_order = [self.model.getJointId(n) for n in joints]
@@ -214,27 +202,16 @@ class Robot:
     # --- geometry ------------------------------------------------------------------------
     @property
     def links(self) -> list[LinkGeometry]:
-        """Collision meshes of all links (moving and fixed), in their joint frames."""
+        """Collision meshes of all links (moving and fixed), in their joint frames, with
+        their hulls and bounding spheres (`link_geometry.robot_links`: cached on disk)."""
         if self._links is None:
-            self._links = [self._load_link(go) for go in self.collision_model.geometryObjects]
+            self._links = robot_links(self)
         return self._links
 
     @property
     def moving_links(self) -> list[LinkGeometry]:
         """Links moved by at least one planned joint."""
         return [lk for lk in self.links if lk.joint_id > 0]
-
-    def _load_link(self, go: pin.GeometryObject) -> LinkGeometry:
-        if go.meshPath and go.meshPath != "BOX":
-            mesh = trimesh.load(go.meshPath, force="mesh")
-            mesh.apply_scale(np.asarray(go.meshScale))
-        else:
-            geom = go.geometry
-            half = np.asarray(geom.halfSide)
-            mesh = trimesh.creation.box(extents=2 * half)
-        mesh.apply_transform(go.placement.homogeneous)
-        name = go.name.rsplit("_", 1)[0]
-        return LinkGeometry(name, int(go.parentJoint), go.placement, mesh)
 
     def summary(self) -> str:
         """One paragraph: model, planned joints with limits, end effector."""

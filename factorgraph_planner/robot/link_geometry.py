@@ -1,0 +1,164 @@
+"""The collision geometry of a robot's links: each link's mesh in its joint frame, its
+convex hull and its bounding sphere, built once per robot and kept on disk.
+
+Building it means pinocchio parsing every collision mesh of the URDF, trimesh loading them
+again, a convex hull and a minimum bounding sphere each: 2 s for the iCub's 39 links
+(252,000 triangles), most of a command's start-up. The result depends only on the URDF, the
+meshes, the planned joints and the values the others are held at, so it is written to the
+cache (`paths.cache_dir`, one .npz per robot fingerprint and package directories) and read
+back in milliseconds; a mesh file whose size or modification time changed since, or a file
+that does not read, is built again. Frames: each link's vertices are in the frame of the
+reduced model's joint that carries it (metres).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+import trimesh
+
+from factorgraph_planner.outputs import atomic_path
+from factorgraph_planner.paths import cache_dir
+
+if TYPE_CHECKING:
+    from factorgraph_planner.robot.model import Robot
+
+_VERSION = 1
+_BOX = "BOX"  # pinocchio's meshPath of a primitive box
+
+
+@dataclass(frozen=True)
+class LinkGeometry:
+    """A collision mesh of one link, vertices in the frame of its parent joint (metres),
+    with its convex hull and its bounding sphere in the same frame."""
+
+    name: str
+    joint_id: int  # joint of the reduced model that carries it (0: the fixed root)
+    joint_M_geom: pin.SE3
+    mesh: trimesh.Trimesh  # already in the joint frame (placement and scale applied)
+    hull_vertices: np.ndarray  # (V, 3) the mesh's convex hull
+    hull_faces: np.ndarray  # (F, 3)
+    centre: np.ndarray  # (3,) the mesh's minimum bounding sphere
+    radius: float
+
+
+def robot_links(robot: Robot, use_cache: bool = True) -> list[LinkGeometry]:
+    """The robot's link geometry: from the cache when it holds this robot's and none of its
+    mesh files changed, else built from the URDF (`build_links`) and cached."""
+    path = cache_dir() / f"links-{_key(robot)}.npz"
+    if use_cache:
+        links = _read(path)
+        if links is not None:
+            return links
+    links, files = build_links(robot)
+    if use_cache:
+        _write(path, links, files)
+    return links
+
+
+def build_links(robot: Robot) -> tuple[list[LinkGeometry], list[str]]:
+    """Every collision geometry of the URDF, on the reduced model's joints (pinocchio places
+    them through the held joints), and the mesh file each came from ("" for a box)."""
+    full_geometry = pin.buildGeomFromUrdf(robot.full_model, str(robot.urdf_path), pin.GeometryType.COLLISION,
+                                          package_dirs=robot.package_dirs)
+    _, geometry = pin.buildReducedModel(robot.full_model, full_geometry, robot.locked_joints, robot.q_locked)
+    objects = list(geometry.geometryObjects)
+    files = [go.meshPath if go.meshPath and go.meshPath != _BOX else "" for go in objects]
+    return [_link(go, f) for go, f in zip(objects, files)], files
+
+
+def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
+    if mesh_file:
+        mesh = trimesh.load(mesh_file, force="mesh")
+        mesh.apply_scale(np.asarray(go.meshScale))
+    else:
+        mesh = trimesh.creation.box(extents=2 * np.asarray(go.geometry.halfSide))
+    mesh.apply_transform(go.placement.homogeneous)
+    hull = mesh.convex_hull
+    sphere = mesh.bounding_sphere.primitive
+    return LinkGeometry(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement, mesh,
+                        np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64),
+                        np.asarray(sphere.center, float), float(sphere.radius))
+
+
+def _key(robot: Robot) -> str:
+    key = json.dumps([_VERSION, robot.fingerprint, list(robot.package_dirs)])
+    return hashlib.sha1(key.encode()).hexdigest()[:20]
+
+
+def _stat(path: str) -> list[int]:
+    """(size, modification time ns) of a mesh file, (-1, -1) for a box or a missing file."""
+    if not path:
+        return [-1, -1]
+    try:
+        st = os.stat(path)
+    except OSError:
+        return [-1, -1]
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _stats(files: list[str]) -> np.ndarray:
+    return np.array([_stat(f) for f in files], np.int64).reshape(-1, 2)
+
+
+# the arrays of different length per link, stored stacked with their row offsets
+_RAGGED = {
+    "vertices": lambda lk: np.asarray(lk.mesh.vertices, float),
+    "faces": lambda lk: np.asarray(lk.mesh.faces, np.int64),
+    "hull_vertices": lambda lk: lk.hull_vertices,
+    "hull_faces": lambda lk: lk.hull_faces,
+}
+
+
+def _write(path, links: list[LinkGeometry], files: list[str]) -> None:
+    """The links and their mesh files' stats to `path` (atomically: a reader never sees half
+    a file, and concurrent writers of the same robot leave one whole)."""
+    arrays = {
+        "version": _VERSION, "names": np.array([lk.name for lk in links]),
+        "joint_ids": np.array([lk.joint_id for lk in links], np.int64),
+        "placements": np.array([lk.joint_M_geom.homogeneous for lk in links]),
+        "centres": np.array([lk.centre for lk in links]), "radii": np.array([lk.radius for lk in links]),
+        "files": np.array(files), "stats": _stats(files),
+    }
+    for name, part in _RAGGED.items():
+        rows = [part(lk) for lk in links]
+        arrays[name] = np.concatenate(rows)
+        arrays[f"{name}_offsets"] = np.concatenate([[0], np.cumsum([len(r) for r in rows])]).astype(np.int64)
+    try:
+        with atomic_path(path) as tmp:
+            np.savez(tmp, **arrays)
+    except OSError:
+        pass  # a cache that cannot be written only costs the next start its time
+
+
+def _read(path) -> list[LinkGeometry] | None:
+    """The cached links, or None when there are none, they do not read (not a cache file of
+    this version) or a mesh file changed."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+        changed = _stats([str(f) for f in d["files"]]).tolist() != d["stats"].tolist()
+        if int(d["version"]) != _VERSION or changed:
+            return None
+        return [_cached_link(d, i) for i in range(len(d["names"]))]
+    except (OSError, ValueError, KeyError, IndexError, EOFError):
+        return None
+
+
+def _cached_link(d: dict[str, np.ndarray], i: int) -> LinkGeometry:
+    """Link i of the arrays of a cache file."""
+
+    def ragged(name: str) -> np.ndarray:
+        off = d[f"{name}_offsets"]
+        return d[name][off[i] : off[i + 1]]
+
+    M = d["placements"][i]
+    mesh = trimesh.Trimesh(ragged("vertices"), ragged("faces"), process=False)
+    return LinkGeometry(str(d["names"][i]), int(d["joint_ids"][i]), pin.SE3(M[:3, :3], M[:3, 3]), mesh,
+                        ragged("hull_vertices"), ragged("hull_faces"), d["centres"][i], float(d["radii"][i]))
