@@ -21,7 +21,6 @@ from rich.console import Console
 from rich.markup import escape
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.learning.imitation import learn_reach_primitive
 from factorgraph_planner.outputs import prepare_output_file, prepare_outputs, write_json, write_text
 
 app = typer.Typer(
@@ -80,6 +79,7 @@ def plan_scene(
     """Plan `scene` (with a demo prior learned from `demos` when given), write
     trajectory.npz and report.json into `out`, return the report."""
     from factorgraph_planner.learning.demos import load_demos
+    from factorgraph_planner.learning.imitation import learn_reach_primitive
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     with console.status("loading the robot and the world"):

@@ -163,3 +163,32 @@ def test_a_planted_upward_import_is_found(tmp_path):
     })
     assert upward_imports(graph) == [f"{PACKAGE}.geometry.world -> {PACKAGE}.perception.pipeline"]
     assert cycles(graph) == []
+
+
+def _modules_after(code: str) -> set[str]:
+    """The heavy third-party packages loaded after running `code` in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    heavy = ("open3d", "matplotlib", "pybullet", "gtsam", "numba", "pinocchio", "trimesh")
+    probe = f"{code}\nimport sys\nprint(' '.join(m for m in {heavy!r} if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                         cwd=REPO_ROOT)
+    return set(out.stdout.split())
+
+
+def test_importing_the_package_or_the_command_line_loads_no_heavy_library():
+    # the package's names load on first use; `fgplan --help` needs typer and rich only
+    assert _modules_after("import factorgraph_planner") == set()
+    assert _modules_after("import factorgraph_planner.cli") == set()
+    assert _modules_after("from factorgraph_planner import Scene") == set()
+
+
+def test_planning_a_box_scene_loads_neither_open3d_nor_pybullet_nor_matplotlib():
+    loaded = _modules_after(
+        "from factorgraph_planner import Scene, TrajectoryProblem\n"
+        "from factorgraph_planner.paths import REPO_ROOT\n"
+        "scene = Scene.load(REPO_ROOT / 'scenes' / 'icub_table_reach.yaml')\n"
+        "plan = TrajectoryProblem.from_scene(scene, support_states=4).solve(max_attempts=1)\n"
+        "assert plan.trajectory is not None")
+    assert {"gtsam", "pinocchio", "numba"} <= loaded and not {"open3d", "pybullet", "matplotlib"} & loaded

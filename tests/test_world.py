@@ -252,3 +252,26 @@ def test_a_mesh_file_that_holds_no_mesh_is_refused_naming_the_obstacle(tmp_path,
     with pytest.raises(PlannerInputError, match=words) as err:
         World(scene, robot)
     assert err.value.field == "obstacles.1" and str(bad) in str(err.value)
+
+
+def test_the_link_pair_classification_read_from_the_cache_is_the_one_computed(seed_scene, robot, world,
+                                                                               tmp_path, monkeypatch):
+    from factorgraph_planner.geometry.world import World
+
+    monkeypatch.setenv("FGP_CACHE_DIR", str(tmp_path))
+    computed = World(seed_scene, robot)  # an empty cache: classified, then written
+    assert len(list(tmp_path.glob("linkpairs-*.json"))) == 1
+
+    def no_classifying(self):
+        raise AssertionError("classified again")
+
+    monkeypatch.setattr(World, "_classify_link_pairs", no_classifying)
+    cached = World(seed_scene, robot)
+    assert np.array_equal(cached.self_pairs, computed.self_pairs)
+    assert cached.excluded_pairs == computed.excluded_pairs
+    assert np.array_equal(cached.self_pairs, world.self_pairs) and len(cached.self_pairs) > 100
+    # another start is another classification
+    moved = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
+        update={"start": [v + 0.05 for v in seed_scene.robot.start]})})
+    with pytest.raises(AssertionError, match="classified again"):
+        World(moved, robot)

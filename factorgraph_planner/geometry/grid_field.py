@@ -15,7 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import open3d as o3d
 import trimesh
 
 
@@ -36,6 +35,7 @@ class GridSDF:
     ) -> GridSDF:
         """Sample the signed distance to the union of convex closed `meshes` (hulls, boxes)
         on the box [lower, upper]."""
+        import open3d as o3d  # only where point clouds and meshes are raycast
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         if not meshes:
             raise ValueError("no meshes to build a distance field from")

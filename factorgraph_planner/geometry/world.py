@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import bisect
 import copy
+import hashlib
+import json
 import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -27,6 +29,8 @@ from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relati
 from factorgraph_planner.geometry.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
 from factorgraph_planner.geometry.grid_field import ConvexPolytope
 from factorgraph_planner.geometry.perceived import PerceivedModels
+from factorgraph_planner.outputs import write_json
+from factorgraph_planner.paths import cache_dir
 from factorgraph_planner.robot import kinematics_kernels
 from factorgraph_planner.robot.dynamics import RobotDynamics
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -107,6 +111,7 @@ def _ascending(values: np.ndarray, cut: float, limit: Callable[[], float]) -> It
     yield from rest[np.argsort(values[rest], kind="stable")].tolist()
 
 
+_PAIRS_VERSION = 1  # of the cached link-pair classification (`World._self_collision_pairs`)
 EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the hulls overlap
 
 
@@ -371,7 +376,28 @@ class World:
         obj.setTransform(fcl.Transform(R[j], p[j]))
         return obj
 
-    def _self_collision_pairs(self):
+    def _self_collision_pairs(self) -> tuple[np.ndarray, list[tuple[str, str]]]:
+        """`_classify_link_pairs`, kept on disk for this robot's link geometry and start (a
+        few of its queries need the meshes' BVHs, half a second for the iCub, at each start
+        of a command otherwise)."""
+        digest = hashlib.sha1(repr([_PAIRS_VERSION, self.robot.fingerprint,
+                                    np.round(self.scene.robot.start, 9).tolist()]).encode())
+        for lk in self.links:
+            digest.update(np.ascontiguousarray(lk.hull_vertices).tobytes() + lk.centre.tobytes())
+        path = cache_dir() / f"linkpairs-{digest.hexdigest()[:20]}.json"
+        try:
+            raw = json.loads(path.read_text())
+            return np.array(raw["pairs"], int).reshape(-1, 2), [tuple(p) for p in raw["excluded"]]
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        pairs, excluded = self._classify_link_pairs()
+        try:
+            write_json(path, {"pairs": pairs.tolist(), "excluded": excluded})
+        except OSError:
+            pass  # an unwritable cache only costs the next start its time
+        return pairs, excluded
+
+    def _classify_link_pairs(self) -> tuple[np.ndarray, list[tuple[str, str]]]:
         """Pairs (moving link, other link) whose relative pose depends on the planned joints.
 
         Excluded (and listed in `excluded_pairs`): links at most two joints apart in the

@@ -19,7 +19,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import open3d as o3d
 from scipy.spatial import cKDTree
 
 from factorgraph_planner.errors import PlannerInputError
@@ -100,6 +99,7 @@ def segment_tabletop(
 
     `camera_position` (root frame) orients the plane normal and the surface normals;
     `robot_filter(points) -> mask` marks the robot's own points, which are removed."""
+    import open3d as o3d  # only where point clouds and meshes are raycast
     p = params or SegmentationParams()
     t0 = time.perf_counter()
     seconds: dict[str, float] = {}

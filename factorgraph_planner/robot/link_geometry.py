@@ -17,7 +17,8 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
@@ -25,9 +26,6 @@ import trimesh
 
 from factorgraph_planner.outputs import atomic_path
 from factorgraph_planner.paths import cache_dir
-
-if TYPE_CHECKING:
-    from factorgraph_planner.robot.model import Robot
 
 _VERSION = 1
 _BOX = "BOX"  # pinocchio's meshPath of a primitive box
@@ -48,7 +46,20 @@ class LinkGeometry:
     radius: float
 
 
-def robot_links(robot: Robot, use_cache: bool = True) -> list[LinkGeometry]:
+class GeometrySource(Protocol):
+    """What the link geometry is built from (a `robot.model.Robot` has it): the full
+    pinocchio model, its URDF and package directories, the full model's ids of the held
+    joints and the full configuration holding them, and the robot's fingerprint."""
+
+    full_model: pin.Model
+    urdf_path: Path
+    package_dirs: list[str]
+    locked_joints: list[int]
+    q_locked: np.ndarray
+    fingerprint: str
+
+
+def robot_links(robot: GeometrySource, use_cache: bool = True) -> list[LinkGeometry]:
     """The robot's link geometry: from the cache when it holds this robot's and none of its
     mesh files changed, else built from the URDF (`build_links`) and cached."""
     path = cache_dir() / f"links-{_key(robot)}.npz"
@@ -62,7 +73,7 @@ def robot_links(robot: Robot, use_cache: bool = True) -> list[LinkGeometry]:
     return links
 
 
-def build_links(robot: Robot) -> tuple[list[LinkGeometry], list[str]]:
+def build_links(robot: GeometrySource) -> tuple[list[LinkGeometry], list[str]]:
     """Every collision geometry of the URDF, on the reduced model's joints (pinocchio places
     them through the held joints), and the mesh file each came from ("" for a box)."""
     full_geometry = pin.buildGeomFromUrdf(robot.full_model, str(robot.urdf_path), pin.GeometryType.COLLISION,
@@ -87,7 +98,7 @@ def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
                         np.asarray(sphere.center, float), float(sphere.radius))
 
 
-def _key(robot: Robot) -> str:
+def _key(robot: GeometrySource) -> str:
     key = json.dumps([_VERSION, robot.fingerprint, list(robot.package_dirs)])
     return hashlib.sha1(key.encode()).hexdigest()[:20]
 
