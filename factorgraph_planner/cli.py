@@ -195,12 +195,13 @@ def _print_sim(report: dict) -> None:
 
 def _print_report(report: dict, out: Path) -> None:
     ok = report["success"]
+    torso = report["torso_excursion_rad"]
     console.print(
         f"[{'green' if ok else 'red'}]{'success' if ok else 'FAILED'}[/] "
         f"solve {report['solve_time_s']:.3f} s, {report['iterations']} iterations, "
         f"min clearance {report['min_clearance_m'] * 100:.2f} cm, "
-        f"final error {report['final_position_error_m'] * 100:.2f} cm, "
-        f"torso excursion {report['torso_excursion_rad']:.3f} rad"
+        f"final error {report['final_position_error_m'] * 100:.2f} cm"
+        + ("" if torso is None else f", torso excursion {torso:.3f} rad")
     )
     if not ok:
         console.print("reason:", escape(str(report["reason"])))

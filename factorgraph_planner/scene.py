@@ -50,6 +50,11 @@ class RobotSpec(_Strict):
     acceleration_limit: float | list[float] | None = None
     payload_kg: float = Field(default=0.0, ge=0, allow_inf_nan=False)  # a point mass held at the end effector
     root_height: float = 0.6  # metres of the root above the floor, for simulation only
+    # the planned joints the torso_velocity feature prices and the torso excursion measures
+    # (None: those named torso*), and the frame whose height elbow_height prices (None:
+    # "<side>_forearm", the side the end effector's name starts with, as on the iCub)
+    torso_joints: list[str] | None = None
+    elbow_frame: str | None = None
 
     @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
@@ -75,7 +80,21 @@ class RobotSpec(_Strict):
         overlap = set(self.fixed) & set(self.joints)
         if overlap:
             raise ValueError(f"fixed: joints {sorted(overlap)} are also planned")
+        unplanned = sorted(set(self.torso_joints or []) - set(self.joints))
+        if unplanned:
+            raise ValueError(f"torso_joints: {unplanned} are not planned joints")
         return self
+
+    def torso_joint_names(self) -> list[str]:
+        """The torso's planned joints: `torso_joints`, else the planned joints named torso*
+        (possibly none)."""
+        if self.torso_joints is not None:
+            return list(self.torso_joints)
+        return [j for j in self.joints if j.startswith("torso")]
+
+    def elbow_frame_name(self) -> str:
+        """The frame elbow_height prices: `elbow_frame`, else "<side>_forearm"."""
+        return self.elbow_frame or f"{self.end_effector.split('_')[0]}_forearm"
 
     def velocity_limits(self) -> list[float]:
         """Velocity limit per planned joint (rad/s), in `joints` order."""

@@ -364,3 +364,40 @@ def test_a_broken_trajectory_is_refused_by_simulate_and_learn(tmp_path, spoil, w
 def test_option_values_out_of_range_exit_2_naming_the_option(tmp_path, args, field):
     res = runner.invoke(app, [*args, "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and field in res.output, res.output
+
+
+def _armless_of_torso(folder: Path) -> Path:
+    """The toy arm's scene with its torso joint renamed (base_yaw): a robot with no torso."""
+    from tests.toy_robot import urdf_text, write_toy_scene
+
+    scene = write_toy_scene(folder)
+    (folder / "toy_arm.urdf").write_text(urdf_text().replace("torso_yaw", "base_yaw"))
+    raw = yaml.safe_load(scene.read_text())
+    raw["robot"]["joints"][0] = "base_yaw"
+    scene.write_text(yaml.safe_dump(raw))
+    return scene
+
+
+def test_features_that_do_not_fit_the_robot_exit_2_naming_the_field(tmp_path):
+    scene = _armless_of_torso(tmp_path)
+    ok = runner.invoke(app, ["plan", str(scene), "--out", str(tmp_path / "o")])
+    assert ok.exit_code in (0, 1) and "torso excursion" not in ok.output
+    assert json.loads((tmp_path / "o" / "report.json").read_text())["torso_excursion_rad"] is None
+    raw = yaml.safe_load(scene.read_text())
+    for weights, robot, field, says in (
+        ({"torso_velocity": 1.0}, {}, "weights.torso_velocity", "robot.torso_joints"),
+        ({"elbow_height": 1.0}, {"elbow_frame": "l_elbow_link"}, "weights.elbow_height", "robot.elbow_frame"),
+        ({}, {"torso_joints": ["waist"]}, "robot", "not planned joints"),
+    ):
+        bad = tmp_path / f"{field}.yaml"
+        bad.write_text(yaml.safe_dump(raw | {"weights": weights, "robot": raw["robot"] | robot}))
+        res = runner.invoke(app, ["plan", str(bad), "--out", str(tmp_path / "bad")])
+        assert res.exit_code == 2 and field in res.output and says in res.output and bad.name in res.output
+    # the torso named by hand: the feature prices it
+    named = tmp_path / "named.yaml"
+    named.write_text(yaml.safe_dump(raw | {"weights": {"torso_velocity": 1.0},
+                                           "robot": raw["robot"] | {"torso_joints": ["base_yaw"]}}))
+    res = runner.invoke(app, ["plan", str(named), "--out", str(tmp_path / "named")])
+    report = json.loads((tmp_path / "named" / "report.json").read_text())
+    assert res.exit_code in (0, 1) and "torso_velocity" in report["cost_by_family"]
+    assert report["torso_excursion_rad"] >= 0.0

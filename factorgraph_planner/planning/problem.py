@@ -273,16 +273,26 @@ class TrajectoryProblem:
 
     def feature_family(self, name: str, weight: float) -> FactorFamily:
         """One of the behaviour features (`BEHAVIOUR_FEATURES`) built for this problem."""
-        robot, kin = self.robot, self.kinematics
+        robot, kin, spec = self.robot, self.kinematics, self.scene.robot
+        where = str(self.scene.source) if self.scene.source else None
         if name == "torso_velocity":
-            torso = [i for i, j in enumerate(robot.joint_names) if j.startswith("torso")]
+            torso = self.torso_indices()
+            if not torso:
+                raise PlannerInputError(
+                    "the robot has no torso among its planned joints (none is named torso*): list the "
+                    "joints this feature prices in robot.torso_joints",
+                    file=where, field="weights.torso_velocity")
             return TorsoVelocity(torso, weight=weight)
         if name == "hand_path":
             jid, pt = kin.frame_point(robot.end_effector)
             return HandPathLength(kin, jid, pt, weight=weight)
         if name == "elbow_height":
-            side = robot.end_effector.split("_")[0]
-            jid, pt = kin.frame_point(f"{side}_forearm")
+            frame = spec.elbow_frame_name()
+            if not robot.model.existFrame(frame):
+                raise PlannerInputError(
+                    f"the robot has no frame {frame!r}: name the frame whose height this feature prices "
+                    "in robot.elbow_frame", file=where, field="weights.elbow_height")
+            jid, pt = kin.frame_point(frame)
             z0 = kin.point_positions(self.q_start[None], np.array([jid]), pt[None])[0, 0, 2]
             return ElbowHeight(kin, jid, pt, z0, weight=weight)
         if name == "preferred_clearance":
@@ -295,6 +305,11 @@ class TrajectoryProblem:
         raise PlannerInputError(
             f"unknown behaviour feature {name!r}; one of {BEHAVIOUR_FEATURES}", field="weights"
         )
+
+    def torso_indices(self) -> list[int]:
+        """Indices of the torso's joints in the planned joint vector (`RobotSpec.torso_joint_names`)."""
+        names = self.scene.robot.torso_joint_names()
+        return [self.robot.joint_names.index(j) for j in names]
 
     def self_collision_family(self, weight: float, epsilon: float = 0.01) -> SelfCollision:
         """Self-collision on spheres of every link (moving and fixed) for the link pairs the
@@ -731,7 +746,7 @@ class TrajectoryProblem:
             check, solve_time_s=tally.solve_time, verify_time_s=tally.check_time, iterations=tally.iterations,
             attempts=attempt, initialization=label, optimizer=optimizer, support_states=self.context.n_states,
             steps=len(traj.t), final_cost=cost, cost_by_family=self.cost_by_family(X),
-            torso_excursion_rad=_torso_excursion(self.robot.joint_names, traj.q), jerk_rms=traj.jerk_rms(),
+            torso_excursion_rad=_torso_excursion(self.torso_indices(), traj.q), jerk_rms=traj.jerk_rms(),
             mean_sq_jerk=traj.mean_sq_jerk(), prior=self.prior, goal_ik_error_m=ik_err,
             goal_ik_seeds=self.goal_ik_tried, target_tolerance_m=self.scene.target.tolerance,
         )
@@ -759,8 +774,8 @@ def interpolate_trajectory(traj: Trajectory, times: np.ndarray, n: int, order: i
     return np.hstack([np.stack([np.interp(times, traj.t, a[:, j]) for j in range(n)], axis=1) for a in parts])
 
 
-def _torso_excursion(names: list[str], q: np.ndarray) -> float:
-    cols = [i for i, n in enumerate(names) if n.startswith("torso")]
-    if not cols:
-        return 0.0
-    return float(np.abs(q[:, cols] - q[:1, cols]).max())
+def _torso_excursion(torso: list[int], q: np.ndarray) -> float | None:
+    """The torso joints' largest excursion from their start (rad); None without a torso."""
+    if not torso:
+        return None
+    return float(np.abs(q[:, torso] - q[:1, torso]).max())

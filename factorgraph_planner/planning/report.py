@@ -37,7 +37,7 @@ class PlanReport(Mapping):
     steps: int  # of the dense output
     final_cost: float
     cost_by_family: dict[str, float]
-    torso_excursion_rad: float
+    torso_excursion_rad: float | None  # None: the robot has no torso joints
     jerk_rms: float
     mean_sq_jerk: float  # (rad/s^3)^2
     prior: str
