@@ -13,7 +13,13 @@ fast: the planner's modules bring GTSAM, pinocchio, numba and python-fcl with th
 from __future__ import annotations
 
 import importlib
+from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
+
+try:
+    __version__ = version("factorgraph-planner")
+except PackageNotFoundError:  # run from a checkout that was never installed
+    __version__ = "0+unknown"
 
 # each public name and the module that defines it
 _WHERE = {

@@ -31,6 +31,22 @@ app = typer.Typer(
 console = Console(stderr=True, soft_wrap=True)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from factorgraph_planner import __version__
+
+        typer.echo(f"fgplan {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """Plan iCub reaches by MAP inference on a GTSAM factor graph."""
+
+
 @contextmanager
 def _bad_input_exits():
     """The commands' one error path: bad input exits 2 with its message (printed as it is,

@@ -401,3 +401,13 @@ def test_features_that_do_not_fit_the_robot_exit_2_naming_the_field(tmp_path):
     report = json.loads((tmp_path / "named" / "report.json").read_text())
     assert res.exit_code in (0, 1) and "torso_velocity" in report["cost_by_family"]
     assert report["torso_excursion_rad"] >= 0.0
+
+
+def test_version_is_the_installed_one():
+    from importlib.metadata import version
+
+    import factorgraph_planner
+
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.output.strip() == f"fgplan {version('factorgraph-planner')}"
+    assert factorgraph_planner.__version__ == version("factorgraph-planner")
