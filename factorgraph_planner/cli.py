@@ -43,8 +43,19 @@ def _print_version(value: bool) -> None:
 def _options(
     version: Annotated[bool, typer.Option("--version", callback=_print_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v",
+                                          help="Log each stage's time (logger factorgraph_planner, INFO) "
+                                               "to stderr.")] = False,
 ) -> None:
     """Plan iCub reaches by MAP inference on a GTSAM factor graph."""
+    if verbose:
+        import logging
+
+        handler = logging.StreamHandler()  # stderr: stdout carries only what a command prints
+        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        logger = logging.getLogger("factorgraph_planner")
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
 
 
 @contextmanager

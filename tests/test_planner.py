@@ -169,3 +169,15 @@ def test_a_weight_that_is_no_finite_non_negative_number_is_refused(toy_scene, va
     with pytest.raises(PlannerInputError, match="finite number >= 0") as err:
         TrajectoryProblem.from_scene(toy_scene, weights={"hand_path": value})
     assert err.value.field == "weights.hand_path"
+
+
+def test_each_stage_logs_its_time_at_info(toy_scene, caplog):
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="factorgraph_planner"):
+        plan = TrajectoryProblem.from_scene(toy_scene).solve()
+    lines = [r.getMessage() for r in caplog.records if r.name.startswith("factorgraph_planner")]
+    assert any(m.startswith("problem of toy_arm: kernels") and " world " in m for m in lines)
+    assert any(m.startswith("initializations: ") and "goal IK from" in m for m in lines)
+    attempts = [m for m in lines if m.startswith("attempt ")]
+    assert len(attempts) == plan.report["attempts"] and attempts[-1].endswith("verified") == plan.success

@@ -10,6 +10,7 @@ the exact geometry (collisions, limits, accelerations and joint torques).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -50,6 +51,8 @@ from factors import (
 )
 from factors.gp import interpolate, prior_order
 from factors.weights import DEFAULT_WEIGHTS, default_weights
+
+log = logging.getLogger(__name__)  # stage timings at INFO (`fgplan --verbose` shows them)
 
 
 @dataclass(frozen=True)
@@ -183,12 +186,18 @@ class TrajectoryProblem:
         interp_per_interval: int = 6,
         prior: str | None = None,
     ):
+        t0 = time.perf_counter()
         warm_up_kernels()  # compiled once per process, never inside a timed solve
+        t1 = time.perf_counter()
         self.scene = scene
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
+        t2 = time.perf_counter()
         self.world = world or scene_world(scene, self.robot)
+        t3 = time.perf_counter()
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
+        log.info("problem of %s: kernels %.3f s, robot %.3f s, world %.3f s, body spheres %.3f s", scene.name,
+                 t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3)
         self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
         self._vias: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
@@ -682,11 +691,18 @@ class TrajectoryProblem:
         tally = _Tally(solve_time=time.perf_counter() - t0)
         if initial is not None or self.family_of(GPPrior) is None:
             settings = replace(settings, continuation=None)
+        log.info("initializations: %d in %.3f s (goal IK from %d seeds)", len(candidates), tally.solve_time,
+                 self.goal_ik_tried)
         best = None
         for attempt, (label, X0) in enumerate(candidates):
             if progress:
                 progress(f"attempt {attempt + 1}/{len(candidates)}: {label}")
+            before = (tally.iterations, tally.solve_time, tally.check_time)
             X, traj, check = self.attempt(X0, optimizer, settings, tally)
+            verdict = "verified" if check.success else (check.reasons or ["failed"])[0]
+            log.info("attempt %d (%s): %d iterations, optimizing %.3f s, checking %.3f s: %s", attempt + 1,
+                     label, tally.iterations - before[0], tally.solve_time - before[1],
+                     tally.check_time - before[2], verdict)
             cost = self.total_cost(X)
             if best is None or (check.success, -cost) > (best[2].success, -best[3]):
                 best = (X, traj, check, cost, label, attempt + 1)
