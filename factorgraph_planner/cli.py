@@ -177,6 +177,10 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
 
     traj = Trajectory.load(trajectory_path)
     robot = Robot.from_spec(scene.robot, scene.source)
+    try:
+        robot.check_executable(traj.joint_names, traj.q)
+    except PlannerInputError as exc:
+        raise exc.located(str(trajectory_path)) from None
     out.mkdir(parents=True, exist_ok=True)
     target = np.asarray(scene.target.position)
     control = scene.simulation

@@ -411,3 +411,30 @@ def test_version_is_the_installed_one():
     res = runner.invoke(app, ["--version"])
     assert res.exit_code == 0 and res.output.strip() == f"fgplan {version('factorgraph-planner')}"
     assert factorgraph_planner.__version__ == version("factorgraph-planner")
+
+
+def test_simulate_refuses_a_trajectory_the_robot_cannot_be_commanded_to(tmp_path, seed_scene, robot):
+    from factorgraph_planner.trajectory import Trajectory
+
+    t = np.linspace(0.0, 1.0, 20)
+    q = np.tile(np.asarray(seed_scene.robot.start), (len(t), 1))
+    elbow = robot.joint_names.index("l_elbow")
+    for name, value, says in ((
+        "far", 1e6, "joint l_elbow at 1e+06 rad at sample 5, outside its limits"), (
+        "past", robot.upper[elbow] + 0.01, "outside its limits")):
+        bad = q.copy()
+        bad[5:, elbow] = value
+        path = tmp_path / f"{name}.npz"
+        Trajectory(t, bad, np.gradient(bad, t, axis=0), tuple(robot.joint_names)).save(path)
+        res = runner.invoke(app, ["simulate", str(SCENES / "icub_table_reach.yaml"),
+                                  "--trajectory", str(path), "--out", str(tmp_path / name)])
+        assert res.exit_code == 2 and f"{name}.npz: q: " in res.output and says in res.output
+    # within the tolerance of a limit (interpolation, rounding) it runs
+    edge = q.copy()
+    edge[:, elbow] = robot.upper[elbow] + 0.5e-3
+    robot.check_executable(robot.joint_names, edge)
+    other = tmp_path / "other.npz"
+    Trajectory(t, q[:, :3], q[:, :3], tuple(robot.joint_names[:3])).save(other)
+    res = runner.invoke(app, ["simulate", str(SCENES / "icub_table_reach.yaml"), "--trajectory", str(other),
+                              "--out", str(tmp_path / "other")])
+    assert res.exit_code == 2 and "other.npz: joint_names: " in res.output

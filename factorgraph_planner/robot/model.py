@@ -22,6 +22,9 @@ from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, RobotSpec
 TORQUE_LIMITS = {"torso": 60.0, "shoulder": 40.0, "elbow": 20.0, "wrist": 8.0}
 DEFAULT_TORQUE_LIMIT = 20.0  # N m, a joint of no listed family
 PLACEHOLDER_EFFORT = 1e4  # N m: a URDF effort at or above this (or <= 0) is not a real limit
+# rad: how far past a joint limit a trajectory to execute may go (interpolation and
+# rounding; the exact check of a plan allows none)
+EXECUTABLE_TOLERANCE_RAD = 1e-3
 
 
 def torque_limits(names: list[str], efforts: np.ndarray) -> np.ndarray:
@@ -198,6 +201,22 @@ class Robot:
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> np.ndarray:
         """Boolean per joint: lower <= q <= upper."""
         return (q >= self.lower - tol) & (q <= self.upper + tol)
+
+    def check_executable(self, joint_names, q: np.ndarray, tol: float = EXECUTABLE_TOLERANCE_RAD) -> None:
+        """Refuse (PlannerInputError naming the field) joint positions q (N, n) in
+        `joint_names` order that this robot cannot be commanded to: other joints than its
+        planned ones, or a position outside a joint's limits by more than `tol` (rad)."""
+        if list(joint_names) != list(self.joint_names):
+            raise PlannerInputError(f"its joints {list(joint_names)} differ from the scene's "
+                                    f"{self.joint_names}", field="joint_names")
+        below, above = q < self.lower - tol, q > self.upper + tol
+        bad = below | above
+        if bad.any():
+            k, j = (int(i) for i in np.argwhere(bad)[0])
+            samples = int(bad.any(axis=1).sum())
+            raise PlannerInputError(
+                f"joint {self.joint_names[j]} at {q[k, j]:.6g} rad at sample {k}, outside its limits "
+                f"[{self.lower[j]:.4f}, {self.upper[j]:.4f}] ({samples} samples outside a limit)", field="q")
 
     # --- geometry ------------------------------------------------------------------------
     @property

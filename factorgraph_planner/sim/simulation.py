@@ -373,10 +373,7 @@ class Simulation:
         `controller(t, sim)`, when given, is called before every control step at time t (s);
         it may change the world (`add_obstacle`) and return a new trajectory to follow from
         t on (it is sampled by time, so it may start anywhere in [t, ...]), or None."""
-        if list(traj.joint_names) != list(self.robot.joint_names):
-            raise PlannerInputError(
-                f"trajectory joints {list(traj.joint_names)} differ from the scene's {self.robot.joint_names}"
-            )
+        self.robot.check_executable(traj.joint_names, traj.q)
         control = control or self.control
         c = self.client
         self.set_configuration(traj.q[0])
