@@ -33,6 +33,7 @@ class _Strict(BaseModel):
 
 
 DEFAULT_ACCELERATION_LIMIT = 4.0  # rad/s^2, every joint, where a scene gives none
+DEFAULT_VELOCITY_LIMIT = 1.0  # rad/s, a joint whose limit neither the scene nor its URDF gives
 
 
 class RobotSpec(_Strict):
@@ -44,7 +45,9 @@ class RobotSpec(_Strict):
     joints: list[str] = Field(min_length=1)
     start: list[float]
     fixed: dict[str, float] = Field(default_factory=dict)
-    velocity_limit: float | list[float] = 1.0
+    # rad/s, per joint or one for all; None: the URDF's limit where it is a real one, else
+    # DEFAULT_VELOCITY_LIMIT (the iCub's URDFs say 1e4 and more, placeholders)
+    velocity_limit: float | list[float] | None = None
     # rad/s^2, per joint or one for all; None: DEFAULT_ACCELERATION_LIMIT, enforced only for
     # the jerk prior's plans (a constant-velocity plan's accelerations are reported)
     acceleration_limit: float | list[float] | None = None
@@ -96,9 +99,10 @@ class RobotSpec(_Strict):
         """The frame elbow_height prices: `elbow_frame`, else "<side>_forearm"."""
         return self.elbow_frame or f"{self.end_effector.split('_')[0]}_forearm"
 
-    def velocity_limits(self) -> list[float]:
-        """Velocity limit per planned joint (rad/s), in `joints` order."""
-        return self._per_joint(self.velocity_limit)
+    def velocity_limits(self) -> list[float] | None:
+        """Velocity limit per planned joint (rad/s), in `joints` order; None where the scene
+        gives none (the robot's URDF then says)."""
+        return None if self.velocity_limit is None else self._per_joint(self.velocity_limit)
 
     def acceleration_limits(self) -> list[float]:
         """Acceleration limit per planned joint (rad/s^2), in `joints` order (the default

@@ -154,3 +154,17 @@ def test_link_geometry_is_built_again_when_a_mesh_changes_or_the_cache_is_bad(tm
     (cache,) = (tmp_path / "cache").glob("links-*.npz")
     cache.write_bytes(b"not a cache")
     assert hand_faces(Robot(JOINTS, model=None, urdf=tmp_path / "toy_mesh.urdf")) == 80
+
+
+def test_velocity_limits_come_from_the_urdf_unless_the_scene_gives_them(tmp_path, seed_scene):
+    from factorgraph_planner.scene import DEFAULT_VELOCITY_LIMIT
+
+    urdf = tmp_path / "toy.urdf"
+    urdf.write_text(urdf_text().replace('velocity="2.0"', 'velocity="2.5"', 1))
+    toy = Robot(JOINTS, model=None, urdf=urdf)
+    assert toy.velocity_limit.tolist() == [2.5, 2.0, 2.0, 2.0]  # the URDF's, joint by joint
+    given = Robot(JOINTS, model=None, urdf=urdf, velocity_limits=[0.5] * 4)  # a scene's value wins
+    assert given.velocity_limit.tolist() == [0.5] * 4
+    # the iCub's URDF says 1e4 rad/s and more (placeholders): the default then
+    spec = seed_scene.robot.model_copy(update={"velocity_limit": None})
+    assert np.all(Robot.from_spec(spec).velocity_limit == DEFAULT_VELOCITY_LIMIT)

@@ -15,13 +15,14 @@ import pinocchio as pin
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.robot.link_geometry import LinkGeometry, robot_links
-from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, RobotSpec
+from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, DEFAULT_VELOCITY_LIMIT, RobotSpec
 
 # joint-torque limits (N m) by joint family, for URDFs whose `effort` is a placeholder (the
 # iCub's say 50000): the planner's torque family and the simulator's motors both use these
 TORQUE_LIMITS = {"torso": 60.0, "shoulder": 40.0, "elbow": 20.0, "wrist": 8.0}
 DEFAULT_TORQUE_LIMIT = 20.0  # N m, a joint of no listed family
 PLACEHOLDER_EFFORT = 1e4  # N m: a URDF effort at or above this (or <= 0) is not a real limit
+PLACEHOLDER_VELOCITY = 1e3  # rad/s: a URDF velocity limit at or above this (or <= 0) is not a real one
 # rad: how far past a joint limit a trajectory to execute may go (interpolation and
 # rounding; the exact check of a plan allows none)
 EXECUTABLE_TOLERANCE_RAD = 1e-3
@@ -135,8 +136,11 @@ class Robot:
         self.end_effector = end_effector
         self.lower = self.model.lowerPositionLimit[self._idx].copy()
         self.upper = self.model.upperPositionLimit[self._idx].copy()
-        vel = velocity_limits if velocity_limits is not None else [1.0] * self.nq
-        self.velocity_limit = np.asarray(vel, dtype=float)
+        if velocity_limits is None:  # the URDF's where real (the reduced model keeps them)
+            urdf = self.model.velocityLimit[self._idx]
+            real = np.isfinite(urdf) & (urdf > 0) & (urdf < PLACEHOLDER_VELOCITY)
+            velocity_limits = np.where(real, urdf, DEFAULT_VELOCITY_LIMIT)
+        self.velocity_limit = np.asarray(velocity_limits, dtype=float)
         acc = [DEFAULT_ACCELERATION_LIMIT] * self.nq if acceleration_limits is None else acceleration_limits
         self.acceleration_limit = np.asarray(acc, dtype=float)
         self.torque_limit = torque_limits(self.joint_names, self.model.effortLimit[self._idx])
