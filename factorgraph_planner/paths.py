@@ -15,7 +15,8 @@ def data_dir() -> Path:
 
 
 def cache_dir() -> Path:
-    """Cache for fitted body spheres: $FGP_CACHE_DIR, else ~/.cache/factorgraph_planner."""
+    """Cache of what is expensive to rebuild per robot (body spheres, link geometry, link
+    pairs): $FGP_CACHE_DIR, else ~/.cache/factorgraph_planner."""
     env = os.environ.get("FGP_CACHE_DIR")
     path = Path(env) if env else Path.home() / ".cache" / "factorgraph_planner"
     path.mkdir(parents=True, exist_ok=True)
