@@ -1,5 +1,6 @@
-"""Property: a mutated scene is either loaded (and its World built) or refused with the
-project's input error, naming a field; never another exception (hypothesis)."""
+"""Properties (hypothesis): a mutated scene is either loaded (and its World built) or refused
+with the project's input error, naming a field; a mutated `fgplan react --event` text and
+mutated `fgplan plan` options are used or refused by name; never another exception."""
 
 from __future__ import annotations
 
@@ -109,3 +110,42 @@ def test_an_event_on_the_command_line_is_read_or_refused_by_name(text):
         assert exc.field == "--event 1", exc
         return
     assert isinstance(event, EventSpec) and math.isfinite(event.t)
+
+
+option_values = st.one_of(
+    st.integers(-5, 40).map(str),
+    st.sampled_from(["nan", "inf", "-inf", "1e9", "100001", "1001", "abc", "", "0x10", "1.5", "[1]",
+                     "[red]x[/red]"]),
+    st.text(max_size=8),
+)
+plan_options = st.lists(
+    st.one_of(
+        st.tuples(st.sampled_from(["--steps", "--support-states", "--demo-weight", "--optimizer"]),
+                  option_values),
+        st.tuples(st.sampled_from(["--optimizer"]), st.sampled_from(["lm", "dogleg", "gn", "adam"])),
+        st.tuples(st.sampled_from(["--no-obstacles", "--bogus-flag"])),
+    ),
+    max_size=3,
+)
+
+
+@pytest.mark.long(seconds=25)
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(options=plan_options)
+def test_fgplan_plan_options_are_used_or_refused_by_name(toy_scene, tmp_path_factory, options):
+    """`fgplan plan` on the toy arm with mutated options: a plan (exit 0 or 1), or exit 2 with
+    one line naming the option or field; never another exception (the runner's exit 1 for
+    an uncaught one) nor exit 3."""
+    from typer.testing import CliRunner
+
+    from factorgraph_planner.cli import app
+
+    args = ["plan", str(toy_scene.source), "--out", str(tmp_path_factory.mktemp("plan"))]
+    for option in options:
+        args += list(option)
+    res = CliRunner().invoke(app, args)
+    assert res.exception is None or isinstance(res.exception, SystemExit), (args, res.exception)
+    assert res.exit_code in (0, 1, 2), (args, res.output)
+    if res.exit_code == 2:
+        named = [o[0] for o in options] + ["planning.", "Usage", "option"]
+        assert any(n in res.output for n in named), (args, res.output)
