@@ -191,6 +191,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
             "trajectory": str(trajectory_path),
             "control": control.model_dump(),
         }
+        report |= execution_verdict(report, scene.target.tolerance)
         if control.control == "torque" and control.feedforward:
             # the same gains without the plan's inverse dynamics, for comparison
             bare = sim.execute(traj, n_frames=0, control=control.model_copy(update={"feedforward": False}))
@@ -207,6 +208,19 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     return report
 
 
+def execution_verdict(sim_report: dict, tolerance: float) -> dict:
+    """`success` and `reason` of a simulated execution: no contact with anything, and the
+    hand within the target's tolerance (m) at the end; the reason names what failed."""
+    failed = []
+    if sim_report["contact_steps"]:
+        bodies = ", ".join(f"{k}: {v}" for k, v in sim_report["contact_bodies"].items())
+        failed.append(f"contact at {sim_report['contact_steps']} steps ({bodies})")
+    err = sim_report["final_hand_error_m"]
+    if not (np.isfinite(err) and err <= tolerance):
+        failed.append(f"final hand error {err * 100:.2f} cm exceeds the tolerance {tolerance * 100:.2f} cm")
+    return {"success": not failed, "reason": "; ".join(failed) or None}
+
+
 def _print_sim(report: dict) -> None:
     contacts = report["contact_bodies"] or "none"
     console.print(
@@ -214,6 +228,8 @@ def _print_sim(report: dict) -> None:
         f"max {report['tracking_error_max_rad']:.4f} rad (RMS {report['tracking_error_rms_rad']:.4f}), "
         f"contact steps {report['contact_steps']} ({contacts}); {report['control']['control']} control"
     )
+    if not report["success"]:
+        console.print("[red]execution FAILED[/red]:", escape(report["reason"]))
     bare = report.get("without_feedforward")
     if bare:
         console.print(
@@ -271,13 +287,13 @@ def plan(
         else:
             report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
         _print_report(report, out)
+        executed = True
         if simulate:
-            _print_sim(
-                simulate_trajectory(
-                    sc, out / "trajectory.npz", out, label="no obstacles" if no_obstacles else "plan"
-                )
-            )
-    raise typer.Exit(0 if report["success"] else 1)
+            label = "no obstacles" if no_obstacles else "plan"
+            sim = simulate_trajectory(sc, out / "trajectory.npz", out, label=label)
+            _print_sim(sim)
+            executed = sim["success"]
+    raise typer.Exit(0 if report["success"] and executed else 1)
 
 
 @app.command("perceive")
@@ -431,6 +447,7 @@ def simulate_cmd(
         prepare_outputs(out, SIM_OUTPUTS, [scene, trajectory])
         report = simulate_trajectory(sc, trajectory, out)
     _print_sim(report)
+    raise typer.Exit(0 if report["success"] else 1)
 
 
 @app.command()

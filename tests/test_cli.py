@@ -438,3 +438,25 @@ def test_simulate_refuses_a_trajectory_the_robot_cannot_be_commanded_to(tmp_path
     res = runner.invoke(app, ["simulate", str(SCENES / "icub_table_reach.yaml"), "--trajectory", str(other),
                               "--out", str(tmp_path / "other")])
     assert res.exit_code == 2 and "other.npz: joint_names: " in res.output
+
+
+def test_simulate_exits_1_when_the_execution_fails_and_says_why(tmp_path, seed_scene, robot):
+    from factorgraph_planner.cli import execution_verdict
+    from factorgraph_planner.trajectory import Trajectory
+
+    # holding the start: no contact, but the hand ends where it started, 30 cm from the target
+    t = np.linspace(0.0, 0.5, 20)
+    q = np.tile(np.asarray(seed_scene.robot.start), (len(t), 1))
+    path = tmp_path / "still.npz"
+    Trajectory(t, q, np.zeros_like(q), tuple(robot.joint_names)).save(path)
+    res = runner.invoke(app, ["simulate", str(SEED), "--trajectory", str(path), "--out", str(tmp_path / "s")])
+    report = json.loads((tmp_path / "s" / "sim_report.json").read_text())
+    assert res.exit_code == 1 and report["success"] is False and "execution FAILED" in res.output
+    reason = report["reason"]
+    assert reason.startswith("final hand error") and "exceeds the tolerance 1.00 cm" in reason
+    ok = {"contact_steps": 0, "contact_bodies": {}, "final_hand_error_m": 0.004}
+    assert execution_verdict(ok, 0.01) == {"success": True, "reason": None}
+    touched = ok | {"contact_steps": 3, "contact_bodies": {"table": 3}, "final_hand_error_m": float("nan")}
+    verdict = execution_verdict(touched, 0.01)
+    assert not verdict["success"]
+    assert verdict["reason"].startswith("contact at 3 steps (table: 3); final hand error nan cm")

@@ -63,7 +63,7 @@ def test_simulate_writes_pictures(seed_scene, seed_plan, tmp_path):
     assert len(frames) > 10
     assert np.abs(frames[0].astype(float) - frames[-1].astype(float)).mean() > 1.0  # it moves
     saved = json.loads((tmp_path / "sim_report.json").read_text())
-    assert saved["contact_steps"] == 0
+    assert saved["contact_steps"] == 0 and saved["success"] is True and saved["reason"] is None
 
 
 def test_simulate_cli_bad_trajectory(tmp_path):
