@@ -82,7 +82,7 @@ def _bad_input_exits():
         raise typer.Exit(3) from None
 
 
-PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png")
+PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png")
 SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
 PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
@@ -128,13 +128,17 @@ def plan_scene(
     from factorgraph_planner.sim import figures
 
     verdict = "verified" if result.success else "FAILED"
+    title = f"{scene.name}: {problem.prior} prior, {verdict}"
     limits = figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory, problem.dynamics,
-                                      title=f"{scene.name}: {problem.prior} prior, {verdict}")
+                                      title=title)
+    clearance = figures.save_clearance_plot(out / "clearance.png", problem.world, result.trajectory,
+                                            scene.planning.clearance, title=title)
     report = result.report.as_dict() | {
         "scene": scene.name,
         "no_obstacles": no_obstacles,
         "demos": [str(p) for p in demos or []],
-        "files": {"trajectory": str(out / "trajectory.npz"), "limits": str(limits)},
+        "files": {"trajectory": str(out / "trajectory.npz"), "limits": str(limits),
+                  "clearance": str(clearance)},
     }
     write_json(out / "report.json", report)
     return report

@@ -29,6 +29,7 @@ def test_plan_writes_trajectory_and_report(tmp_path):
     assert list(traj["joint_names"])[:3] == ["torso_pitch", "torso_roll", "torso_yaw"]
     report = json.loads((out / "report.json").read_text())
     assert (out / "limits.png").stat().st_size > 10_000  # velocity, acceleration, torque vs limits
+    assert (out / "clearance.png").stat().st_size > 10_000  # each obstacle's distance over time
     for key in (
         "goal_ik_seeds",
         "success",

@@ -275,3 +275,28 @@ def test_the_link_pair_classification_read_from_the_cache_is_the_one_computed(se
         update={"start": [v + 0.05 for v in seed_scene.robot.start]})})
     with pytest.raises(AssertionError, match="classified again"):
         World(moved, robot)
+
+
+def test_per_obstacle_distances_and_the_clearance_profile(robot, seed_scene):
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.robot.ik import solve_position_ik
+    from factorgraph_planner.scene import Scene
+    from tests.conftest import SCENES
+
+    board = Scene.load(SCENES / "icub_board_reach.yaml")
+    world = World(board, robot)
+    rng = np.random.default_rng(3)
+    Q = rng.uniform(robot.lower, robot.upper, (6, robot.nq))
+    for q in Q:  # per obstacle, and their least is `distance`'s
+        d = world.obstacle_distances(q)
+        assert d.shape == (2,) and d.min() == pytest.approx(world.distance(q)[0], abs=1e-9)
+        R, p = world._joint_frames(q)
+        for k in range(2):  # each the least over every link, exactly
+            exact = min(world._exact(i, k, R[0], p[0]) for i in range(len(world.links)))
+            assert d[k] == pytest.approx(exact, abs=1e-9)
+    # the start's IK of the seed target puts the held right hand into the hip
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, support_states=4)
+    q_bad, _ = solve_position_ik(robot, problem.target, problem.q_start)
+    distances, self_contact = problem.world.clearance_profile(np.stack([problem.q_start, q_bad]))
+    assert distances.shape == (2, 1) and self_contact.tolist() == [False, True]
+    assert distances[1, 0] < 0 < distances[0, 0]  # and into the table

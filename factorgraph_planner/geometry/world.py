@@ -486,6 +486,33 @@ class World:
                 best = (d, self.links[i].name, self.obstacles[k].name)
         return best
 
+    def obstacle_distances(self, q: np.ndarray) -> np.ndarray:
+        """Smallest robot distance to each obstacle at q (O,), metres, negative when
+        penetrating (`distance` per obstacle: every link, the exact meshes where the
+        bounding spheres and the hulls cannot rule a link out)."""
+        R, p = self._joint_frames(q)
+        bounds = self._bounds(R, p)[0]
+        out = np.full(len(self.obstacles), np.inf)
+        for k in range(len(self.obstacles)):
+            for i in np.argsort(bounds[:, k], kind="stable"):
+                if bounds[i, k] >= out[k]:
+                    break
+                if self._hull_bound(i, k, R[0], p[0]) >= out[k]:
+                    continue
+                out[k] = min(out[k], self._exact(i, k, R[0], p[0]))
+        return out
+
+    def clearance_profile(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """At configurations q (B, n): each obstacle's smallest distance to the robot (B, O),
+        metres (`obstacle_distances`), and whether the robot touches itself (B,)."""
+        q = np.atleast_2d(q)
+        distances = np.array([self.obstacle_distances(x) for x in q]).reshape(len(q), len(self.obstacles))
+        R, p = self._joint_frames(q)
+        self_contact = np.zeros(len(q), bool)
+        for b, _ in self._self_collisions(R, p):
+            self_contact[b] = True
+        return distances, self_contact
+
     def self_collisions(self, q: np.ndarray) -> list[tuple[str, str]]:
         """Pairs (moving link, other link) in contact at q; see `excluded_pairs`."""
         R, p = self._joint_frames(q)

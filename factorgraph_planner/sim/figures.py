@@ -122,6 +122,38 @@ def save_limits_plot(
     return _save_figure(fig, path, title)
 
 
+CLEARANCE_SAMPLES = 150  # configurations of a trajectory the clearance figure measures exactly
+
+
+def save_clearance_plot(path: Path, world, planned: Trajectory, clearance: float, title: str | None = None,
+                        samples: int = CLEARANCE_SAMPLES) -> Path:
+    """Each obstacle's smallest distance to the robot over time (cm, the exact meshes,
+    `World.clearance_profile`, at `samples` evenly spread configurations), the required
+    `clearance` (m) as a dotted line, and shaded where a distance is below it or the robot
+    touches itself."""
+    idx = np.unique(np.linspace(0, len(planned.t) - 1, min(samples, len(planned.t))).round().astype(int))
+    t = planned.t[idx]
+    distances, self_contact = world.clearance_profile(planned.q[idx])
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for k, obs in enumerate(world.obstacles):
+        ax.plot(t, 100 * distances[:, k], lw=1.2, label=obs.name)
+    ax.axhline(100 * clearance, color="k", lw=1.0, ls=":",
+               label=f"required clearance {100 * clearance:.1f} cm")
+    low = (distances < clearance).any(axis=1) if len(world.obstacles) else np.zeros(len(t), bool)
+    step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    for mask, colour, what in ((low, "red", "below the clearance"), (self_contact, "purple", "self-contact")):
+        for j, tj in enumerate(t[mask]):
+            ax.axvspan(tj - step / 2, tj + step / 2, color=colour, alpha=0.2, lw=0,
+                       label=what if j == 0 else None)
+    ax.set_xlabel("t (s)", fontsize=8)
+    ax.set_ylabel("smallest distance to the robot (cm)", fontsize=8)
+    least = f"min {100 * distances.min():.2f} cm" if distances.size else "no obstacles"
+    ax.set_title(f"exact clearance at {len(t)} of {len(planned.t)} steps: {least}", fontsize=9)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="upper right")
+    return _save_figure(fig, path, title)
+
+
 def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:
     """The perceived models over the cloud (root frame, metres): every point grey, the
     table's inliers brown, each object's points in its own colour, the models' meshes
