@@ -136,12 +136,13 @@ class ReplanSettings:
 
 
 # Each GP prior's update settings. The jerk prior plans at gp_prior 1000 (factors/weights.py);
-# at that weight its updates on the replanning benchmark's 20 scenarios verified 2 (median
-# 220 ms, most of it in the fallbacks), and planning the changed problem from scratch 5: a
-# box 0.5-1 s ahead of a hand in motion cannot be dodged that smoothly. Updates at weight 1
-# verified 15 (median 8-11 ms), at 0.3 17 (7-8 ms), the reaction's mean squared jerk
-# 6.5 and 19.5 (rad/s^3)^2 against the seed plan's 0.5 and the constant-velocity
-# updates' 3640 (BENCHMARKS.md).
+# at that weight its updates on its 20 drop scenarios verified 2 (median 211-261 ms, most of
+# it in the fallbacks), and planning the changed problem from scratch 5: a box 0.5-1 s ahead
+# of a hand in motion cannot be dodged that smoothly. Updates at weight 1 verified 15
+# (median 7-10 ms; held out 23 of 35, 16 and 17 of 20), at 0.3 17 (12 ms; 24, 16, 17), the
+# verified reactions' median mean squared jerk 3.5 and 10.9 (rad/s^3)^2 against the seed
+# plan's 0.5 and the constant-velocity updates' 3640: weight 1, the smoother at about the
+# same success (BENCHMARKS.md).
 REPLAN_SETTINGS: dict[str, ReplanSettings] = {
     "constant_velocity": ReplanSettings(),
     "constant_acceleration": ReplanSettings(gp_scale=1e-3),
