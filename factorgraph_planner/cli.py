@@ -51,11 +51,13 @@ def _options(
     if verbose:
         import logging
 
-        handler = logging.StreamHandler()  # stderr: stdout carries only what a command prints
-        handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
         logger = logging.getLogger("factorgraph_planner")
-        logger.addHandler(handler)
         logger.setLevel(logging.INFO)
+        if not any(getattr(h, "fgplan_verbose", False) for h in logger.handlers):  # once per process
+            handler = logging.StreamHandler()  # stderr: stdout carries only what a command prints
+            handler.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+            handler.fgplan_verbose = True
+            logger.addHandler(handler)
 
 
 @contextmanager
