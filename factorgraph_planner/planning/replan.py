@@ -137,8 +137,8 @@ class ReplanSettings:
 
 # Each GP prior's update settings. The jerk prior plans at gp_prior 1000 (factors/weights.py);
 # at that weight its updates on its 20 drop scenarios verified 2 (median 211-261 ms, most of
-# it in the fallbacks), and planning the changed problem from scratch 5: a box 0.5-1 s ahead
-# of a hand in motion cannot be dodged that smoothly. Updates at weight 1 verified 15
+# it in the fallbacks), and planning the changed problem from scratch 5: a box 1.0-1.4 s
+# ahead of a hand at speed cannot be dodged that smoothly. Updates at weight 1 verified 15
 # (median 7-10 ms; held out 23 of 35, 16 and 17 of 20), at 0.3 17 (12 ms; 24, 16, 17), the
 # verified reactions' median mean squared jerk 3.5 and 10.9 (rad/s^3)^2 against the seed
 # plan's 0.5 and the constant-velocity updates' 3640: weight 1, the smoother at about the
