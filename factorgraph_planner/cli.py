@@ -178,7 +178,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     the joint plot into `out`; return the simulation report."""
     from factorgraph_planner.robot.model import Robot
     from factorgraph_planner.sim import figures
-    from factorgraph_planner.sim.simulation import Simulation
+    from factorgraph_planner.sim.simulation import Simulation, execution_verdict
     from factorgraph_planner.trajectory import Trajectory
 
     traj = Trajectory.load(trajectory_path)
@@ -212,19 +212,6 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     report["files"] = {k: str(v) for k, v in files.items()}
     write_json(out / "sim_report.json", report)
     return report
-
-
-def execution_verdict(sim_report: dict, tolerance: float) -> dict:
-    """`success` and `reason` of a simulated execution: no contact with anything, and the
-    hand within the target's tolerance (m) at the end; the reason names what failed."""
-    failed = []
-    if sim_report["contact_steps"]:
-        bodies = ", ".join(f"{k}: {v}" for k, v in sim_report["contact_bodies"].items())
-        failed.append(f"contact at {sim_report['contact_steps']} steps ({bodies})")
-    err = sim_report["final_hand_error_m"]
-    if not (np.isfinite(err) and err <= tolerance):
-        failed.append(f"final hand error {err * 100:.2f} cm exceeds the tolerance {tolerance * 100:.2f} cm")
-    return {"success": not failed, "reason": "; ".join(failed) or None}
 
 
 def _print_sim(report: dict) -> None:

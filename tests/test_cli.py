@@ -442,7 +442,7 @@ def test_simulate_refuses_a_trajectory_the_robot_cannot_be_commanded_to(tmp_path
 
 
 def test_simulate_exits_1_when_the_execution_fails_and_says_why(tmp_path, seed_scene, robot):
-    from factorgraph_planner.cli import execution_verdict
+    from factorgraph_planner.sim.simulation import execution_verdict
     from factorgraph_planner.trajectory import Trajectory
 
     # holding the start: no contact, but the hand ends where it started, 30 cm from the target

@@ -23,7 +23,7 @@ from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.planning.replan import Replanner, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
-from factorgraph_planner.sim.simulation import Simulation
+from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 from factorgraph_planner.trajectory import Trajectory
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -245,8 +245,7 @@ def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict,
     ok = (
         plan.success
         and all(r.verified and r.in_time for r in reactions)
-        and sim_report["contact_steps"] == 0
-        and sim_report["final_hand_error_m"] <= HAND_TOLERANCE_M
+        and execution_verdict(sim_report, HAND_TOLERANCE_M)["success"]
     )
     return {
         "scene": scene.name,

@@ -196,6 +196,20 @@ class SimulationRecord:
         }
 
 
+def execution_verdict(sim_report: dict, tolerance: float) -> dict:
+    """`success` and `reason` of an execution's report (`SimulationRecord.report`): no
+    contact with anything, and the hand within `tolerance` (m) of the target at the end;
+    the reason names what failed (None when nothing did)."""
+    failed = []
+    if sim_report["contact_steps"]:
+        bodies = ", ".join(f"{k}: {v}" for k, v in sim_report["contact_bodies"].items())
+        failed.append(f"contact at {sim_report['contact_steps']} steps ({bodies})")
+    err = sim_report["final_hand_error_m"]
+    if not (np.isfinite(err) and err <= tolerance):
+        failed.append(f"final hand error {err * 100:.2f} cm exceeds the tolerance {tolerance * 100:.2f} cm")
+    return {"success": not failed, "reason": "; ".join(failed) or None}
+
+
 class Simulation:
     """A PyBullet world of one scene. Positions in and out are in the robot's root frame."""
 
