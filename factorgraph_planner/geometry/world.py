@@ -475,32 +475,34 @@ class World:
             return float("inf"), "", ""
         R, p = self._joint_frames(q)
         bounds = self._bounds(R, p)[0]
-        best = (float("inf"), "", "")
-        for i, k in sorted(np.ndindex(bounds.shape), key=lambda ik: bounds[ik]):
-            if bounds[i, k] >= best[0]:
-                break
-            if self._hull_bound(i, k, R[0], p[0]) >= best[0]:
-                continue
-            d = self._exact(i, k, R[0], p[0])
-            if d < best[0]:
-                best = (d, self.links[i].name, self.obstacles[k].name)
-        return best
+        d, i, k = self._nearest(np.ndindex(bounds.shape), bounds, R[0], p[0])
+        return (d, self.links[i].name, self.obstacles[k].name) if i >= 0 else (d, "", "")
 
     def obstacle_distances(self, q: np.ndarray) -> np.ndarray:
         """Smallest robot distance to each obstacle at q (O,), metres, negative when
-        penetrating (`distance` per obstacle: every link, the exact meshes where the
-        bounding spheres and the hulls cannot rule a link out)."""
+        penetrating (`distance` per obstacle: every link considered)."""
         R, p = self._joint_frames(q)
         bounds = self._bounds(R, p)[0]
-        out = np.full(len(self.obstacles), np.inf)
-        for k in range(len(self.obstacles)):
-            for i in np.argsort(bounds[:, k], kind="stable"):
-                if bounds[i, k] >= out[k]:
-                    break
-                if self._hull_bound(i, k, R[0], p[0]) >= out[k]:
-                    continue
-                out[k] = min(out[k], self._exact(i, k, R[0], p[0]))
-        return out
+        links = range(len(self.links))
+        return np.array([self._nearest(((i, k) for i in links), bounds, R[0], p[0])[0]
+                         for k in range(len(self.obstacles))])
+
+    def _nearest(self, pairs, bounds: np.ndarray, R: np.ndarray, p: np.ndarray) -> tuple[float, int, int]:
+        """The least exact distance (m) over (link i, obstacle k) `pairs` at one
+        configuration's joint frames (R, p), read in ascending order of their bounding-sphere
+        bounds `bounds[i, k]`: the reading stops at the first bound no less than the best
+        distance so far, and skips a pair whose hull bound is no less. Returns (d, i, k);
+        (inf, -1, -1) without a pair."""
+        best = (float("inf"), -1, -1)
+        for i, k in sorted(pairs, key=lambda ik: bounds[ik]):
+            if bounds[i, k] >= best[0]:
+                break
+            if self._hull_bound(i, k, R, p) >= best[0]:
+                continue
+            d = self._exact(i, k, R, p)
+            if d < best[0]:
+                best = (d, i, k)
+        return best
 
     def clearance_profile(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """At configurations q (B, n): each obstacle's smallest distance to the robot (B, O),
