@@ -213,8 +213,7 @@ class Robot:
         if list(joint_names) != list(self.joint_names):
             raise PlannerInputError(f"its joints {list(joint_names)} differ from the scene's "
                                     f"{self.joint_names}", field="joint_names")
-        below, above = q < self.lower - tol, q > self.upper + tol
-        bad = below | above
+        bad = ~self.within_limits(q, tol)
         if bad.any():
             k, j = (int(i) for i in np.argwhere(bad)[0])
             samples = int(bad.any(axis=1).sum())
