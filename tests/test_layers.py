@@ -192,3 +192,14 @@ def test_planning_a_box_scene_loads_neither_open3d_nor_pybullet_nor_matplotlib()
         "plan = TrajectoryProblem.from_scene(scene, support_states=4).solve(max_attempts=1)\n"
         "assert plan.trajectory is not None")
     assert {"gtsam", "pinocchio", "numba"} <= loaded and not {"open3d", "pybullet", "matplotlib"} & loaded
+
+
+def test_the_package_exports_what_it_says():
+    # __all__, the lazy table and the modules agree (the names are written apart in each)
+    import importlib
+
+    import factorgraph_planner
+
+    assert sorted(factorgraph_planner.__all__) == sorted(factorgraph_planner._WHERE)
+    for name, module in factorgraph_planner._WHERE.items():
+        assert getattr(factorgraph_planner, name) is getattr(importlib.import_module(module), name)
