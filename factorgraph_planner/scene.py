@@ -383,6 +383,11 @@ class Scene(_Strict):
             raise ValueError(f"obstacle names must be unique, repeated: {sorted(dup)}")
         return self
 
+    @property
+    def source_file(self) -> str | None:
+        """The scene file as input errors name it (None for a scene built in Python)."""
+        return str(self.source) if self.source else None
+
     @classmethod
     def load(cls, path: str | Path) -> Scene:
         """Read and validate a scene file; relative paths in it become relative to the file."""

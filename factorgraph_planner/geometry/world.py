@@ -337,7 +337,7 @@ class World:
             try:
                 self._model_obstacle(obs, scene, known)
             except PlannerInputError as exc:
-                raise exc.located(str(scene.source) if scene.source else None, f"obstacles.{i}") from None
+                raise exc.located(scene.source_file, f"obstacles.{i}") from None
         self.field = obstacle_field(self.obstacles, [p.models for p in self.perceptions])
 
     def _model_obstacle(self, obs, scene: Scene, known: list[tuple[object, ObstacleModel]]) -> None:
@@ -754,7 +754,7 @@ class World:
         """Raise PlannerInputError if the start is outside the limits or in collision."""
         q = np.asarray(self.scene.robot.start)
         bad = ~self.robot.within_limits(q)
-        src = str(self.scene.source) if self.scene.source else None
+        src = self.scene.source_file
         if bad.any():
             i = int(np.argmax(bad))
             raise PlannerInputError(

@@ -234,7 +234,7 @@ class TrajectoryProblem:
         """The default problem of a scene: every family at its default (or given) weight."""
         problem = cls(scene, **kwargs)
         problem.world.validate_start()
-        where = str(scene.source) if scene.source else None
+        where = scene.source_file
         given = {name: check_weight(value, f"weights.{name}", where)
                  for name, value in (scene.family_weights() | (weights or {})).items()}
         # the demo prior needs demonstrations: its weight waits for add_demo_prior
@@ -283,7 +283,7 @@ class TrajectoryProblem:
     def feature_family(self, name: str, weight: float) -> FactorFamily:
         """One of the behaviour features (`BEHAVIOUR_FEATURES`) built for this problem."""
         robot, kin, spec = self.robot, self.kinematics, self.scene.robot
-        where = str(self.scene.source) if self.scene.source else None
+        where = self.scene.source_file
         if name == "torso_velocity":
             torso = self.torso_indices()
             if not torso:
