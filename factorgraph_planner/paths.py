@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 from pathlib import Path
 
@@ -21,3 +23,11 @@ def cache_dir() -> Path:
     path = Path(env) if env else Path.home() / ".cache" / "factorgraph_planner"
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def cache_file(kind: str, key, suffix: str) -> Path:
+    """The cache file of one `kind` of result (spheres, links, ...) for `key` (JSON-ready:
+    everything the result depends on, a format version first): `cache_dir()/kind-H.suffix`,
+    H a digest of the key."""
+    digest = hashlib.sha1(json.dumps(key).encode()).hexdigest()[:20]
+    return cache_dir() / f"{kind}-{digest}{suffix}"

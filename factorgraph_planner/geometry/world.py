@@ -30,7 +30,7 @@ from factorgraph_planner.geometry.distance_field import FieldUnion, Primitive, P
 from factorgraph_planner.geometry.grid_field import ConvexPolytope
 from factorgraph_planner.geometry.perceived import PerceivedModels
 from factorgraph_planner.outputs import write_json
-from factorgraph_planner.paths import cache_dir
+from factorgraph_planner.paths import cache_file
 from factorgraph_planner.robot import kinematics_kernels
 from factorgraph_planner.robot.dynamics import RobotDynamics
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -380,11 +380,11 @@ class World:
         """`_classify_link_pairs`, kept on disk for this robot's link geometry and start (a
         few of its queries need the meshes' BVHs, half a second for the iCub, at each start
         of a command otherwise)."""
-        digest = hashlib.sha1(repr([_PAIRS_VERSION, self.robot.fingerprint,
-                                    np.round(self.scene.robot.start, 9).tolist()]).encode())
+        geometry = hashlib.sha1()
         for lk in self.links:
-            digest.update(np.ascontiguousarray(lk.hull_vertices).tobytes() + lk.centre.tobytes())
-        path = cache_dir() / f"linkpairs-{digest.hexdigest()[:20]}.json"
+            geometry.update(np.ascontiguousarray(lk.hull_vertices).tobytes() + lk.centre.tobytes())
+        path = cache_file("linkpairs", [_PAIRS_VERSION, self.robot.fingerprint, geometry.hexdigest(),
+                                        np.round(self.scene.robot.start, 9).tolist()], ".json")
         try:
             raw = json.loads(path.read_text())
             return np.array(raw["pairs"], int).reshape(-1, 2), [tuple(p) for p in raw["excluded"]]

@@ -13,8 +13,6 @@ reduced model's joint that carries it (metres).
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +23,7 @@ import pinocchio as pin
 import trimesh
 
 from factorgraph_planner.outputs import atomic_path
-from factorgraph_planner.paths import cache_dir
+from factorgraph_planner.paths import cache_file
 
 _VERSION = 1
 _BOX = "BOX"  # pinocchio's meshPath of a primitive box
@@ -62,7 +60,7 @@ class GeometrySource(Protocol):
 def robot_links(robot: GeometrySource, use_cache: bool = True) -> list[LinkGeometry]:
     """The robot's link geometry: from the cache when it holds this robot's and none of its
     mesh files changed, else built from the URDF (`build_links`) and cached."""
-    path = cache_dir() / f"links-{_key(robot)}.npz"
+    path = cache_file("links", [_VERSION, robot.fingerprint, list(robot.package_dirs)], ".npz")
     if use_cache:
         links = _read(path)
         if links is not None:
@@ -96,11 +94,6 @@ def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
     return LinkGeometry(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement, mesh,
                         np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64),
                         np.asarray(sphere.center, float), float(sphere.radius))
-
-
-def _key(robot: GeometrySource) -> str:
-    key = json.dumps([_VERSION, robot.fingerprint, list(robot.package_dirs)])
-    return hashlib.sha1(key.encode()).hexdigest()[:20]
 
 
 def _stat(path: str) -> list[int]:

@@ -21,7 +21,7 @@ import trimesh
 from scipy.cluster.vq import kmeans2
 from scipy.spatial import ConvexHull, cKDTree
 
-from factorgraph_planner.paths import cache_dir
+from factorgraph_planner.paths import cache_file
 from factorgraph_planner.robot.model import LinkGeometry, Robot
 
 _VERSION = 4
@@ -92,10 +92,8 @@ def fit_body_spheres(
     sphere size; a link gets more spheres until its largest is below it (or 12 tries).
     """
     links = robot.moving_links if links is None else links
-    key = hashlib.sha1(
-        json.dumps([_VERSION, robot.fingerprint, [lk.name for lk in links], max_radius]).encode()
-    ).hexdigest()[:20]
-    path = cache_dir() / f"spheres-{key}.json"
+    key = [_VERSION, robot.fingerprint, [lk.name for lk in links], max_radius]
+    path = cache_file("spheres", key, ".json")
     if use_cache and path.is_file():
         raw = json.loads(path.read_text())
         return BodySpheres(
@@ -159,10 +157,8 @@ def self_collision_sphere_pairs(
     path = None
     if cache_key is not None:
         digest = hashlib.sha1(spheres.centres.tobytes() + spheres.radii.tobytes()).hexdigest()
-        key = hashlib.sha1(
-            json.dumps([_VERSION, cache_key, digest, sorted(map(list, link_pairs)), margin, samples]).encode()
-        ).hexdigest()[:20]
-        path = cache_dir() / f"selfpairs-{key}.npy"
+        path = cache_file("selfpairs", [_VERSION, cache_key, digest, sorted(map(list, link_pairs)), margin,
+                                        samples], ".npy")
         if path.is_file():
             return np.load(path)
     link_of = np.array(spheres.links)
