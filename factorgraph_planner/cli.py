@@ -91,9 +91,25 @@ PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "per
 
 
 def _load(scene_path: Path):
+    """The scene of a file, or of a packaged scene's name (`paths.scene_path`)."""
+    from factorgraph_planner.paths import scene_path as resolve
     from factorgraph_planner.scene import Scene
 
-    return Scene.load(scene_path)
+    return Scene.load(resolve(scene_path))
+
+
+def _scene_file(scene: Path) -> Path:
+    """The scene file a command reads (a packaged scene's, given its name)."""
+    from factorgraph_planner.paths import scene_path
+
+    return scene_path(scene)
+
+
+def _require(extra: str, command: str) -> None:
+    """Exit 2 naming the extra to install when `command` needs one that is missing."""
+    from factorgraph_planner.extras import require
+
+    require(extra, f"fgplan {command}")
 
 
 def plan_scene(
@@ -107,10 +123,12 @@ def plan_scene(
 ) -> dict:
     """Plan `scene` (with a demo prior learned from `demos` when given), write
     trajectory.npz and report.json into `out`, return the report."""
-    from factorgraph_planner.learning.demos import load_demos
-    from factorgraph_planner.learning.imitation import learn_reach_primitive
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
+    if demos:
+        _require("imitation", "plan --demos")
+        from factorgraph_planner.learning.demos import load_demos
+        from factorgraph_planner.learning.imitation import learn_reach_primitive
     with console.status("loading the robot and the world"):
         problem = TrajectoryProblem.from_scene(
             scene, obstacles=not no_obstacles, support_states=support_states
@@ -127,20 +145,27 @@ def plan_scene(
         )
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
-    from factorgraph_planner.sim import figures
+    files = {"trajectory": str(out / "trajectory.npz")}
+    from factorgraph_planner.extras import has_extra
 
-    verdict = "verified" if result.success else "FAILED"
-    title = f"{scene.name}: {problem.prior} prior, {verdict}"
-    limits = figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory, problem.dynamics,
-                                      title=title)
-    clearance = figures.save_clearance_plot(out / "clearance.png", problem.world, result.trajectory,
-                                            scene.planning.clearance, title=title)
+    if has_extra("viz"):
+        from factorgraph_planner.sim import figures
+
+        verdict = "verified" if result.success else "FAILED"
+        title = f"{scene.name}: {problem.prior} prior, {verdict}"
+        files["limits"] = str(figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory,
+                                                       problem.dynamics, title=title))
+        files["clearance"] = str(figures.save_clearance_plot(out / "clearance.png", problem.world,
+                                                             result.trajectory, scene.planning.clearance,
+                                                             title=title))
+    else:
+        console.print("[yellow]no figures[/]:", escape("limits.png and clearance.png need the [viz] extra "
+                                                       "(pip install 'factorgraph-planner[viz]')"))
     report = result.report.as_dict() | {
         "scene": scene.name,
         "no_obstacles": no_obstacles,
         "demos": [str(p) for p in demos or []],
-        "files": {"trajectory": str(out / "trajectory.npz"), "limits": str(limits),
-                  "clearance": str(clearance)},
+        "files": files,
     }
     write_json(out / "report.json", report)
     return report
@@ -251,7 +276,7 @@ def _print_report(report: dict, out: Path) -> None:
 
 @app.command()
 def plan(
-    scene: Annotated[Path, typer.Argument(help="scene YAML file")],
+    scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")],
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/plan"),
     no_obstacles: Annotated[bool, typer.Option("--no-obstacles", help="drop the obstacle family")] = False,
     steps: Annotated[int | None, typer.Option(help="dense output steps")] = None,
@@ -270,6 +295,12 @@ def plan(
 ) -> None:
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
     with _bad_input_exits():
+        scene = _scene_file(scene)
+        if simulate:
+            _require("sim", "plan --simulate")
+        if perceived:
+            _require("perception", "plan --perceived")
+            _require("sim", "plan --perceived")  # its depth camera renders in PyBullet
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
         if demo_weight is not None and not (np.isfinite(demo_weight) and demo_weight >= 0):
             raise PlannerInputError(f"must be a finite number >= 0, got {demo_weight}", field="--demo-weight")
@@ -291,16 +322,20 @@ def plan(
 
 @app.command("perceive")
 def perceive_cmd(
-    scene: Annotated[Path, typer.Argument(help="scene YAML file (its `perception` section sets the camera)")],
+    scene: Annotated[Path, typer.Argument(help="scene YAML file or packaged scene name (its `perception` "
+                                               "section sets the camera)")],
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/perceive"),
     no_noise: Annotated[bool, typer.Option("--no-noise", help="an ideal depth camera")] = False,
 ) -> None:
     """Render the scene's depth camera in PyBullet, build obstacle models from the cloud;
     write DIR/cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
-    from factorgraph_planner.sim.camera import perceive_scene
-
     with _bad_input_exits(), console.status("rendering and perceiving"):
+        scene = _scene_file(scene)
+        for extra in ("sim", "perception"):
+            _require(extra, "perceive")
         prepare_outputs(out, PERCEIVE_OUTPUTS, [scene])
+        from factorgraph_planner.sim.camera import perceive_scene
+
         _, _, report = perceive_scene(_load(scene), out=out, noisy=not no_noise)
     _print_perception(report)
 
@@ -318,7 +353,8 @@ def _print_perception(report: dict) -> None:
 
 @app.command("react")
 def react_cmd(
-    scene: Annotated[Path, typer.Argument(help="scene YAML file (its `events` are used without --event)")],
+    scene: Annotated[Path, typer.Argument(help="scene YAML file or packaged scene name (its `events` are "
+                                               "used without --event)")],
     event: Annotated[
         list[str] | None,
         typer.Option(
@@ -334,10 +370,12 @@ def react_cmd(
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with
     iSAM2 and switch to it without stopping. Writes react_report.json and the pictures."""
-    from factorgraph_planner.sim import figures
-    from factorgraph_planner.sim.react import parse_event, run_reactive
-
     with _bad_input_exits():
+        scene = _scene_file(scene)
+        _require("sim", "react")
+        from factorgraph_planner.sim import figures
+        from factorgraph_planner.sim.react import parse_event, run_reactive
+
         sc = _load(scene)
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
         if latency is not None and not (np.isfinite(latency) and 0 <= latency <= 60):
@@ -391,15 +429,17 @@ def learn_cmd(
     a weights file a scene can name (`weights: weights.yaml`)."""
     import yaml
 
-    from factorgraph_planner.learning.demonstrations import demonstrations_from
-    from factorgraph_planner.learning.inverse import learn_weights
-
     with _bad_input_exits():
+        _require("imitation", "learn")
+        from factorgraph_planner.learning.demonstrations import demonstrations_from
+        from factorgraph_planner.learning.inverse import learn_weights
+
         if len(scenes) not in (1, len(demos)):
             raise PlannerInputError(
                 f"give one scene for all demonstrations or one per --demos ({len(demos)}), got {len(scenes)}",
                 field="--scenes",
             )
+        scenes = [_scene_file(s) for s in scenes]
         prepare_output_file(out, [*scenes, *demos])
         loaded = [_load(s) for s in scenes]
         pairs = [(d, loaded[0] if len(loaded) == 1 else loaded[i]) for i, d in enumerate(demos)]
@@ -430,12 +470,14 @@ def learn_cmd(
 
 @app.command("simulate")
 def simulate_cmd(
-    scene: Annotated[Path, typer.Argument(help="scene YAML file")],
+    scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")],
     trajectory: Annotated[Path, typer.Option(help="trajectory.npz from `fgplan plan`")],
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/sim"),
 ) -> None:
     """Execute a planned trajectory in PyBullet; write the report and the pictures."""
     with _bad_input_exits():
+        scene = _scene_file(scene)
+        _require("sim", "simulate")
         sc = _load(scene)
         prepare_outputs(out, SIM_OUTPUTS, [scene, trajectory])
         report = simulate_trajectory(sc, trajectory, out)
@@ -443,8 +485,20 @@ def simulate_cmd(
     raise typer.Exit(0 if report["success"] else 1)
 
 
+@app.command("scenes")
+def scenes_cmd() -> None:
+    """List the scenes shipped with the package (any command takes one by its name)."""
+    from factorgraph_planner.paths import SCENES_DIR, packaged_scenes
+
+    with _bad_input_exits():
+        for name in packaged_scenes():
+            sc = _load(SCENES_DIR / f"{name}.yaml")
+            about = " ".join((sc.description or "").split())
+            typer.echo(f"{name:28s} {about[:90] + ('...' if len(about) > 90 else '')}")
+
+
 @app.command()
-def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None:
+def show(scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")]) -> None:
     """Print the scene, the robot summary and the start clearance."""
     from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.robot.model import Robot
@@ -468,10 +522,12 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file")]) -> None
 def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out/demo")) -> None:
     """The main job on the seed scene: plan it, simulate it, and the same without the
     obstacle family (the seed's Fig. 6 ablation); reports and pictures into OUT."""
-    from factorgraph_planner.paths import REPO_ROOT
+    from factorgraph_planner.paths import SCENES_DIR
 
-    scene_path = REPO_ROOT / "scenes" / "icub_table_reach.yaml"
+    scene_path = SCENES_DIR / "icub_table_reach.yaml"
     t0 = time.perf_counter()
+    with _bad_input_exits():
+        _require("sim", "demo")
     show(scene_path)
     with _bad_input_exits():
         sc = _load(scene_path)

@@ -7,13 +7,46 @@ import json
 import os
 from pathlib import Path
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
+from factorgraph_planner.errors import PlannerInputError
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+REPO_ROOT = PACKAGE_DIR.parent  # the checkout's root (in a wheel install: site-packages)
+SCENES_DIR = PACKAGE_DIR / "scenes"  # the scenes shipped with the package (package data)
+
+
+def in_checkout() -> bool:
+    """The package runs from a source checkout (not from an installed wheel)."""
+    return (REPO_ROOT / "pyproject.toml").is_file()
 
 
 def data_dir() -> Path:
-    """The shared datasets: $FGP_DATA_DIR, else ../shared/data beside the repository."""
+    """The shared datasets: $FGP_DATA_DIR, else ../shared/data beside the checkout (an
+    installed package: ../shared/data from the working directory)."""
     env = os.environ.get("FGP_DATA_DIR")
-    return Path(env) if env else REPO_ROOT.parent / "shared" / "data"
+    if env:
+        return Path(env)
+    return (REPO_ROOT.parent if in_checkout() else Path.cwd().parent) / "shared" / "data"
+
+
+def packaged_scenes() -> list[str]:
+    """Names of the scenes shipped with the package (`SCENES_DIR`), sorted."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.yaml"))
+
+
+def scene_path(name_or_path: str | Path) -> Path:
+    """A scene file: the path itself when it exists, else the packaged scene of that name
+    (`icub_table_reach` or `icub_table_reach.yaml`); an input error naming the packaged
+    scenes when it is neither."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    packaged = SCENES_DIR / (path.name if path.suffix == ".yaml" else f"{path.name}.yaml")
+    if path.parent == Path(".") and packaged.is_file():
+        return packaged
+    raise PlannerInputError(
+        f"no such scene file, and no packaged scene of that name (packaged: {', '.join(packaged_scenes())})",
+        file=str(path),
+    )
 
 
 def cache_dir() -> Path:

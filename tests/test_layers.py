@@ -1,7 +1,7 @@
 """The package's layers: imports run from a stage to the stages below it, never up, and no
 module imports itself back through others.
 
-The order is the data flow's: the shared types (`errors`, `outputs`, `paths`, `scene`,
+The order is the data flow's: the shared types (`errors`, `extras`, `outputs`, `paths`, `scene`,
 `trajectory`), then `robot`, `geometry`, `perception`, `planning`, `learning`, `sim`,
 `evaluation`, and `cli` with the package's `__init__` on top; `factors` (the factor library)
 imports nothing of `factorgraph_planner`. Every import counts, also one inside a function: a lazy import
@@ -18,7 +18,7 @@ from factorgraph_planner.paths import REPO_ROOT
 
 PACKAGE = "factorgraph_planner"
 LAYERS = ("base", "robot", "geometry", "perception", "planning", "learning", "sim", "evaluation", "top")
-BASE_MODULES = {"errors", "outputs", "paths", "scene", "trajectory"}
+BASE_MODULES = {"errors", "extras", "outputs", "paths", "scene", "trajectory"}
 TOP_MODULES = {"cli", "__init__"}
 
 

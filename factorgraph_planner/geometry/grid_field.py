@@ -35,7 +35,9 @@ class GridSDF:
     ) -> GridSDF:
         """Sample the signed distance to the union of convex closed `meshes` (hulls, boxes)
         on the box [lower, upper]."""
-        import open3d as o3d  # only where point clouds and meshes are raycast
+        from factorgraph_planner.extras import load
+
+        o3d = load("perception", "open3d", "point clouds and their obstacle models")
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         if not meshes:
             raise ValueError("no meshes to build a distance field from")

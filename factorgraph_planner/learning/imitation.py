@@ -21,14 +21,16 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from dtaidistance import dtw_ndim
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.extras import load
 from factorgraph_planner.learning.demos import Demonstration
 from factorgraph_planner.planning.problem import PlanResult
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.trajectory import Trajectory
+
+dtw_ndim = load("imitation", "dtaidistance.dtw_ndim", "learning from demonstrations")
 
 
 def resample(demo: Demonstration, m: int) -> np.ndarray:

@@ -57,7 +57,9 @@ def add_depth_noise(depth: np.ndarray, noise: DepthNoiseSpec) -> np.ndarray:
 def robot_filter(world, q: np.ndarray, margin: float):
     """A mask function: root-frame points within `margin` metres of the robot's link meshes
     at configuration q (Open3D raycasting distance to the posed meshes)."""
-    import open3d as o3d  # only where point clouds and meshes are raycast
+    from factorgraph_planner.extras import load
+
+    o3d = load("perception", "open3d", "point clouds and their obstacle models")
     R, p = world.kin.joint_frames(np.atleast_2d(q))
     scene = o3d.t.geometry.RaycastingScene()
     for link in world.links:

@@ -135,7 +135,9 @@ def _check_pcd_body(path: Path) -> None:
 def read_cloud(path: str | Path, camera_pose: list[float] | np.ndarray | None = None) -> Cloud:
     """Read a `.pcd` or `.ply` file with Open3D (tensor reader: extra fields such as `label`
     kept). `camera_pose` is where the sensor was, in the root frame."""
-    import open3d as o3d  # only where point clouds and meshes are raycast
+    from factorgraph_planner.extras import load
+
+    o3d = load("perception", "open3d", "point clouds and their obstacle models")
     path = Path(path)
     if path.suffix.lower() not in SUPPORTED_SUFFIXES:
         raise PlannerInputError(
@@ -159,7 +161,9 @@ def read_cloud(path: str | Path, camera_pose: list[float] | np.ndarray | None = 
 def write_cloud(cloud: Cloud, path: str | Path) -> Path:
     """Save the cloud's sensor-frame points (and labels, colours) as `.pcd` or `.ply`; read
     it back with `read_cloud(path, camera_pose_vector(cloud.root_T_camera))`."""
-    import open3d as o3d  # only where point clouds and meshes are raycast
+    from factorgraph_planner.extras import load
+
+    o3d = load("perception", "open3d", "point clouds and their obstacle models")
     path = Path(path)
     pcd = o3d.t.geometry.PointCloud(o3d.core.Tensor(cloud.points.astype(np.float32)))
     if cloud.colors is not None:

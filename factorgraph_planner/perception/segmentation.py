@@ -99,7 +99,9 @@ def segment_tabletop(
 
     `camera_position` (root frame) orients the plane normal and the surface normals;
     `robot_filter(points) -> mask` marks the robot's own points, which are removed."""
-    import open3d as o3d  # only where point clouds and meshes are raycast
+    from factorgraph_planner.extras import load
+
+    o3d = load("perception", "open3d", "point clouds and their obstacle models")
     p = params or SegmentationParams()
     t0 = time.perf_counter()
     seconds: dict[str, float] = {}

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 
+from factorgraph_planner.extras import load
 from factorgraph_planner.outputs import write_json, write_text
 from factorgraph_planner.perception.pipeline import (
     add_depth_noise,
@@ -29,6 +29,8 @@ from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import CameraSpec, PerceptionSpec, PointCloudObstacle
 from factorgraph_planner.sim.figures import save_perception_plot
 from factorgraph_planner.sim.simulation import Simulation
+
+pb = load("sim", "pybullet", "simulation in PyBullet")
 
 
 def render_depth(client: int, spec: CameraSpec, world_offset: np.ndarray) -> np.ndarray:

@@ -5,16 +5,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import imageio.v2 as imageio
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from factorgraph_planner.extras import load
+from factorgraph_planner.outputs import atomic_path
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.trajectory import Trajectory
 
-from factorgraph_planner.outputs import atomic_path  # noqa: E402
-from factorgraph_planner.robot.model import Robot  # noqa: E402
-from factorgraph_planner.trajectory import Trajectory  # noqa: E402
+imageio = load("viz", "imageio.v2", "figures")
+load("viz", "matplotlib", "figures").use("Agg")
+plt = load("viz", "matplotlib.pyplot", "figures")
 
 
 def overlay(frames: list[np.ndarray], masks: list[np.ndarray], background: int = 0) -> np.ndarray:

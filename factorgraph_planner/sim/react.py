@@ -17,14 +17,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as pb
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.extras import load
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.planning.replan import Replanner, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
 from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 from factorgraph_planner.trajectory import Trajectory
+
+pb = load("sim", "pybullet", "simulation in PyBullet")
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _VEC = rf"\[\s*({_NUM})\s*,\s*({_NUM})\s*,\s*({_NUM})\s*\]"

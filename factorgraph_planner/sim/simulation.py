@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import pybullet as pb
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.extras import load
 from factorgraph_planner.robot.dynamics import RobotDynamics
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import (
@@ -35,6 +35,8 @@ from factorgraph_planner.scene import (
     SphereObstacle,
 )
 from factorgraph_planner.trajectory import Trajectory
+
+pb = load("sim", "pybullet", "simulation in PyBullet")
 
 PHYSICS_DT = 1.0 / 480.0  # s
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
