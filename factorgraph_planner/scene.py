@@ -208,7 +208,8 @@ class PlanningSpec(_Strict):
     duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
     steps: int = Field(default=600, ge=2, le=100_000)  # the bounds of the work a scene may ask for
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
-    support_states: int = Field(default=10, ge=3, le=1000)
+    # None: the prior's own count (`planning.problem.DEFAULT_SUPPORT_STATES`: 10, jerk prior 7)
+    support_states: int | None = Field(default=None, ge=3, le=1000)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
     # the constant-velocity prior is the default: the replanner's update time, imitation's
     # and inverse planning's figures are tuned with it; the jerk prior (C2 plans, slower

@@ -231,3 +231,42 @@ def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray)
     (`interpolation_blocks`)."""
     order = X.shape[1] // len(qc)
     return apply_interpolation(interpolation_operator(times, t, order), X)
+
+
+def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, order: int = 2) -> np.ndarray:
+    """Support states (K, o n) at `times` of the GP prior's mean through the positions q_way
+    (W, n) at times t_way (W,), at rest (every derivative zero) at the first and the last
+    (which must be times[0] and times[-1]): the support states minimizing the prior's cost
+    sum_i ||Phi(dt) x_i - x_{i+1}||^2 over Q(dt) subject to those positions, the positions
+    between support states read through the GP interpolation. For order 3 it is the
+    minimum-jerk motion through the waypoints (quintic pieces), for order 2 the
+    minimum-acceleration one (cubic pieces). Joints are independent and share the blocks:
+    one KKT solve with n right-hand sides."""
+    times = np.asarray(times, float)
+    t_way, q_way = np.asarray(t_way, float), np.atleast_2d(np.asarray(q_way, float))
+    if not (np.isclose(t_way[0], times[0]) and np.isclose(t_way[-1], times[-1])):
+        raise ValueError("the first and last waypoints must be at the first and last support times")
+    K, o, n = len(times), order, q_way.shape[1]
+    N = K * o
+    G = np.zeros(((K - 1) * o, N))  # the prior's whitened rows, one joint's
+    for i in range(K - 1):
+        dt = times[i + 1] - times[i]
+        W = np.linalg.cholesky(np.linalg.inv(covariance_block(dt, o))).T
+        G[i * o:(i + 1) * o, i * o:(i + 1) * o] = W @ transition_block(dt, o)
+        G[i * o:(i + 1) * o, (i + 1) * o:(i + 2) * o] = -W
+    inner = t_way[1:-1]
+    C = np.zeros((2 * o + len(inner), N))
+    c = np.zeros((len(C), n))
+    for row, (k, q) in enumerate(((0, q_way[0]), (K - 1, q_way[-1]))):
+        C[row * o:(row + 1) * o, k * o:(k + 1) * o] = np.eye(o)  # position, then derivatives 0
+        c[row * o] = q
+    if len(inner):
+        seg = np.clip(np.searchsorted(times, inner, side="right") - 1, 0, K - 2)
+        lam, psi = interpolation_blocks(inner - times[seg], times[seg + 1] - times[seg], o)
+        for m, s in enumerate(seg):
+            C[2 * o + m, s * o:(s + 1) * o] = lam[m, 0]
+            C[2 * o + m, (s + 1) * o:(s + 2) * o] = psi[m, 0]
+            c[2 * o + m] = q_way[1 + m]
+    kkt = np.block([[G.T @ G, C.T], [C, np.zeros((len(C), len(C)))]])
+    x = np.linalg.solve(kkt, np.vstack([np.zeros((N, n)), c]))[:N]  # (K o, n): state k's part r at k o + r
+    return x.reshape(K, o, n).reshape(K, o * n)

@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import quad_vec
 
 from factors import AccelerationLimits, TorqueLimits, TrajectoryContext, numerical_jacobian
-from factors.gp import interpolate, interpolation, process_covariance, transition
+from factors.gp import interpolate, interpolation, prior_mean_through, process_covariance, transition
 from tests.conftest import four_state_problem
 from tests.jacobians import assert_family_jacobian, assert_jacobian
 
@@ -94,6 +94,45 @@ def test_jerk_prior_interpolates_constant_acceleration_exactly_and_is_c2(rng):
     mid = interpolate(times, X, np.array([0.8]), qc)[0]
     assert np.allclose((b[n:2 * n] - a[n:2 * n]) / (2 * h), mid[2 * n:], atol=1e-5)
     assert np.allclose((b[:n] - a[:n]) / (2 * h), mid[n:2 * n], atol=1e-5)
+
+
+def test_prior_mean_through_waypoints_is_minimum_jerk_and_the_priors_minimum(rng):
+    """Rest to rest, the jerk prior's mean is the quintic minimum-jerk profile (positions,
+    velocities and accelerations at the support times); through an interior waypoint it
+    passes there, and every other path through the same waypoints costs the prior more."""
+    times = np.linspace(0.0, 6.0, 10)
+    q0, q1 = np.array([0.2, -1.0]), np.array([1.0, 0.5])
+    X = prior_mean_through(times, np.array([0.0, 6.0]), np.stack([q0, q1]), 3)
+    s = times / 6.0
+    pos, vel, acc = 10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / 6, \
+        (60 * s - 180 * s**2 + 120 * s**3) / 36
+    for k, profile in enumerate((pos, vel, acc)):
+        expected = (q0 if k == 0 else 0) + profile[:, None] * (q1 - q0)
+        assert np.allclose(X[:, 2 * k:2 * k + 2], expected, atol=1e-9)
+    for order in (2, 3):
+        t_way = np.array([0.0, 2.5, 6.0])
+        q_way = np.array([[0.0, 0.0], [1.0, -0.4], [0.3, 0.2]])
+        X = prior_mean_through(times, t_way, q_way, order)
+        S = interpolate(times, X, t_way, np.ones(2))
+        assert np.allclose(S[:, :2], q_way, atol=1e-9)
+        assert np.allclose(X[[0, -1], 2:], 0.0, atol=1e-12)  # at rest at both ends
+
+        for _ in range(5):  # any other path, at rest at the ends, costs more than the mean
+            other = X.copy()  # through the waypoints that path passes
+            other[1:-1] += rng.standard_normal(other[1:-1].shape) * 0.05
+            passed = interpolate(times, other, t_way, np.ones(2))[:, :2]
+            mean = prior_mean_through(times, t_way, passed, order)
+            assert _prior_cost(times, other, order) > _prior_cost(times, mean, order)
+
+
+def _prior_cost(times: np.ndarray, X: np.ndarray, order: int) -> float:
+    """The GP prior's cost of support states X (unit Qc): sum of the Mahalanobis terms."""
+    out, n = 0.0, X.shape[1] // order
+    for i in range(len(times) - 1):
+        dt = times[i + 1] - times[i]
+        e = transition(dt, n, order) @ X[i] - X[i + 1]
+        out += e @ np.linalg.solve(process_covariance(dt, np.ones(n), order), e)
+    return out
 
 
 @pytest.mark.parametrize("arm", ["toy", "icub"])
@@ -290,22 +329,33 @@ def test_acceleration_limit_comes_from_the_scene(seed_scene):
 
 
 @pytest.mark.long(seconds=14)
-def test_continuation_and_penalty_escalation_make_a_jerk_prior_plan_verify(monkeypatch):
-    """hard_14, one attempt: at the full prior weight from the straight line the forearm
-    stays in the table; from the continuation the plan misses only the clearance (0.9 cm),
-    and the escalated hinges take it out."""
+def test_the_continuation_makes_a_jerk_prior_plan_verify_and_a_near_miss_escalates(monkeypatch):
+    """hard_14, one attempt: from the continuation the plan verifies; at the full prior
+    weight from the start the hand ends 0.9 cm from the table (a near miss: 1 cm asked, no
+    contact), and then the hinges are solved once more `penalty_escalation` times heavier
+    (here that does not take it out), never without a near miss or with the escalation off."""
     from factorgraph_planner.evaluation.generated_scenes import hard_scenes
-    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.problem import HINGE_FAMILIES, TrajectoryProblem
 
     scene = next(s for s in hard_scenes() if s.name == "hard_14")
     scene = scene.model_copy(update={"planning": scene.planning.model_copy(update={"prior": CA})})
     problem = TrajectoryProblem.from_scene(scene)
-    assert problem.solve(max_attempts=1).success
+    scaled, real = [], problem._weights_scaled
 
-    monkeypatch.setattr(problem, "_near_miss", lambda check: False)
-    near = problem.solve(max_attempts=1)
+    def recorded(names, factor):
+        scaled.append((names, factor))
+        return real(names, factor)
+
+    monkeypatch.setattr(problem, "_weights_scaled", recorded)
+    assert problem.solve(max_attempts=1).success
+    assert scaled == [(("gp_prior",), problem.settings.continuation)]  # verified: no escalation
+
+    scaled.clear()
+    near = problem.solve(max_attempts=1, settings=replace(problem.settings, continuation=None))
     assert not near.success and near.report["reason"].startswith("clearance below")
     assert 0 < near.report["min_clearance_m"] < scene.planning.clearance
-
-    stuck = problem.solve(max_attempts=1, settings=replace(problem.settings, continuation=None))
-    assert not stuck.success and stuck.report["min_clearance_m"] < 0
+    assert scaled == [(HINGE_FAMILIES, problem.settings.penalty_escalation)]
+    scaled.clear()
+    never = replace(problem.settings, continuation=None, penalty_escalation=None)
+    problem.solve(max_attempts=1, settings=never)
+    assert scaled == []

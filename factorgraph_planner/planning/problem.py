@@ -49,7 +49,7 @@ from factors import (
     VelocityLimits,
     build_graph,
 )
-from factors.gp import interpolate, prior_order
+from factors.gp import interpolate, prior_mean_through, prior_order
 from factors.weights import DEFAULT_WEIGHTS, default_weights
 
 log = logging.getLogger(__name__)  # stage timings at INFO (`fgplan --verbose` shows them)
@@ -109,6 +109,13 @@ SOLVE_SETTINGS: dict[str, SolveSettings] = {
         damping=Damping(initial=0.1, factor=3.0), continuation=0.01, continuation_iterations=8
     ),
 }
+
+# Each prior's support states over the horizon unless a scene or caller sets them. The jerk
+# prior's states hold accelerations and its interpolation is C2, so it spans longer intervals:
+# 7 states (with its mean through the waypoints as initialization) verified the same
+# generated scenes as 10, 40 / 40 and 21 / 21 (and 40 / 40, 18 / 21 on a held-out pair of sets),
+# at 0.8x the solve time (BENCHMARKS.md).
+DEFAULT_SUPPORT_STATES: dict[str, int] = {"constant_velocity": 10, "constant_acceleration": 7}
 
 # the hard families: constraints during inverse planning, never fitted (theta_coll >> theta_i)
 HARD_FAMILIES = (
@@ -203,15 +210,15 @@ class TrajectoryProblem:
         self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         self.demo_prior_weight = 1.0  # used by add_demo_prior unless it is given a weight
-        K = support_states or scene.planning.support_states
-        if K < 3:
-            raise PlannerInputError("at least 3 support states", field="planning.support_states")
-        times = np.linspace(0.0, scene.planning.duration, K)
         self.prior = prior or scene.planning.prior
         try:
             order = prior_order(self.prior)
         except ValueError as exc:
             raise PlannerInputError(str(exc), field="planning.prior") from None
+        K = support_states or scene.planning.support_states or DEFAULT_SUPPORT_STATES[self.prior]
+        if K < 3:
+            raise PlannerInputError("at least 3 support states", field="planning.support_states")
+        times = np.linspace(0.0, scene.planning.duration, K)
         self.settings: SolveSettings = SOLVE_SETTINGS[self.prior]  # `solve`'s unless it is given others
         self.context = TrajectoryContext(
             times, self.robot.nq, np.full(self.robot.nq, qc), interp_per_interval, order
@@ -489,9 +496,14 @@ class TrajectoryProblem:
         return clear and not self.world.self_collisions(q)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
-        """Support states (K, d) of the piecewise-linear joint path through waypoints, at
-        rest at both ends (velocities and accelerations by differences of the positions)."""
+        """Support states (K, d) of a joint path through waypoints (the first and last at the
+        first and last support times), at rest at both ends: with the jerk prior its mean
+        through them (the minimum-jerk motion, `prior_mean_through`); with the
+        constant-velocity prior the piecewise-linear path (velocities by differences), the
+        initialization its figures were measured with."""
         times = self.context.times
+        if self.context.order == 3:
+            return prior_mean_through(times, t_way, q_way, 3)
         q = np.stack([np.interp(times, t_way, q_way[:, j]) for j in range(q_way.shape[1])], axis=1)
         qd = np.gradient(q, times, axis=0)
         qd[0] = 0.0
