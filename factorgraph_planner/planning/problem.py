@@ -102,11 +102,14 @@ class SolveSettings:
 # factor 3 (fewer rejected steps), took the median solve of the 61 generated scenes from
 # 0.43 / 0.48 s to 0.39-0.43 / 0.37-0.39 s (table / hard, two runs), every scene still
 # verified; that damping in the loose solve too left hard_14's straight line in the table
-# (BENCHMARKS.md).
+# (BENCHMARKS.md). The loose solve's steps are the hinges', which take lambda 10-100: from
+# GTSAM's 1e-5 its first rejected step climbed there in 6-8 trials; from 10, 7 % fewer
+# evaluation passes on the table sets, 24 % and 6 % on the hard ones, the same verdicts.
 SOLVE_SETTINGS: dict[str, SolveSettings] = {
     "constant_velocity": SolveSettings(),
     "constant_acceleration": SolveSettings(
-        damping=Damping(initial=0.1, factor=3.0), continuation=0.01, continuation_iterations=8
+        damping=Damping(initial=0.1, factor=3.0), continuation=0.01, continuation_iterations=8,
+        continuation_damping=Damping(initial=10.0, factor=10.0),
     ),
 }
 
@@ -142,6 +145,10 @@ HINGE_FAMILIES = ("obstacle", "self_collision", "joint_limits", "velocity_limits
 GOAL_IK_RANDOM_SEEDS = 24  # per round, at most GOAL_IK_ROUNDS rounds
 GOAL_IK_ROUNDS = 4
 GOAL_IK_RNG_SEED = 20261218
+# iterations of a round's batched IK: the rows that reach the target do so within about 40
+# (40 and 150 chose the same goal in all 61 generated scenes and 61 held-out ones); the
+# others would run the batch to the cap
+GOAL_IK_ITERATIONS = 60
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(
@@ -479,7 +486,7 @@ class TrajectoryProblem:
             seeds = np.vstack([seeds, rng.uniform(r.lower, r.upper, (random_seeds, r.nq))])
             targets = np.tile(self.target, (len(seeds), 1))
             Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, targets, seeds, r.lower, r.upper,
-                                           iterations=150)
+                                           iterations=GOAL_IK_ITERATIONS)
             Q_all, E_all = np.vstack([Q_all, Q]), np.concatenate([E_all, E])
             by_distance = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
             for i in (i for i in by_distance if E[i] <= tol):
