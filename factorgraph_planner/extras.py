@@ -7,16 +7,19 @@ The core (planning, the exact check, report.json and trajectory.npz) needs none 
 from __future__ import annotations
 
 from importlib import import_module
+from importlib.metadata import PackageNotFoundError, distribution
 from importlib.util import find_spec
 
 from factorgraph_planner.errors import PlannerInputError
 
-# extra -> the top-level modules it installs (pyproject.toml's optional-dependencies)
+# extra -> the top-level modules it installs (pyproject.toml's optional-dependencies); a
+# name with a hyphen is a distribution that installs data, no module
 EXTRAS: dict[str, tuple[str, ...]] = {
     "viz": ("matplotlib", "imageio", "PIL"),  # figures and GIFs
     "sim": ("pybullet", "matplotlib", "imageio", "PIL"),  # simulation, its pictures, the depth camera
     "perception": ("open3d",),  # point clouds, their obstacle models
     "imitation": ("dtaidistance",),  # demonstrations' time warping, the demo prior
+    "robots": ("example-robot-data",),  # URDFs of other robots by name (`robot.description`)
 }
 
 
@@ -25,9 +28,19 @@ class MissingExtraError(PlannerInputError):
     names the extra and the command that installs it (the CLI exits 2)."""
 
 
+def _installed(name: str) -> bool:
+    if "-" in name:
+        try:
+            distribution(name)
+            return True
+        except PackageNotFoundError:
+            return False
+    return find_spec(name) is not None
+
+
 def missing_modules(extra: str) -> list[str]:
-    """The modules of `extra` (a key of EXTRAS) that are not importable here."""
-    return [m for m in EXTRAS[extra] if find_spec(m) is None]
+    """The modules (or data distributions) of `extra` (a key of EXTRAS) not installed here."""
+    return [m for m in EXTRAS[extra] if not _installed(m)]
 
 
 def has_extra(extra: str) -> bool:

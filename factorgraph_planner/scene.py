@@ -39,8 +39,9 @@ DEFAULT_VELOCITY_LIMIT = 1.0  # rad/s, a joint whose limit neither the scene nor
 class RobotSpec(_Strict):
     """Which robot, which joints are planned, where they start (radians)."""
 
-    model: str | None = "iCubGazeboV2_5"
-    urdf: Path | None = None
+    model: str | None = "iCubGazeboV2_5"  # an icub-models model, unless urdf or description is given
+    urdf: Path | None = None  # any URDF file (relative to the scene file)
+    description: str | None = None  # a robot by name (`robot.descriptions.DESCRIPTIONS`: panda, iiwa, ...)
     end_effector: str = "l_hand"
     joints: list[str] = Field(min_length=1)
     start: list[float]
@@ -80,6 +81,8 @@ class RobotSpec(_Strict):
             value = getattr(self, name)
             if isinstance(value, list) and len(value) != len(self.joints):
                 raise ValueError(f"{name} has {len(value)} values but joints has {len(self.joints)}")
+        if self.urdf is not None and self.description is not None:
+            raise ValueError("give robot.urdf or robot.description, not both")
         overlap = set(self.fixed) & set(self.joints)
         if overlap:
             raise ValueError(f"fixed: joints {sorted(overlap)} are also planned")

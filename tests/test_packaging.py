@@ -54,7 +54,7 @@ def _run(args: list, cwd: Path, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=900, **kw)
 
 
-@pytest.mark.long(seconds=150)
+@pytest.mark.long(seconds=140)
 def test_wheel_in_a_fresh_venv(tmp_path):
     # built from a copy of the sources: setuptools writes build/ beside what it builds
     src = tmp_path / "src"
@@ -85,9 +85,14 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     assert imported.returncode == 1 and "MissingExtraError" in imported.stderr
     assert "pip install 'factorgraph-planner[sim]'" in imported.stderr
 
+    panda = _run([fgplan, "plan", "panda_table_reach", "--out", "panda"], work)
+    assert panda.returncode == 2 and "[robots] extra" in panda.stderr, panda.stderr
+
     full = _run([pip, "install", "-q", f"{wheel}[all]"], tmp_path)
     assert full.returncode == 0, full.stderr
     demo = _run([fgplan, "demo", "--out", "demo"], work)
     assert demo.returncode == 0, demo.stderr[-2000:]
     sim_report = json.loads((work / "demo" / "sim_report.json").read_text())
     assert sim_report["success"] and (work / "demo" / "overlay.png").stat().st_size > 10_000
+    panda = _run([fgplan, "plan", "panda_table_reach", "--out", "panda", "--simulate"], work)
+    assert panda.returncode == 0, panda.stderr[-2000:]

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.robot.descriptions import description_urdf
 from factorgraph_planner.robot.link_geometry import LinkGeometry, robot_links
 from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, DEFAULT_VELOCITY_LIMIT, RobotSpec
 
@@ -40,8 +41,13 @@ def torque_limits(names: list[str], efforts: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def resolve_urdf(model_name: str | None, urdf: Path | None) -> tuple[Path, list[str]]:
-    """The URDF file and the package directories that resolve its `package://` paths."""
+def resolve_urdf(model_name: str | None, urdf: Path | None,
+                 description: str | None = None) -> tuple[Path, list[str]]:
+    """The URDF file and the package directories that resolve its `package://` paths: a
+    file (`urdf`), a robot description by name (`descriptions.DESCRIPTIONS`), or an
+    icub-models model."""
+    if description is not None:
+        urdf = description_urdf(description)
     if urdf is not None:
         urdf = Path(urdf)
         if not urdf.is_file():
@@ -83,8 +89,9 @@ class Robot:
         end_effector: str = "l_hand",
         acceleration_limits: list[float] | None = None,
         payload_kg: float = 0.0,
+        description: str | None = None,
     ):
-        self.urdf_path, self.package_dirs = resolve_urdf(model, urdf)
+        self.urdf_path, self.package_dirs = resolve_urdf(model, urdf, description)
         try:
             full = pin.buildModelFromUrdf(str(self.urdf_path))
         except (RuntimeError, ValueError) as exc:
@@ -163,8 +170,9 @@ class Robot:
         try:
             return cls(
                 spec.joints,
-                model=None if spec.urdf else spec.model,
+                model=None if spec.urdf or spec.description else spec.model,
                 urdf=spec.urdf,
+                description=spec.description,
                 fixed=spec.fixed,
                 velocity_limits=spec.velocity_limits(),
                 end_effector=spec.end_effector,

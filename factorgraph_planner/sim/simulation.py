@@ -39,6 +39,11 @@ from factorgraph_planner.trajectory import Trajectory
 pb = load("sim", "pybullet", "simulation in PyBullet")
 
 PHYSICS_DT = 1.0 / 480.0  # s
+# the picture camera (`Simulation._framed_view`): vertical field of view, and where it stands
+# relative to the reach (degrees about the vertical from the base-to-target direction, above)
+CAMERA_FOV_DEG = 50.0
+CAMERA_AZIMUTH_DEG = 70.0
+CAMERA_ELEVATION_DEG = 20.0
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
 VELOCITY_GAIN = 1.0
 
@@ -58,7 +63,7 @@ def _quiet():
 
 def _pybullet_urdf(robot: Robot) -> Path:
     """A copy of the robot's URDF for PyBullet, loaded without URDF_MERGE_FIXED_LINKS:
-    package:// paths made absolute, the links attached by fixed joints merged into their
+    package:// and relative mesh paths made absolute, the links attached by fixed joints merged into their
     parents here (`_merge_fixed_links`), and every body's inertia the one pinocchio's model
     has (`_pinocchio_inertials`, the payload included), so the simulated robot has the
     planner's dynamics (gravity torques agree with `RobotDynamics`; a test pins it).
@@ -87,6 +92,8 @@ def _pybullet_urdf(robot: Robot) -> Path:
                 if (Path(base) / rel).is_file():
                     mesh.set("filename", str(Path(base) / rel))
                     break
+        elif fn and not Path(fn).is_absolute():  # relative to the URDF, which the copy leaves
+            mesh.set("filename", str(robot.urdf_path.resolve().parent / fn))
     out = Path(tempfile.gettempdir()) / f"fgp_{robot.fingerprint}_{robot.payload_kg:g}kg_pybullet.urdf"
     tree.write(out)
     return out
@@ -277,6 +284,7 @@ class Simulation:
         )
         self.image_size = image_size
         self.set_configuration(np.asarray(scene.robot.start))
+        self.view = self._framed_view()
 
     def close(self) -> None:
         """Disconnect from PyBullet."""
@@ -354,14 +362,35 @@ class Simulation:
         return out
 
     # --- rendering -----------------------------------------------------------------------
-    def render(self, yaw: float = -15.0, pitch: float = -10.0, distance: float = 1.1):
-        """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer."""
+    def _framed_view(self) -> list[float]:
+        """The picture camera's view matrix, framed on the scene: it looks at the centre of
+        the box around the robot's links (at the start), the target and the obstacles'
+        centres, from beside the reach (the base-to-target direction turned by
+        CAMERA_AZIMUTH_DEG, CAMERA_ELEVATION_DEG up), far enough for that box's sphere to
+        fill the field of view."""
+        c = self.client
+        points = [np.asarray(pb.getLinkState(self.body, j, physicsClientId=c)[4])
+                  for j in range(pb.getNumJoints(self.body, physicsClientId=c))]
+        target = self.offset + np.asarray(self.scene.target.position)
+        points += [target] + [self.offset + np.asarray(o.position) for o in self.scene.obstacles
+                              if hasattr(o, "position")]
+        P = np.array(points)
+        lo, hi = P.min(axis=0), P.max(axis=0)
+        centre, radius = 0.5 * (lo + hi), max(0.5 * float(np.linalg.norm(hi - lo)), 0.2)
+        reach = target - self.offset
+        azimuth = np.arctan2(reach[1], reach[0]) + np.radians(CAMERA_AZIMUTH_DEG)
+        up = np.radians(CAMERA_ELEVATION_DEG)
+        direction = np.array([np.cos(up) * np.cos(azimuth), np.cos(up) * np.sin(azimuth), np.sin(up)])
+        distance = 1.15 * radius / np.sin(np.radians(CAMERA_FOV_DEG / 2))  # a margin round the sphere
+        eye = centre + distance * direction
+        return pb.computeViewMatrix(eye.tolist(), centre.tolist(), [0, 0, 1], physicsClientId=c)
+
+    def render(self):
+        """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer,
+        from the framed camera (`_framed_view`)."""
         w, h = self.image_size
-        target = self.offset + np.array([-0.2, -0.1, 0.05])
-        view = pb.computeViewMatrixFromYawPitchRoll(
-            target.tolist(), distance, yaw, pitch, 0, 2, physicsClientId=self.client
-        )
-        proj = pb.computeProjectionMatrixFOV(50, w / h, 0.05, 5.0, physicsClientId=self.client)
+        view = self.view
+        proj = pb.computeProjectionMatrixFOV(CAMERA_FOV_DEG, w / h, 0.05, 10.0, physicsClientId=self.client)
         _, _, rgb, _, seg = pb.getCameraImage(
             w,
             h,
