@@ -88,6 +88,7 @@ PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png")
 SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
 PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
+VIEW_OUTPUTS = ("plan.viser",)
 
 
 def _load(scene_path: Path):
@@ -163,6 +164,7 @@ def plan_scene(
                                                        "(pip install 'factorgraph-planner[viz]')"))
     report = result.report.as_dict() | {
         "scene": scene.name,
+        "scene_file": str(Path(scene.source).resolve()) if scene.source else None,  # for `fgplan view`
         "no_obstacles": no_obstacles,
         "demos": [str(p) for p in demos or []],
         "files": files,
@@ -485,6 +487,71 @@ def simulate_cmd(
     raise typer.Exit(0 if report["success"] else 1)
 
 
+def _viewer(scene, trajectory_path: Path, port: int = 0):
+    """A PlanViewer of the trajectory in `trajectory_path` planned for `scene`."""
+    from factorgraph_planner.perception.pipeline import scene_world
+    from factorgraph_planner.planning.viewer import PlanViewer
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.robot.spheres import fit_body_spheres
+    from factorgraph_planner.trajectory import Trajectory
+
+    traj = Trajectory.load(trajectory_path)
+    robot = Robot.from_spec(scene.robot, scene.source)
+    try:
+        robot.check_executable(traj.joint_names, traj.q)
+    except PlannerInputError as exc:
+        raise exc.located(str(trajectory_path)) from None
+    world = scene_world(scene, robot)
+    return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port)
+
+
+def save_recording(scene, trajectory_path: Path, out: Path) -> Path:
+    """Write the viewer's recording (`.viser`) of a planned trajectory."""
+    viewer = _viewer(scene, trajectory_path)
+    try:
+        return viewer.save(out)
+    finally:
+        viewer.close()
+
+
+@app.command("view")
+def view_cmd(
+    plan_dir: Annotated[Path, typer.Argument(help="a plan's output folder (trajectory.npz, report.json)")],
+    scene: Annotated[Path | None, typer.Option(help="the scene (default: the one report.json names)")] = None,
+    save: Annotated[Path | None, typer.Option(help="write a recording (.viser) for viser's static client, "
+                                                   "then exit")] = None,
+    port: Annotated[int, typer.Option(help="the viewer's port (0: a free one)")] = 8080,
+) -> None:
+    """Show a plan in an interactive 3D viewer in the browser (viser): the robot under a
+    time slider, obstacles, target, hand path, body spheres, clearance; or save a recording."""
+    import json
+
+    with _bad_input_exits():
+        _require("viz", "view")
+        trajectory = plan_dir / "trajectory.npz"
+        if not trajectory.is_file():
+            raise PlannerInputError("no trajectory.npz here (give the folder `fgplan plan --out` wrote)",
+                                    file=str(plan_dir))
+        if scene is None:
+            report = plan_dir / "report.json"
+            named = json.loads(report.read_text()).get("scene_file") if report.is_file() else None
+            if not named:
+                raise PlannerInputError("report.json names no scene file: give --scene", file=str(report))
+            scene = Path(named)
+        sc = _load(scene)
+        if save is not None:
+            prepare_output_file(save, [scene, trajectory])
+            console.print(f"wrote {save_recording(sc, trajectory, save)}")
+            return
+        viewer = _viewer(sc, trajectory, port=port)
+    console.print(f"viewer at http://127.0.0.1:{viewer.port} (Ctrl-C to stop)")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        viewer.close()
+
+
 @app.command("scenes")
 def scenes_cmd() -> None:
     """List the scenes shipped with the package (any command takes one by its name)."""
@@ -522,6 +589,7 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packa
 def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out/demo")) -> None:
     """The main job on the seed scene: plan it, simulate it, and the same without the
     obstacle family (the seed's Fig. 6 ablation); reports and pictures into OUT."""
+    from factorgraph_planner.extras import has_extra
     from factorgraph_planner.paths import SCENES_DIR
 
     scene_path = SCENES_DIR / "icub_table_reach.yaml"
@@ -531,11 +599,15 @@ def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out
     show(scene_path)
     with _bad_input_exits():
         sc = _load(scene_path)
-        prepare_outputs(out, PLAN_OUTPUTS + SIM_OUTPUTS)
+        prepare_outputs(out, PLAN_OUTPUTS + SIM_OUTPUTS + VIEW_OUTPUTS)
         prepare_outputs(out / "no_obstacles", PLAN_OUTPUTS + SIM_OUTPUTS, option="--out (its no_obstacles/)")
         report = plan_scene(sc, out)
         _print_report(report, out)
         _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out, label="plan"))
+        if has_extra("viz"):
+            with console.status("recording the plan for the viewer"):
+                recording = save_recording(sc, out / "trajectory.npz", out / "plan.viser")
+            console.print(f"  viewer recording: {recording} (fgplan view {out} for the live view)")
         ablation = out / "no_obstacles"
         console.print("[bold]ablation[/bold]: the same reach without the obstacle family")
         ab = plan_scene(sc, ablation, no_obstacles=True)

@@ -15,7 +15,7 @@ from factorgraph_planner.errors import PlannerInputError
 # extra -> the top-level modules it installs (pyproject.toml's optional-dependencies); a
 # name with a hyphen is a distribution that installs data, no module
 EXTRAS: dict[str, tuple[str, ...]] = {
-    "viz": ("matplotlib", "imageio", "PIL"),  # figures and GIFs
+    "viz": ("matplotlib", "imageio", "PIL", "viser"),  # figures, GIFs, the interactive viewer
     "sim": ("pybullet", "matplotlib", "imageio", "PIL"),  # simulation, its pictures, the depth camera
     "perception": ("open3d",),  # point clouds, their obstacle models
     "imitation": ("dtaidistance",),  # demonstrations' time warping, the demo prior

@@ -94,5 +94,6 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     assert demo.returncode == 0, demo.stderr[-2000:]
     sim_report = json.loads((work / "demo" / "sim_report.json").read_text())
     assert sim_report["success"] and (work / "demo" / "overlay.png").stat().st_size > 10_000
+    assert (work / "demo" / "plan.viser").stat().st_size > 10_000  # the viewer's recording
     panda = _run([fgplan, "plan", "panda_table_reach", "--out", "panda", "--simulate"], work)
     assert panda.returncode == 0, panda.stderr[-2000:]

@@ -14,7 +14,7 @@ import logging
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -174,11 +174,29 @@ class PlanResult:
     support_states: np.ndarray
     check: CheckReport
     report: PlanReport
+    problem: TrajectoryProblem | None = field(default=None, repr=False, compare=False)  # what was solved
 
     @property
     def success(self) -> bool:
         """True only if the exact World check passed."""
         return self.check.success
+
+    def __repr__(self) -> str:
+        verdict = "verified" if self.success else f"failed: {self.report.reason}"
+        return (f"PlanResult({verdict}; {len(self.trajectory.t)} steps over {self.trajectory.t[-1]:.2f} s, "
+                f"{len(self.support_times)} support states, solve {self.report.solve_time_s:.3f} s)")
+
+    def show(self, port: int = 0, host: str = "127.0.0.1"):
+        """The plan in an interactive 3D viewer in the browser (`planning.viewer.PlanViewer`,
+        the [viz] extra): the robot under a time slider, the obstacles, target, hand path,
+        body spheres and clearance. Returns the viewer (its `port`; `close()` stops it)."""
+        from factorgraph_planner.planning.viewer import PlanViewer
+
+        if self.problem is None:
+            raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
+        p = self.problem
+        return PlanViewer(p.scene, p.robot, self.trajectory, world=p.world, spheres=p.spheres, host=host,
+                          port=port)
 
 
 class TrajectoryProblem:
@@ -785,7 +803,7 @@ class TrajectoryProblem:
             mean_sq_jerk=traj.mean_sq_jerk(), prior=self.prior, goal_ik_error_m=ik_err,
             goal_ik_seeds=self.goal_ik_tried, target_tolerance_m=self.scene.target.tolerance,
         )
-        return PlanResult(traj, self.context.times.copy(), X, check, report)
+        return PlanResult(traj, self.context.times.copy(), X, check, report, problem=self)
 
 
 @dataclass
