@@ -219,6 +219,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     control = scene.simulation
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
         rec = sim.execute(traj)
+        hand_px, target_px = sim.project(np.asarray(rec.hand)), sim.project(target[None])[0]
         report = rec.report(target) | {
             "scene": scene.name,
             "trajectory": str(trajectory_path),
@@ -232,7 +233,8 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     contacts = ", ".join(f"{k}: {v} steps" for k, v in report["contact_bodies"].items()) or "no contact"
     title = f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}"
     files = {
-        "overlay": figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title),
+        "overlay": figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title,
+                                        hand_px=hand_px, target_px=target_px),
         "gif": figures.save_gif(out / "reach.gif", rec.frames),
         "joints": figures.save_joint_plot(out / "joints.png", robot, traj, rec.q),
     }

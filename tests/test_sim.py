@@ -120,3 +120,14 @@ def test_torque_control_with_small_gains_tracks_the_plan(sim, seed_plan, seed_sc
     assert rep["tracking_error_max_rad"] < 0.05
     assert rep["final_hand_error_m"] < 0.01
     assert bare["tracking_error_max_rad"] > 5 * rep["tracking_error_max_rad"]
+
+
+def test_the_picture_camera_is_framed_and_projects_points(sim, seed_scene):
+    """The framed camera looks at the scene's centre (it lands mid-image), a point behind it
+    projects to nothing, and the target lands inside the image (the overlay rings it)."""
+    w, h = sim.image_size
+    assert np.allclose(sim.project((sim.view_centre - sim.offset)[None])[0], (w / 2, h / 2), atol=0.5)
+    behind = sim.view_eye + (sim.view_eye - sim.view_centre) - sim.offset
+    assert np.isnan(sim.project(behind[None])).all()
+    x, y = sim.project(np.asarray(seed_scene.target.position)[None])[0]
+    assert 0 < x < w and 0 < y < h

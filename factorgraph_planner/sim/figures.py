@@ -30,21 +30,31 @@ def overlay(frames: list[np.ndarray], masks: list[np.ndarray], background: int =
     return out.clip(0, 255).astype(np.uint8)
 
 
-def save_overlay(path: Path, frames, masks, title: str | None = None, background: int = 0) -> Path:
-    """Write the overlay PNG (with an optional title bar)."""
+def save_overlay(path: Path, frames, masks, title: str | None = None, background: int = 0,
+                 hand_px: np.ndarray | None = None, target_px: np.ndarray | None = None) -> Path:
+    """Write the overlay PNG (with an optional title bar), the hand's path drawn over it
+    (`hand_px` (N, 2) image pixels, x right, y down) and the target ringed (`target_px`
+    (2,)), so neither hides under the robot."""
     img = overlay(frames, masks, background)
+    bar = 35 if title else 0
+    fig = plt.figure(figsize=(img.shape[1] / 100, (img.shape[0] + bar) / 100), dpi=100)
+    ax = fig.add_axes([0, 0, 1, img.shape[0] / (img.shape[0] + bar)])
+    ax.imshow(img)
+    if hand_px is not None and len(hand_px):
+        ax.plot(hand_px[:, 0], hand_px[:, 1], color="#1f4fd8", lw=1.6, label="hand path")
+        ax.plot(*hand_px[-1], "o", color="#1f4fd8", ms=3)
+    if target_px is not None and np.all(np.isfinite(target_px)):
+        ax.plot(*target_px, "o", mfc="none", mec="red", mew=1.8, ms=9, label="target")
+    if hand_px is not None or target_px is not None:
+        ax.legend(fontsize=7, loc="lower right", framealpha=0.8)
+    ax.set_xlim(0, img.shape[1])
+    ax.set_ylim(img.shape[0], 0)
+    ax.axis("off")
     if title:
-        fig = plt.figure(figsize=(img.shape[1] / 100, img.shape[0] / 100 + 0.35), dpi=100)
-        ax = fig.add_axes([0, 0, 1, img.shape[0] / (img.shape[0] + 35)])
-        ax.imshow(img)
-        ax.axis("off")
         fig.suptitle(title, fontsize=9, y=0.99)
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=100)
-        plt.close(fig)
-    else:
-        with atomic_path(path) as tmp:
-            imageio.imwrite(tmp, img)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
     return path
 
 

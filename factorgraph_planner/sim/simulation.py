@@ -383,14 +383,33 @@ class Simulation:
         direction = np.array([np.cos(up) * np.cos(azimuth), np.cos(up) * np.sin(azimuth), np.sin(up)])
         distance = 1.15 * radius / np.sin(np.radians(CAMERA_FOV_DEG / 2))  # a margin round the sphere
         eye = centre + distance * direction
+        self.view_centre, self.view_eye = centre, eye  # world frame (metres)
         return pb.computeViewMatrix(eye.tolist(), centre.tolist(), [0, 0, 1], physicsClientId=c)
+
+    def _projection(self) -> list[float]:
+        w, h = self.image_size
+        return pb.computeProjectionMatrixFOV(CAMERA_FOV_DEG, w / h, 0.05, 10.0, physicsClientId=self.client)
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (N, 2) (x right, y down, in `render`'s image) of root-frame
+        points (N, 3) metres; NaN for a point behind the camera."""
+        w, h = self.image_size
+        V = np.asarray(self.view, float).reshape(4, 4).T  # PyBullet's matrices are column-major
+        P = np.asarray(self._projection(), float).reshape(4, 4).T
+        X = np.c_[np.atleast_2d(points) + self.offset, np.ones(len(np.atleast_2d(points)))]
+        clip = X @ (P @ V).T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ndc = clip[:, :2] / clip[:, 3:4]
+        px = np.c_[(ndc[:, 0] + 1) * 0.5 * w, (1 - ndc[:, 1]) * 0.5 * h]
+        px[clip[:, 3] <= 0] = np.nan
+        return px
 
     def render(self):
         """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer,
         from the framed camera (`_framed_view`)."""
         w, h = self.image_size
         view = self.view
-        proj = pb.computeProjectionMatrixFOV(CAMERA_FOV_DEG, w / h, 0.05, 10.0, physicsClientId=self.client)
+        proj = self._projection()
         _, _, rgb, _, seg = pb.getCameraImage(
             w,
             h,
