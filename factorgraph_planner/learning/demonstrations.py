@@ -5,10 +5,12 @@ them. Root frame, metres, seconds."""
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.learning.demos import load_demos
 from factorgraph_planner.learning.imitation import align, learn_reach_primitive
 from factorgraph_planner.learning.inverse import DemonstratedPlan
@@ -56,8 +58,8 @@ def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) ->
     mean start and end, with a demo prior fitted on them among the features."""
     path = Path(path)
     robot = robot or Robot.from_spec(scene.robot, scene.source)
-    if path.suffix == ".npz" and "q" in np.load(path).files:
-        traj = Trajectory.load(path)
+    if path.suffix == ".npz" and _holds_joint_trajectory(path):
+        traj = Trajectory.load(path)  # validates shapes, finiteness, time order
         start = [float(v) for v in traj.q[0]]
         sc = scene.model_copy(update={"robot": scene.robot.model_copy(update={"start": start})})
         p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
@@ -69,3 +71,15 @@ def demonstrations_from(path: Path, scene: Scene, robot: Robot | None = None) ->
     p = TrajectoryProblem.from_scene(sc, weights=FEATURE_WEIGHTS_ON, robot=robot)
     p.add_demo_prior(learn_reach_primitive(demos))
     return [DemonstratedPlan(p, rendition(sc, robot, demos), f"{path} (rendition of {len(demos)})")]
+
+
+def _holds_joint_trajectory(path: Path) -> bool:
+    """The .npz at `path` holds joint positions `q` (a trajectory, not a hand path); an
+    input error naming the file when it is missing or no .npz archive."""
+    if not path.is_file():
+        raise PlannerInputError("no such demonstration file", file=str(path))
+    try:
+        with np.load(path) as data:
+            return "q" in data.files
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise PlannerInputError(f"not a readable .npz archive ({exc})", file=str(path)) from None
