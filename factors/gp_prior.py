@@ -28,8 +28,13 @@ class GPPrior(LinearFamily):
         return np.stack([np.arange(K - 1), np.arange(1, K)], axis=1)
 
     def blocks(self):
-        """A = [W Phi, -W], b = 0 per interval."""
+        """A = [W Phi, -W], b = 0 per interval; made once per time grid, Qc and order (every
+        cost of a candidate initialization asks for them)."""
         ctx = self.ctx
+        key = (ctx.times.tobytes(), np.asarray(ctx.qc).tobytes(), ctx.order)
+        cached = getattr(self, "_blocks", None)
+        if cached is not None and cached[0] == key:
+            return cached[1], cached[2]
         n = ctx.n_joints
         A = []
         for i in range(ctx.n_states - 1):
@@ -37,4 +42,8 @@ class GPPrior(LinearFamily):
             W = prior_whitener(dt, ctx.qc, ctx.order)
             A.append(np.hstack([W @ transition(dt, n, ctx.order), -W]))
         A = np.array(A)
-        return A, np.zeros(A.shape[:2])
+        A.flags.writeable = False
+        b = np.zeros(A.shape[:2])
+        b.flags.writeable = False
+        self._blocks = (key, A, b)
+        return A, b
