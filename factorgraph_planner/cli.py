@@ -401,6 +401,8 @@ def react_cmd(
         "joints": str(figures.save_joint_plot(out / "joints.png", run.record_robot, run.executed, rec.q)),
     }
     run.executed.save(out / "executed.npz")
+    report["scene_file"] = str(Path(scene).resolve())  # for `fgplan view`
+    report["events"] = [ev.model_dump(mode="json") for ev in (events if events is not None else sc.events)]
     write_json(out / "react_report.json", report)
     for r in report["reactions"]:
         console.print(
@@ -489,8 +491,10 @@ def simulate_cmd(
     raise typer.Exit(0 if report["success"] else 1)
 
 
-def _viewer(scene, trajectory_path: Path, port: int = 0):
-    """A PlanViewer of the trajectory in `trajectory_path` planned for `scene`."""
+def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = None):
+    """A PlanViewer of the trajectory in `trajectory_path` planned for `scene`; with a
+    reactive run's report (`react`), its event and switch times on the slider and the
+    obstacles its events added, from their time on."""
     from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.planning.viewer import PlanViewer
     from factorgraph_planner.robot.model import Robot
@@ -504,12 +508,24 @@ def _viewer(scene, trajectory_path: Path, port: int = 0):
     except PlannerInputError as exc:
         raise exc.located(str(trajectory_path)) from None
     world = scene_world(scene, robot)
-    return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port)
+    marks, appearing = [], []
+    if react is not None:
+        from factorgraph_planner.scene import EventSpec
+
+        for r in react.get("reactions", []):
+            marks += [(r["t_event"], f"event: {r['change']}"), (r["t_switch"], f"switch ({r['method']})")]
+        for raw in react.get("events", []):
+            ev = EventSpec.model_validate(raw)
+            if ev.add is not None:
+                appearing.append((ev.t, ev.add))
+    return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port,
+                      marks=marks, appearing=appearing)
 
 
-def save_recording(scene, trajectory_path: Path, out: Path) -> Path:
-    """Write the viewer's recording (`.viser`) of a planned trajectory."""
-    viewer = _viewer(scene, trajectory_path)
+def save_recording(scene, trajectory_path: Path, out: Path, react: dict | None = None) -> Path:
+    """Write the viewer's recording (`.viser`) of a planned (or a reactive run's executed)
+    trajectory."""
+    viewer = _viewer(scene, trajectory_path, react=react)
     try:
         return viewer.save(out)
     finally:
@@ -518,7 +534,8 @@ def save_recording(scene, trajectory_path: Path, out: Path) -> Path:
 
 @app.command("view")
 def view_cmd(
-    plan_dir: Annotated[Path, typer.Argument(help="a plan's output folder (trajectory.npz, report.json)")],
+    plan_dir: Annotated[Path, typer.Argument(help="a plan's output folder (trajectory.npz, report.json) or a "
+                                                  "reactive run's (executed.npz, react_report.json)")],
     scene: Annotated[Path | None, typer.Option(help="the scene (default: the one report.json names)")] = None,
     save: Annotated[Path | None, typer.Option(help="write a recording (.viser) for viser's static client, "
                                                    "then exit")] = None,
@@ -530,22 +547,27 @@ def view_cmd(
 
     with _bad_input_exits():
         _require("viz", "view")
-        trajectory = plan_dir / "trajectory.npz"
+        reactive = (plan_dir / "executed.npz").is_file() and not (plan_dir / "trajectory.npz").is_file()
+        trajectory = plan_dir / ("executed.npz" if reactive else "trajectory.npz")
+        report = plan_dir / ("react_report.json" if reactive else "report.json")
         if not trajectory.is_file():
-            raise PlannerInputError("no trajectory.npz here (give the folder `fgplan plan --out` wrote)",
-                                    file=str(plan_dir))
+            raise PlannerInputError("no trajectory.npz or executed.npz here (give the folder `fgplan plan "
+                                    "--out` or `fgplan react --out` wrote)", file=str(plan_dir))
+        try:
+            written = json.loads(report.read_text()) if report.is_file() else {}
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise PlannerInputError(f"not JSON ({exc})", file=str(report)) from None
         if scene is None:
-            report = plan_dir / "report.json"
-            named = json.loads(report.read_text()).get("scene_file") if report.is_file() else None
-            if not named:
-                raise PlannerInputError("report.json names no scene file: give --scene", file=str(report))
-            scene = Path(named)
+            if not isinstance(written, dict) or not written.get("scene_file"):
+                raise PlannerInputError(f"{report.name} names no scene file: give --scene", file=str(report))
+            scene = Path(written["scene_file"])
         sc = _load(scene)
+        react = written if reactive and isinstance(written, dict) else None
         if save is not None:
             prepare_output_file(save, [scene, trajectory])
-            console.print(f"wrote {save_recording(sc, trajectory, save)}")
+            console.print(f"wrote {save_recording(sc, trajectory, save, react=react)}")
             return
-        viewer = _viewer(sc, trajectory, port=port)
+        viewer = _viewer(sc, trajectory, port=port, react=react)
     console.print(f"viewer at http://127.0.0.1:{viewer.port} (Ctrl-C to stop)")
     try:
         while True:

@@ -253,6 +253,25 @@ def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     assert abs(reaction["t_switch"] - reaction["t_event"] - DEFAULT_LATENCY_S) < 1e-9
     assert report["contact_steps"] == 0 and report["final_hand_error_m"] <= 0.02
     assert all((out / name).is_file() for name in ("overlay.png", "reach.gif", "joints.png", "executed.npz"))
+    assert report["events"][0]["add"]["size"] == [0.05, 0.05, 0.05]  # what the viewer shows appear
+    # the viewer of the run: its event and switch on the slider, the box from its time on
+    from factorgraph_planner.cli import _viewer
+    from factorgraph_planner.scene import Scene
+
+    viewer = _viewer(Scene.load(scene), out / "executed.npz", react=report)
+    try:
+        assert [label.split(":")[0] for _, label in viewer.marks] == ["event", "switch (isam2)"]
+        ((_, box),) = viewer.appearing
+        viewer.show_time(0.2)
+        assert not box.visible
+        viewer.show_time(0.7)  # after the event at 0.5 s, before its switch at 1.0 s
+        assert box.visible and "last: event" in viewer.status.content
+        viewer.show_time(1.5)
+        assert "last: switch (isam2)" in viewer.status.content
+    finally:
+        viewer.close()
+    saved = runner.invoke(app, ["view", str(out), "--save", str(tmp_path / "react.viser")])
+    assert saved.exit_code == 0, saved.output
     res = runner.invoke(app, ["react", scene, "--out", str(out)])  # no --event, no `events` in the scene
     assert res.exit_code == 2 and "events" in res.output
 

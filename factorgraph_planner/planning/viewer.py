@@ -40,11 +40,15 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
 class PlanViewer:
     """A viser server showing one plan (`Trajectory` of `robot` in `scene`); `world` (the
     exact geometry) gives the clearance plot and the closest pair, `spheres` the body
-    spheres. The server listens on `host`:`port` (0: a free port) until `close`."""
+    spheres. A reactive run's times go on the slider as `marks` ((t, label), e.g. an event
+    and its switch), and the obstacles its events add as `appearing` ((t, obstacle spec)),
+    shown from their time on. The server listens on `host`:`port` (0: a free port) until
+    `close`."""
 
     def __init__(self, scene: Scene, robot: Robot, trajectory: Trajectory, world: World | None = None,
                  spheres: BodySpheres | None = None, host: str = "127.0.0.1", port: int = 0,
-                 steps: int = VIEW_STEPS):
+                 steps: int = VIEW_STEPS, marks: list[tuple[float, str]] | None = None,
+                 appearing: list[tuple[float, object]] | None = None):
         viser = load("viz", "viser", "the interactive viewer")
         if port == 0:
             import socket
@@ -61,7 +65,12 @@ class PlanViewer:
         self.frames = self.kinematics.joint_frames(self.q)  # (R (S, nj, 3, 3), p (S, nj, 3))
         self.closest = [world.distance(q) for q in self.q] if world is not None and world.obstacles else None
         self._playing = threading.Event()
+        self.marks, self.appearing = list(marks or []), []
         self._add_scene()
+        for t_add, obs in appearing or []:
+            node = self._add_obstacle(obs, f"/events/{obs.name}")
+            if node is not None:
+                self.appearing.append((float(t_add), node))
         self._add_robot()
         self._add_spheres(spheres)
         self._add_panel()
@@ -78,25 +87,9 @@ class PlanViewer:
         sc.add_grid("/ground", width=2.0, height=2.0, cell_size=0.1, position=(0.0, 0.0, -0.001))
         self.obstacle_nodes = {}
         for obs in self.scene.obstacles:
-            name, colour = f"/obstacles/{obs.name}", (150, 110, 70)
-            R = Rotation.from_euler("xyz", getattr(obs, "rpy", (0.0, 0.0, 0.0))).as_matrix()
-            pose = {"wxyz": _wxyz(R), "position": np.asarray(obs.position, float)}
-            if isinstance(obs, BoxObstacle):
-                node = sc.add_box(name, dimensions=tuple(obs.size), color=colour, **pose)
-            elif isinstance(obs, SphereObstacle):
-                node = sc.add_icosphere(name, radius=obs.radius, color=colour, **pose)
-            elif isinstance(obs, CylinderObstacle):
-                node = sc.add_cylinder(name, radius=obs.radius, height=obs.length, color=colour, **pose)
-            elif isinstance(obs, MeshObstacle):
-                import trimesh
-
-                mesh = trimesh.load(obs.file, force="mesh")
-                mesh.apply_scale(obs.scale)
-                V, F = np.asarray(mesh.vertices), np.asarray(mesh.faces)
-                node = sc.add_mesh_simple(name, V, F, color=colour, **pose)
-            else:  # a point cloud: its points are in the scene file's cloud, not drawn here
-                continue
-            self.obstacle_nodes[obs.name] = node
+            node = self._add_obstacle(obs, f"/obstacles/{obs.name}")
+            if node is not None:
+                self.obstacle_nodes[obs.name] = node
         target = np.asarray(self.scene.target.position, float)
         sc.add_icosphere("/target", radius=max(self.scene.target.tolerance, 0.01), color=(230, 30, 30),
                          position=target, opacity=0.6)
@@ -105,6 +98,27 @@ class PlanViewer:
         self.hand_path = hand
         segments = np.stack([hand[:-1], hand[1:]], axis=1)
         sc.add_line_segments("/hand_path", segments, colors=(40, 90, 220), thickness=0.004)
+
+    def _add_obstacle(self, obs, name: str, colour=(150, 110, 70)):
+        """A scene obstacle as a viser node (None for a point cloud, whose points are not
+        drawn here)."""
+        sc = self.server.scene
+        R = Rotation.from_euler("xyz", getattr(obs, "rpy", (0.0, 0.0, 0.0))).as_matrix()
+        pose = {"wxyz": _wxyz(R), "position": np.asarray(obs.position, float)}
+        if isinstance(obs, BoxObstacle):
+            return sc.add_box(name, dimensions=tuple(obs.size), color=colour, **pose)
+        if isinstance(obs, SphereObstacle):
+            return sc.add_icosphere(name, radius=obs.radius, color=colour, **pose)
+        if isinstance(obs, CylinderObstacle):
+            return sc.add_cylinder(name, radius=obs.radius, height=obs.length, color=colour, **pose)
+        if isinstance(obs, MeshObstacle):
+            import trimesh
+
+            mesh = trimesh.load(obs.file, force="mesh")
+            mesh.apply_scale(obs.scale)
+            return sc.add_mesh_simple(name, np.asarray(mesh.vertices), np.asarray(mesh.faces), color=colour,
+                                      **pose)
+        return None
 
     def _add_robot(self) -> None:
         links = self.robot.links
@@ -136,7 +150,9 @@ class PlanViewer:
     def _add_panel(self) -> None:
         gui = self.server.gui
         dt = float(self.t[1] - self.t[0]) if len(self.t) > 1 else 1.0
-        self.slider = gui.add_slider("t (s)", min=0.0, max=float(self.t[-1]), step=dt, initial_value=0.0)
+        marks = tuple((round(float(t), 3), label) for t, label in self.marks) or None
+        self.slider = gui.add_slider("t (s)", min=0.0, max=float(self.t[-1]), step=dt, initial_value=0.0,
+                                     marks=marks)
         self.slider.on_update(lambda _: self.show_time(self.slider.value))
         play = gui.add_button("play / pause")
         play.on_click(lambda _: self._toggle_play())
@@ -178,6 +194,11 @@ class PlanViewer:
                 for name, mesh in zip(self._link_names, self.link_meshes):
                     mesh.color = CLOSEST_COLOUR if name == link else ROBOT_COLOUR
                 text += f"; closest: {link} to {obstacle}, {100 * d:.2f} cm"
+            for t_add, node in self.appearing:
+                node.visible = bool(self.t[k] >= t_add)
+            passed = [label for t_mark, label in self.marks if t_mark <= self.t[k] + 1e-9]
+            if passed:
+                text += f"; last: {passed[-1]}"
             self.status.content = text
             if self.spheres is not None:
                 show = bool(self.sphere_toggle.value)
