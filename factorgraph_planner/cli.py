@@ -273,7 +273,7 @@ def _print_report(report: dict, out: Path) -> None:
         + ("" if torso is None else f", torso excursion {torso:.3f} rad")
     )
     if not ok:
-        console.print("reason:", escape(str(report["reason"])))
+        console.print(f"status {report['status']}; reason:", escape(str(report["reason"])))
     files = [*report.get("files", {}).values(), str(out / "report.json")]
     console.print(f"wrote {', '.join(files)}")
 

@@ -64,7 +64,8 @@ def test_without_obstacles_the_plan_hits_the_table(seed_scene, robot, world):
     assert result.report["final_position_error_m"] <= 0.01  # it reaches, through the table
     # the same failure as a code, one per reason, and the report's status
     assert result.report["failures"][0] == "clearance" and result.report.failures[0] is Failure.CLEARANCE
-    assert result.report.status is PlanStatus.FAILED and not result.report.success
+    assert result.report.status is PlanStatus.COLLISION and not result.report.success
+    assert result.report.as_dict()["status"] == "collision"
     assert len(result.check.failures) == len(result.check.reasons)
 
 
@@ -181,3 +182,21 @@ def test_each_stage_logs_its_time_at_info(toy_scene, caplog):
     assert any(m.startswith("initializations: ") and "goal IK from" in m for m in lines)
     attempts = [m for m in lines if m.startswith("attempt ")]
     assert len(attempts) == plan.report["attempts"] and attempts[-1].endswith("verified") == plan.success
+
+
+@pytest.mark.parametrize("failure", list(Failure))
+def test_the_status_is_the_first_failures_category(seed_plan, failure):
+    """A failed check's status names its first failure (collision, self-collision, the
+    limits, the goal not reached; `failed` for the others); a goal IK that missed the
+    tolerance makes it `unreachable` whatever failed."""
+    from dataclasses import replace
+
+    from factorgraph_planner.geometry.world import Finding
+    from factorgraph_planner.planning.report import STATUS_OF_FAILURE
+
+    check = replace(seed_plan.check, success=False, findings=[Finding(failure, "a reason"),
+                                                               Finding(Failure.CLEARANCE, "another")])
+    report = replace(seed_plan.report, check=check)
+    assert report.status is STATUS_OF_FAILURE.get(failure, PlanStatus.FAILED)
+    assert report.as_dict()["status"] == report.status.value and not report.success
+    assert replace(report, goal_ik_error_m=1.0).status is PlanStatus.UNREACHABLE

@@ -11,11 +11,32 @@ from factorgraph_planner.geometry.world import CheckReport, Failure
 
 
 class PlanStatus(StrEnum):
-    """How a plan ended."""
+    """How a plan ended: verified, or the first thing the exact check found wrong (its
+    `failures` list them all), or unreachable (no goal configuration within the target's
+    tolerance was found, whatever else failed)."""
 
     VERIFIED = "verified"  # the exact check passed
-    FAILED = "failed"  # the check found the `failures` its reasons name
+    COLLISION = "collision"  # closer than the clearance to an obstacle, or through it
+    SELF_COLLISION = "self_collision"
+    JOINT_LIMITS = "joint_limits"
+    VELOCITY_LIMITS = "velocity_limits"
+    ACCELERATION_LIMITS = "acceleration_limits"
+    TORQUE_LIMITS = "torque_limits"
+    GOAL_NOT_REACHED = "goal_not_reached"  # the end is beyond the target's tolerance
     UNREACHABLE = "unreachable"  # failed, and no goal configuration tried is within the target tolerance
+    FAILED = "failed"  # anything else: a start in collision, non-finite numbers, the solver gave up
+
+
+# the status of a plan whose first failure is this (`PlanReport.status`)
+STATUS_OF_FAILURE: dict[Failure, PlanStatus] = {
+    Failure.CLEARANCE: PlanStatus.COLLISION,
+    Failure.SELF_COLLISION: PlanStatus.SELF_COLLISION,
+    Failure.JOINT_LIMIT: PlanStatus.JOINT_LIMITS,
+    Failure.VELOCITY_LIMIT: PlanStatus.VELOCITY_LIMITS,
+    Failure.ACCELERATION_LIMIT: PlanStatus.ACCELERATION_LIMITS,
+    Failure.TORQUE_LIMIT: PlanStatus.TORQUE_LIMITS,
+    Failure.TARGET: PlanStatus.GOAL_NOT_REACHED,
+}
 
 
 @dataclass
@@ -48,17 +69,19 @@ class PlanReport(Mapping):
     @property
     def status(self) -> PlanStatus:
         """VERIFIED when the exact check passed; UNREACHABLE when it failed and goal IK
-        found nothing within the target tolerance; FAILED otherwise."""
+        found nothing within the target tolerance; otherwise the status of the check's
+        first failure (`STATUS_OF_FAILURE`), FAILED for the others."""
         if self.check.success:
             return PlanStatus.VERIFIED
         if self.goal_ik_error_m > self.target_tolerance_m:
             return PlanStatus.UNREACHABLE
-        return PlanStatus.FAILED
+        failures = self.check.failures
+        return STATUS_OF_FAILURE.get(failures[0], PlanStatus.FAILED) if failures else PlanStatus.FAILED
 
     @property
     def success(self) -> bool:
         """True only when the exact check passed."""
-        return self.status is PlanStatus.VERIFIED
+        return self.check.success
 
     @property
     def failures(self) -> list[Failure]:
