@@ -348,7 +348,8 @@ def test_the_continuation_makes_a_jerk_prior_plan_verify_and_a_near_miss_escalat
 
     monkeypatch.setattr(problem, "_weights_scaled", recorded)
     assert problem.solve(max_attempts=1).success
-    assert scaled == [(("gp_prior",), problem.settings.continuation)]  # verified: no escalation
+    loose = [(("gp_prior",), problem.settings.continuation), (problem.settings.continuation_without, 0.0)]
+    assert scaled == loose  # the loose solve, without the kinodynamic limits; verified: no escalation
 
     scaled.clear()
     near = problem.solve(max_attempts=1, settings=replace(problem.settings, continuation=None))

@@ -80,6 +80,9 @@ class SolveSettings:
         continuation_tolerance: the relative decrease that ends that loose solve.
         continuation_iterations: its iteration cap.
         continuation_damping: its damping (the hinges dominate it: small steps' damping).
+        continuation_without: families left out of that loose solve (the full solves price
+            them): the jerk prior's acceleration and torque limits, never active on the way out
+            of an obstacle, whose pass costs a fifth of each of its evaluations.
         penalty_escalation: a plan that misses only the clearance, touching nothing, is
             solved once more with the hinge families (`HINGE_FAMILIES`) this many times
             heavier (a penalty method's next step); None: never.
@@ -92,6 +95,7 @@ class SolveSettings:
     continuation_tolerance: float = 1e-2
     continuation_iterations: int = 100
     continuation_damping: Damping = Damping()
+    continuation_without: tuple[str, ...] = ()
     penalty_escalation: float | None = 10.0
 
 
@@ -105,11 +109,14 @@ class SolveSettings:
 # (BENCHMARKS.md). The loose solve's steps are the hinges', which take lambda 10-100: from
 # GTSAM's 1e-5 its first rejected step climbed there in 6-8 trials; from 10, 7 % fewer
 # evaluation passes on the table sets, 24 % and 6 % on the hard ones, the same verdicts.
+# Leaving the acceleration and torque limits out of the loose solve changed no iteration of
+# any of the 122 generated and held-out scenes and took 5 % off their median solve.
 SOLVE_SETTINGS: dict[str, SolveSettings] = {
     "constant_velocity": SolveSettings(),
     "constant_acceleration": SolveSettings(
         damping=Damping(initial=0.1, factor=3.0), continuation=0.01, continuation_iterations=8,
         continuation_damping=Damping(initial=10.0, factor=10.0),
+        continuation_without=("acceleration_limits", "torque_limits"),
     ),
 }
 
@@ -774,7 +781,8 @@ class TrajectoryProblem:
         X = X0
         if settings.continuation is not None:
             t1 = time.perf_counter()
-            with self._weights_scaled(("gp_prior",), settings.continuation):
+            with self._weights_scaled(("gp_prior",), settings.continuation), \
+                    self._weights_scaled(settings.continuation_without, 0.0):
                 X, its, _ = self.optimize(X, optimizer, settings.continuation_iterations,
                                           settings.continuation_tolerance, settings.continuation_damping)
             tally.add(its, time.perf_counter() - t1, 0.0)
