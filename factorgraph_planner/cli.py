@@ -147,9 +147,9 @@ def plan_scene(
     out.mkdir(parents=True, exist_ok=True)
     result.trajectory.save(out / "trajectory.npz")
     files = {"trajectory": str(out / "trajectory.npz")}
-    from factorgraph_planner.extras import has_extra
+    from factorgraph_planner.extras import has_figures
 
-    if has_extra("viz"):
+    if has_figures():
         from factorgraph_planner.sim import figures
 
         verdict = "verified" if result.success else "FAILED"

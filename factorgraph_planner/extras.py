@@ -48,6 +48,14 @@ def has_extra(extra: str) -> bool:
     return not missing_modules(extra)
 
 
+FIGURE_MODULES = ("matplotlib", "imageio", "PIL")  # what the figures need ([viz] and [sim] install them)
+
+
+def has_figures() -> bool:
+    """The figures' modules are installed (`FIGURE_MODULES`; the viewer's viser need not be)."""
+    return all(_installed(m) for m in FIGURE_MODULES)
+
+
 def missing_extra(extra: str, what: str) -> MissingExtraError:
     """The error saying that `what` (a command or module) needs `extra`."""
     absent = ", ".join(missing_modules(extra)) or ", ".join(EXTRAS[extra])

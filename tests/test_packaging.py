@@ -97,3 +97,15 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     assert (work / "demo" / "plan.viser").stat().st_size > 10_000  # the viewer's recording
     panda = _run([fgplan, "plan", "panda_table_reach", "--out", "panda", "--simulate"], work)
     assert panda.returncode == 0, panda.stderr[-2000:]
+
+
+def test_figures_need_matplotlib_not_the_viewer(monkeypatch, toy_scene, tmp_path):
+    """Without viser (the viewer's part of [viz]) `fgplan plan` still draws its figures; without
+    matplotlib it writes none and says which extra to install."""
+    real = extras.find_spec
+    for absent, drawn in (("viser", True), ("matplotlib", False)):
+        monkeypatch.setattr(extras, "find_spec", lambda m, absent=absent: None if m == absent else real(m))
+        out = tmp_path / absent
+        res = runner.invoke(app, ["plan", str(toy_scene.source), "--out", str(out)])
+        assert res.exit_code == 0, res.output
+        assert (out / "limits.png").is_file() == drawn and ("[viz] extra" in res.output) != drawn
