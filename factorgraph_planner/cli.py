@@ -200,12 +200,11 @@ def plan_perceived(scene, out: Path, **plan_options) -> dict:
     return report
 
 
-def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
-    """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
-    the joint plot into `out`; return the simulation report."""
+def _executable_trajectory(scene, trajectory_path: Path):
+    """The trajectory in `trajectory_path` and the scene's robot, once the trajectory is
+    one that robot can be commanded to (its joints, within their limits); else the input
+    error naming the file."""
     from factorgraph_planner.robot.model import Robot
-    from factorgraph_planner.sim import figures
-    from factorgraph_planner.sim.simulation import Simulation, execution_verdict
     from factorgraph_planner.trajectory import Trajectory
 
     traj = Trajectory.load(trajectory_path)
@@ -214,6 +213,16 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
         robot.check_executable(traj.joint_names, traj.q)
     except PlannerInputError as exc:
         raise exc.located(str(trajectory_path)) from None
+    return traj, robot
+
+
+def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
+    """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
+    the joint plot into `out`; return the simulation report."""
+    from factorgraph_planner.sim import figures
+    from factorgraph_planner.sim.simulation import Simulation, execution_verdict
+
+    traj, robot = _executable_trajectory(scene, trajectory_path)
     out.mkdir(parents=True, exist_ok=True)
     target = np.asarray(scene.target.position)
     control = scene.simulation
@@ -497,16 +506,9 @@ def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = No
     obstacles its events added, from their time on."""
     from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.planning.viewer import PlanViewer
-    from factorgraph_planner.robot.model import Robot
     from factorgraph_planner.robot.spheres import fit_body_spheres
-    from factorgraph_planner.trajectory import Trajectory
 
-    traj = Trajectory.load(trajectory_path)
-    robot = Robot.from_spec(scene.robot, scene.source)
-    try:
-        robot.check_executable(traj.joint_names, traj.q)
-    except PlannerInputError as exc:
-        raise exc.located(str(trajectory_path)) from None
+    traj, robot = _executable_trajectory(scene, trajectory_path)
     world = scene_world(scene, robot)
     marks, appearing = [], []
     if react is not None:

@@ -372,8 +372,7 @@ class Simulation:
         points = [np.asarray(pb.getLinkState(self.body, j, physicsClientId=c)[4])
                   for j in range(pb.getNumJoints(self.body, physicsClientId=c))]
         target = self.offset + np.asarray(self.scene.target.position)
-        points += [target] + [self.offset + np.asarray(o.position) for o in self.scene.obstacles
-                              if hasattr(o, "position")]
+        points += [target] + [self.offset + np.asarray(o.position) for o in self.scene.obstacles]
         P = np.array(points)
         lo, hi = P.min(axis=0), P.max(axis=0)
         centre, radius = 0.5 * (lo + hi), max(0.5 * float(np.linalg.norm(hi - lo)), 0.2)
