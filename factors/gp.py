@@ -251,8 +251,8 @@ def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, 
     G = np.zeros(((K - 1) * o, N))  # the prior's whitened rows, one joint's
     for i in range(K - 1):
         dt = times[i + 1] - times[i]
-        W = np.linalg.cholesky(np.linalg.inv(covariance_block(dt, o))).T
-        G[i * o:(i + 1) * o, i * o:(i + 1) * o] = W @ transition_block(dt, o)
+        W = prior_whitener(dt, np.ones(1), o)  # one joint, unit Qc (the mean does not depend on Qc)
+        G[i * o:(i + 1) * o, i * o:(i + 1) * o] = W @ transition(dt, 1, o)
         G[i * o:(i + 1) * o, (i + 1) * o:(i + 2) * o] = -W
     inner = t_way[1:-1]
     C = np.zeros((2 * o + len(inner), N))
