@@ -20,6 +20,7 @@ import math
 
 import numba
 import numpy as np
+import scipy.linalg
 
 PRIORS = {"constant_velocity": 2, "constant_acceleration": 3}
 """The selectable priors (the scene's `planning.prior`) and their state orders."""
@@ -247,26 +248,36 @@ def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, 
     if not (np.isclose(t_way[0], times[0]) and np.isclose(t_way[-1], times[-1])):
         raise ValueError("the first and last waypoints must be at the first and last support times")
     K, o, n = len(times), order, q_way.shape[1]
+    lu = _mean_through_kkt(tuple(times.tolist()), tuple(t_way[1:-1].tolist()), o)
+    c = np.zeros((2 * o + len(t_way) - 2, n))
+    c[0], c[o] = q_way[0], q_way[-1]  # the end positions (their derivatives 0)
+    c[2 * o:] = q_way[1:-1]
+    x = scipy.linalg.lu_solve(lu, np.vstack([np.zeros((K * o, n)), c]))[:K * o]
+    return x.reshape(K, o, n).reshape(K, o * n)  # state k's part r at row k o + r
+
+
+@functools.lru_cache(maxsize=32)
+def _mean_through_kkt(times: tuple[float, ...], inner: tuple[float, ...], o: int):
+    """The LU factors of `prior_mean_through`'s KKT matrix for support times `times`, the
+    inner waypoint times `inner` and order o (the same for every waypoint set on those
+    times: the initializations ask for it once per candidate)."""
+    times_a, inner_a = np.array(times), np.array(inner)
+    K = len(times)
     N = K * o
     G = np.zeros(((K - 1) * o, N))  # the prior's whitened rows, one joint's
     for i in range(K - 1):
-        dt = times[i + 1] - times[i]
+        dt = times_a[i + 1] - times_a[i]
         W = prior_whitener(dt, np.ones(1), o)  # one joint, unit Qc (the mean does not depend on Qc)
         G[i * o:(i + 1) * o, i * o:(i + 1) * o] = W @ transition(dt, 1, o)
         G[i * o:(i + 1) * o, (i + 1) * o:(i + 2) * o] = -W
-    inner = t_way[1:-1]
     C = np.zeros((2 * o + len(inner), N))
-    c = np.zeros((len(C), n))
-    for row, (k, q) in enumerate(((0, q_way[0]), (K - 1, q_way[-1]))):
-        C[row * o:(row + 1) * o, k * o:(k + 1) * o] = np.eye(o)  # position, then derivatives 0
-        c[row * o] = q
+    C[:o, :o] = np.eye(o)  # the first state: position, then derivatives 0
+    C[o:2 * o, (K - 1) * o:] = np.eye(o)  # the last
     if len(inner):
-        seg = np.clip(np.searchsorted(times, inner, side="right") - 1, 0, K - 2)
-        lam, psi = interpolation_blocks(inner - times[seg], times[seg + 1] - times[seg], o)
+        seg = np.clip(np.searchsorted(times_a, inner_a, side="right") - 1, 0, K - 2)
+        lam, psi = interpolation_blocks(inner_a - times_a[seg], times_a[seg + 1] - times_a[seg], o)
         for m, s in enumerate(seg):
             C[2 * o + m, s * o:(s + 1) * o] = lam[m, 0]
             C[2 * o + m, (s + 1) * o:(s + 2) * o] = psi[m, 0]
-            c[2 * o + m] = q_way[1 + m]
     kkt = np.block([[G.T @ G, C.T], [C, np.zeros((len(C), len(C)))]])
-    x = np.linalg.solve(kkt, np.vstack([np.zeros((N, n)), c]))[:N]  # (K o, n): state k's part r at k o + r
-    return x.reshape(K, o, n).reshape(K, o * n)
+    return scipy.linalg.lu_factor(kkt)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
 from factors import numerical_jacobian
@@ -73,6 +74,25 @@ def test_directional_jacobians_contract_the_point_jacobians(robot, rng):
     assert two.shape == (len(b), 2 * n) and not two[:, n:].any()
     assert np.allclose(two[:, :n], -2.0 * np.einsum("mi,mij->mj", u, J[b, s] - J[b, t]), atol=1e-13)
     assert not two[5].any()  # a point minus itself
+
+
+def test_compiled_batch_ik_is_the_single_configuration_ik_row_by_row(robot, seed_scene, rng):
+    # the batch IK (one compiled loop over rows) against pinocchio's one-configuration IK,
+    # the same damped least squares: the same joints and errors to rounding, whether a row
+    # converges, stalls at a limit or runs out of iterations
+    kin = BatchedKinematics(robot)
+    seeds = np.vstack([rng.uniform(robot.lower, robot.upper, size=(12, robot.nq)), seed_scene.robot.start])
+    targets = np.vstack([rng.uniform([-0.45, -0.35, -0.05], [-0.1, 0.1, 0.35], size=(12, 3)),
+                         seed_scene.target.position])
+    for iterations in (5, 60):
+        Q, E = solve_position_ik_batch(kin, robot.end_effector, targets, seeds, robot.lower, robot.upper,
+                                       iterations=iterations)
+        for b in range(len(seeds)):
+            q, e = solve_position_ik(robot, targets[b], seeds[b], iterations=iterations)
+            np.testing.assert_allclose(Q[b], q, atol=1e-9)
+            assert E[b] == pytest.approx(e, abs=1e-9)
+        assert np.all(Q >= robot.lower) and np.all(Q <= robot.upper)
+    assert (E < 0.01).sum() >= 3  # rows that reach a target (the test is not only of stalled rows)
 
 
 def test_urdf_path_loading(robot, seed_scene):

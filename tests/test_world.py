@@ -106,6 +106,21 @@ def test_hull_bounds_are_below_the_exact_distances(world, robot, rng):
             assert world._hull_bound(i, 0, R[b], p[b]) <= world._exact(i, 0, R[b], p[b])
 
 
+def test_configuration_free_is_the_verdict_of_distance_and_self_collisions(world, robot, seed_plan, rng):
+    # the early exits (bounds, the first close pair, the first self-contact) never change
+    # the verdict of the full queries, at clearances on both sides of the distances
+    Q = np.vstack([rng.uniform(robot.lower, robot.upper, size=(10, robot.nq)), seed_plan.trajectory.q[::60]])
+    verdicts = []
+    for q in Q:
+        d = world.distance(q)[0]
+        touching = bool(world.self_collisions(q))
+        for clearance in (0.0, 0.01, d - 1e-4, d + 1e-4, 0.1):
+            free = world.configuration_free(q, clearance)
+            assert free == (d >= clearance and not touching)
+            verdicts.append(free)
+    assert any(verdicts) and not all(verdicts)
+
+
 @pytest.mark.long(seconds=9)
 def test_check_reports_the_exact_minimum_clearance(world, seed_plan):
     # the bounds only skip queries that cannot lower the minimum: it equals the brute-force

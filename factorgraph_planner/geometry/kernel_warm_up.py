@@ -36,6 +36,10 @@ def warm_up_kernels() -> None:
     kk.points(R, p, ids, local)
     kk.point_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
                           np.array([-1, 0], np.int64), 1, ids, c, ids, ids)
+    two_axes = np.eye(3)[:2].copy()
+    kk.position_ik(np.zeros((1, 1)), np.ones((1, 3)), -np.ones(1), np.ones(1), two_axes,
+                   np.zeros(2, np.int64), np.zeros((2, 3, 3)), np.zeros((2, 3)), np.ones((2, 2), bool),
+                   np.ones(1, np.int64), np.array([-1, 0], np.int64), 1, local, 1, 1e-3, 1e-4, 1e-3, 1e-8)
     for minus in (np.zeros(0, np.int64), ids):  # one point's, a pair's difference
         kk.directional_jacobians_at(R, p, np.eye(3)[:2].copy(), np.ones((2, 2), bool), np.ones(1, np.int64),
                                     np.array([-1, 0], np.int64), 2, -1.0, ids, local, ids, ids, minus,

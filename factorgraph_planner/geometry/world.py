@@ -478,6 +478,23 @@ class World:
         d, i, k = self._nearest(np.ndindex(bounds.shape), bounds, R[0], p[0])
         return (d, self.links[i].name, self.obstacles[k].name) if i >= 0 else (d, "", "")
 
+    def configuration_free(self, q: np.ndarray, clearance: float) -> bool:
+        """Whether configuration q keeps `clearance` (m) from every obstacle and has no
+        self-contact: the verdict of `distance(q)[0] >= clearance and not
+        self_collisions(q)`, with early exits: a link-obstacle pair is measured exactly only
+        when its bounding-sphere and hull bounds are below the clearance, and the answer is
+        False at the first pair that is closer (or the first self-contact)."""
+        R, p = self._joint_frames(q)
+        if self.obstacles:
+            bounds = self._bounds(R, p)[0]
+            near = np.argwhere(bounds < clearance)
+            for i, k in near[np.argsort(bounds[near[:, 0], near[:, 1]], kind="stable")].tolist():
+                if self._hull_bound(i, k, R[0], p[0]) >= clearance:
+                    continue
+                if self._exact(i, k, R[0], p[0]) < clearance:
+                    return False
+        return not self._self_collisions(R, p, first_only=True)
+
     def obstacle_distances(self, q: np.ndarray) -> np.ndarray:
         """Smallest robot distance to each obstacle at q (O,), metres, negative when
         penetrating (`distance` per obstacle: every link considered)."""

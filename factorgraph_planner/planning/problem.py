@@ -501,7 +501,9 @@ class TrajectoryProblem:
         in joint space, else the one with the smallest error."""
         r = self.robot
         tol = self.scene.target.tolerance
-        q, err = solve_position_ik(r, self.target, self.q_start)
+        Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, self.target, self.q_start, r.lower,
+                                       r.upper)
+        q, err = Q[0], float(E[0])
         if err <= tol and self._configuration_free(q):
             return q, err, 1
         rng = np.random.default_rng(GOAL_IK_RNG_SEED)
@@ -524,8 +526,7 @@ class TrajectoryProblem:
     def _configuration_free(self, q: np.ndarray) -> bool:
         """q keeps the scene's clearance from every obstacle and has no self-contact (the
         exact World models)."""
-        clear = self.world.distance(q)[0] >= self.scene.planning.clearance
-        return clear and not self.world.self_collisions(q)
+        return self.world.configuration_free(q, self.scene.planning.clearance)
 
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
         """Support states (K, d) of a joint path through waypoints (the first and last at the

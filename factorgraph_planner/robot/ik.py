@@ -2,13 +2,15 @@
 
 Used to find a goal configuration for the straight-line initialization and for the
 via-point restarts. Positions in the root frame (metres), joints in radians. Pinocchio
-computes the single-configuration kinematics (a few microseconds per iteration).
+computes the single-configuration kinematics (a few microseconds per iteration); the batch
+of many seeds runs in one compiled loop over the batched kinematics' chain.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from factorgraph_planner.robot.kinematics_kernels import position_ik
 from factorgraph_planner.robot.model import Robot
 
 STALL_STEP_RAD = 1e-8
@@ -71,31 +73,17 @@ def solve_position_ik_batch(
     posture_weight: float = 1e-3,
     stall: float = STALL_STEP_RAD,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The same damped least squares for B targets (B, 3) at once, from q0 (B, n) or (n,),
-    with the batched kinematics `kin`; a row stops at `tol` or when it stalls (no joint
-    moved more than `stall` rad), and the loop when every row has. Returns q (B, n) and
-    the errors (B,) in metres."""
-    targets = np.atleast_2d(np.asarray(targets, float))
-    B = len(targets)
-    q0 = np.clip(np.broadcast_to(np.asarray(q0, float), (B, len(lower))), lower, upper)
-    q = q0.copy()
+    """The same damped least squares for B targets (B, 3), from q0 (B, n) or (n,), with the
+    batched kinematics `kin`'s chain in one compiled loop (`kinematics_kernels.position_ik`);
+    a row stops at `tol` or when it stalls (no joint moved more than `stall` rad). Returns
+    q (B, n) and the errors (B,) in metres (the last evaluated: before the last step when
+    the iterations run out)."""
+    targets = np.ascontiguousarray(np.atleast_2d(np.asarray(targets, float)))
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    q0 = np.ascontiguousarray(np.clip(np.broadcast_to(np.asarray(q0, float), (len(targets), len(lower))),
+                                      lower, upper))
     jid, pt = kin.frame_point(frame)
-    eye = np.eye(q.shape[1])
-    err = np.full(B, np.inf)
-    moving = np.ones(B, bool)
-    for _ in range(iterations):
-        c, J = kin.point_jacobians(q, np.array([jid]), pt[None])
-        e = targets - c[:, 0]
-        err = np.linalg.norm(e, axis=1)
-        todo = (err >= tol) & moving
-        if not todo.any():
-            break
-        Jm = J[:, 0]
-        A = np.einsum("bki,bkj->bij", Jm, Jm) + (damping + posture_weight) * eye
-        rhs = np.einsum("bki,bk->bi", Jm, e) + posture_weight * (q0 - q)
-        dq = np.linalg.solve(A, rhs[..., None])[..., 0]
-        step = np.minimum(1.0, 0.3 / np.maximum(np.abs(dq).max(axis=1), 1e-12))
-        q_next = np.where(todo[:, None], np.clip(q + step[:, None] * dq, lower, upper), q)
-        moving &= np.abs(q_next - q).max(axis=1) >= stall
-        q = q_next
-    return q, err
+    local = np.ascontiguousarray(pt[None], float)
+    return position_ik(q0, targets, lower, upper, kin.axes, kin.parents, kin.placement_R, kin.placement_p,
+                       kin.ancestors, kin.planned, kin.col_of_joint, jid, local, iterations, damping, tol,
+                       posture_weight, stall)

@@ -144,3 +144,57 @@ def directional_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, width
             out[m, col_of_joint[k]] = scale * (u0 * (a1 * d2 - a2 * d1) + u1 * (a2 * d0 - a0 * d2)
                                                + u2 * (a0 * d1 - a1 * d0))
     return out
+
+
+@numba.njit(cache=True)
+def position_ik(q0, targets, lower, upper, axes, parents, placement_R, placement_p, ancestors, planned,
+                col_of_joint, joint_id, local, iterations, damping, tol, posture_weight, stall):
+    """Damped least squares IK of one point (`local` (1, 3) in joint `joint_id`'s frame) to
+    each row of `targets` (B, 3) (root frame, m) from q0 (B, n) (rad, within [lower,
+    upper]), row by row: per iteration the error e = target - c(q) (stop when |e| < tol or
+    the last step moved no joint more than `stall`), then dq solving (J^T J + (damping +
+    posture_weight) I) dq = J^T e + posture_weight (q0 - q), scaled so no joint moves more
+    than 0.3 rad, and q clipped to the limits. Returns q (B, n) and |e| (B,) at the last
+    error evaluated (before the last step when the iterations run out), as
+    `ik.solve_position_ik_batch` defines them."""
+    B, n = q0.shape
+    nj = len(parents)
+    q_out = q0.copy()
+    err_out = np.full(B, np.inf)
+    angles = np.zeros((1, nj))
+    b_idx = np.zeros(1, np.int64)
+    ids = np.array([joint_id], np.int64)
+    A = np.empty((n, n))
+    rhs = np.empty(n)
+    for b in range(B):
+        q = q0[b].copy()
+        moving = True
+        for _ in range(iterations):
+            for j in planned:
+                angles[0, j] = q[col_of_joint[j]]
+            R, p = joint_frames(angles, axes, parents, placement_R, placement_p)
+            c = points_at(R, p, ids, local, b_idx, b_idx)
+            e0, e1, e2 = targets[b, 0] - c[0, 0], targets[b, 1] - c[0, 1], targets[b, 2] - c[0, 2]
+            err = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            err_out[b] = err
+            if err < tol or not moving:
+                break
+            J = point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n, ids, c, b_idx, b_idx)[0]
+            for i in range(n):
+                rhs[i] = J[0, i] * e0 + J[1, i] * e1 + J[2, i] * e2 + posture_weight * (q0[b, i] - q[i])
+                for k in range(n):
+                    A[i, k] = J[0, i] * J[0, k] + J[1, i] * J[1, k] + J[2, i] * J[2, k]
+                A[i, i] += damping + posture_weight
+            dq = np.linalg.solve(A, rhs)
+            big = 1e-12
+            for i in range(n):
+                big = max(big, abs(dq[i]))
+            step = min(1.0, 0.3 / big)
+            moved = 0.0
+            for i in range(n):
+                v = min(max(q[i] + step * dq[i], lower[i]), upper[i])
+                moved = max(moved, abs(v - q[i]))
+                q[i] = v
+            moving = moved >= stall
+        q_out[b] = q
+    return q_out, err_out
