@@ -360,3 +360,29 @@ def test_the_continuation_makes_a_jerk_prior_plan_verify_and_a_near_miss_escalat
     never = replace(problem.settings, continuation=None, penalty_escalation=None)
     problem.solve(max_attempts=1, settings=never)
     assert scaled == []
+
+
+def test_jerk_replanner_steps_without_the_inactive_limits_make_the_same_update(seed_plans, seed_scene, robot,
+                                                                               world):
+    # REPLAN_SETTINGS leave the acceleration and torque limits out of the jerk prior's
+    # damped steps: where they are inactive, the update is the one with them (the same
+    # steps, the same support states to rounding), and the exact check still prices both
+    from factorgraph_planner.evaluation.scenarios import drop_scenarios
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.replan import REPLAN_SETTINGS, Replanner
+
+    plan = seed_plans[CA]
+
+    def fresh():
+        return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                            prior=CA)
+
+    assert set(REPLAN_SETTINGS[CA].without) == {"acceleration_limits", "torque_limits"}
+    box = {s.box.name: s for s in drop_scenarios(fresh(), plan)}["drop_1.5_1.4"]
+    lean = Replanner(fresh(), initial=plan).update(box.t_event, add_obstacles=[box.box])
+    full = Replanner(fresh(), initial=plan, without=()).update(box.t_event, add_obstacles=[box.box])
+    assert lean.success and full.success and lean.iterations == full.iterations
+    np.testing.assert_allclose(lean.support_states, full.support_states, atol=1e-9)
+    assert lean.check.kinodynamics.max_torque_ratio <= 1.0
+    with pytest.raises(ValueError, match="without names no family"):
+        Replanner(fresh(), initial=plan, without=("torque_limit",))

@@ -39,7 +39,8 @@ DOGLEG_STEPS = 6  # iSAM2 Dogleg steps of the fallback twin
 # a Replanner's settings and what its updates change, as opposed to what it derives from its
 # problem alone (`problem`, the output grid and its interpolation): a Dogleg twin that
 # verified hands these over (`Replanner._adopt`); the prior's metric follows the settings
-ISAM2_STATE = ("settings", "_prior_info", "initial", "builder", "X", "isam", "interval_index",
+ISAM2_STATE = ("settings", "_prior_info", "initial", "builder", "_local", "_stepping", "X", "isam",
+               "interval_index",
                "measurement_index", "_hold_theta", "_broken", "_k", "_now_operator")
 # rad, rad/s: the default anchor sigma per optimizer (the damping of the proximal steps; the
 # fixed prior on the plan before the update of the others, the Dogleg twin's too)
@@ -95,6 +96,12 @@ class ReplanSettings:
         gp_scale: the GP prior's weight in the updates is the problem's times this: a
             reaction trades some of the planned smoothness for room to dodge what appeared
             (the replanner sets it on its problem when built; 1: the planning weight).
+        without: families (by name) left out of the proximal optimizer's damped steps (the
+            first stage), which the exact check of every update still verifies; the later
+            stages (the wide steps, the Dogleg twin, the detours) price every family. The
+            jerk prior's acceleration and torque limits: never active in its damped steps
+            (the same iterations and verdicts on its 93 scenarios) and a third of a step's
+            time.
     """
 
     optimizer: str = "proximal"
@@ -109,6 +116,7 @@ class ReplanSettings:
     detours: int = 3
     guide_sigma: float = 0.05
     gp_scale: float = 1.0
+    without: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.optimizer not in REPLAN_OPTIMIZERS:
@@ -137,15 +145,16 @@ class ReplanSettings:
 
 # Each GP prior's update settings. The jerk prior plans at gp_prior 1000 (factors/weights.py);
 # at that weight its updates on its 20 drop scenarios verified 2 (median 211-261 ms, most of
-# it in the fallbacks), and planning the changed problem from scratch 5: a box 1.0-1.4 s
-# ahead of a hand at speed cannot be dodged that smoothly. Updates at weight 1 verified 15
-# (median 7-10 ms; held out 23 of 35, 16 and 17 of 20), at 0.3 17 (12 ms; 24, 16, 17), the
-# verified reactions' median mean squared jerk 3.5 and 10.9 (rad/s^3)^2 against the seed
-# plan's 0.5 and the constant-velocity updates' 3640: weight 1, the smoother at about the
-# same success (BENCHMARKS.md).
+# it in the fallbacks), and planning the changed problem from scratch 5. Updates at weight 1
+# verified 15 (median 7-10 ms; held out 23 of 35, 16 and 17 of 20), at 0.3 17 (12 ms; 24, 16,
+# 17), the verified reactions' median mean squared jerk 3.5 and 10.9 (rad/s^3)^2 against the
+# seed plan's 0.5 and the constant-velocity updates' 3640: weight 1, the smoother at about
+# the same success (BENCHMARKS.md). The five drops it misses sit where the jerk plan's hand
+# rises through the 6-9 cm between the table's front edge and the body (t = 1.5-2.5 s);
+# planning from scratch with either prior fails three of them too.
 REPLAN_SETTINGS: dict[str, ReplanSettings] = {
     "constant_velocity": ReplanSettings(),
-    "constant_acceleration": ReplanSettings(gp_scale=1e-3),
+    "constant_acceleration": ReplanSettings(gp_scale=1e-3, without=("acceleration_limits", "torque_limits")),
 }
 
 
@@ -199,7 +208,15 @@ class Replanner:
         self._x_keys = list(problem.keys) == [gtsam.symbol("x", i) for i in range(K)]
         self.initial = result
         self.X = result.support_states.copy()
+        unknown = set(settings.without) - {f.name for f in problem.families}
+        if unknown:
+            raise ValueError(f"without names no family of the problem: {sorted(unknown)}")
         self.builder = GraphBuilder(problem.families, problem.keys, self.X)
+        # the damped steps' families (`ReplanSettings.without`), the builder each step uses
+        local = [f for f in problem.families if f.name not in settings.without]
+        self._local = (GraphBuilder(local, problem.keys, self.X)
+                       if optimizer == "proximal" and len(local) < len(problem.families) else self.builder)
+        self._stepping = self._local
         params = self._start_isam2(optimizer, settings.relinearize_threshold)
         # a weak prior toward the current plan on every future state: it damps iSAM2's
         # Gauss-Newton steps (a proximal term) and keeps the new plan close to the old one
@@ -380,12 +397,14 @@ class Replanner:
             stale += p.move_target(target)
             changed.add(K - 2)
         if stale:  # the other families' rows at the plan stay cached
-            self.builder.evaluator.invalidate(stale)
+            for builder in {id(b): b for b in (self.builder, self._local)}.values():
+                builder.evaluator.invalidate(stale)
         if self.settings.optimizer == "proximal":
             # the last step's factors were linearized one step before it
             changed_list = self._intervals_from(k_before)
-            swapped = self.builder.linearized_factors(self.X, changed_list,
-                                                      self._damping(self.settings.sigma, smooth=True))
+            self._stepping = self._local
+            swapped = self._local.linearized_factors(self.X, changed_list,
+                                                     self._damping(self.settings.sigma, smooth=True))
         else:
             changed_list = sorted(i for i in changed if i in self.interval_index)
             swapped = [self.builder.interval_factor(i) for i in changed_list]
@@ -410,6 +429,7 @@ class Replanner:
             for i, fi in zip(changed_list, idx[new.size() - len(changed_list):]):
                 self.interval_index[i] = fi
             traj, check, iterations = self._damped(t_now)
+            self._stepping = self.builder  # the later stages price every family
             if not check.success and self.settings.optimizer == "proximal" and self.settings.wide_steps:
                 traj, check, its = self._wide(X_before, t_now)
                 iterations += its
@@ -469,7 +489,8 @@ class Replanner:
         replanner becomes it (later updates are Dogleg updates); its time is the update's."""
         start = replace(self.initial, support_states=X_before)
         twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
-                         detours=0, dogleg_fallback=False, gp_scale=1.0)  # the weight is scaled already
+                         detours=0, dogleg_fallback=False, gp_scale=1.0,  # the weight is scaled already
+                         without=())
         upd = twin.update(t_now, measured_state=x_meas)
         verify = self._verify_time + upd.verify_time_s
         if not upd.success:
@@ -599,7 +620,7 @@ class Replanner:
         the prior-metric term (`_damping`), swapped in one iSAM2 update."""
         swapped = self._intervals_from(self._k)
         g = gtsam.NonlinearFactorGraph()
-        for f in self.builder.linearized_factors(X, swapped, self._damping(sigma, smooth)):
+        for f in self._stepping.linearized_factors(X, swapped, self._damping(sigma, smooth)):
             g.add(f)
         replaced = [self.interval_index[i] for i in swapped if i in self.interval_index]
         res = self.isam.update(g, gtsam.Values(), replaced)
