@@ -13,13 +13,18 @@ fast: the planner's modules bring GTSAM, pinocchio, numba and python-fcl with th
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING
 
-try:
-    __version__ = version("factorgraph-planner")
-except PackageNotFoundError:  # run from a checkout that was never installed
-    __version__ = "0+unknown"
+
+def _installed_version() -> str:
+    """The installed distribution's version (importlib.metadata, read when first asked:
+    it imports the email package, 40 ms of the command line's start)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("factorgraph-planner")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "0+unknown"
 
 # each public name and the module that defines it
 _WHERE = {
@@ -64,6 +69,9 @@ if TYPE_CHECKING:
 
 def __getattr__(name: str):
     """A public name, its module imported on first use (PEP 562)."""
+    if name == "__version__":
+        globals()[name] = value = _installed_version()
+        return value
     if name not in _WHERE:
         raise AttributeError(f"module 'factorgraph_planner' has no attribute {name!r}")
     value = getattr(importlib.import_module(_WHERE[name]), name)
@@ -72,4 +80,4 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_WHERE))
+    return sorted(set(globals()) | set(_WHERE) | {"__version__"})

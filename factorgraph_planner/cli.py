@@ -20,8 +20,15 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.outputs import prepare_output_file, prepare_outputs, write_json, write_text
+from factorgraph_planner.errors import PlannerInputError, caused_by_interrupt
+from factorgraph_planner.outputs import (
+    begin_run,
+    prepare_output_file,
+    prepare_outputs,
+    remove_run_outputs,
+    write_json,
+    write_text,
+)
 
 app = typer.Typer(
     add_completion=False,
@@ -65,17 +72,23 @@ def _bad_input_exits():
     """The commands' one error path: bad input exits 2 with its message (printed as it is,
     never read as markup); Ctrl-C exits 130 with one line; any other exception exits 3 with
     one line and the log file that holds its traceback."""
+    begin_run()
     try:
         yield
     except PlannerInputError as exc:
         console.print("[red]error:[/red]", escape(str(exc)))
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
+        remove_run_outputs()
         console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
         raise typer.Exit(130) from None
     except (typer.Exit, typer.Abort):
         raise
     except Exception as exc:
+        if caused_by_interrupt(exc):  # an extension's ImportError over Ctrl-C in its import
+            remove_run_outputs()
+            console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
+            raise typer.Exit(130) from None
         fd, log = tempfile.mkstemp(prefix="fgplan-error-", suffix=".log")
         with os.fdopen(fd, "w") as f:
             traceback.print_exc(file=f)
@@ -228,7 +241,8 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     control = scene.simulation
     with console.status("simulating in PyBullet"), Simulation(scene, robot) as sim:
         rec = sim.execute(traj)
-        hand_px, target_px = sim.project(np.asarray(rec.hand)), sim.project(target[None])[0]
+        big = sim.overlay_size
+        hand_px, target_px = sim.project(np.asarray(rec.hand), big), sim.project(target[None], big)[0]
         report = rec.report(target) | {
             "scene": scene.name,
             "trajectory": str(trajectory_path),
@@ -242,8 +256,8 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     contacts = ", ".join(f"{k}: {v} steps" for k, v in report["contact_bodies"].items()) or "no contact"
     title = f"{scene.name} ({label}): hand error {report['final_hand_error_m'] * 100:.1f} cm, {contacts}"
     files = {
-        "overlay": figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title,
-                                        hand_px=hand_px, target_px=target_px),
+        "overlay": figures.save_overlay(out / "overlay.png", rec.overlay_frames, rec.overlay_masks,
+                                        title=title, hand_px=hand_px, target_px=target_px),
         "gif": figures.save_gif(out / "reach.gif", rec.frames),
         "joints": figures.save_joint_plot(out / "joints.png", robot, traj, rec.q),
     }
@@ -371,8 +385,9 @@ def react_cmd(
     event: Annotated[
         list[str] | None,
         typer.Option(
-            help="'t=1.5: box [x,y,z] size [sx,sy,sz]', 't=1.5: sphere [x,y,z] radius r' "
-            "or 't=1.0: target [x,y,z]'; repeatable"
+            # escaped: the help is rich markup, which would take the brackets for tags
+            help=escape("'t=1.5: box [x,y,z] size [sx,sy,sz]', 't=1.5: sphere [x,y,z] radius r' "
+                        "or 't=1.0: target [x,y,z]'; repeatable")
         ),
     ] = None,
     latency: Annotated[
@@ -404,7 +419,8 @@ def react_cmd(
     )
     report["files"] = {
         "overlay": str(
-            figures.save_overlay(out / "overlay.png", rec.frames, rec.masks, title=title, background=-1)
+            figures.save_overlay(out / "overlay.png", rec.overlay_frames, rec.overlay_masks, title=title,
+                                 background=-1)
         ),
         "gif": str(figures.save_gif(out / "reach.gif", rec.frames)),
         "joints": str(figures.save_joint_plot(out / "joints.png", run.record_robot, run.executed, rec.q)),
@@ -447,7 +463,11 @@ def learn_cmd(
     with _bad_input_exits():
         _require("imitation", "learn")
         from factorgraph_planner.learning.demonstrations import demonstrations_from
-        from factorgraph_planner.learning.inverse import learn_weights
+        from factorgraph_planner.learning.inverse import METHODS, learn_weights
+
+        if method not in METHODS:
+            raise PlannerInputError(f"unknown method {method!r}; one of {', '.join(METHODS)}",
+                                    field="--method")
 
         if len(scenes) not in (1, len(demos)):
             raise PlannerInputError(
@@ -548,6 +568,8 @@ def view_cmd(
     import json
 
     with _bad_input_exits():
+        if not 0 <= port <= 65535:
+            raise PlannerInputError(f"a TCP port is 0-65535 (0: a free one), got {port}", field="--port")
         _require("viz", "view")
         reactive = (plan_dir / "executed.npz").is_file() and not (plan_dir / "trajectory.npz").is_file()
         trajectory = plan_dir / ("executed.npz" if reactive else "trajectory.npz")
@@ -566,7 +588,7 @@ def view_cmd(
         sc = _load(scene)
         react = written if reactive and isinstance(written, dict) else None
         if save is not None:
-            prepare_output_file(save, [scene, trajectory])
+            prepare_output_file(save, [scene, trajectory], option="--save")
             console.print(f"wrote {save_recording(sc, trajectory, save, react=react)}")
             return
         viewer = _viewer(sc, trajectory, port=port, react=react)

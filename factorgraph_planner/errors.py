@@ -25,3 +25,15 @@ class PlannerInputError(ValueError):
         if (self.file or not file) and (self.field or not field):
             return self
         return PlannerInputError(self.reason, file=self.file or file, field=self.field or field)
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether `exc` is Ctrl-C or was raised while handling it (an extension module's
+    "initialization failed" ImportError when the interrupt lands in its import)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

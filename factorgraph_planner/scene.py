@@ -53,7 +53,7 @@ class RobotSpec(_Strict):
     # the jerk prior's plans (a constant-velocity plan's accelerations are reported)
     acceleration_limit: float | list[float] | None = None
     payload_kg: float = Field(default=0.0, ge=0, allow_inf_nan=False)  # a point mass held at the end effector
-    root_height: float = 0.6  # metres of the root above the floor, for simulation only
+    root_height: float = Field(default=0.6, ge=0, le=10)  # m of the root above the floor, for simulation only
     # the planned joints the torso_velocity feature prices and the torso excursion measures
     # (None: those named torso*), and the frame whose height elbow_height prices (None:
     # "<side>_forearm", the side the end effector's name starts with, as on the iCub)
@@ -123,7 +123,8 @@ class TargetSpec(_Strict):
     """The grasp point (metres, root frame) and how close the end effector must get."""
 
     position: Vec3
-    tolerance: float = Field(default=0.01, gt=0)
+    # at most a metre: a tolerance beyond the arm's reach would call any end point a success
+    tolerance: float = Field(default=0.01, gt=0, le=1.0)
 
 
 class _Placed(_Strict):
@@ -208,7 +209,7 @@ class PlanningSpec(_Strict):
     the GP motion prior: `constant_acceleration` (white noise on jerk, states [q; qd; qdd],
     a C2 trajectory) or `constant_velocity` (white noise on acceleration, [q; qd], C1)."""
 
-    duration: float = Field(default=6.0, gt=0, allow_inf_nan=False)
+    duration: float = Field(default=6.0, gt=0, le=3600, allow_inf_nan=False)  # an hour: Q(dt) grows as dt^5
     steps: int = Field(default=600, ge=2, le=100_000)  # the bounds of the work a scene may ask for
     clearance: float = Field(default=0.01, ge=0, allow_inf_nan=False)
     # None: the prior's own count (`planning.problem.DEFAULT_SUPPORT_STATES`: 10, jerk prior 7)
@@ -272,8 +273,8 @@ class PerceptionSpec(_Strict):
     camera: CameraSpec = Field(default_factory=CameraSpec)
     noise: DepthNoiseSpec = Field(default_factory=DepthNoiseSpec)
     workspace: tuple[Vec3, Vec3] = ((-0.8, -0.6, -0.15), (0.15, 0.6, 0.6))
-    voxel: float = Field(default=0.01, gt=0)
-    sdf_spacing: float = Field(default=0.01, gt=0)
+    voxel: float = Field(default=0.01, gt=0, le=0.5)  # metres; beyond half a metre nothing is resolved
+    sdf_spacing: float = Field(default=0.01, gt=0, le=0.5)
     table_thickness: float = Field(default=0.03, gt=0)
     robot_margin: float = Field(default=0.02, ge=0)
 

@@ -302,6 +302,33 @@ def test_an_interrupted_run_leaves_no_report_and_no_partial_file(tmp_path, monke
     assert res.exit_code == 130 and "interrupted" in res.output
     assert not (out / "report.json").exists()  # the earlier report does not vouch for this run
     assert not [p for p in out.iterdir() if p.name.endswith((".tmp.npz", ".tmp.json"))]
+    assert not (out / "trajectory.npz").exists()  # the run's own file, written whole, is taken away too
+
+
+@pytest.mark.long(seconds=15)
+@pytest.mark.parametrize("after_s", [0.05, 0.4, 1.2, 2.4])
+def test_ctrl_c_at_any_moment_exits_130_with_one_line_or_finishes(tmp_path, after_s):
+    # a real SIGINT to the installed command, while it imports, plans or draws: exit 130,
+    # one line and none of its outputs, or (when the run was done) exit 0 and all of them
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "plan"
+    fgplan = Path(sys.executable).parent / "fgplan"
+    proc = subprocess.Popen([str(fgplan), "plan", str(SEED), "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(after_s)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert "Traceback" not in err, err
+    written = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    if proc.returncode == 130:
+        assert err.strip().splitlines()[-1].startswith("interrupted"), err
+        assert written == [], written
+    else:
+        assert proc.returncode == 0 and "report.json" in written, (proc.returncode, err)
 
 
 def test_a_crash_exits_3_with_the_log_and_leaves_no_stale_report(tmp_path, monkeypatch):

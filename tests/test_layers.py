@@ -19,7 +19,7 @@ from factorgraph_planner.paths import REPO_ROOT
 PACKAGE = "factorgraph_planner"
 LAYERS = ("base", "robot", "geometry", "perception", "planning", "learning", "sim", "evaluation", "top")
 BASE_MODULES = {"errors", "extras", "outputs", "paths", "scene", "trajectory"}
-TOP_MODULES = {"cli", "__init__"}
+TOP_MODULES = {"cli", "entry", "__init__"}
 
 
 def module_imports(root: Path, package: str) -> dict[str, set[str]]:

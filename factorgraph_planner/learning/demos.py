@@ -17,6 +17,7 @@ Formats:
 from __future__ import annotations
 
 import csv
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -106,8 +107,9 @@ def load_user_demo(path: str | Path, subject: str = "", label: str = "") -> Demo
         try:
             data = np.load(path)
             t, hand = np.asarray(data["t"], float), np.asarray(data["hand"], float)
-        except (KeyError, ValueError, OSError) as exc:
-            raise PlannerInputError(f"needs arrays 't' and 'hand' ({exc})", file=str(path)) from None
+        except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
+            raise PlannerInputError(f"not an .npz with arrays 't' and 'hand' ({exc})",
+                                    file=str(path)) from None
         if hand.ndim != 2 or hand.shape != (len(t), 3):
             raise PlannerInputError(f"'hand' must be ({len(t)}, 3), got {hand.shape}", file=str(path))
         if not (np.isfinite(t).all() and np.isfinite(hand).all()):

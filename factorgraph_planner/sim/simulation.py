@@ -44,8 +44,22 @@ PHYSICS_DT = 1.0 / 480.0  # s
 CAMERA_FOV_DEG = 50.0
 CAMERA_AZIMUTH_DEG = 70.0
 CAMERA_ELEVATION_DEG = 20.0
+# the overlay picture: every OVERLAY_EVERY-th recorded frame (and the last) rendered again
+# at OVERLAY_SIZE (TinyRenderer: 0.32 s a frame at 960 x 720, 0.13 s at 480 x 360)
+OVERLAY_EVERY = 3
+OVERLAY_SIZE = (960, 720)
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
 VELOCITY_GAIN = 1.0
+
+
+def _downsampled(img: np.ndarray, mask: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """An image (H, W, 3) and its mask made (size[1], size[0]): the image by area averaging
+    (PIL), the mask by nearest neighbour."""
+    from PIL import Image
+
+    small = np.asarray(Image.fromarray(img).resize(size, Image.Resampling.BOX))
+    small_mask = np.asarray(Image.fromarray(mask).resize(size, Image.Resampling.NEAREST))
+    return small, small_mask
 
 
 @contextmanager
@@ -191,6 +205,10 @@ class SimulationRecord:
     frames: list[np.ndarray] = field(default_factory=list)
     frame_steps: list[int] = field(default_factory=list)
     masks: list[np.ndarray] = field(default_factory=list)
+    # every OVERLAY_EVERY-th frame (and the last) again at the overlay's resolution
+    # (`Simulation.overlay_size`), for the overlay picture
+    overlay_frames: list[np.ndarray] = field(default_factory=list)
+    overlay_masks: list[np.ndarray] = field(default_factory=list)
 
     def report(self, target: np.ndarray) -> dict:
         """Tracking errors (rad), final hand error (m), contacts."""
@@ -228,6 +246,7 @@ class Simulation:
         robot: Robot,
         root_height: float | None = None,
         image_size: tuple[int, int] = (480, 360),
+        overlay_size: tuple[int, int] = OVERLAY_SIZE,
     ):
         self.scene = scene
         self.robot = robot
@@ -283,6 +302,9 @@ class Simulation:
             0, -1, ball, basePosition=self.offset + np.asarray(scene.target.position), physicsClientId=c
         )
         self.image_size = image_size
+        if overlay_size[0] * image_size[1] != overlay_size[1] * image_size[0]:
+            raise ValueError(f"the overlay's size {overlay_size} must have the frames' aspect {image_size}")
+        self.overlay_size = overlay_size
         self.set_configuration(np.asarray(scene.robot.start))
         self.view = self._framed_view()
 
@@ -389,10 +411,10 @@ class Simulation:
         w, h = self.image_size
         return pb.computeProjectionMatrixFOV(CAMERA_FOV_DEG, w / h, 0.05, 10.0, physicsClientId=self.client)
 
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixel coordinates (N, 2) (x right, y down, in `render`'s image) of root-frame
-        points (N, 3) metres; NaN for a point behind the camera."""
-        w, h = self.image_size
+    def project(self, points: np.ndarray, size: tuple[int, int] | None = None) -> np.ndarray:
+        """Pixel coordinates (N, 2) (x right, y down, in `render`'s image of `size`, default
+        `image_size`) of root-frame points (N, 3) metres; NaN for a point behind the camera."""
+        w, h = size or self.image_size
         V = np.asarray(self.view, float).reshape(4, 4).T  # PyBullet's matrices are column-major
         P = np.asarray(self._projection(), float).reshape(4, 4).T
         X = np.c_[np.atleast_2d(points) + self.offset, np.ones(len(np.atleast_2d(points)))]
@@ -403,10 +425,11 @@ class Simulation:
         px[clip[:, 3] <= 0] = np.nan
         return px
 
-    def render(self):
+    def render(self, size: tuple[int, int] | None = None):
         """RGB image (H, W, 3) uint8 and the robot's pixel mask, by PyBullet's TinyRenderer,
-        from the framed camera (`_framed_view`)."""
-        w, h = self.image_size
+        from the framed camera (`_framed_view`), at `size` (W, H; default `image_size`, the
+        same aspect ratio for any size)."""
+        w, h = size or self.image_size
         view = self.view
         proj = self._projection()
         _, _, rgb, _, seg = pb.getCameraImage(
@@ -450,9 +473,9 @@ class Simulation:
             dynamics = RobotDynamics(self.robot)
         held_j = list(self.held)
         held_q = [self.held[j] for j in held_j]
-        frame_at = (
-            set(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int).tolist()) if n_frames else set()
-        )
+        steps = np.unique(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int)) if n_frames else []
+        frame_at = set(np.asarray(steps).tolist())
+        overlay_at = set(np.asarray(steps[::OVERLAY_EVERY]).tolist()) | set(np.asarray(steps[-1:]).tolist())
         rec = SimulationRecord(
             traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3))
         )
@@ -500,7 +523,13 @@ class Simulation:
             rec.q[k] = self.joint_positions()
             rec.hand[k] = self.hand_position()
             if k in frame_at:
-                img, mask = self.render()
+                if k in overlay_at:  # one render at the overlay's size, the GIF's frame from it
+                    big, big_mask = self.render(self.overlay_size)
+                    rec.overlay_frames.append(big)
+                    rec.overlay_masks.append(big_mask)
+                    img, mask = _downsampled(big, big_mask, self.image_size)
+                else:
+                    img, mask = self.render()
                 rec.frames.append(img)
                 rec.masks.append(mask)
                 rec.frame_steps.append(k)
