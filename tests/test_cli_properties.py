@@ -53,7 +53,7 @@ def toy_files(toy_scene, tmp_path_factory):
 
 
 @pytest.mark.long(seconds=20)
-@settings(max_examples=25, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=200, deadline=None, suppress_health_check=SLOW)
 @given(which=st.sampled_from(["good", "nan", "backwards", "huge", "short", "garbage", "missing"]),
        out=st.sampled_from(["new", "the trajectory", "the scene", "a file"]))
 def test_fgplan_simulate_runs_or_refuses_by_name(toy_scene, toy_files, tmp_path_factory, which, out):
@@ -67,7 +67,7 @@ def test_fgplan_simulate_runs_or_refuses_by_name(toy_scene, toy_files, tmp_path_
 
 
 @pytest.mark.long(seconds=15)
-@settings(max_examples=25, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=200, deadline=None, suppress_health_check=SLOW)
 @given(port=numbers, save=st.sampled_from(["new.viser", "trajectory.npz", "", None]),
        scene=st.sampled_from([None, "toy", "missing", "garbage"]))
 def test_fgplan_view_saves_or_refuses_by_name(toy_scene, toy_files, tmp_path_factory, port, save, scene):
@@ -84,7 +84,7 @@ def test_fgplan_view_saves_or_refuses_by_name(toy_scene, toy_files, tmp_path_fac
 
 
 @pytest.mark.long(seconds=10)
-@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=200, deadline=None, suppress_health_check=SLOW)
 @given(method=st.sampled_from(["kkt", "maxent", "KKT", "", "bogus"]),
        demos=st.sampled_from(["nan trajectory", "missing", "garbage", "a folder of nothing"]),
        scenes=st.integers(0, 3), out=st.sampled_from(["new", "the scene", "a demo"]))
@@ -105,7 +105,7 @@ def test_fgplan_learn_refuses_bad_input_by_name(toy_scene, toy_files, tmp_path_f
 
 
 @pytest.mark.long(seconds=10)
-@settings(max_examples=30, deadline=None, suppress_health_check=SLOW)
+@settings(max_examples=200, deadline=None, suppress_health_check=SLOW)
 @given(latency=st.sampled_from(["nan", "inf", "-1", "61", "abc", "", "[1]", "1e9"]),
        event=st.one_of(st.none(), st.sampled_from(["t=nan: box [0,0,0] size [1,1,1]", "t=1: cone", "garbage",
                                                     "t=1: box [0,0] size [1,1,1]"])))

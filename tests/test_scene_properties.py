@@ -129,8 +129,8 @@ plan_options = st.lists(
 )
 
 
-@pytest.mark.long(seconds=25)
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.long(seconds=45)
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(options=plan_options)
 def test_fgplan_plan_options_are_used_or_refused_by_name(toy_scene, tmp_path_factory, options):
     """`fgplan plan` on the toy arm with mutated options: a plan (exit 0 or 1), or exit 2 with
