@@ -59,6 +59,14 @@ class RobotSpec(_Strict):
     # "<side>_forearm", the side the end effector's name starts with, as on the iCub)
     torso_joints: list[str] | None = None
     elbow_frame: str | None = None
+    # the end effector frame's axis that `target.approach` aligns (a direction in that
+    # frame, normalized here): the hand's approach axis, e.g. the palm's normal
+    approach_axis: Vec3 | None = None
+
+    @field_validator("approach_axis")
+    @classmethod
+    def _unit_axis(cls, v: Vec3 | None) -> Vec3 | None:
+        return None if v is None else _unit(v, "approach_axis")
 
     @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
@@ -119,12 +127,30 @@ class RobotSpec(_Strict):
         return [float(value)] * len(self.joints)
 
 
+def _unit(v: Vec3, name: str) -> Vec3:
+    """`v` scaled to unit length; a zero vector is refused."""
+    norm = math.sqrt(sum(x * x for x in v))
+    if not norm > 1e-9:
+        raise ValueError(f"{name} must be a nonzero direction, got {list(v)}")
+    return tuple(x / norm for x in v)
+
+
 class TargetSpec(_Strict):
-    """The grasp point (metres, root frame) and how close the end effector must get."""
+    """The grasp point (metres, root frame) and how close the end effector must get; with
+    `approach`, also the direction (root frame) the end effector's approach axis
+    (`robot.approach_axis`) must point in at the end, within `approach_tolerance_deg`
+    (e.g. [0, 0, -1]: the hand arrives from above, its axis pointing down)."""
 
     position: Vec3
     # at most a metre: a tolerance beyond the arm's reach would call any end point a success
     tolerance: float = Field(default=0.01, gt=0, le=1.0)
+    approach: Vec3 | None = None
+    approach_tolerance_deg: float = Field(default=10.0, gt=0, le=90)
+
+    @field_validator("approach")
+    @classmethod
+    def _unit_approach(cls, v: Vec3 | None) -> Vec3 | None:
+        return None if v is None else _unit(v, "approach")
 
 
 class _Placed(_Strict):
@@ -414,7 +440,15 @@ class Scene(_Strict):
             msg = err["msg"].removeprefix("Value error, ")
             more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
             raise PlannerInputError(msg + more, file=where, field=field) from None
+        scene.check_approach()
         return scene._resolve_paths()
+
+    def check_approach(self) -> None:
+        """A `target.approach` needs `robot.approach_axis` (the planner and the check align the
+        one with the other); the input error names the missing field."""
+        if self.target.approach is not None and self.robot.approach_axis is None:
+            raise PlannerInputError("target.approach needs the end effector frame's axis to align with it",
+                                    file=self.source_file, field="robot.approach_axis")
 
     def _resolve_paths(self) -> Scene:
         base = self.source.parent if self.source else Path.cwd()

@@ -283,6 +283,21 @@ SCENE_STRUCTURE_CASES = [
          frozenset({1, 2}), ("tolerance",)),
     Case("a target out of reach", _plan(lambda ws: ws.scene_with(_set("target.position", [2.0, 0.0, 0.3]))),
          frozenset({1, 2}), ("target", "reach")),
+    Case("an approach without the hand's axis", _plan(lambda ws: ws.scene_with(
+        _set("target.approach", [0, 0, -1]))), named=("approach_axis",)),
+    Case("an approach of zero length", _plan(lambda ws: ws.scene_with(
+        lambda r: (_set("target.approach", [0, 0, 0])(r), _set("robot.approach_axis", [1, 0, 0])(r)))),
+         named=("approach",)),
+    Case("an approach axis NaN", _plan(lambda ws: ws.scene_with(
+        lambda r: (_set("target.approach", [0, 0, -1])(r),
+                   _set("robot.approach_axis", [float("nan"), 0, 0])(r)))), named=("approach_axis",)),
+    Case("an approach tolerance of 0 deg", _plan(lambda ws: ws.scene_with(
+        _set("target.approach_tolerance_deg", 0))), named=("approach_tolerance",)),
+    Case("an approach tolerance of 100 deg", _plan(lambda ws: ws.scene_with(
+        _set("target.approach_tolerance_deg", 100))), named=("approach_tolerance",)),
+    Case("an approach no arm can take", _plan(lambda ws: ws.scene_with(
+        lambda r: (_set("target.approach", [0, 1, 0])(r), _set("robot.approach_axis", [1, 0, 0])(r)))),
+         frozenset({0, 1}), ("approach",)),
 ]
 
 

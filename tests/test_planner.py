@@ -69,6 +69,51 @@ def test_without_obstacles_the_plan_hits_the_table(seed_scene, robot, world):
     assert len(result.check.failures) == len(result.check.reasons)
 
 
+def test_an_approach_direction_is_met_or_the_check_names_it(toy_scene):
+    # the toy arm's hand (its x axis along the last link) reaching the target with the hand
+    # pointing as at the goal configuration it was made from, and pitched 30 deg in the
+    # arm's plane: both verified within the tolerance; yawed 60 deg out of that plane (the
+    # three pitch joints cannot turn it there at that position): goal_not_reached, the
+    # reason naming the approach and its angle
+    from tests.toy_robot import GOAL
+
+    robot = TrajectoryProblem.from_scene(toy_scene).robot
+    own = robot.frame_placement(np.asarray(GOAL)).rotation[:, 0]
+    horizontal = np.array([own[0], own[1], 0.0]) / np.hypot(own[0], own[1])
+    side = np.cross(horizontal, [0.0, 0.0, 1.0])
+    c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
+    pitched = c * own + s * np.cross(side, own)
+    c, s = np.cos(np.radians(60)), np.sin(np.radians(60))
+    yawed = np.array([c * own[0] - s * own[1], s * own[0] + c * own[1], own[2]])
+    for direction, verified in ((own, True), (pitched, True), (yawed, False)):
+        scene = toy_scene.model_copy(update={
+            "target": toy_scene.target.model_copy(update={"approach": tuple(direction)}),
+            "robot": toy_scene.robot.model_copy(update={"approach_axis": (1.0, 0.0, 0.0)}),
+        })
+        result = TrajectoryProblem.from_scene(scene, robot=robot).solve()
+        angle = result.check.final_approach_error_deg
+        assert result.success == verified, result.report["reason"]
+        if verified:
+            assert angle <= 1.0 and result.report["final_approach_error_deg"] == angle
+        else:
+            assert angle > scene.target.approach_tolerance_deg
+            assert result.report.status == PlanStatus.GOAL_NOT_REACHED
+            assert "approach" in result.report["reason"]
+
+
+def test_a_top_reach_brings_the_palm_down_on_the_target():
+    # the seed scene with the palm's normal (-y of l_hand) pointing down at the end
+    scene = Scene.load(SCENES / "icub_table_top_reach.yaml")
+    result = TrajectoryProblem.from_scene(scene).solve()
+    assert result.success, result.report["reason"]
+    assert result.check.final_approach_error_deg <= scene.target.approach_tolerance_deg
+    R = result.problem.robot.frame_placement(result.trajectory.q[-1]).rotation
+    assert (R @ np.array([0.0, -1.0, 0.0]))[2] < -np.cos(np.radians(10))
+    # without the approach the same reach ends with the palm facing sideways
+    plain = TrajectoryProblem.from_scene(Scene.load(SCENES / "icub_table_reach.yaml")).solve()
+    assert plain.check.final_approach_error_deg is None and plain.report["final_approach_error_deg"] is None
+
+
 def test_board_scene_plans_successfully():
     scene = Scene.load(SCENES / "icub_board_reach.yaml")
     result = TrajectoryProblem.from_scene(scene).solve()

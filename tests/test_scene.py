@@ -74,6 +74,13 @@ def _error(raw: dict) -> PlannerInputError:
          "greater than or equal to 0"),
         (lambda r: r["obstacles"].append({"name": "m", "type": "mesh", "file": "x.stl", "position": [0, 0, 0],
                                           "scale": 0.0}), "obstacles.1.mesh.scale", "positive"),
+        # an approach direction needs the end effector's axis, and both must be directions
+        (lambda r: r["target"].update(approach=[0, 0, -1]), "robot.approach_axis", "axis to align"),
+        (lambda r: (r["target"].update(approach=[0, 0, 0]), r["robot"].update(approach_axis=[0, -1, 0])),
+         "target.approach", "nonzero direction"),
+        (lambda r: r["robot"].update(approach_axis=[0, 0, 0]), "robot.approach_axis", "nonzero direction"),
+        (lambda r: r["target"].update(approach_tolerance_deg=120), "target.approach_tolerance_deg",
+         "less than or equal to 90"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):

@@ -235,6 +235,9 @@ class CheckReport:
     velocity_limit_ratio: float
     checked_configurations: int
     extra: dict = field(default_factory=dict)
+    # degrees between the end effector's approach axis and `target.approach` at the end
+    # (None: the scene asks for no approach)
+    final_approach_error_deg: float | None = None
     kinodynamics: KinodynamicReport | None = None  # accelerations and torques (None: not checked)
     findings: list[Finding] = field(default_factory=list)
 
@@ -266,6 +269,7 @@ class CheckReport:
             "self_collision_steps": self.self_collision_steps,
             "self_collision_pairs": [list(p) for p in self.self_collision_pairs],
             "final_position_error_m": self.final_position_error_m,
+            "final_approach_error_deg": self.final_approach_error_deg,
             "max_joint_velocity": self.max_joint_velocity,
             "joint_limit_violation_rad": self.joint_limit_violation_rad,
             "velocity_limit_ratio": self.velocity_limit_ratio,
@@ -640,7 +644,7 @@ class World:
                        or scene.planning.prior == "constant_acceleration")
         kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
         findings += [Finding(Failure(f), r) for f, r in zip(kino.failures, kino.reasons)]
-        final_err = self._end_findings(q, start, findings)
+        final_err, approach_err = self._end_findings(q, start, findings)
         return CheckReport(
             success=not findings,
             min_clearance_m=float(obs.min_d),
@@ -651,6 +655,7 @@ class World:
             self_collision_steps=len(self_steps),
             self_collision_pairs=sorted(self_pairs),
             final_position_error_m=final_err,
+            final_approach_error_deg=approach_err,
             max_joint_velocity=float(np.abs(qd).max()) if len(qd) else 0.0,
             joint_limit_violation_rad=limit_violation,
             velocity_limit_ratio=vel_ratio,
@@ -717,10 +722,12 @@ class World:
                                     f"velocity limit exceeded ({vel_ratio:.2f} x the limit)"))
         return limit_violation, qd, vel_ratio
 
-    def _end_findings(self, q: np.ndarray, start: np.ndarray | None, findings: list[Finding]) -> float:
+    def _end_findings(self, q: np.ndarray, start: np.ndarray | None,
+                      findings: list[Finding]) -> tuple[float, float | None]:
         """The trajectory begins at `start` (default: the scene's) and ends at the target
-        within its tolerance; a finding appended for each that fails. Returns the final
-        end-effector error (m)."""
+        within its tolerance (and, with `target.approach`, the end effector's approach axis
+        within `approach_tolerance_deg` of it); a finding appended for each that fails.
+        Returns the final end-effector error (m) and approach error (degrees, or None)."""
         scene = self.scene
         start = np.asarray(scene.robot.start if start is None else start, float)
         start_err = float(np.abs(q[0] - start).max())
@@ -738,7 +745,18 @@ class World:
                 Failure.TARGET,
                 f"final end-effector error {final_err:.4f} m exceeds the tolerance {tolerance:.4f} m",
             ))
-        return final_err
+        approach = scene.target.approach
+        if approach is None:
+            return final_err, None
+        axis = self.robot.frame_placement(q[-1]).rotation @ np.asarray(scene.robot.approach_axis, float)
+        angle = float(np.degrees(np.arccos(np.clip(axis @ np.asarray(approach, float), -1.0, 1.0))))
+        if not angle <= scene.target.approach_tolerance_deg:
+            findings.append(Finding(
+                Failure.TARGET,
+                f"final approach axis {angle:.1f} deg from target.approach (tolerance "
+                f"{scene.target.approach_tolerance_deg:g} deg)",
+            ))
+        return final_err, angle
 
     def _failed(self, failure: Failure, reason: str, n: int) -> CheckReport:
         nan = float("nan")

@@ -290,7 +290,14 @@ class TrajectoryProblem:
         problem.add(StartState(problem.q_start, weight=w["start_state"]))
         problem.add(GoalVelocity(weight=w["goal_velocity"]))
         jid, pt = kin.frame_point(robot.end_effector)
-        problem.add(Reach(kin, jid, pt, problem.target, weight=w["reach"]))
+        scene.check_approach()
+        approach = scene.target.approach
+        problem.add(Reach(
+            kin, jid, pt, problem.target, weight=w["reach"],
+            approach_axis=scene.robot.approach_axis if approach is not None else None,
+            approach_direction=approach,
+            frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, robot.end_effector),
+        ))
         if obstacles and problem.world.obstacles:
             sp = problem.spheres
             problem.add(
