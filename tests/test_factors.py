@@ -549,3 +549,18 @@ def test_a_custom_residual_says_what_is_wrong_with_its_states_or_shapes(toy_prob
     flipped.bind(bound)
     with pytest.raises(ValueError, match=r"fn returned shape \(2, 4\) for 4 states"):
         flipped.evaluate(toy_states)
+
+
+def test_a_residual_returning_nan_is_named_not_taken_for_a_collision(toy_scene):
+    # the optimizer cannot follow NaN residuals: the plan stays where it started, and the
+    # report says why first (the family, non-finite) before what the check found there
+    from factorgraph_planner.geometry.world import Failure
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.report import PlanStatus
+
+    problem = TrajectoryProblem.from_scene(toy_scene)
+    problem.add(StateResidual("broken", lambda X: np.full((len(X), 1), np.nan)))
+    result = problem.solve()
+    assert not result.success and result.check.failures[0] is Failure.NON_FINITE
+    assert result.report.status == PlanStatus.FAILED
+    assert result.report["reason"].startswith("the family broken gave NaN or infinite residuals")

@@ -760,7 +760,17 @@ class TrajectoryProblem:
                 best = (X, traj, check, cost, label, attempt + 1)
             if check.success and not all_attempts:
                 break
+        self._name_non_finite_families(best[0], best[2])
         return self._result(*best, optimizer, tally)
+
+    def _name_non_finite_families(self, X: np.ndarray, check: CheckReport) -> None:
+        """A family whose residuals are NaN or infinite at the plan (a user's residual, say)
+        leaves the optimizer nothing to follow: say so first, naming it, rather than let
+        the check's findings on the unoptimized plan stand alone."""
+        bad = [name for name, cost in self.cost_by_family(X).items() if not np.isfinite(cost)]
+        if bad:
+            check.add(Failure.NON_FINITE, f"the family {', '.join(bad)} gave NaN or infinite residuals at "
+                      "the plan: nothing was optimized", first=True)
 
     def initializations(self, initial: np.ndarray | Trajectory | None, max_attempts: int
                         ) -> list[tuple[str, np.ndarray]]:
