@@ -306,10 +306,12 @@ def test_an_interrupted_run_leaves_no_report_and_no_partial_file(tmp_path, monke
 
 
 @pytest.mark.long(seconds=15)
-@pytest.mark.parametrize("after_s", [0.05, 0.4, 1.2, 2.4])
+@pytest.mark.parametrize("after_s", [0.3, 0.8, 1.6, 2.6])
 def test_ctrl_c_at_any_moment_exits_130_with_one_line_or_finishes(tmp_path, after_s):
     # a real SIGINT to the installed command, while it imports, plans or draws: exit 130,
-    # one line and none of its outputs, or (when the run was done) exit 0 and all of them
+    # one line and none of its outputs, or (when the run was done) exit 0 and all of them.
+    # From 0.3 s on: in Python's own first tens of milliseconds (its site module, before any
+    # of this package runs) an interrupt ends in Python's traceback whatever a program does
     import signal
     import subprocess
     import sys
