@@ -20,7 +20,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from factorgraph_planner.errors import PlannerInputError, caused_by_interrupt
+from factorgraph_planner.errors import INTERRUPT_NOTICE, PlannerInputError, caused_by_interrupt
 from factorgraph_planner.outputs import (
     begin_run,
     prepare_output_file,
@@ -67,6 +67,14 @@ def _options(
             logger.addHandler(handler)
 
 
+def _interrupted() -> None:
+    """Ctrl-C inside a command: its outputs removed, one line, exit 130."""
+    remove_run_outputs()
+    console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
+    INTERRUPT_NOTICE.reported = True
+    raise typer.Exit(130) from None
+
+
 @contextmanager
 def _bad_input_exits():
     """The commands' one error path: bad input exits 2 with its message (printed as it is,
@@ -79,16 +87,12 @@ def _bad_input_exits():
         console.print("[red]error:[/red]", escape(str(exc)))
         raise typer.Exit(2) from None
     except KeyboardInterrupt:
-        remove_run_outputs()
-        console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
-        raise typer.Exit(130) from None
+        _interrupted()
     except (typer.Exit, typer.Abort):
         raise
     except Exception as exc:
         if caused_by_interrupt(exc):  # an extension's ImportError over Ctrl-C in its import
-            remove_run_outputs()
-            console.print("[red]interrupted[/red]: the outputs of this run were removed or not written")
-            raise typer.Exit(130) from None
+            _interrupted()
         fd, log = tempfile.mkstemp(prefix="fgplan-error-", suffix=".log")
         with os.fdopen(fd, "w") as f:
             traceback.print_exc(file=f)

@@ -37,3 +37,13 @@ def caused_by_interrupt(exc: BaseException) -> bool:
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
     return False
+
+
+class InterruptNotice:
+    """Whether this process already told the user it was interrupted (the commands' handler
+    does, with what it removed; the executable's guard says so only when nothing did)."""
+
+    reported = False
+
+
+INTERRUPT_NOTICE = InterruptNotice()
