@@ -1,6 +1,7 @@
 """The `fgplan` executable: the command line (`cli.app`) behind a guard for Ctrl-C pressed
-while its libraries still load, before the commands' own handling (`cli._bad_input_exits`:
-exit 130, one line, the run's outputs removed) is in place."""
+outside the commands' own handling (`cli._bad_input_exits`: exit 130, one line, the run's
+outputs removed): while the libraries load, while typer builds the commands or parses the
+line. There too it exits 130 with one line."""
 
 from __future__ import annotations
 

@@ -3,9 +3,8 @@
 - `prepare_outputs` runs before any work: it refuses an output folder that is a file, that
   cannot be written, or an output that is also one of the run's inputs, and removes the
   outputs the run is about to write (its report first), so an interrupted or failed run
-  leaves no earlier report beside its own files. It records them (`run_outputs`):
-  `remove_run_outputs` takes away what an interrupted run had written (each command is one
-  run: `begin_run`).
+  leaves no earlier report beside its own files. It records them: `remove_run_outputs`
+  takes away what an interrupted run had written (each command is one run: `begin_run`).
 - `atomic_path` gives each file a temporary name in its folder and renames it into place
   when it is complete: an interrupted write leaves no partial file.
 - `write_json` writes strict JSON (no `Infinity` or `NaN`, which standard parsers such as
@@ -61,11 +60,6 @@ _RUN_OUTPUTS: list[Path] = []  # the current run's outputs, cleared by `prepare_
 def begin_run() -> None:
     """A new run (a command) begins: forget the outputs of any earlier one in this process."""
     _RUN_OUTPUTS.clear()
-
-
-def run_outputs() -> list[Path]:
-    """The output files the current run prepared (`prepare_outputs`), in order."""
-    return list(_RUN_OUTPUTS)
 
 
 def remove_run_outputs() -> None:

@@ -748,6 +748,7 @@ class World:
         approach = scene.target.approach
         if approach is None:
             return final_err, None
+        scene.check_approach()  # a scene built in Python may lack the axis
         axis = self.robot.frame_placement(q[-1]).rotation @ np.asarray(scene.robot.approach_axis, float)
         angle = float(np.degrees(np.arccos(np.clip(axis @ np.asarray(approach, float), -1.0, 1.0))))
         if not angle <= scene.target.approach_tolerance_deg:

@@ -100,7 +100,7 @@ class ReplanSettings:
             first stage), which the exact check of every update still verifies; the later
             stages (the wide steps, the Dogleg twin, the detours) price every family. The
             jerk prior's acceleration and torque limits: never active in its damped steps
-            (the same iterations and verdicts on its 93 scenarios) and a third of a step's
+            (the same iterations and verdicts on its 95 scenarios) and a third of a step's
             time.
     """
 
