@@ -234,10 +234,13 @@ def interpolate(times: np.ndarray, X: np.ndarray, t: np.ndarray, qc: np.ndarray)
     return apply_interpolation(interpolation_operator(times, t, order), X)
 
 
-def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, order: int = 2) -> np.ndarray:
+def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, order: int = 2,
+                       start_derivatives: np.ndarray | None = None) -> np.ndarray:
     """Support states (K, o n) at `times` of the GP prior's mean through the positions q_way
     (W, n) at times t_way (W,), at rest (every derivative zero) at the first and the last
-    (which must be times[0] and times[-1]): the support states minimizing the prior's cost
+    (which must be times[0] and times[-1]; `start_derivatives` (o - 1, n): the first's
+    velocity (and acceleration) instead, for a start in motion): the support states
+    minimizing the prior's cost
     sum_i ||Phi(dt) x_i - x_{i+1}||^2 over Q(dt) subject to those positions, the positions
     between support states read through the GP interpolation. For order 3 it is the
     minimum-jerk motion through the waypoints (quintic pieces), for order 2 the
@@ -251,6 +254,8 @@ def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, 
     lu = _mean_through_kkt(tuple(times.tolist()), tuple(t_way[1:-1].tolist()), o)
     c = np.zeros((2 * o + len(t_way) - 2, n))
     c[0], c[o] = q_way[0], q_way[-1]  # the end positions (their derivatives 0)
+    if start_derivatives is not None:
+        c[1:o] = np.asarray(start_derivatives, float).reshape(o - 1, n)
     c[2 * o:] = q_way[1:-1]
     x = scipy.linalg.lu_solve(lu, np.vstack([np.zeros((K * o, n)), c]))[:K * o]
     return x.reshape(K, o, n).reshape(K, o * n)  # state k's part r at row k o + r

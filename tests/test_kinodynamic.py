@@ -268,6 +268,13 @@ def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(ca_problem
     assert ca_problem.scene.planning.prior != CA and fresh.prior == CA
     start = fresh.family("start_state")
     assert np.allclose(start.qd_start, 0.1) and np.allclose(start.qdd_start, -0.2)
+    # its initializations leave the start in its own motion (the prior's mean from that
+    # state), not from rest, and still arrive at rest
+    n3 = slice(n, 2 * n), slice(2 * n, 3 * n)
+    for _, X in fresh.initial_candidates():
+        assert np.allclose(X[0, :n], ca_problem.q_start, atol=1e-9)
+        assert np.allclose(X[0, n3[0]], 0.1, atol=1e-9) and np.allclose(X[0, n3[1]], -0.2, atol=1e-9)
+        assert np.allclose(X[-1, n:], 0.0, atol=1e-9)
 
 
 @pytest.mark.long(seconds=4)

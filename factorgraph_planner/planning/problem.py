@@ -538,12 +538,16 @@ class TrajectoryProblem:
     def states_from_waypoints(self, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
         """Support states (K, d) of a joint path through waypoints (the first and last at the
         first and last support times), at rest at both ends: with the jerk prior its mean
-        through them (the minimum-jerk motion, `prior_mean_through`); with the
+        through them (the minimum-jerk motion, `prior_mean_through`; from the start state's
+        velocity and acceleration when it moves, as a replanned start does); with the
         constant-velocity prior the piecewise-linear path (velocities by differences), the
         initialization its figures were measured with."""
         times = self.context.times
-        if self.context.order == 3:
-            return prior_mean_through(times, t_way, q_way, 3)
+        if self.context.order == 3:  # from the start's own motion (a replanned start moves)
+            start = self.family_of(StartState)
+            moving = start is not None and (np.any(start.qd_start) or np.any(start.qdd_start))
+            derivatives = np.stack([start.qd_start, start.qdd_start]) if moving else None
+            return prior_mean_through(times, t_way, q_way, 3, start_derivatives=derivatives)
         q = np.stack([np.interp(times, t_way, q_way[:, j]) for j in range(q_way.shape[1])], axis=1)
         qd = np.gradient(q, times, axis=0)
         qd[0] = 0.0
