@@ -764,17 +764,7 @@ class TrajectoryProblem:
                 best = (X, traj, check, cost, label, attempt + 1)
             if check.success and not all_attempts:
                 break
-        self._name_non_finite_families(best[0], best[2])
         return self._result(*best, optimizer, tally)
-
-    def _name_non_finite_families(self, X: np.ndarray, check: CheckReport) -> None:
-        """A family whose residuals are NaN or infinite at the plan (a user's residual, say)
-        leaves the optimizer nothing to follow: say so first, naming it, rather than let
-        the check's findings on the unoptimized plan stand alone."""
-        bad = [name for name, cost in self.cost_by_family(X).items() if not np.isfinite(cost)]
-        if bad:
-            check.add(Failure.NON_FINITE, f"the family {', '.join(bad)} gave NaN or infinite residuals at "
-                      "the plan: nothing was optimized", first=True)
 
     def initializations(self, initial: np.ndarray | Trajectory | None, max_attempts: int
                         ) -> list[tuple[str, np.ndarray]]:
@@ -823,12 +813,20 @@ class TrajectoryProblem:
 
     def _result(self, X: np.ndarray, traj: Trajectory, check: CheckReport, cost: float, label: str,
                 attempt: int, optimizer: str, tally: _Tally) -> PlanResult:
-        """The PlanResult of the chosen attempt, its report with the solve's figures."""
+        """The PlanResult of the chosen attempt, its report with the solve's figures. A family
+        whose residuals are NaN or infinite at the plan (a user's residual, say) leaves the
+        optimizer nothing to follow: the check says so first, naming it, rather than let its
+        findings on the unoptimized plan stand alone."""
         _, ik_err = self.goal_configuration()
+        costs = self.cost_by_family(X)
+        bad = [name for name, c in costs.items() if not np.isfinite(c)]
+        if bad:
+            check.add(Failure.NON_FINITE, f"the family {', '.join(bad)} gave NaN or infinite residuals at "
+                      "the plan: nothing was optimized", first=True)
         report = PlanReport(
             check, solve_time_s=tally.solve_time, verify_time_s=tally.check_time, iterations=tally.iterations,
             attempts=attempt, initialization=label, optimizer=optimizer, support_states=self.context.n_states,
-            steps=len(traj.t), final_cost=cost, cost_by_family=self.cost_by_family(X),
+            steps=len(traj.t), final_cost=cost, cost_by_family=costs,
             torso_excursion_rad=_torso_excursion(self.torso_indices(), traj.q), jerk_rms=traj.jerk_rms(),
             mean_sq_jerk=traj.mean_sq_jerk(), prior=self.prior, goal_ik_error_m=ik_err,
             goal_ik_seeds=self.goal_ik_tried, target_tolerance_m=self.scene.target.tolerance,
