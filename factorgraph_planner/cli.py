@@ -172,7 +172,8 @@ def plan_scene(
         verdict = "verified" if result.success else "FAILED"
         title = f"{scene.name}: {problem.prior} prior, {verdict}"
         files["limits"] = str(figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory,
-                                                       problem.dynamics, title=title))
+                                                       problem.dynamics, title=title,
+                                                       acceleration_enforced=problem.world.acceleration_enforced))
         files["clearance"] = str(figures.save_clearance_plot(out / "clearance.png", problem.world,
                                                              result.trajectory, scene.planning.clearance,
                                                              title=title))

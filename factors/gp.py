@@ -20,7 +20,6 @@ import math
 
 import numba
 import numpy as np
-import scipy.linalg
 
 PRIORS = {"constant_velocity": 2, "constant_acceleration": 3}
 """The selectable priors (the scene's `planning.prior`) and their state orders."""
@@ -251,21 +250,23 @@ def prior_mean_through(times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray, 
     if not (np.isclose(t_way[0], times[0]) and np.isclose(t_way[-1], times[-1])):
         raise ValueError("the first and last waypoints must be at the first and last support times")
     K, o, n = len(times), order, q_way.shape[1]
-    lu = _mean_through_kkt(tuple(times.tolist()), tuple(t_way[1:-1].tolist()), o)
+    gain = _mean_through_gain(tuple(times.tolist()), tuple(t_way[1:-1].tolist()), o)
     c = np.zeros((2 * o + len(t_way) - 2, n))
     c[0], c[o] = q_way[0], q_way[-1]  # the end positions (their derivatives 0)
     if start_derivatives is not None:
         c[1:o] = np.asarray(start_derivatives, float).reshape(o - 1, n)
     c[2 * o:] = q_way[1:-1]
-    x = scipy.linalg.lu_solve(lu, np.vstack([np.zeros((K * o, n)), c]))[:K * o]
+    x = gain @ c
     return x.reshape(K, o, n).reshape(K, o * n)  # state k's part r at row k o + r
 
 
 @functools.lru_cache(maxsize=32)
-def _mean_through_kkt(times: tuple[float, ...], inner: tuple[float, ...], o: int):
-    """The LU factors of `prior_mean_through`'s KKT matrix for support times `times`, the
-    inner waypoint times `inner` and order o (the same for every waypoint set on those
-    times: the initializations ask for it once per candidate)."""
+def _mean_through_gain(times: tuple[float, ...], inner: tuple[float, ...], o: int) -> np.ndarray:
+    """The map from `prior_mean_through`'s constraint values c (the ends' states, the inner
+    waypoints) to its states, (K o, 2 o + len(inner)), for support times `times`, the inner
+    waypoint times `inner` and order o: the states' block of the inverse of its KKT matrix
+    [[G^T G, C^T], [C, 0]], whose right-hand side is (0, c). The same for every waypoint set on
+    those times (the initializations ask for it once per candidate): solved once."""
     times_a, inner_a = np.array(times), np.array(inner)
     K = len(times)
     N = K * o
@@ -285,4 +286,5 @@ def _mean_through_kkt(times: tuple[float, ...], inner: tuple[float, ...], o: int
             C[2 * o + m, s * o:(s + 1) * o] = lam[m, 0]
             C[2 * o + m, (s + 1) * o:(s + 2) * o] = psi[m, 0]
     kkt = np.block([[G.T @ G, C.T], [C, np.zeros((len(C), len(C)))]])
-    return scipy.linalg.lu_factor(kkt)
+    rhs = np.vstack([np.zeros((N, len(C))), np.eye(len(C))])
+    return np.linalg.solve(kkt, rhs)[:N]

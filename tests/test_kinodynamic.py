@@ -224,11 +224,13 @@ def test_the_default_acceleration_limit_binds_the_jerk_prior_a_set_one_both(seed
     assert cv.success and cv.report["acceleration_limit_ratio"] > 1.0
     again = type(seed_scene).model_validate(seed_scene.model_dump(exclude={"source"}, exclude_none=True))
     assert world.with_scene(again).check(cv.trajectory.t, cv.trajectory.q).success
+    assert not world.with_scene(again).acceleration_enforced  # the limits figure says so
     # the same limit set in the scene is enforced, whatever the prior
     limited = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
         update={"acceleration_limit": 4.0})})
     check = world.with_scene(limited).check(cv.trajectory.t, cv.trajectory.q)
     assert not check.success and any(r.startswith("acceleration limit exceeded") for r in check.reasons)
+    assert world.with_scene(limited).acceleration_enforced
 
 
 def test_trajectory_keeps_its_accelerations(seed_plans, tmp_path):

@@ -170,7 +170,8 @@ def _modules_after(code: str) -> set[str]:
     import subprocess
     import sys
 
-    heavy = ("open3d", "matplotlib", "pybullet", "gtsam", "numba", "pinocchio", "trimesh")
+    heavy = ("open3d", "matplotlib", "pybullet", "gtsam", "numba", "pinocchio", "trimesh",
+             "scipy.spatial", "scipy.optimize")  # numba itself needs scipy.linalg (its BLAS)
     probe = f"{code}\nimport sys\nprint(' '.join(m for m in {heavy!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
                          cwd=REPO_ROOT)
@@ -184,14 +185,19 @@ def test_importing_the_package_or_the_command_line_loads_no_heavy_library():
     assert _modules_after("from factorgraph_planner import Scene") == set()
 
 
-def test_planning_a_box_scene_loads_neither_open3d_nor_pybullet_nor_matplotlib():
-    loaded = _modules_after(
-        "from factorgraph_planner import Scene, TrajectoryProblem\n"
-        "from factorgraph_planner.paths import REPO_ROOT\n"
-        "scene = Scene.load(REPO_ROOT / 'scenes' / 'icub_table_reach.yaml')\n"
-        "plan = TrajectoryProblem.from_scene(scene, support_states=4).solve(max_attempts=1)\n"
-        "assert plan.trajectory is not None")
-    assert {"gtsam", "pinocchio", "numba"} <= loaded and not {"open3d", "pybullet", "matplotlib"} & loaded
+def test_planning_a_box_scene_loads_no_library_it_does_not_use():
+    # trimesh and scipy only build what the cache keeps (the links' hulls, the body
+    # spheres): the first run may fill the cache, the second plans from it
+    plan = ("from factorgraph_planner import Scene, TrajectoryProblem\n"
+            "from factorgraph_planner.paths import REPO_ROOT\n"
+            "scene = Scene.load(REPO_ROOT / 'scenes' / 'icub_table_reach.yaml')\n"
+            "plan = TrajectoryProblem.from_scene(scene, support_states=4).solve(max_attempts=1)\n"
+            "assert plan.trajectory is not None")
+    _modules_after(plan)
+    loaded = _modules_after(plan)
+    assert {"gtsam", "pinocchio", "numba"} <= loaded
+    unneeded = {"open3d", "pybullet", "matplotlib", "trimesh", "scipy.spatial", "scipy.optimize"}
+    assert not unneeded & loaded
 
 
 def test_the_package_exports_what_it_says():

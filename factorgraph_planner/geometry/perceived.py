@@ -5,9 +5,12 @@ segmentation). Root frame, metres."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 from factorgraph_planner.geometry.grid_field import GridSDF
 

@@ -18,11 +18,10 @@ import weakref
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import fcl
 import numpy as np
-import trimesh
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion
@@ -46,8 +45,14 @@ from factorgraph_planner.scene import (
     SphereObstacle,
 )
 
+if TYPE_CHECKING:  # a mesh obstacle's file is read with trimesh, imported then
+    import trimesh
 
-def _bvh(mesh: trimesh.Trimesh) -> fcl.BVHModel:
+    from factorgraph_planner.robot.link_geometry import LinkGeometry
+
+
+def _bvh(mesh: trimesh.Trimesh | LinkGeometry) -> fcl.BVHModel:
+    """An fcl BVH of a mesh's triangles (anything with `vertices` and `faces`)."""
     model = fcl.BVHModel()
     model.beginModel(len(mesh.vertices), len(mesh.faces))
     model.addSubModel(np.asarray(mesh.vertices, float), np.asarray(mesh.faces, int))
@@ -76,7 +81,7 @@ class LinkShapes:
     def mesh(self, i: int) -> fcl.BVHModel:
         """Link i's mesh as an fcl BVH."""
         if self._meshes[i] is None:
-            self._meshes[i] = _bvh(self.links[i].mesh)
+            self._meshes[i] = _bvh(self.links[i])
         return self._meshes[i]
 
 
@@ -181,6 +186,8 @@ def obstacle_model(obs) -> ObstacleModel:
 
 def _read_mesh(path) -> trimesh.Trimesh:
     """A mesh obstacle's triangles, or an input error saying why the file gives none."""
+    import trimesh
+
     try:
         mesh = trimesh.load(path, force="mesh")
     except Exception as exc:  # trimesh raises many kinds on a file that is not a mesh
@@ -468,7 +475,7 @@ class World:
         if d > 0:
             return d
         j = self._link_joint[i]
-        verts = np.asarray(self.links[i].mesh.vertices) @ R[j].T + p[j]
+        verts = self.links[i].vertices @ R[j].T + p[j]
         depth, _ = self.obstacles[k].primitive.distance_and_gradient(verts)
         return float(min(depth.min(), -1e-6))
 
@@ -600,6 +607,14 @@ class World:
         other._set_obstacles(scene)
         return other
 
+    @property
+    def acceleration_enforced(self) -> bool:
+        """Whether the check fails a plan on its accelerations (torques it always checks):
+        where a plan could meet their limit, a limit the scene sets or the default one with
+        the jerk prior (whose families enforce it); else they are only reported."""
+        scene = self.scene
+        return scene.robot.acceleration_limit is not None or scene.planning.prior == "constant_acceleration"
+
     def check(self, t: np.ndarray, q: np.ndarray, clearance: float | None = None,
               start: np.ndarray | None = None, fail_fast: bool = False) -> CheckReport:
         """Verify a dense trajectory (t (N,), q (N, n) in scene joint order) exactly.
@@ -638,11 +653,7 @@ class World:
             findings.append(Finding(Failure.SELF_COLLISION,
                                     f"self-collision at {len(self_steps)} steps: {sorted(self_pairs)[:3]}"))
         limit_violation, qd, vel_ratio = self._limit_findings(t, q, findings)
-        # torques always; accelerations where the plan could meet their limit: a limit the
-        # scene sets, or the default one with the jerk prior (whose families enforce it)
-        enforce_acc = (scene.robot.acceleration_limit is not None
-                       or scene.planning.prior == "constant_acceleration")
-        kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, enforce_acc)
+        kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, self.acceleration_enforced)
         findings += [Finding(Failure(f), r) for f, r in zip(kino.failures, kino.reasons)]
         final_err, approach_err = self._end_findings(q, start, findings)
         return CheckReport(

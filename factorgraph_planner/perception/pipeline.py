@@ -10,20 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from factorgraph_planner.geometry.perceived import PerceivedModels
 from factorgraph_planner.geometry.world import World
-from factorgraph_planner.perception.models import build_models
 from factorgraph_planner.perception.pointcloud import Cloud, Intrinsics, read_cloud
-from factorgraph_planner.perception.segmentation import (
-    SegmentationParams,
-    TabletopSegmentation,
-    segment_tabletop,
-)
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import CameraSpec, DepthNoiseSpec, PerceptionSpec, PointCloudObstacle, Scene
+
+if TYPE_CHECKING:  # segmentation and modelling (scipy's k-d trees, trimesh) load when a cloud is perceived
+    from factorgraph_planner.perception.segmentation import TabletopSegmentation
 
 
 def camera_pose(spec: CameraSpec) -> np.ndarray:
@@ -64,9 +62,9 @@ def robot_filter(world, q: np.ndarray, margin: float):
     scene = o3d.t.geometry.RaycastingScene()
     for link in world.links:
         j = link.joint_id
-        verts = np.asarray(link.mesh.vertices) @ R[0, j].T + p[0, j]
+        verts = link.vertices @ R[0, j].T + p[0, j]
         scene.add_triangles(
-            o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(np.asarray(link.mesh.faces, np.uint32))
+            o3d.core.Tensor(verts.astype(np.float32)), o3d.core.Tensor(np.asarray(link.faces, np.uint32))
         )
 
     def mask(points: np.ndarray) -> np.ndarray:
@@ -103,6 +101,9 @@ class Perception:
 def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
     """Segment a cloud and build the obstacle models. With `world` and `q` the robot's own
     points (at configuration q) are removed first."""
+    from factorgraph_planner.perception.models import build_models
+    from factorgraph_planner.perception.segmentation import SegmentationParams, segment_tabletop
+
     params = SegmentationParams(voxel=spec.voxel, workspace=spec.workspace)
     mask = robot_filter(world, q, spec.robot_margin) if world is not None and q is not None else None
     seg = segment_tabletop(cloud.in_root(), cloud.root_T_camera[:3, 3], params, mask, source=cloud.source)

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.outputs import atomic_path
@@ -30,6 +29,8 @@ def camera_pose_matrix(pose: list[float] | np.ndarray | None, where: str = "came
     if a.shape == (4, 4):
         T = a
     elif a.shape == (6,):
+        from scipy.spatial.transform import Rotation
+
         T = np.eye(4)
         T[:3, :3] = Rotation.from_euler("xyz", a[3:]).as_matrix()
         T[:3, 3] = a[:3]
@@ -45,6 +46,8 @@ def camera_pose_matrix(pose: list[float] | np.ndarray | None, where: str = "came
 
 def camera_pose_vector(root_T_camera: np.ndarray) -> list[float]:
     """[x, y, z, roll, pitch, yaw] of a 4x4 pose (the scene files' `camera_pose`)."""
+    from scipy.spatial.transform import Rotation
+
     T = np.asarray(root_T_camera, float)
     return [*T[:3, 3].tolist(), *Rotation.from_matrix(T[:3, :3]).as_euler("xyz").tolist()]
 

@@ -122,12 +122,12 @@ class PlanViewer:
 
     def _add_robot(self) -> None:
         links = self.robot.links
-        self.hulls = sum(len(lk.mesh.faces) for lk in links) > FULL_MESH_FACES
+        self.hulls = sum(len(lk.faces) for lk in links) > FULL_MESH_FACES
         sc = self.server.scene
         self.link_frames, self.link_meshes = [], []
         for lk in links:
             frame = sc.add_frame(f"/robot/{lk.name}", show_axes=False)
-            V, F = (lk.hull_vertices, lk.hull_faces) if self.hulls else (lk.mesh.vertices, lk.mesh.faces)
+            V, F = (lk.hull_vertices, lk.hull_faces) if self.hulls else (lk.vertices, lk.faces)
             mesh = sc.add_mesh_simple(f"/robot/{lk.name}/mesh", np.asarray(V, np.float32),
                                       np.asarray(F, np.uint32), color=ROBOT_COLOUR)
             self.link_frames.append(frame)

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import pinocchio as pin
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 from factorgraph_planner.outputs import atomic_path
 from factorgraph_planner.paths import cache_file
@@ -32,16 +35,27 @@ _BOX = "BOX"  # pinocchio's meshPath of a primitive box
 @dataclass(frozen=True)
 class LinkGeometry:
     """A collision mesh of one link, vertices in the frame of its parent joint (metres),
-    with its convex hull and its bounding sphere in the same frame."""
+    with its convex hull and its bounding sphere in the same frame. The triangles are plain
+    arrays (`vertices`, `faces`: what the collision models and pictures read); `mesh`, a
+    trimesh of them, is built on first use (fitting body spheres), so planning with a cached
+    robot never imports trimesh."""
 
     name: str
     joint_id: int  # joint of the reduced model that carries it (0: the fixed root)
     joint_M_geom: pin.SE3
-    mesh: trimesh.Trimesh  # already in the joint frame (placement and scale applied)
+    vertices: np.ndarray  # (V, 3) already in the joint frame (placement and scale applied)
+    faces: np.ndarray  # (F, 3) vertex indices
     hull_vertices: np.ndarray  # (V, 3) the mesh's convex hull
     hull_faces: np.ndarray  # (F, 3)
     centre: np.ndarray  # (3,) the mesh's minimum bounding sphere
     radius: float
+
+    @cached_property
+    def mesh(self) -> trimesh.Trimesh:
+        """The link's triangles as a trimesh (joint frame, metres), made on first use."""
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
 
 
 class GeometrySource(Protocol):
@@ -83,6 +97,10 @@ def build_links(robot: GeometrySource) -> tuple[list[LinkGeometry], list[str]]:
 
 
 def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
+    """One geometry object's link: its mesh (or box) loaded, placed in its joint's frame, with
+    its hull and bounding sphere."""
+    import trimesh
+
     if mesh_file:
         mesh = trimesh.load(mesh_file, force="mesh")
         mesh.apply_scale(np.asarray(go.meshScale))
@@ -91,7 +109,8 @@ def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
     mesh.apply_transform(go.placement.homogeneous)
     hull = mesh.convex_hull
     sphere = mesh.bounding_sphere.primitive
-    return LinkGeometry(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement, mesh,
+    return LinkGeometry(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement,
+                        np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64),
                         np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64),
                         np.asarray(sphere.center, float), float(sphere.radius))
 
@@ -113,8 +132,8 @@ def _stats(files: list[str]) -> np.ndarray:
 
 # the arrays of different length per link, stored stacked with their row offsets
 _RAGGED = {
-    "vertices": lambda lk: np.asarray(lk.mesh.vertices, float),
-    "faces": lambda lk: np.asarray(lk.mesh.faces, np.int64),
+    "vertices": lambda lk: lk.vertices,
+    "faces": lambda lk: lk.faces,
     "hull_vertices": lambda lk: lk.hull_vertices,
     "hull_faces": lambda lk: lk.hull_faces,
 }
@@ -163,6 +182,6 @@ def _cached_link(d: dict[str, np.ndarray], i: int) -> LinkGeometry:
         return d[name][off[i] : off[i + 1]]
 
     M = d["placements"][i]
-    mesh = trimesh.Trimesh(ragged("vertices"), ragged("faces"), process=False)
-    return LinkGeometry(str(d["names"][i]), int(d["joint_ids"][i]), pin.SE3(M[:3, :3], M[:3, 3]), mesh,
+    return LinkGeometry(str(d["names"][i]), int(d["joint_ids"][i]), pin.SE3(M[:3, :3], M[:3, 3]),
+                        ragged("vertices"), ragged("faces"),
                         ragged("hull_vertices"), ragged("hull_faces"), d["centres"][i], float(d["radii"][i]))

@@ -15,14 +15,15 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
-from scipy.cluster.vq import kmeans2
-from scipy.spatial import ConvexHull, cKDTree
 
 from factorgraph_planner.paths import cache_file
 from factorgraph_planner.robot.model import LinkGeometry, Robot
+
+if TYPE_CHECKING:  # the fitting's own libraries are imported when a fit runs (a cache miss)
+    import trimesh
 
 _VERSION = 4
 
@@ -47,6 +48,11 @@ class BodySpheres:
 
 
 def _fit_link(mesh: trimesh.Trimesh, max_radius: float, rng: np.random.Generator):
+    """Sphere centres and radii (joint frame, m) covering the mesh's vertices and surface
+    samples, the fewest k-means centres whose largest radius is below `max_radius`."""
+    from scipy.cluster.vq import kmeans2
+    from scipy.spatial import cKDTree
+
     vertices = np.asarray(mesh.vertices)
     samples = np.vstack([mesh.sample(4000, seed=int(rng.integers(1 << 31))), vertices])
     k = max(1, int(np.ceil(np.max(mesh.extents) / (1.6 * max_radius))))
@@ -73,6 +79,9 @@ def _fit_link(mesh: trimesh.Trimesh, max_radius: float, rng: np.random.Generator
 
 def _overshoot(mesh: trimesh.Trimesh, centres: np.ndarray, radii: np.ndarray) -> float:
     """Largest distance of a sphere-surface point beyond the link hull's face planes (m)."""
+    import trimesh
+    from scipy.spatial import ConvexHull
+
     hull = ConvexHull(np.asarray(mesh.vertices))
     unit = trimesh.creation.icosphere(subdivisions=2).vertices
     pts = (centres[:, None, :] + radii[:, None, None] * unit[None]).reshape(-1, 3)
@@ -109,7 +118,7 @@ def fit_body_spheres(
     inside, total, overshoot = 0, 0, 0.0
     for link in links:
         c, r = _fit_link(link.mesh, max_radius, rng)
-        v = np.asarray(link.mesh.vertices)
+        v = link.vertices
         d = np.linalg.norm(v[:, None, :] - c[None], axis=2) - r[None]
         inside += int((d.min(axis=1) <= 1e-9).sum())
         total += len(v)

@@ -3,6 +3,7 @@ an animated GIF, and joint trajectories against their limits (matplotlib, no dis
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -13,8 +14,31 @@ from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.trajectory import Trajectory
 
 imageio = load("viz", "imageio.v2", "figures")
-load("viz", "matplotlib", "figures").use("Agg")
-plt = load("viz", "matplotlib.pyplot", "figures")
+# figures are drawn on matplotlib's Figure itself, never through pyplot (no GUI backend, no
+# global figure registry: a tenth of a second less to import, nothing to close)
+Figure = load("viz", "matplotlib.figure", "figures").Figure
+matplotlib = load("viz", "matplotlib", "figures")
+
+
+@dataclass(frozen=True)
+class Margins:
+    """A figure's fixed layout: the space around its axes in inches (left, right, bottom,
+    top; top includes the title) and between them (`hspace`, `wspace`: fractions of an
+    axes' height and width). Cheaper than matplotlib's tight layout, which draws the figure
+    once more to measure its labels: half of a small figure's time."""
+
+    left: float = 0.75
+    right: float = 0.2
+    bottom: float = 0.5
+    top: float = 0.75
+    hspace: float = 0.3
+    wspace: float = 0.2
+
+    def apply(self, fig) -> None:
+        """Set `fig`'s subplot parameters to these margins."""
+        w, h = fig.get_size_inches()
+        fig.subplots_adjust(left=self.left / w, right=1 - self.right / w, bottom=self.bottom / h,
+                            top=1 - self.top / h, hspace=self.hspace, wspace=self.wspace)
 
 
 def overlay(frames: list[np.ndarray], masks: list[np.ndarray], background: int = 0) -> np.ndarray:
@@ -37,7 +61,7 @@ def save_overlay(path: Path, frames, masks, title: str | None = None, background
     (2,)), so neither hides under the robot."""
     img = overlay(frames, masks, background)
     bar = 35 if title else 0
-    fig = plt.figure(figsize=(img.shape[1] / 100, (img.shape[0] + bar) / 100), dpi=100)
+    fig = Figure(figsize=(img.shape[1] / 100, (img.shape[0] + bar) / 100), dpi=100)
     ax = fig.add_axes([0, 0, 1, img.shape[0] / (img.shape[0] + bar)])
     ax.imshow(img)
     if hand_px is not None and len(hand_px):
@@ -54,18 +78,20 @@ def save_overlay(path: Path, frames, masks, title: str | None = None, background
         fig.suptitle(title, fontsize=9, y=0.99)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100)
-    plt.close(fig)
     return path
 
 
-def _save_figure(fig, path: Path, title: str | None = None, dpi: int = 90) -> Path:
-    """Title (if any), tight layout, write `path`, close the figure."""
+def _save_figure(fig, path: Path, title: str | None = None, dpi: int = 90, margins: Margins | None = None
+                 ) -> Path:
+    """Title (if any), the layout (`margins`, else matplotlib's tight layout), write `path`."""
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    if margins is None:
+        fig.tight_layout()
+    else:
+        margins.apply(fig)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
     return path
 
 
@@ -83,7 +109,8 @@ def save_joint_plot(
     n = robot.nq
     cols = 2
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(10, 1.8 * rows), sharex=True)
+    fig = Figure(figsize=(10, 1.8 * rows))
+    axes = fig.subplots(rows, cols, sharex=True, squeeze=False)
     for j, ax in enumerate(axes.ravel()):
         if j >= n:
             ax.axis("off")
@@ -99,16 +126,19 @@ def save_joint_plot(
     for ax in axes[-1]:
         ax.set_xlabel("t (s)", fontsize=8)
     fig.supylabel("joint angle (rad); dotted: limits", fontsize=8)
-    return _save_figure(fig, path)
+    return _save_figure(fig, path, margins=Margins(left=0.8, top=0.35, hspace=0.45, wspace=0.15))
 
 
 def save_limits_plot(
-    path: Path, robot: Robot, planned: Trajectory, dynamics, title: str | None = None
+    path: Path, robot: Robot, planned: Trajectory, dynamics, title: str | None = None,
+    acceleration_enforced: bool = True,
 ) -> Path:
     """Velocity, acceleration and joint torque of every joint over time, each as a fraction
     of its limit (|qd| / velocity limit, |qdd| / acceleration limit, |tau| / torque limit;
     1 is the limit), as the kinodynamic check measures them: central differences of the
-    dense positions and pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`)."""
+    dense positions and pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`). Without
+    `acceleration_enforced` (`World.acceleration_enforced`) the acceleration panel says its
+    limit was only reported."""
     from factorgraph_planner.robot.kinodynamic import derivatives
 
     qd, qdd = derivatives(planned.t, planned.q)
@@ -116,7 +146,8 @@ def save_limits_plot(
     rows = [("velocity", np.abs(qd) / robot.velocity_limit, robot.velocity_limit, "rad/s"),
             ("acceleration", np.abs(qdd) / robot.acceleration_limit, robot.acceleration_limit, "rad/s^2"),
             ("torque", np.abs(tau) / dynamics.torque_limit, dynamics.torque_limit, "N m")]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    fig = Figure(figsize=(9, 7.5))
+    axes = fig.subplots(3, 1, sharex=True)
     for ax, (what, ratio, limit, unit) in zip(axes, rows):
         for j, name in enumerate(robot.joint_names):
             ax.plot(planned.t, ratio[:, j], lw=1.0, color=f"C{j % 10}", ls="-" if j < 10 else "--",
@@ -125,11 +156,13 @@ def save_limits_plot(
         peak = ratio.max(initial=0.0)
         ax.set_ylim(0.0, max(1.1, 1.05 * peak))
         ax.set_ylabel(f"|{what}| / limit", fontsize=8)
-        ax.set_title(f"{what}: peak {peak:.2f} x its limit", fontsize=9)
+        note = "" if what != "acceleration" or acceleration_enforced else (
+            " (reported, not enforced: the constant-velocity prior without robot.acceleration_limit)")
+        ax.set_title(f"{what}: peak {peak:.2f} x its limit{note}", fontsize=9)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=6, ncol=2, loc="upper right", title="joint (its limit)", title_fontsize=6)
     axes[-1].set_xlabel("t (s)", fontsize=8)
-    return _save_figure(fig, path, title)
+    return _save_figure(fig, path, title, margins=Margins(top=0.75 if title else 0.4))
 
 
 CLEARANCE_SAMPLES = 150  # configurations of a trajectory the clearance figure measures exactly
@@ -144,7 +177,8 @@ def save_clearance_plot(path: Path, world, planned: Trajectory, clearance: float
     idx = np.unique(np.linspace(0, len(planned.t) - 1, min(samples, len(planned.t))).round().astype(int))
     t = planned.t[idx]
     distances, self_contact = world.clearance_profile(planned.q[idx])
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig = Figure(figsize=(9, 4))
+    ax = fig.subplots()
     for k, obs in enumerate(world.obstacles):
         ax.plot(t, 100 * distances[:, k], lw=1.2, label=obs.name)
     ax.axhline(100 * clearance, color="k", lw=1.0, ls=":",
@@ -161,7 +195,7 @@ def save_clearance_plot(path: Path, world, planned: Trajectory, clearance: float
     ax.set_title(f"exact clearance at {len(t)} of {len(planned.t)} steps: {least}", fontsize=9)
     ax.tick_params(labelsize=7)
     ax.legend(fontsize=7, loc="upper right")
-    return _save_figure(fig, path, title)
+    return _save_figure(fig, path, title, margins=Margins(left=0.6, top=0.65 if title else 0.4))
 
 
 def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:
@@ -179,8 +213,8 @@ def save_perception_plot(path: Path, perception, title: str | None = None, max_p
         pts = pts[rng.choice(len(pts), max_points, replace=False)]
     cam = perception.cloud.root_T_camera[:3, 3]
     azim = float(np.degrees(np.arctan2(cam[1] - pts[:, 1].mean(), cam[0] - pts[:, 0].mean())))
-    fig = plt.figure(figsize=(11, 5))
-    colours = plt.cm.tab10(np.arange(10))
+    fig = Figure(figsize=(11, 5))
+    colours = matplotlib.colormaps["tab10"](np.arange(10))
     for k, (elev, az) in enumerate([(25, azim), (85, azim)]):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         ax.scatter(*pts.T, s=0.3, c="0.7")
@@ -204,7 +238,6 @@ def save_perception_plot(path: Path, perception, title: str | None = None, max_p
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -216,14 +249,15 @@ def save_hand_paths_plot(
 ) -> Path:
     """Hand paths (each (m, 3), root frame, m) seen from above (x-y) and from the side
     (x-z), with spherical obstacles (centre, radius) drawn as circles."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig = Figure(figsize=(10, 4.2))
+    axes = fig.subplots(1, 2)
     for ax, (i, j, names) in zip(axes, [(0, 1, "xy"), (0, 2, "xz")]):
         for k, (label, p) in enumerate(paths.items()):
             ax.plot(p[:, i], p[:, j], color=f"C{k}", label=label)
             ax.plot(p[0, i], p[0, j], "o", color=f"C{k}", ms=4)
             ax.plot(p[-1, i], p[-1, j], "*", color=f"C{k}", ms=8)
         for centre, radius in balls:
-            ax.add_patch(plt.Circle((centre[i], centre[j]), radius, color="0.4", alpha=0.5))
+            ax.add_patch(matplotlib.patches.Circle((centre[i], centre[j]), radius, color="0.4", alpha=0.5))
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel(f"{names[0]} (m)")
         ax.set_ylabel(f"{names[1]} (m)")
