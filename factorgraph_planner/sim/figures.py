@@ -15,7 +15,7 @@ from factorgraph_planner.trajectory import Trajectory
 
 imageio = load("viz", "imageio.v2", "figures")
 # figures are drawn on matplotlib's Figure itself, never through pyplot (no GUI backend, no
-# global figure registry: a tenth of a second less to import, nothing to close)
+# global figure registry, nothing to close)
 Figure = load("viz", "matplotlib.figure", "figures").Figure
 matplotlib = load("viz", "matplotlib", "figures")
 
