@@ -139,13 +139,27 @@ class TargetSpec(_Strict):
     """The grasp point (metres, root frame) and how close the end effector must get; with
     `approach`, also the direction (root frame) the end effector's approach axis
     (`robot.approach_axis`) must point in at the end, within `approach_tolerance_deg`
-    (e.g. [0, 0, -1]: the hand arrives from above, its axis pointing down)."""
+    (e.g. [0, 0, -1]: the hand arrives from above, its axis pointing down). With
+    `approach_distance` too, the reach ends in a grasp's approach: the reach
+    (`planning.duration`) ends at the pre-grasp point, that far back along `approach` from
+    the target, and in `approach_duration` seconds more the hand moves from there to the
+    target along the straight line, within `approach_line_tolerance` of it, its axis within
+    `approach_tolerance_deg` (`planning.approach.ApproachMove`)."""
 
     position: Vec3
     # at most a metre: a tolerance beyond the arm's reach would call any end point a success
     tolerance: float = Field(default=0.01, gt=0, le=1.0)
     approach: Vec3 | None = None
     approach_tolerance_deg: float = Field(default=10.0, gt=0, le=90)
+    approach_distance: float | None = Field(default=None, gt=0, le=0.3)  # metres
+    approach_duration: float = Field(default=1.5, gt=0, le=60)  # seconds, after planning.duration
+    approach_line_tolerance: float = Field(default=0.01, gt=0, le=0.05)  # metres
+
+    @model_validator(mode="after")
+    def _segment_needs_a_direction(self) -> TargetSpec:
+        if self.approach_distance is not None and self.approach is None:
+            raise ValueError("approach_distance needs target.approach, the direction of the segment")
+        return self
 
     @field_validator("approach")
     @classmethod

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.world import Failure
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.planning.replan import Replanner
@@ -245,3 +246,45 @@ def test_the_status_is_the_first_failures_category(seed_plan, failure):
     assert report.status is STATUS_OF_FAILURE.get(failure, PlanStatus.FAILED)
     assert report.as_dict()["status"] == report.status.value and not report.success
     assert replace(report, goal_ik_error_m=1.0).status is PlanStatus.UNREACHABLE
+
+
+def test_a_grasp_approach_ends_the_reach_down_its_line(robot, world):
+    # the reach plans to the pre-grasp point 6 cm above the seed target, at rest with the palm
+    # down; the approach follows it in 1.5 s, down the straight line to the target
+    scene = Scene.load(SCENES / "icub_table_top_approach.yaml")
+    problem = TrajectoryProblem.from_scene(scene, robot=robot)
+    assert problem.scene.target.position[2] == pytest.approx(scene.target.position[2] + 0.06)
+    result = problem.solve()
+    rep = result.report
+    assert result.success, rep["reason"]
+    tgt = scene.target
+    assert rep["approach_line_error_m"] <= tgt.approach_line_tolerance
+    assert rep["pregrasp_error_m"] <= tgt.approach_line_tolerance
+    assert rep["final_position_error_m"] <= tgt.tolerance
+    assert rep["final_approach_error_deg"] <= tgt.approach_tolerance_deg
+    traj = result.trajectory
+    assert traj.t[-1] == pytest.approx(scene.planning.duration + tgt.approach_duration)
+    assert rep["steps"] == len(traj.t) == scene.planning.steps + 150
+    # the approach: the hand moves toward the target along -z only, never back, palm down
+    last = traj.t >= scene.planning.duration
+    hand = np.array([robot.frame_position(q) for q in traj.q[last]])
+    assert np.all(np.diff(hand[:, 2]) <= 1e-9) and hand[0, 2] - hand[-1, 2] == pytest.approx(0.06, abs=0.01)
+    assert np.abs(hand[:, :2] - np.asarray(tgt.position[:2])).max() <= tgt.approach_line_tolerance
+    # smooth: within the kinodynamic limits the check enforces for the jerk prior
+    assert rep["acceleration_limit_ratio"] <= 1.0 and rep["velocity_limit_ratio"] <= 1.0
+    # the same trajectory against a scene whose approach comes in 30 deg off vertical: the
+    # check names the line and the pre-grasp point
+    tilted = (np.sin(np.radians(30)), 0.0, -np.cos(np.radians(30)))
+    other = scene.model_copy(update={"target": tgt.model_copy(update={"approach": tilted,
+                                                                     "approach_tolerance_deg": 45})})
+    check = world.with_scene(other).check(traj.t, traj.q)
+    assert not check.success and check.approach_line_error_m > tgt.approach_line_tolerance
+    assert any("approach leaves its line" in r for r in check.reasons)
+    assert any("pre-grasp point" in r for r in check.reasons)
+    # a reach without a segment reports none
+    plain = TrajectoryProblem.from_scene(Scene.load(SCENES / "icub_table_top_reach.yaml"), robot=robot)
+    assert plain.approach is None and plain.scene is plain.full_scene
+    # replanning does not keep the appended approach: refused, the field named
+    with pytest.raises(PlannerInputError) as info:
+        Replanner(problem, initial=result)
+    assert info.value.field == "target.approach_distance"

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
+from factorgraph_planner.robot.ik import solve_pointing_ik, solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
 from factors import numerical_jacobian
@@ -188,3 +188,24 @@ def test_velocity_limits_come_from_the_urdf_unless_the_scene_gives_them(tmp_path
     # the iCub's URDF says 1e4 rad/s and more (placeholders): the default then
     spec = seed_scene.robot.model_copy(update={"velocity_limit": None})
     assert np.all(Robot.from_spec(spec).velocity_limit == DEFAULT_VELOCITY_LIMIT)
+
+
+def test_pointing_ik_places_the_hand_and_points_its_axis(robot, seed_scene, rng):
+    # a pose the arm can take (a configuration's own hand position and palm normal) from a
+    # start 0.2 rad away in every joint: met to 0.1 mm and 0.1 deg; damping the torso's
+    # steps makes the arm do more of the same task
+    axis = np.array([0.0, -1.0, 0.0])
+    q_goal = np.clip(np.asarray(seed_scene.robot.start) + rng.uniform(-0.3, 0.3, robot.nq),
+                     robot.lower + 0.2, robot.upper - 0.2)
+    M = robot.frame_placement(q_goal)
+    p, v = M.translation.copy(), M.rotation @ axis
+    q0 = np.clip(q_goal + 0.2 * rng.choice([-1.0, 1.0], robot.nq), robot.lower, robot.upper)
+    q, err, angle = solve_pointing_ik(robot, p, axis, v, q0, stall=1e-10)
+    assert err <= 1e-4 and angle <= 0.1
+    assert np.all(q >= robot.lower - 1e-12) and np.all(q <= robot.upper + 1e-12)
+    torso = [robot.joint_names.index(j) for j in ("torso_pitch", "torso_roll", "torso_yaw")]
+    damping = np.zeros(robot.nq)
+    damping[torso] = 1.0
+    q_held, err_held, _ = solve_pointing_ik(robot, p, axis, v, q0, stall=1e-10, joint_damping=damping)
+    assert err_held <= 1e-3
+    assert np.abs(q_held - q0)[torso].max() < np.abs(q - q0)[torso].max()

@@ -81,6 +81,14 @@ def _error(raw: dict) -> PlannerInputError:
         (lambda r: r["robot"].update(approach_axis=[0, 0, 0]), "robot.approach_axis", "nonzero direction"),
         (lambda r: r["target"].update(approach_tolerance_deg=120), "target.approach_tolerance_deg",
          "less than or equal to 90"),
+        # a grasp's approach segment needs its direction, and a length and time in range
+        (lambda r: r["target"].update(approach_distance=0.05), "target", "needs target.approach"),
+        (lambda r: r["target"].update(approach=[0, 0, -1], approach_distance=0.5), "target.approach_distance",
+         "less than or equal to 0.3"),
+        (lambda r: r["target"].update(approach=[0, 0, -1], approach_distance=0.05, approach_duration=0),
+         "target.approach_duration", "greater than 0"),
+        (lambda r: r["target"].update(approach_line_tolerance=0.2), "target.approach_line_tolerance",
+         "less than or equal to 0.05"),
     ],
 )
 def test_bad_fields_are_named(mutate, field, words):

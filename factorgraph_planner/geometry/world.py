@@ -245,6 +245,11 @@ class CheckReport:
     # degrees between the end effector's approach axis and `target.approach` at the end
     # (None: the scene asks for no approach)
     final_approach_error_deg: float | None = None
+    # the approach segment (`target.approach_distance`; None without one): the hand's largest
+    # distance from the straight line pre-grasp -> target over the segment's time (m), its
+    # distance from the pre-grasp point when the segment begins (m)
+    approach_line_error_m: float | None = None
+    pregrasp_error_m: float | None = None
     kinodynamics: KinodynamicReport | None = None  # accelerations and torques (None: not checked)
     findings: list[Finding] = field(default_factory=list)
 
@@ -277,6 +282,8 @@ class CheckReport:
             "self_collision_pairs": [list(p) for p in self.self_collision_pairs],
             "final_position_error_m": self.final_position_error_m,
             "final_approach_error_deg": self.final_approach_error_deg,
+            "approach_line_error_m": self.approach_line_error_m,
+            "pregrasp_error_m": self.pregrasp_error_m,
             "max_joint_velocity": self.max_joint_velocity,
             "joint_limit_violation_rad": self.joint_limit_violation_rad,
             "velocity_limit_ratio": self.velocity_limit_ratio,
@@ -656,6 +663,7 @@ class World:
         kino = check_kinodynamics(t, q, self.dynamics, robot.acceleration_limit, self.acceleration_enforced)
         findings += [Finding(Failure(f), r) for f, r in zip(kino.failures, kino.reasons)]
         final_err, approach_err = self._end_findings(q, start, findings)
+        line_err, pregrasp_err = self._approach_segment_findings(t, q, findings)
         return CheckReport(
             success=not findings,
             min_clearance_m=float(obs.min_d),
@@ -667,6 +675,8 @@ class World:
             self_collision_pairs=sorted(self_pairs),
             final_position_error_m=final_err,
             final_approach_error_deg=approach_err,
+            approach_line_error_m=line_err,
+            pregrasp_error_m=pregrasp_err,
             max_joint_velocity=float(np.abs(qd).max()) if len(qd) else 0.0,
             joint_limit_violation_rad=limit_violation,
             velocity_limit_ratio=vel_ratio,
@@ -769,6 +779,49 @@ class World:
                 f"{scene.target.approach_tolerance_deg:g} deg)",
             ))
         return final_err, angle
+
+    def _approach_segment_findings(self, t: np.ndarray, q: np.ndarray, findings: list[Finding]
+                                   ) -> tuple[float | None, float | None]:
+        """With `target.approach_distance`: over the segment's time (the last
+        `approach_duration` seconds) the hand stays within `approach_line_tolerance` of the
+        straight line from the pre-grasp point to the target and between its ends, its approach
+        axis within `approach_tolerance_deg` of `target.approach`; when the segment begins the
+        hand is within that tolerance of the pre-grasp point. A finding appended for each that
+        fails. Returns (the largest distance from the line, the distance from the pre-grasp
+        point) in metres, or (None, None) without a segment."""
+        tgt = self.scene.target
+        if tgt.approach_distance is None or not len(t):
+            return None, None
+        self.scene.check_approach()
+        a = np.asarray(tgt.approach, float)
+        target = np.asarray(tgt.position, float)
+        pregrasp = target - tgt.approach_distance * a
+        start = t[-1] - tgt.approach_duration
+        steps = np.flatnonzero(t >= start - 1e-9)
+        # copies: frame_placement returns the model data's own placement, which the next call overwrites
+        placements = [self.robot.frame_placement(q[k]).copy() for k in steps]
+        hand = np.array([M.translation for M in placements]) - target
+        along = hand @ a
+        off_line = np.linalg.norm(hand - along[:, None] * a, axis=1)
+        # beyond either end of the segment counts as off it
+        beyond = np.maximum(0.0, np.maximum(along, -tgt.approach_distance - along))
+        line_err = float(np.max(np.hypot(off_line, beyond)))
+        pregrasp_err = float(np.linalg.norm(hand[0] + target - pregrasp))
+        axis = np.asarray(self.scene.robot.approach_axis, float)
+        cos = np.array([M.rotation @ axis for M in placements]) @ a
+        angle = float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
+        tol = tgt.approach_line_tolerance
+        if not line_err <= tol:
+            findings.append(Finding(Failure.TARGET, f"the approach leaves its line by {100 * line_err:.2f} "
+                                    f"cm (target.approach_line_tolerance {100 * tol:g} cm)"))
+        if not pregrasp_err <= tol:
+            findings.append(Finding(Failure.TARGET, f"the hand is {100 * pregrasp_err:.2f} cm from the "
+                                    f"pre-grasp point when the approach begins (tolerance {100 * tol:g} cm)"))
+        if not angle <= tgt.approach_tolerance_deg:
+            findings.append(Finding(Failure.TARGET, f"the approach axis turns {angle:.1f} deg from "
+                                    f"target.approach during the approach (tolerance "
+                                    f"{tgt.approach_tolerance_deg:g} deg)"))
+        return line_err, pregrasp_err
 
     def _failed(self, failure: Failure, reason: str, n: int) -> CheckReport:
         nan = float("nan")

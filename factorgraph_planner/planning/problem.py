@@ -23,6 +23,7 @@ from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
+from factorgraph_planner.planning.approach import ApproachMove
 from factorgraph_planner.planning.report import PlanReport
 from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -120,6 +121,9 @@ SOLVE_SETTINGS: dict[str, SolveSettings] = {
     ),
 }
 
+# The approach's IK damps the torso's steps this much more than the arm's (`solve_pointing_ik`)
+APPROACH_TORSO_DAMPING = 0.01
+
 # Each prior's support states over the horizon unless a scene or caller sets them. The jerk
 # prior's states hold accelerations and its interpolation is C2, so it spans longer intervals:
 # 7 states (with its mean through the waypoints as initialization) verified the same
@@ -202,8 +206,8 @@ class PlanResult:
         if self.problem is None:
             raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
         p = self.problem
-        return PlanViewer(p.scene, p.robot, self.trajectory, world=p.world, spheres=p.spheres, host=host,
-                          port=port)
+        return PlanViewer(p.full_scene, p.robot, self.trajectory, world=p.full_world, spheres=p.spheres,
+                          host=host, port=port)
 
 
 class TrajectoryProblem:
@@ -212,6 +216,11 @@ class TrajectoryProblem:
     Frames: positions in the robot's root frame; states x = [q; qd; qdd] (rad, rad/s,
     rad/s^2) with the constant-acceleration prior, x = [q; qd] with the constant-velocity
     prior (the default), in the scene's joint order.
+
+    A scene ending in a grasp's approach (`target.approach_distance`): the problem is that of
+    its reach to the pre-grasp point (`scene`, `world`, `target`: the reach's; `full_scene`,
+    `full_world`: the scene's own), and `solve` appends the approach (`approach`,
+    `planning.approach.ApproachMove`) and checks the whole trajectory on `full_world`.
     """
 
     def __init__(
@@ -228,10 +237,17 @@ class TrajectoryProblem:
         t0 = time.perf_counter()
         warm_up_kernels()  # compiled once per process, never inside a timed solve
         t1 = time.perf_counter()
-        self.scene = scene
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
         t2 = time.perf_counter()
-        self.world = world or scene_world(scene, self.robot)
+        world = world or scene_world(scene, self.robot)
+        # a scene ending in a grasp's approach: the graph plans the reach to its pre-grasp
+        # point (`reach_part`), `solve` appends the approach and checks it all on `full_world`
+        self.approach = ApproachMove.of(scene)
+        self.full_scene, self.full_world = scene, world
+        if self.approach is not None:
+            scene = self.approach.reach_part(scene)
+            world = world.with_scene(scene)
+        self.scene, self.world = scene, world
         t3 = time.perf_counter()
         self.kinematics: BatchedKinematics = self.world.kin
         self.spheres = spheres or fit_body_spheres(self.robot)
@@ -764,7 +780,42 @@ class TrajectoryProblem:
                 best = (X, traj, check, cost, label, attempt + 1)
             if check.success and not all_attempts:
                 break
-        return self._result(*best, optimizer, tally)
+        result = self._result(*best, optimizer, tally)
+        return result if self.approach is None else self._with_approach(result)
+
+    def _with_approach(self, reach: PlanResult) -> PlanResult:
+        """The reach's plan with the scene's approach appended (`ApproachMove.follow`, at
+        the reach's output spacing, `approach_duration` seconds after it), checked whole
+        against the full scene (its line and pre-grasp point too); the solve time includes
+        the approach's IK, the verify time its check. The support states, costs and goal IK
+        figures stay the reach's."""
+        t0 = time.perf_counter()
+        full, move = self.full_scene, self.approach
+        r = reach.trajectory
+        steps = max(2, int(round(move.duration / (r.t[1] - r.t[0]))))  # at the reach's spacing
+        t2 = r.t[-1] + np.linspace(0.0, move.duration, steps + 1)[1:]
+        # the torso moves in only where the arm cannot do it alone: turning it swings the
+        # held arm toward the body (on the generated table scenes 22 / 40 verified with the
+        # torso free, 14 with it held, 28 at this damping over 1.5 s; BENCHMARKS.md)
+        torso_damping = np.zeros(self.robot.nq)
+        torso_damping[self.torso_indices()] = APPROACH_TORSO_DAMPING
+        q2 = move.follow(self.robot, r.q[-1], r.t[-1], t2, joint_damping=torso_damping)
+        t = np.concatenate([r.t, t2])
+        q = np.concatenate([r.q, q2])
+        qd2 = np.gradient(q, t, axis=0)[len(r.t):]
+        qd2[-1] = 0.0
+        qdd = None
+        if r.qdd is not None:
+            qdd = np.concatenate([r.qdd, np.gradient(np.concatenate([r.qd, qd2]), t, axis=0)[len(r.t):]])
+        traj = Trajectory(t, q, np.concatenate([r.qd, qd2]), r.joint_names, qdd)
+        t1 = time.perf_counter()
+        check = self.full_world.check(t, q)
+        rep = replace(reach.report, check=check, steps=len(t),
+                      solve_time_s=reach.report.solve_time_s + t1 - t0,
+                      verify_time_s=reach.report.verify_time_s + time.perf_counter() - t1,
+                      torso_excursion_rad=_torso_excursion(self.torso_indices(), q), jerk_rms=traj.jerk_rms(),
+                      mean_sq_jerk=traj.mean_sq_jerk(), target_tolerance_m=full.target.tolerance)
+        return replace(reach, trajectory=traj, check=check, report=rep)
 
     def initializations(self, initial: np.ndarray | Trajectory | None, max_attempts: int
                         ) -> list[tuple[str, np.ndarray]]:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, replace
 import gtsam
 import numpy as np
 
+from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.world import CheckReport, Failure
 from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
@@ -188,7 +189,13 @@ class Replanner:
 
         The replanner owns its problem: its updates add their obstacles to it, and it
         scales the problem's GP prior weight by `settings.gp_scale` here (so build each
-        replanner on a problem of its own, as `TrajectoryProblem.from_scene` makes)."""
+        replanner on a problem of its own, as `TrajectoryProblem.from_scene` makes). A reach
+        that ends in a grasp's approach (`target.approach_distance`) is refused: the approach
+        is appended to the graph's plan, which an update would not keep."""
+        if getattr(problem, "approach", None) is not None:
+            raise PlannerInputError("replanning a reach that ends in an approach segment is not "
+                                    "supported yet", file=problem.full_scene.source_file,
+                                    field="target.approach_distance")
         settings = replace(settings or REPLAN_SETTINGS[problem.prior], **options)
         self.settings = settings
         optimizer = settings.optimizer

@@ -60,6 +60,55 @@ def solve_position_ik(
     return q, err
 
 
+def solve_pointing_ik(
+    robot: Robot,
+    target: np.ndarray,
+    axis: np.ndarray,
+    direction: np.ndarray,
+    q0: np.ndarray,
+    iterations: int = 200,
+    damping: float = 1e-4,
+    axis_weight: float = 0.3,
+    stall: float = STALL_STEP_RAD,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    joint_damping: np.ndarray | None = None,
+) -> tuple[np.ndarray, float, float]:
+    """q near q0 putting the end effector's origin at `target` (root frame, m) with its unit
+    `axis` (end-effector frame) along the unit `direction` (root frame), within [lower, upper]
+    (default: the joint limits): damped least squares on [p - target; w (R axis - direction)],
+    w = `axis_weight` (1/m: a radian of axis error weighs as w metres), until no joint moves
+    more than `stall` (rad) in an iteration; `joint_damping` (n,), added to `damping` per
+    joint, makes those joints move less where others can do the task (the redundancy's
+    weighted least norm). Returns (q, position error in metres, angle between R axis and
+    direction in degrees)."""
+    axis, direction = np.asarray(axis, float), np.asarray(direction, float)
+    target = np.asarray(target, float)
+    lower = robot.lower if lower is None else lower
+    upper = robot.upper if upper is None else upper
+    q = np.clip(np.asarray(q0, float), lower, upper)
+    extra = 0.0 if joint_damping is None else np.asarray(joint_damping, float)
+    damped = np.diag(np.full(len(q), damping) + extra)
+    for _ in range(iterations):
+        M = robot.frame_placement(q)
+        v = M.rotation @ axis
+        e = np.concatenate([M.translation - target, axis_weight * (v - direction)])
+        J = robot.frame_jacobian(q)
+        # d(R axis)/dq = -[R axis]_x J_angular
+        skew = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+        A = np.vstack([J[:3], -axis_weight * skew @ J[3:]])
+        dq = -np.linalg.solve(A.T @ A + damped, A.T @ e)
+        step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
+        q_next = np.clip(q + step * dq, lower, upper)
+        if np.abs(q_next - q).max() < stall:
+            q = q_next
+            break
+        q = q_next
+    M = robot.frame_placement(q)
+    angle = float(np.degrees(np.arccos(np.clip((M.rotation @ axis) @ direction, -1.0, 1.0))))
+    return q, float(np.linalg.norm(M.translation - target)), angle
+
+
 def solve_position_ik_batch(
     kin,
     frame: str,

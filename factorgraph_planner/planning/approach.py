@@ -1,0 +1,106 @@
+"""A grasp's approach: the straight, timed move that ends a reach with `target.approach_distance`.
+
+The factor graph plans the reach to the pre-grasp point p_pre = target - distance * a (a: the
+unit approach direction, root frame), arriving at rest with the hand's approach axis along a
+(`reach_part`: the scene's reach with that target, over `planning.duration`). The approach
+follows it, `approach_duration` seconds more, as a Cartesian move, as grasping pipelines
+make it: the hand goes from where
+the reach left it to the target along the straight line between them on a minimum-jerk
+schedule (at rest at both ends), its approach axis turning from where the reach left it to a
+on the same schedule, each step's configuration from the pointing IK warm-started at the
+previous one (`ApproachMove.follow`). The exact check then verifies the whole trajectory,
+the line and the pre-grasp point included (`World.check`). Frames: root frame; metres,
+seconds, radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from factorgraph_planner.robot.ik import solve_pointing_ik
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.scene import Scene
+
+LIMIT_MARGIN_RAD = 0.01  # the approach's IK stays this far inside the joint limits
+PATH_DEGREE = 5  # of the approach's joint path in its schedule s
+
+
+def minimum_jerk(s: np.ndarray) -> np.ndarray:
+    """The minimum-jerk profile 10 s^3 - 15 s^4 + 6 s^5 of the elapsed fractions s in [0, 1]:
+    0 to 1 with zero velocity and acceleration at both ends."""
+    s = np.clip(np.asarray(s, float), 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+@dataclass(frozen=True)
+class ApproachMove:
+    """The approach of a scene with `target.approach_distance`: its pre-grasp point and
+    target (3,), direction a and the end effector's approach axis (unit, root and end-effector
+    frames) and its duration (s)."""
+
+    pregrasp: np.ndarray
+    target: np.ndarray
+    direction: np.ndarray
+    axis: np.ndarray
+    duration: float
+
+    @staticmethod
+    def of(scene: Scene) -> ApproachMove | None:
+        """The scene's approach, or None when it asks for none (no `target.approach_distance`)."""
+        tgt = scene.target
+        if tgt.approach_distance is None:
+            return None
+        scene.check_approach()  # the axis given, the segment shorter than half the reach
+        a = np.asarray(tgt.approach, float)
+        target = np.asarray(tgt.position, float)
+        return ApproachMove(target - tgt.approach_distance * a, target, a,
+                            np.asarray(scene.robot.approach_axis, float), float(tgt.approach_duration))
+
+    def reach_part(self, scene: Scene) -> Scene:
+        """The scene whose plan the approach continues: the target at the pre-grasp point,
+        within half the approach's line tolerance (so the line from where it ends stays
+        within the tolerance), the same approach direction, the scene's duration and steps
+        (the approach takes its `duration` after them)."""
+        tgt = scene.target
+        return scene.model_copy(update={"target": tgt.model_copy(update={
+            "position": tuple(float(x) for x in self.pregrasp), "approach_distance": None,
+            "tolerance": min(tgt.tolerance, 0.5 * tgt.approach_line_tolerance)})})
+
+    def follow(self, robot: Robot, q_from: np.ndarray, t_from: float, times: np.ndarray,
+               held: np.ndarray | None = None, joint_damping: np.ndarray | None = None) -> np.ndarray:
+        """Configurations (len(times), n) of the approach at `times` (s, after t_from, the
+        last at t_from + duration), from configuration q_from: the hand on the straight line
+        from its place at q_from to the target, its axis turning from its direction at
+        q_from to the approach direction, both on the minimum-jerk schedule s(t).
+
+        Each time's configuration comes from the pointing IK warm-started at the previous
+        one, `LIMIT_MARGIN_RAD` inside the joint limits, the joints `held` (indices: the
+        torso's, say, which would swing the rest of the body) kept at q_from; the joint path is then the
+        least-squares polynomial q(s) = q_from + sum_k c_k s^k (k = 1..`PATH_DEGREE`) through
+        them: a joint reaching its (narrowed) limit bends the IK's path, which the
+        polynomial smooths (a kink is an acceleration step), and its overshoot stays inside
+        the true limits. As s has zero velocity and acceleration at both ends, so has the
+        path. The exact check measures what the smoothing costs the line."""
+        M = robot.frame_placement(q_from)
+        p0, v0 = M.translation.copy(), M.rotation @ self.axis
+        s = minimum_jerk((np.asarray(times, float) - t_from) / self.duration)
+        q_from = np.asarray(q_from, float)
+        lower = np.minimum(robot.lower + LIMIT_MARGIN_RAD, q_from)
+        upper = np.maximum(robot.upper - LIMIT_MARGIN_RAD, q_from)
+        if held is not None and len(held):
+            lower[held] = upper[held] = q_from[held]
+        samples = np.empty((len(s), robot.nq))
+        q = q_from
+        for k, sk in enumerate(s):
+            direction = (1.0 - sk) * v0 + sk * self.direction
+            direction /= np.linalg.norm(direction)
+            # converged to 1e-10 rad: the samples are the fit's data
+            q, _, _ = solve_pointing_ik(robot, p0 + sk * (self.target - p0), self.axis, direction, q,
+                                        iterations=50, stall=1e-10, lower=lower, upper=upper,
+                                        joint_damping=joint_damping)
+            samples[k] = q
+        basis = np.stack([s**k for k in range(1, PATH_DEGREE + 1)], axis=1)
+        coefficients, *_ = np.linalg.lstsq(basis, samples - q_from, rcond=None)
+        return np.clip(q_from + basis @ coefficients, robot.lower, robot.upper)
