@@ -121,7 +121,10 @@ SOLVE_SETTINGS: dict[str, SolveSettings] = {
     ),
 }
 
-# The approach's IK damps the torso's steps this much more than the arm's (`solve_pointing_ik`)
+# How much more the approach's IK damps the torso's steps than the arm's (`solve_pointing_ik`):
+# the torso moves in only where the arm cannot do it alone, as turning it swings the held
+# arm toward the body. On the generated table scenes 0.01 verified 28 / 40 (0.003 25, 0.1 21,
+# the torso held 14; trying them in turn until one verifies 29); BENCHMARKS.md.
 APPROACH_TORSO_DAMPING = 0.01
 
 # Each prior's support states over the horizon unless a scene or caller sets them. The jerk
@@ -784,38 +787,39 @@ class TrajectoryProblem:
         return result if self.approach is None else self._with_approach(result)
 
     def _with_approach(self, reach: PlanResult) -> PlanResult:
-        """The reach's plan with the scene's approach appended (`ApproachMove.follow`, at
-        the reach's output spacing, `approach_duration` seconds after it), checked whole
-        against the full scene (its line and pre-grasp point too); the solve time includes
-        the approach's IK, the verify time its check. The support states, costs and goal IK
-        figures stay the reach's."""
+        """The reach's plan with the scene's approach appended (`_approach_trajectory`),
+        checked whole against the full scene (its line and pre-grasp point too). The solve
+        time includes the approach's IK, the verify time its check; the support states,
+        costs and goal IK figures stay the reach's."""
         t0 = time.perf_counter()
-        full, move = self.full_scene, self.approach
-        r = reach.trajectory
-        steps = max(2, int(round(move.duration / (r.t[1] - r.t[0]))))  # at the reach's spacing
+        traj = self._approach_trajectory(reach.trajectory, APPROACH_TORSO_DAMPING)
+        t1 = time.perf_counter()
+        check = self.full_world.check(traj.t, traj.q)
+        rep = replace(reach.report, check=check, steps=len(traj.t),
+                      solve_time_s=reach.report.solve_time_s + t1 - t0,
+                      verify_time_s=reach.report.verify_time_s + time.perf_counter() - t1,
+                      torso_excursion_rad=_torso_excursion(self.torso_indices(), traj.q),
+                      jerk_rms=traj.jerk_rms(), mean_sq_jerk=traj.mean_sq_jerk(),
+                      target_tolerance_m=self.full_scene.target.tolerance)
+        return replace(reach, trajectory=traj, check=check, report=rep)
+
+    def _approach_trajectory(self, r: Trajectory, torso_damping: float) -> Trajectory:
+        """The reach's trajectory r with the approach (`ApproachMove.follow`, the torso's
+        IK steps damped by `torso_damping`) appended at r's output spacing, `approach_duration`
+        seconds after it; its velocities and accelerations by differences."""
+        move = self.approach
+        steps = max(2, int(round(move.duration / (r.t[1] - r.t[0]))))
         t2 = r.t[-1] + np.linspace(0.0, move.duration, steps + 1)[1:]
-        # the torso moves in only where the arm cannot do it alone: turning it swings the
-        # held arm toward the body (on the generated table scenes 22 / 40 verified with the
-        # torso free, 14 with it held, 28 at this damping over 1.5 s; BENCHMARKS.md)
-        torso_damping = np.zeros(self.robot.nq)
-        torso_damping[self.torso_indices()] = APPROACH_TORSO_DAMPING
-        q2 = move.follow(self.robot, r.q[-1], r.t[-1], t2, joint_damping=torso_damping)
+        damping = np.zeros(self.robot.nq)
+        damping[self.torso_indices()] = torso_damping
+        q2 = move.follow(self.robot, r.q[-1], r.t[-1], t2, joint_damping=damping)
         t = np.concatenate([r.t, t2])
         q = np.concatenate([r.q, q2])
         qd2 = np.gradient(q, t, axis=0)[len(r.t):]
         qd2[-1] = 0.0
-        qdd = None
-        if r.qdd is not None:
-            qdd = np.concatenate([r.qdd, np.gradient(np.concatenate([r.qd, qd2]), t, axis=0)[len(r.t):]])
-        traj = Trajectory(t, q, np.concatenate([r.qd, qd2]), r.joint_names, qdd)
-        t1 = time.perf_counter()
-        check = self.full_world.check(t, q)
-        rep = replace(reach.report, check=check, steps=len(t),
-                      solve_time_s=reach.report.solve_time_s + t1 - t0,
-                      verify_time_s=reach.report.verify_time_s + time.perf_counter() - t1,
-                      torso_excursion_rad=_torso_excursion(self.torso_indices(), q), jerk_rms=traj.jerk_rms(),
-                      mean_sq_jerk=traj.mean_sq_jerk(), target_tolerance_m=full.target.tolerance)
-        return replace(reach, trajectory=traj, check=check, report=rep)
+        qd = np.concatenate([r.qd, qd2])
+        qdd = None if r.qdd is None else np.concatenate([r.qdd, np.gradient(qd, t, axis=0)[len(r.t):]])
+        return Trajectory(t, q, qd, r.joint_names, qdd)
 
     def initializations(self, initial: np.ndarray | Trajectory | None, max_attempts: int
                         ) -> list[tuple[str, np.ndarray]]:
