@@ -293,12 +293,14 @@ def _print_sim(report: dict) -> None:
 def _print_report(report: dict, out: Path) -> None:
     ok = report["success"]
     torso = report["torso_excursion_rad"]
+    line = report.get("approach_line_error_m")
     console.print(
         f"[{'green' if ok else 'red'}]{'success' if ok else 'FAILED'}[/] "
         f"solve {report['solve_time_s']:.3f} s, {report['iterations']} iterations, "
         f"min clearance {report['min_clearance_m'] * 100:.2f} cm, "
         f"final error {report['final_position_error_m'] * 100:.2f} cm"
         + ("" if torso is None else f", torso excursion {torso:.3f} rad")
+        + ("" if line is None else f", approach {line * 100:.2f} cm off its line")
     )
     if not ok:
         console.print(f"status {report['status']}; reason:", escape(str(report["reason"])))
