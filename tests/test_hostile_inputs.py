@@ -112,7 +112,8 @@ SCENE_FIELDS = ["target.tolerance", "target.position.0", "robot.start.1", "robot
                 "robot.payload_kg", "planning.duration", "planning.steps", "planning.clearance",
                 "planning.support_states", "obstacles.0.size.0", "obstacles.0.position.2",
                 "simulation.kp", "perception.voxel", "perception.sdf_spacing", "perception.camera.near",
-                "perception.noise.seed", "robot.root_height"]
+                "perception.noise.seed", "robot.root_height", "target.approach_distance",
+                "target.approach_duration", "target.approach_line_tolerance"]
 
 
 def _value_cases() -> list[Case]:
@@ -404,6 +405,14 @@ REACT_CASES = [Case(f"react: --latency {v}", _react("--latency", v), named=("--l
     for e in ("t=1.5: box", "t=nan: box [0,0,0] size [1,1,1]", "t=1.5: sphere [0,0,0] radius -1",
               "t=99: target [0.3,0,0.3]", "garbage", "t=1.5: box [0,0] size [1,1,1]",
               "t=1.5: box [0,0,0] size [0,1,1]")
+] + [
+    # a reach ending in a grasp's approach: the replanner would not keep the approach
+    Case("react: a reach ending in an approach segment", lambda ws: [
+        "react", str(ws.scene_with(lambda r: (_set("target.approach", [0, 0, -1])(r),
+                                              _set("robot.approach_axis", [1, 0, 0])(r),
+                                              _set("target.approach_distance", 0.05)(r)))),
+        "--out", str(ws.fresh("react")), "--event", "t=1.0: box [0.3,0,0.3] size [0.05,0.05,0.05]"],
+         named=("approach_distance",)),
 ]
 
 VIEW_AND_PERCEIVE_CASES = [
