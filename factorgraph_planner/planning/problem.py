@@ -24,6 +24,7 @@ from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
 from factorgraph_planner.planning.approach import ApproachMove
+from factorgraph_planner.planning.posterior import Posterior, laplace_posterior
 from factorgraph_planner.planning.report import PlanReport
 from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -199,6 +200,24 @@ class PlanResult:
         verdict = "verified" if self.success else f"failed: {self.report.reason}"
         return (f"PlanResult({verdict}; {len(self.trajectory.t)} steps over {self.trajectory.t[-1]:.2f} s, "
                 f"{len(self.support_times)} support states, solve {self.report.solve_time_s:.3f} s)")
+
+    def posterior(self) -> Posterior:
+        """The plan's posterior over its support states: the Laplace approximation at these
+        MAP states, from the graph linearized there (`planning.posterior`; each family's
+        weight reads as 1 / sigma^2). For a scene with an approach, the reach's."""
+        if self.problem is None:
+            raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
+        p = self.problem
+        return laplace_posterior(p.families, p.keys, self.support_times, self.support_states)
+
+    def sample(self, count: int, seed: int = 0) -> list[Trajectory]:
+        """`count` trajectories drawn from `posterior()`, each its support states through the
+        GP interpolation at the plan's output times (dense `Trajectory`s)."""
+        if self.problem is None:
+            raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
+        draws = self.posterior().sample(count, seed)
+        steps = len(self.trajectory.t) if self.problem.approach is None else None
+        return [self.problem.dense(X, steps) for X in draws]
 
     def show(self, port: int = 0, host: str = "127.0.0.1"):
         """The plan in an interactive 3D viewer in the browser (`planning.viewer.PlanViewer`,

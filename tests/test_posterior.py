@@ -1,0 +1,76 @@
+"""The plan's posterior (issue 34): the Laplace approximation from GTSAM's marginals is the
+closed-form Gaussian posterior on a linear-Gaussian graph, and its samples have its
+covariance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factors import GoalConfiguration, GPPrior, StartState
+from tests.toy_robot import GOAL
+
+
+def _information(problem: TrajectoryProblem) -> tuple[np.ndarray, np.ndarray]:
+    """H = sum_f w_f A_f^T A_f and g = sum_f w_f A_f^T b_f over the problem's linear families,
+    assembled here in numpy (the closed form GTSAM's elimination must match)."""
+    K, d = problem.context.n_states, problem.context.state_dim
+    H, g = np.zeros((K * d, K * d)), np.zeros(K * d)
+    for fam in problem.families:
+        A, b = fam.blocks()
+        for gi, grp in enumerate(fam.groups()):
+            idx = np.concatenate([np.arange(s * d, (s + 1) * d) for s in grp])
+            H[np.ix_(idx, idx)] += fam.weight * A[gi].T @ A[gi]
+            g[idx] += fam.weight * A[gi].T @ b[gi]
+    return H, g
+
+
+@pytest.mark.parametrize("prior", ["constant_velocity", "constant_acceleration"])
+def test_the_posterior_of_a_linear_gaussian_graph_is_the_closed_form(toy_scene, prior):
+    # the toy arm in free space: the GP prior, the start and a soft goal configuration, all
+    # linear, so the Laplace approximation is the exact posterior N(H^-1 g, H^-1)
+    problem = TrajectoryProblem(toy_scene, support_states=5, prior=prior)
+    problem.add(GPPrior(weight=1.0))
+    problem.add(StartState(problem.q_start, weight=1e4))
+    problem.add(GoalConfiguration(np.asarray(GOAL), weight=1e3))
+    assert all(f.linear for f in problem.families)
+    plan = problem.solve(max_attempts=1)
+    post = plan.posterior()
+    H, g = _information(problem)
+    S = np.linalg.inv(H)
+    assert np.abs(post.covariance - S).max() <= 1e-9 * np.abs(S).max()
+    assert np.allclose(post.mean.ravel(), np.linalg.solve(H, g), atol=1e-5)
+    d = problem.context.state_dim
+    assert np.allclose(post.state_covariance(2), S[2 * d : 3 * d, 2 * d : 3 * d], rtol=0, atol=1e-12)
+    # samples: the covariance of an exact sampler's draws differs from S by Monte Carlo
+    # noise alone, sqrt((tr S)^2 + |S|^2) / |S| / sqrt(N) relative (Frobenius): 2.6-3.2 %
+    # for this 40-dimensional S at the issue's 10,000 draws, so 40,000 are drawn and held
+    # to its 3 %
+    n = 40_000
+    draws = post.sample(n, seed=1).reshape(n, -1)
+    C = np.cov(draws.T)
+    predicted = np.sqrt(np.trace(S) ** 2 + np.linalg.norm(S) ** 2) / np.linalg.norm(S) / np.sqrt(n)
+    error = np.linalg.norm(C - S) / np.linalg.norm(S)
+    assert predicted < 0.02 and error <= 0.03
+    assert np.abs(draws.mean(axis=0) - post.mean.ravel()).max() <= 4 * np.sqrt(np.diag(S).max() / n)
+    # the same seed, the same draws; dense trajectories through the GP interpolation
+    assert np.array_equal(post.sample(3, seed=7), post.sample(3, seed=7))
+    trajectories = plan.sample(3, seed=7)
+    assert len(trajectories) == 3 and trajectories[0].q.shape == plan.trajectory.q.shape
+    assert np.allclose(trajectories[0].t, plan.trajectory.t)
+    with pytest.raises(ValueError):
+        post.sample(0)
+
+
+def test_the_seed_plans_posterior_is_a_covariance_pinned_at_the_start(seed_plan):
+    # hinges active: the local approximation; the start state is held by its prior (weight
+    # 1e10: a standard deviation of 1e-5) and the states after it are freer
+    post = seed_plan.posterior()
+    C = post.covariance
+    assert np.allclose(C, C.T, atol=1e-12 * np.abs(C).max())
+    assert np.linalg.eigvalsh(C).min() >= -1e-12 * np.abs(C).max()
+    n = seed_plan.problem.robot.nq
+    start_sd = np.sqrt(np.diag(post.state_covariance(0))[:n])
+    middle_sd = np.sqrt(np.diag(post.state_covariance(len(post.times) // 2))[:n])
+    assert start_sd.max() <= 2e-5 and middle_sd.min() > 10 * start_sd.max()
