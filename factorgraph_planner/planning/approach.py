@@ -4,10 +4,9 @@ The factor graph plans the reach to the pre-grasp point p_pre = target - distanc
 unit approach direction, root frame), arriving at rest with the hand's approach axis along a
 (`reach_part`: the scene's reach with that target, over `planning.duration`). The approach
 follows it, `approach_duration` seconds more, as a Cartesian move, as grasping pipelines
-make it: the hand goes from where
-the reach left it to the target along the straight line between them on a minimum-jerk
-schedule (at rest at both ends), its approach axis turning from where the reach left it to a
-on the same schedule, each step's configuration from the pointing IK warm-started at the
+make it: the hand goes from where the reach left it to the target along the straight line
+between them on a minimum-jerk schedule (at rest at both ends), its approach axis turning
+from where the reach left it to a on the same schedule, each step's configuration from the pointing IK warm-started at the
 previous one (`ApproachMove.follow`). The exact check then verifies the whole trajectory,
 the line and the pre-grasp point included (`World.check`). Frames: root frame; metres,
 seconds, radians.
@@ -52,7 +51,7 @@ class ApproachMove:
         tgt = scene.target
         if tgt.approach_distance is None:
             return None
-        scene.check_approach()  # the axis given, the segment shorter than half the reach
+        scene.check_approach()  # the end effector's approach axis is given
         a = np.asarray(tgt.approach, float)
         target = np.asarray(tgt.position, float)
         return ApproachMove(target - tgt.approach_distance * a, target, a,
