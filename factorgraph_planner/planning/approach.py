@@ -6,10 +6,10 @@ unit approach direction, root frame), arriving at rest with the hand's approach 
 follows it, `approach_duration` seconds more, as a Cartesian move, as grasping pipelines
 make it: the hand goes from where the reach left it to the target along the straight line
 between them on a minimum-jerk schedule (at rest at both ends), its approach axis turning
-from where the reach left it to a on the same schedule, each step's configuration from the pointing IK warm-started at the
-previous one (`ApproachMove.follow`). The exact check then verifies the whole trajectory,
-the line and the pre-grasp point included (`World.check`). Frames: root frame; metres,
-seconds, radians.
+from where the reach left it to a on the same schedule, each step's configuration from the
+pointing IK warm-started at the previous one (`ApproachMove.follow`). The exact check then
+verifies the whole trajectory, the line and the pre-grasp point included (`World.check`).
+Frames: root frame; metres, seconds, radians.
 """
 
 from __future__ import annotations
