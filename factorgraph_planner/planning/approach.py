@@ -68,28 +68,27 @@ class ApproachMove:
             "tolerance": min(tgt.tolerance, 0.5 * tgt.approach_line_tolerance)})})
 
     def follow(self, robot: Robot, q_from: np.ndarray, t_from: float, times: np.ndarray,
-               held: np.ndarray | None = None, joint_damping: np.ndarray | None = None) -> np.ndarray:
+               joint_damping: np.ndarray | None = None) -> np.ndarray:
         """Configurations (len(times), n) of the approach at `times` (s, after t_from, the
         last at t_from + duration), from configuration q_from: the hand on the straight line
         from its place at q_from to the target, its axis turning from its direction at
         q_from to the approach direction, both on the minimum-jerk schedule s(t).
 
         Each time's configuration comes from the pointing IK warm-started at the previous
-        one, `LIMIT_MARGIN_RAD` inside the joint limits, the joints `held` (indices: the
-        torso's, say, which would swing the rest of the body) kept at q_from; the joint path is then the
-        least-squares polynomial q(s) = q_from + sum_k c_k s^k (k = 1..`PATH_DEGREE`) through
-        them: a joint reaching its (narrowed) limit bends the IK's path, which the
-        polynomial smooths (a kink is an acceleration step), and its overshoot stays inside
-        the true limits. As s has zero velocity and acceleration at both ends, so has the
-        path. The exact check measures what the smoothing costs the line."""
+        one, `LIMIT_MARGIN_RAD` inside the joint limits, with `joint_damping` (n,) on the
+        joints that should move least (the torso's, which would swing the rest of the
+        body). The joint path is then the least-squares polynomial
+        q(s) = q_from + sum_k c_k s^k (k = 1..`PATH_DEGREE`) through them: a joint reaching
+        its (narrowed) limit bends the IK's path, which the polynomial smooths (a kink is an
+        acceleration step), and its overshoot stays inside the true limits. As s has zero
+        velocity and acceleration at both ends, so has the path. The exact check measures
+        what the smoothing costs the line."""
         M = robot.frame_placement(q_from)
         p0, v0 = M.translation.copy(), M.rotation @ self.axis
         s = minimum_jerk((np.asarray(times, float) - t_from) / self.duration)
         q_from = np.asarray(q_from, float)
         lower = np.minimum(robot.lower + LIMIT_MARGIN_RAD, q_from)
         upper = np.maximum(robot.upper - LIMIT_MARGIN_RAD, q_from)
-        if held is not None and len(held):
-            lower[held] = upper[held] = q_from[held]
         samples = np.empty((len(s), robot.nq))
         q = q_from
         for k, sk in enumerate(s):

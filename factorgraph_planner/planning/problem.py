@@ -212,7 +212,8 @@ class PlanResult:
 
     def sample(self, count: int, seed: int = 0) -> list[Trajectory]:
         """`count` trajectories drawn from `posterior()`, each its support states through the
-        GP interpolation at the plan's output times (dense `Trajectory`s)."""
+        GP interpolation at the plan's output times (dense `Trajectory`s; for a scene with an
+        approach, the reach's times, without the approach)."""
         if self.problem is None:
             raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
         draws = self.posterior().sample(count, seed)

@@ -100,10 +100,10 @@ def solve_pointing_ik(
         dq = -np.linalg.solve(A.T @ A + damped, A.T @ e)
         step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
         q_next = np.clip(q + step * dq, lower, upper)
-        if np.abs(q_next - q).max() < stall:
-            q = q_next
-            break
+        moved = np.abs(q_next - q).max()
         q = q_next
+        if moved < stall:
+            break
     M = robot.frame_placement(q)
     angle = float(np.degrees(np.arccos(np.clip((M.rotation @ axis) @ direction, -1.0, 1.0))))
     return q, float(np.linalg.norm(M.translation - target)), angle
