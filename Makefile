@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench lint clean syslibs
+.PHONY: demo test bench bench-grasp lint clean syslibs
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,10 @@ bench: $(STAMP) syslibs
 	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py tests/test_bench_inverse.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
 	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
 	$(PY) -m factorgraph_planner.evaluation.bench_table out/benchmarks.json
+
+# the grasp benchmark (40 single-object and 20 clutter scenes executed in PyBullet): ~40 min
+bench-grasp: $(STAMP) syslibs
+	$(PY) -m factorgraph_planner.evaluation.grasp_scenes
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check factorgraph_planner factors tests examples

@@ -240,6 +240,7 @@ def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "p
     from factorgraph_planner.sim import figures
     from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 
+    scene.require_position_target("simulate")
     traj, robot = _executable_trajectory(scene, trajectory_path)
     out.mkdir(parents=True, exist_ok=True)
     target = np.asarray(scene.target.position)
@@ -510,6 +511,95 @@ def learn_cmd(
     console.print(f"wrote {out}")
 
 
+GRASP_OUTPUTS = ("grasp_report.json", "report.json", "trajectory.npz", "grasp.png", "overlay.png",
+                 "grasp.gif")
+
+
+def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
+    """Choose and plan the grasp of the scene's `target.object` (`planning.grasp.plan_grasp`,
+    the analytic scorer on the object's known geometry), execute it in PyBullet with the mk3
+    hand (reach, approach, close, lift 10 cm, hold 2 s: `sim.grasping.execute_grasp`); write
+    grasp_report.json, the reach's report.json and trajectory.npz and the pictures into
+    `out`; return the grasp report."""
+    from factorgraph_planner.planning.grasp import grasp_candidates, plan_grasp
+    from factorgraph_planner.sim import figures
+    from factorgraph_planner.sim.grasping import LIFT_M, execute_grasp
+
+    candidates = grasp_candidates(scene)
+    with console.status("choosing and planning the grasp") as status:
+        chosen = plan_grasp(scene, max_candidates, progress=lambda m: status.update(f"grasp: {m}"))
+    out.mkdir(parents=True, exist_ok=True)
+    picture = figures.save_grasp_plot(out / "grasp.png", scene, candidates, chosen.grasp)
+    files = {"grasp_picture": str(picture)}
+    report = {
+        "scene": scene.name, "object": scene.target.object, "scorer": "analytic", "perceived": False,
+        "candidates": len(candidates), "candidates_tried": chosen.tried, "tried": chosen.verdicts,
+        "selection_time_s": round(chosen.selection_time_s, 4), "success": False, "lift_m": None,
+    }
+    if chosen.grasp is None:
+        reasons = "; ".join(str(v["reason"]) for v in chosen.verdicts) or "no candidate fits the hand"
+        report["reason"] = f"no grasp of {scene.target.object!r} verified ({chosen.tried} planned): {reasons}"
+    else:
+        g, result = chosen.grasp, chosen.result
+        result.trajectory.save(out / "trajectory.npz")
+        reach = result.report.as_dict() | {"scene": scene.name,
+                                           "files": {"trajectory": str(out / "trajectory.npz")}}
+        write_json(out / "report.json", reach)
+        with console.status("executing the grasp in PyBullet"):
+            outcome = execute_grasp(chosen.scene, chosen.problem.robot, result.trajectory)
+        rpy = outcome.grasp_rpy
+        report |= {
+            "success": outcome.held, "lift_m": round(outcome.lift_m, 5), "score": round(g.score, 5),
+            "grasp_pose": {"position": np.round(g.position, 5).tolist(), "rpy": np.round(rpy, 5).tolist(),
+                           "frame": "root", "approach": np.round(g.approach, 5).tolist()},
+            "execution": outcome.report(), "reach": reach,
+            "reason": None if outcome.held else outcome.reason(LIFT_M),
+        }
+        frames = outcome.records["reach"].overlay_frames + outcome.records["lift"].overlay_frames
+        masks = outcome.records["reach"].overlay_masks + outcome.records["lift"].overlay_masks
+        verdict = "held" if outcome.held else "NOT held"
+        title = f"{scene.name}: {scene.target.object} {verdict}, lifted {outcome.lift_m * 100:.1f} cm"
+        files["overlay"] = str(figures.save_overlay(out / "overlay.png", frames, masks, title=title))
+        files["gif"] = str(figures.save_gif(out / "grasp.gif", [f for r in outcome.records.values()
+                                                                 for f in r.frames]))
+    report["files"] = files
+    write_json(out / "grasp_report.json", report)
+    return report
+
+
+@app.command("grasp")
+def grasp_cmd(
+    scene: Annotated[Path, typer.Argument(help="scene YAML file (with target.object) or a packaged scene's "
+                                               "name")],
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("out/grasp"),
+    candidates: Annotated[int, typer.Option(help="at most this many grasps planned, best first")] = 5,
+) -> None:
+    """Grasp the scene's object: choose a grasp from its known geometry, plan the reach and
+    approach, close the iCub's mk3 hand in PyBullet, lift 10 cm, hold 2 s. Exit 0 when the
+    object is held, 1 when not (or no grasp verified), 2 on bad input."""
+    with _bad_input_exits():
+        _require("sim", "grasp")
+        scene = _scene_file(scene)
+        sc = _load(scene)
+        if sc.target.object is None:
+            raise PlannerInputError("a grasp needs target.object, the obstacle to grasp", file=str(scene),
+                                    field="target.object")
+        if not 1 <= candidates <= 50:
+            raise PlannerInputError(f"must be 1-50, got {candidates}", field="--candidates")
+        prepare_outputs(out, GRASP_OUTPUTS, [scene])
+        report = grasp_object(sc, out, candidates)
+    ok = report["success"]
+    lift = report["lift_m"]
+    console.print(f"[{'green' if ok else 'red'}]{'held' if ok else 'NOT held'}[/] {report['object']}: "
+                  + ("" if lift is None else f"lifted {lift * 100:.1f} cm, ")
+                  + f"{report['candidates_tried']} of {report['candidates']} candidates planned in "
+                  f"{report['selection_time_s']:.2f} s")
+    if not ok:
+        console.print("reason:", escape(str(report["reason"])))
+    console.print(f"wrote {', '.join([*report['files'].values(), str(out / 'grasp_report.json')])}")
+    raise typer.Exit(0 if ok else 1)
+
+
 @app.command("simulate")
 def simulate_cmd(
     scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")],
@@ -631,7 +721,8 @@ def show(scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packa
         world = scene_world(sc, robot)
         world.validate_start()
         d, link, obs = world.start_clearance()
-    console.print(f"scene {sc.name}: {len(sc.obstacles)} obstacles, target {list(sc.target.position)}")
+    target = f"grasp {sc.target.object}" if sc.target.object else f"target {list(sc.target.position)}"
+    console.print(f"scene {sc.name}: {len(sc.obstacles)} obstacles, {target}")
     console.print(robot.summary())
     hand = robot.frame_position(np.asarray(sc.robot.start))
     console.print(

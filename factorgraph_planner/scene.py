@@ -36,6 +36,15 @@ DEFAULT_ACCELERATION_LIMIT = 4.0  # rad/s^2, every joint, where a scene gives no
 DEFAULT_VELOCITY_LIMIT = 1.0  # rad/s, a joint whose limit neither the scene nor its URDF gives
 
 
+class FrameSpec(_Strict):
+    """An operational frame fixed in the URDF frame `parent`: its origin at `position` (m)
+    and its axes turned by `rpy` (rad, fixed-axis roll, pitch, yaw), both in `parent`."""
+
+    parent: str
+    position: Vec3 = (0.0, 0.0, 0.0)
+    rpy: Vec3 = (0.0, 0.0, 0.0)
+
+
 class RobotSpec(_Strict):
     """Which robot, which joints are planned, where they start (radians)."""
 
@@ -62,6 +71,12 @@ class RobotSpec(_Strict):
     # the end effector frame's axis that `target.approach` aligns (a direction in that
     # frame, normalized here): the hand's approach axis, e.g. the palm's normal
     approach_axis: Vec3 | None = None
+    # operational frames added to the model, by name: a point of the hand to plan for (a
+    # grasp centre, a tool tip), fixed in a frame of the URDF; `end_effector` may name one
+    frames: dict[str, FrameSpec] = Field(default_factory=dict)
+    # a hand with fingers mounted on the arm: "mk3", the iCub's left hand (`robot.hand`),
+    # planned with in its open pre-shape and simulated with its fingers
+    hand: Literal["mk3"] | None = None
 
     @field_validator("approach_axis")
     @classmethod
@@ -146,7 +161,12 @@ class TargetSpec(_Strict):
     target along the straight line, within `approach_line_tolerance` of it, its axis within
     `approach_tolerance_deg` (`planning.approach.ApproachMove`)."""
 
-    position: Vec3
+    position: Vec3 | None = None  # None only with `object`
+    # a grasp of the named obstacle (one with a mass) instead of a point: `fgplan grasp` (or
+    # `planning.grasp.grasp_scene`) turns it into a position, approach and hand frame; with a
+    # position too, the grasp at that position: the exact check lets the hand's links (those
+    # rigid with the end effector) touch the object in the approach segment, and only there
+    object: str | None = None
     # at most a metre: a tolerance beyond the arm's reach would call any end point a success
     tolerance: float = Field(default=0.01, gt=0, le=1.0)
     approach: Vec3 | None = None
@@ -157,6 +177,9 @@ class TargetSpec(_Strict):
 
     @model_validator(mode="after")
     def _segment_needs_a_direction(self) -> TargetSpec:
+        if self.position is None and self.object is None:
+            raise ValueError("a target is a position or an object to grasp (both: that object's grasp at "
+                             "that position, the hand touching it in the approach)")
         if self.approach_distance is not None and self.approach is None:
             raise ValueError("approach_distance needs target.approach, the direction of the segment")
         return self
@@ -173,7 +196,15 @@ class _Placed(_Strict):
     rpy: Vec3 = (0.0, 0.0, 0.0)
 
 
-class BoxObstacle(_Placed):
+class _Solid(_Placed):
+    """A primitive obstacle; with `mass` (kg) a free body in the simulator (it can be
+    grasped, pushed, knocked over) with Coulomb `friction`; without, static."""
+
+    mass: float | None = Field(default=None, gt=0, le=10)
+    friction: float = Field(default=0.8, gt=0, le=5)
+
+
+class BoxObstacle(_Solid):
     """A box; `size` is the full extent along its own x, y, z (metres)."""
 
     type: Literal["box"]
@@ -187,14 +218,14 @@ class BoxObstacle(_Placed):
         return v
 
 
-class SphereObstacle(_Placed):
+class SphereObstacle(_Solid):
     """A sphere of `radius` metres centred at `position`."""
 
     type: Literal["sphere"]
     radius: float = Field(gt=0, allow_inf_nan=False)
 
 
-class CylinderObstacle(_Placed):
+class CylinderObstacle(_Solid):
     """A cylinder along its own z axis, `length` metres long, centred at `position`."""
 
     type: Literal["cylinder"]
@@ -455,7 +486,35 @@ class Scene(_Strict):
             more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
             raise PlannerInputError(msg + more, file=where, field=field) from None
         scene.check_approach()
+        scene.check_grasp_object()
         return scene._resolve_paths()
+
+    def check_grasp_object(self) -> None:
+        """A `target.object` names an obstacle of this scene that has a mass and is a box,
+        cylinder or sphere (the shapes the grasp module knows); the input error names the
+        field."""
+        name = self.target.object
+        if name is None:
+            return
+        obj = next((o for o in self.obstacles if o.name == name), None)
+        if obj is None:
+            raise PlannerInputError(f"no obstacle named {name!r} to grasp (obstacles: "
+                                    f"{', '.join(o.name for o in self.obstacles) or 'none'})",
+                                    file=self.source_file, field="target.object")
+        if not isinstance(obj, (BoxObstacle, CylinderObstacle, SphereObstacle)):
+            raise PlannerInputError(f"{name!r} is a {obj.type}: only boxes, cylinders and spheres can be "
+                                    "grasped", file=self.source_file, field="target.object")
+        if obj.mass is None:
+            raise PlannerInputError(f"{name!r} has no mass: a grasp lifts a free body; give it "
+                                    "`mass` (kg)", file=self.source_file, field="target.object")
+
+    def require_position_target(self, what: str) -> None:
+        """Refuse a grasp target (`target.object`, not yet turned into a position) where
+        `what` needs a point to reach."""
+        if self.target.position is None:
+            raise PlannerInputError(f"{what} needs a target position; target.object {self.target.object!r} "
+                                    "is a grasp: run `fgplan grasp` (or planning.grasp.grasp_scene)",
+                                    file=self.source_file, field="target.object")
 
     def check_approach(self) -> None:
         """A `target.approach` needs `robot.approach_axis` (the planner and the check align the

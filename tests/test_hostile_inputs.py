@@ -430,8 +430,41 @@ VIEW_AND_PERCEIVE_CASES = [
                                                            str(ws.fresh())], named=("s.yaml",)),
 ]
 
+def _can_with(ws: Workspace, change: Callable[[dict], None]) -> Path:
+    raw = yaml.safe_load((SCENES / "icub_grasp_can.yaml").read_text())
+    change(raw)
+    path = ws.fresh("grasp") / "scene.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+def _grasp(change: Callable[[dict], None], *options: str) -> Callable[[Workspace], list[str]]:
+    return lambda ws: ["grasp", str(_can_with(ws, change)), "--out", str(ws.fresh("out")), *options]
+
+
+# the grasp's inputs: every case is refused before any planning (a valid grasp takes 30 s)
+GRASP_CASES = [
+    Case(f"grasp: obstacles.1.{fld} = {name}", _grasp(_set(f"obstacles.1.{fld}", value)), named=(fld,))
+    for fld in ("mass", "friction") for name, value in BAD_NUMBERS.items() if name != "null"
+] + [
+    Case("grasp: no such object", _grasp(_set("target.object", "cup")), named=("target.object", "cup")),
+    Case("grasp: a massless object", _grasp(lambda r: r["obstacles"][1].pop("mass")),
+         named=("target.object",)),
+    Case("grasp: the table", _grasp(_set("target.object", "table")), named=("target.object", "table")),
+    Case("grasp: neither a position nor an object", _grasp(_set("target", {"tolerance": 0.01})),
+         named=("target",)),
+    Case("grasp: a scene without target.object",
+         lambda ws: ["grasp", str(ws.scene), "--out", str(ws.fresh())], named=("target.object",)),
+    Case("grasp: an unknown hand", _grasp(_set("robot.hand", "mk9")), named=("hand",)),
+    Case("plan: a grasp target",
+         lambda ws: ["plan", str(_can_with(ws, lambda r: None)), "--out", str(ws.fresh())],
+         named=("target.object",)),
+] + [Case(f"grasp: --candidates {v}", _grasp(lambda r: None, "--candidates", v), named=("--candidates",))
+     for v in ("0", "-1", "51", "abc")]
+
 CASES = (_value_cases() + FILE_CASES + MESH_AND_CLOUD_CASES + ROBOT_CASES + SCENE_STRUCTURE_CASES
-         + PLAN_OPTION_CASES + SIMULATE_CASES + LEARN_CASES + REACT_CASES + VIEW_AND_PERCEIVE_CASES)
+         + PLAN_OPTION_CASES + SIMULATE_CASES + LEARN_CASES + REACT_CASES + VIEW_AND_PERCEIVE_CASES
+         + GRASP_CASES)
 
 
 # --- the promises ----------------------------------------------------------------------------

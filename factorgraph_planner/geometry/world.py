@@ -333,6 +333,7 @@ class World:
         # mesh's from below, and most exact queries of a check can be skipped on it
         self._hull_objects = [fcl.CollisionObject(h) for h in self._shapes.hulls]
         self._link_joint = np.array([lk.joint_id for lk in self.links], np.int64)
+        self._ignored: dict[str, np.ndarray] = {}  # obstacle name -> links it may touch (`ignoring`)
         # bounding sphere of each link in its joint frame
         self._link_centre = np.array([lk.centre for lk in self.links], float)
         self._link_radius = np.array([lk.radius for lk in self.links])
@@ -467,7 +468,22 @@ class World:
         for k, obs in enumerate(self.obstacles):
             d, _ = obs.primitive.distance_and_gradient(c.reshape(-1, 3))
             out[:, :, k] = d.reshape(c.shape[:2]) - self._link_radius[None]
+            if obs.name in self._ignored:  # pairs allowed to touch (`ignoring`): never nearer
+                out[:, self._ignored[obs.name], k] = np.inf
         return out
+
+    def ignoring(self, obstacle: str, links: list[str]) -> World:
+        """A copy in which the named links may touch the named obstacle: the pairs are left
+        out of every distance, clearance and collision query (a grasp's hand and its object)."""
+        index = {lk.name: i for i, lk in enumerate(self.links)}
+        other = copy.copy(self)
+        other._ignored = {**self._ignored, obstacle: np.array([index[n] for n in links], np.int64)}
+        return other
+
+    def rigid_with(self, frame: str) -> list[str]:
+        """The links rigidly attached to `frame` (those on its parent joint): a hand's."""
+        joint = self.robot.model.frames[self.robot.model.getFrameId(frame)].parentJoint
+        return [lk.name for lk in self.links if lk.joint_id == joint]
 
     def _hull_bound(self, i: int, k: int, R: np.ndarray, p: np.ndarray) -> float:
         """A lower bound on the distance link i - obstacle k: that of the link's convex hull
@@ -750,6 +766,7 @@ class World:
         within `approach_tolerance_deg` of it); a finding appended for each that fails.
         Returns the final end-effector error (m) and approach error (degrees, or None)."""
         scene = self.scene
+        scene.require_position_target("the check")
         start = np.asarray(scene.robot.start if start is None else start, float)
         start_err = float(np.abs(q[0] - start).max())
         if start_err > START_TOLERANCE_RAD:

@@ -270,6 +270,11 @@ class TrajectoryProblem:
         if self.approach is not None:
             scene = self.approach.reach_part(scene)
             world = world.with_scene(scene)
+            grasped = self.full_scene.target.object
+            if grasped is not None:  # the hand may touch the grasped object, in the approach only:
+                # the reach (self.world) keeps it whole, as an obstacle of every link
+                hand = self.full_world.rigid_with(self.full_scene.robot.end_effector)
+                self.full_world = self.full_world.ignoring(grasped, hand)
         self.scene, self.world = scene, world
         t3 = time.perf_counter()
         self.kinematics: BatchedKinematics = self.world.kin
@@ -298,6 +303,7 @@ class TrajectoryProblem:
         self.keys = [gtsam.symbol("x", i) for i in range(K)]
         self.families: list[FactorFamily] = []
         self.q_start = np.asarray(scene.robot.start, float)
+        scene.require_position_target("planning")
         self.target = np.asarray(scene.target.position, float)
 
     # --- composition ---------------------------------------------------------------------

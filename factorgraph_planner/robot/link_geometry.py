@@ -90,26 +90,48 @@ def build_links(robot: GeometrySource) -> tuple[list[LinkGeometry], list[str]]:
     them through the held joints), and the mesh file each came from ("" for a box)."""
     full_geometry = pin.buildGeomFromUrdf(robot.full_model, str(robot.urdf_path), pin.GeometryType.COLLISION,
                                           package_dirs=robot.package_dirs)
-    _, geometry = pin.buildReducedModel(robot.full_model, full_geometry, robot.locked_joints, robot.q_locked)
+    reduced, geometry = pin.buildReducedModel(robot.full_model, full_geometry, robot.locked_joints,
+                                              robot.q_locked)
     objects = list(geometry.geometryObjects)
     files = [go.meshPath if go.meshPath and go.meshPath != _BOX else "" for go in objects]
-    return [_link(go, f) for go, f in zip(objects, files)], files
+    links = [_link(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement, f, np.asarray(go.meshScale),
+                   go.geometry) for go, f in zip(objects, files)]
+    if getattr(robot, "hand", None):
+        links, files = _with_hand(reduced, links, files)
+    return links, files
 
 
-def _link(go: pin.GeometryObject, mesh_file: str) -> LinkGeometry:
-    """One geometry object's link: its mesh (or box) loaded, placed in its joint's frame, with
-    its hull and bounding sphere."""
+def _with_hand(reduced: pin.Model, links: list[LinkGeometry], files: list[str]
+               ) -> tuple[list[LinkGeometry], list[str]]:
+    """The links with the mounted hand's (`robot.hand`: its links in the open pre-shape)
+    in place of those of the frame it is mounted on, on that frame's joint."""
+    from factorgraph_planner.robot.hand import MOUNT_PARENT, mount_placement, preshape_placements
+
+    frame = reduced.frames[reduced.getFrameId(MOUNT_PARENT)]
+    joint_M_palm = frame.placement * mount_placement()
+    keep = [i for i, lk in enumerate(links) if lk.name != MOUNT_PARENT]
+    links, files = [links[i] for i in keep], [files[i] for i in keep]
+    for name, palm_M_geom, mesh_file, scale in preshape_placements():
+        links.append(_link(name, int(frame.parentJoint), joint_M_palm * palm_M_geom, mesh_file, scale, None))
+        files.append(mesh_file)
+    return links, files
+
+
+def _link(name: str, joint: int, placement: pin.SE3, mesh_file: str, scale: np.ndarray,
+          shape) -> LinkGeometry:
+    """One geometry's link: its mesh (scaled by `scale`; or, without a file, the box `shape`)
+    placed at `placement` in the frame of its joint, with its hull and bounding sphere."""
     import trimesh
 
     if mesh_file:
         mesh = trimesh.load(mesh_file, force="mesh")
-        mesh.apply_scale(np.asarray(go.meshScale))
+        mesh.apply_scale(scale)
     else:
-        mesh = trimesh.creation.box(extents=2 * np.asarray(go.geometry.halfSide))
-    mesh.apply_transform(go.placement.homogeneous)
+        mesh = trimesh.creation.box(extents=2 * np.asarray(shape.halfSide))
+    mesh.apply_transform(placement.homogeneous)
     hull = mesh.convex_hull
     sphere = mesh.bounding_sphere.primitive
-    return LinkGeometry(go.name.rsplit("_", 1)[0], int(go.parentJoint), go.placement,
+    return LinkGeometry(name, joint, placement,
                         np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64),
                         np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int64),
                         np.asarray(sphere.center, float), float(sphere.radius))

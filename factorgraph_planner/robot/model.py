@@ -15,6 +15,7 @@ import pinocchio as pin
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.robot.descriptions import description_urdf
+from factorgraph_planner.robot.hand import GEOMETRY_VERSION as HAND_GEOMETRY_VERSION
 from factorgraph_planner.robot.link_geometry import LinkGeometry, robot_links
 from factorgraph_planner.scene import DEFAULT_ACCELERATION_LIMIT, DEFAULT_VELOCITY_LIMIT, RobotSpec
 
@@ -68,6 +69,19 @@ def resolve_urdf(model_name: str | None, urdf: Path | None,
     return path, [str(share)]
 
 
+def _add_frame(full: pin.Model, name: str, parent: str, xyz: np.ndarray, rpy: np.ndarray) -> None:
+    """Add the operational frame `name` to `full`, fixed in its frame `parent` at parent_M_name
+    = (rpy, xyz); input errors name robot.frames.<name>."""
+    if full.existFrame(name):
+        raise PlannerInputError(f"the model already has a frame {name!r}", field=f"robot.frames.{name}")
+    if not full.existFrame(parent):
+        raise PlannerInputError(f"unknown parent frame {parent!r}", field=f"robot.frames.{name}.parent")
+    pid = full.getFrameId(parent)
+    pf = full.frames[pid]
+    local = pin.SE3(pin.rpy.rpyToMatrix(*np.asarray(rpy, float)), np.asarray(xyz, float))
+    full.addFrame(pin.Frame(name, pf.parentJoint, pid, pf.placement * local, pin.FrameType.OP_FRAME))
+
+
 class Robot:
     """A robot model reduced to `joints`; other joints locked at `fixed` (default 0 rad).
 
@@ -90,6 +104,8 @@ class Robot:
         acceleration_limits: list[float] | None = None,
         payload_kg: float = 0.0,
         description: str | None = None,
+        frames: dict[str, tuple[str, np.ndarray, np.ndarray]] | None = None,
+        hand: str | None = None,
     ):
         self.urdf_path, self.package_dirs = resolve_urdf(model, urdf, description)
         try:
@@ -123,6 +139,16 @@ class Robot:
                     field=f"robot.fixed.{name}",
                 )
             q_lock[k] = value
+        self.hand = hand  # a hand with fingers mounted on the arm (`robot.hand`), its pre-shape's geometry
+        if hand is not None:
+            from factorgraph_planner.robot.hand import HANDS, MOUNT_PARENT
+
+            if hand not in HANDS or not full.existFrame(MOUNT_PARENT):
+                raise PlannerInputError(f"no hand {hand!r} for this robot (known: {', '.join(HANDS)}, "
+                                        f"mounted on a frame {MOUNT_PARENT!r})", field="robot.hand")
+        self.extra_frames = dict(frames or {})
+        for name, (parent, xyz, rpy) in self.extra_frames.items():
+            _add_frame(full, name, parent, xyz, rpy)
         locked = [full.getJointId(n) for n in full.names[1:] if n not in joints]
         # the collision geometry waits for `links` (and mostly comes from the cache)
         self.model = pin.buildReducedModel(full, locked, q_lock)
@@ -161,6 +187,9 @@ class Robot:
             self.data = self.model.createData()
         self.fingerprint = hashlib.sha1(
             self.urdf_path.read_bytes() + repr((sorted(joints), np.round(q_lock, 9).tolist())).encode()
+            + repr(sorted((k, p, np.round(x, 9).tolist(), np.round(r, 9).tolist())
+                          for k, (p, x, r) in self.extra_frames.items())).encode()
+            + (f"hand={hand}:{HAND_GEOMETRY_VERSION}".encode() if hand else b"")
         ).hexdigest()[:16]
         self._links: list[LinkGeometry] | None = None
 
@@ -178,6 +207,8 @@ class Robot:
                 end_effector=spec.end_effector,
                 acceleration_limits=spec.acceleration_limits(),
                 payload_kg=spec.payload_kg,
+                frames={k: (f.parent, np.array(f.position), np.array(f.rpy)) for k, f in spec.frames.items()},
+                hand=spec.hand,
             )
         except PlannerInputError as exc:
             raise exc.in_file(str(source) if source else None) from None

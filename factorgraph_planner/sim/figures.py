@@ -264,3 +264,66 @@ def save_hand_paths_plot(
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     return _save_figure(fig, path, title)
+
+
+def _footprint(obs, i: int, j: int):
+    """An obstacle's outline in the plane of root axes (i, j) as a matplotlib patch (its
+    axis-aligned extent for boxes; a circle or rectangle for spheres and cylinders)."""
+    patches = matplotlib.patches
+    c = np.asarray(obs.position, float)
+    kind = getattr(obs, "type", "")
+    if kind == "sphere":
+        return patches.Circle((c[i], c[j]), obs.radius)
+    if kind == "cylinder":
+        if j == 2:  # seen from the side
+            return patches.Rectangle((c[i] - obs.radius, c[2] - obs.length / 2), 2 * obs.radius, obs.length)
+        return patches.Circle((c[i], c[j]), obs.radius)
+    if kind == "box":
+        from scipy.spatial.transform import Rotation
+
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * 0.5
+        pts = c + (corners * np.asarray(obs.size)) @ Rotation.from_euler("xyz", obs.rpy).as_matrix().T
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        return patches.Rectangle((lo[i], lo[j]), hi[i] - lo[i], hi[j] - lo[j])
+    return None
+
+
+def save_grasp_plot(path: Path, scene, candidates, chosen=None, title: str | None = None) -> Path:
+    """The grasp candidates of the scene's object from above (x-y) and from the side (x-z),
+    root frame, metres: each candidate's grasp centre and approach direction (6 cm of it,
+    coloured by its score), the chosen one in red, the object and its neighbours outlined."""
+    fig = Figure(figsize=(9, 4.4))
+    axes = fig.subplots(1, 2)
+    name = scene.target.object
+    obj = next(o for o in scene.obstacles if o.name == name)
+    centre = np.asarray(obj.position, float)
+    cmap = matplotlib.colormaps["viridis"]
+    for ax, (i, j, names) in zip(axes, [(0, 1, "xy"), (0, 2, "xz")]):
+        for obs in scene.obstacles:
+            patch = _footprint(obs, i, j)
+            if patch is None:
+                continue
+            own = obs.name == name
+            patch.set(facecolor="#4f7fd0" if own else "0.75", alpha=0.6 if own else 0.35,
+                      edgecolor="k", lw=0.6)
+            ax.add_patch(patch)
+        for g in candidates:
+            start = g.position - 0.06 * g.approach
+            ax.annotate("", xy=(g.position[i], g.position[j]), xytext=(start[i], start[j]),
+                        arrowprops={"arrowstyle": "->", "color": cmap(g.score), "lw": 1.2})
+        if chosen is not None:
+            start = chosen.position - 0.06 * chosen.approach
+            ax.annotate("", xy=(chosen.position[i], chosen.position[j]), xytext=(start[i], start[j]),
+                        arrowprops={"arrowstyle": "->", "color": "red", "lw": 2.2})
+            ax.plot(chosen.position[i], chosen.position[j], "o", color="red", ms=5, label="chosen grasp")
+            ax.legend(fontsize=8, loc="upper right")
+        ax.set_xlim(centre[i] - 0.15, centre[i] + 0.15)
+        ax.set_ylim(centre[j] - 0.15, centre[j] + 0.15)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{names[0]} (m)")
+        ax.set_ylabel(f"{names[1]} (m)")
+        ax.grid(alpha=0.3)
+    sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0, 1))
+    fig.colorbar(sm, ax=list(axes), label="analytic score", shrink=0.8)
+    return _save_figure(fig, path, title or f"{scene.name}: grasps of {name} (arrows: approach, 6 cm)",
+                        margins=Margins(right=1.6, wspace=0.35))

@@ -3,7 +3,10 @@
 A headless (DIRECT) world built from a scene: the iCub from its URDF with a fixed base, its
 root frame placed `root_height` metres above a floor (world frame = root frame shifted up,
 same axes), fixed links merged and every body given pinocchio's inertia (`_pybullet_urdf`),
-the obstacles as static bodies and the target as a small red ball without collision.
+the obstacles as static bodies (free ones, with their friction, when the scene gives them
+a mass), the target as a small red ball without collision, and with `robot.hand` the mk3
+hand's fingers (`sim.hand`), which hold their `finger_command` and close by the synergy
+(`Simulation.hold(closing=True)`).
 Planned joints follow the trajectory under position control (gains and force limits below,
 not teleporting) or, with `simulation.control: torque`, under small-gain PD torques with
 the plan's inverse dynamics as feedforward; the other joints hold the robot's held values.
@@ -25,6 +28,7 @@ from scipy.spatial.transform import Rotation
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.extras import load
 from factorgraph_planner.robot.dynamics import RobotDynamics
+from factorgraph_planner.robot.hand import FINGER_SPEED, FINGER_TORQUE, MOUNT_PARENT, FingerJoint, synergy
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.scene import (
     BoxObstacle,
@@ -34,6 +38,7 @@ from factorgraph_planner.scene import (
     SimulationSpec,
     SphereObstacle,
 )
+from factorgraph_planner.sim.hand import merge_hand
 from factorgraph_planner.trajectory import Trajectory
 
 pb = load("sim", "pybullet", "simulation in PyBullet")
@@ -48,6 +53,9 @@ CAMERA_ELEVATION_DEG = 20.0
 # at OVERLAY_SIZE (TinyRenderer: 0.32 s a frame at 960 x 720, 0.13 s at 480 x 360)
 OVERLAY_EVERY = 3
 OVERLAY_SIZE = (960, 720)
+_POSITION = SimulationSpec(control="position")  # how `hold` keeps the arm still
+HAND_SOLVER_ITERATIONS = 150  # PyBullet's default 50 let 8 of 36 closings drop the object
+HAND_FRICTION = 1.0  # Coulomb friction of the mk3 hand's links (silicone fingertips)
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
 VELOCITY_GAIN = 1.0
 
@@ -75,7 +83,7 @@ def _quiet():
             os.close(fd)
 
 
-def _pybullet_urdf(robot: Robot) -> Path:
+def _pybullet_urdf(robot: Robot, hand: bool = False) -> Path:
     """A copy of the robot's URDF for PyBullet, loaded without URDF_MERGE_FIXED_LINKS:
     package:// and relative mesh paths made absolute, the links attached by fixed joints merged into their
     parents here (`_merge_fixed_links`), and every body's inertia the one pinocchio's model
@@ -88,7 +96,7 @@ def _pybullet_urdf(robot: Robot) -> Path:
     what PyBullet can report link states for."""
     tree = ET.parse(robot.urdf_path)
     root = tree.getroot()
-    _merge_fixed_links(root, keep={robot.end_effector})
+    _merge_fixed_links(root, keep={robot.end_effector, MOUNT_PARENT} if hand else {robot.end_effector})
     inertials = _pinocchio_inertials(robot)
     for link in root.iter("link"):
         name = link.get("name")
@@ -108,7 +116,10 @@ def _pybullet_urdf(robot: Robot) -> Path:
                     break
         elif fn and not Path(fn).is_absolute():  # relative to the URDF, which the copy leaves
             mesh.set("filename", str(robot.urdf_path.resolve().parent / fn))
-    out = Path(tempfile.gettempdir()) / f"fgp_{robot.fingerprint}_{robot.payload_kg:g}kg_pybullet.urdf"
+    if hand:  # after the inertials: the hand's links keep their own
+        merge_hand(root, robot.package_dirs)
+    out = Path(tempfile.gettempdir()) / (f"fgp_{robot.fingerprint}_{robot.payload_kg:g}kg"
+                                         f"{'_mk3' if hand else ''}_pybullet.urdf")
     tree.write(out)
     return out
 
@@ -247,7 +258,10 @@ class Simulation:
         root_height: float | None = None,
         image_size: tuple[int, int] = (480, 360),
         overlay_size: tuple[int, int] = OVERLAY_SIZE,
+        hand: bool | None = None,
     ):
+        scene.require_position_target("simulation")
+        hand = robot.hand is not None if hand is None else hand
         self.scene = scene
         self.robot = robot
         self.h = float(scene.robot.root_height if root_height is None else root_height)
@@ -260,7 +274,7 @@ class Simulation:
         self.floor = pb.createMultiBody(0, floor, physicsClientId=c)
         with _quiet():
             self.body = pb.loadURDF(
-                str(_pybullet_urdf(robot)),
+                str(_pybullet_urdf(robot, hand)),
                 useFixedBase=True,
                 flags=pb.URDF_USE_INERTIA_FROM_FILE,  # else PyBullet recomputes inertias from the shapes
                 physicsClientId=c,
@@ -271,10 +285,15 @@ class Simulation:
             self.body, self.offset + np.asarray(inertial_pos), inertial_orn, physicsClientId=c
         )
         self.joint_index: dict[str, int] = {}
+        self.fingers: list[FingerJoint] = []  # the mk3 hand's joints (`hand`), driven by the synergy
         for j in range(pb.getNumJoints(self.body, physicsClientId=c)):
             info = pb.getJointInfo(self.body, j, physicsClientId=c)
             if info[2] == pb.JOINT_REVOLUTE:
-                self.joint_index[info[1].decode()] = j
+                name = info[1].decode()
+                if hand and not robot.full_model.existJointName(name):
+                    self.fingers.append(synergy(name, j, info[8], info[9]))
+                else:
+                    self.joint_index[name] = j
         missing = [n for n in robot.joint_names if n not in self.joint_index]
         if missing:
             raise PlannerInputError(f"joints {missing} not movable in PyBullet's model", field="robot.joints")
@@ -297,6 +316,15 @@ class Simulation:
             None,
         )
         self.obstacles = {self._add_obstacle(o): o.name for o in scene.obstacles}
+        self.finger_command = {f.index: f.open for f in self.fingers}  # rad, what the fingers hold
+        for j in self.fingers:
+            pb.resetJointState(self.body, j.index, j.open, 0.0, physicsClientId=c)
+        if self.fingers:  # the hand grips by friction (PyBullet's default 0.5 for links)
+            pb.setPhysicsEngineParameter(numSolverIterations=HAND_SOLVER_ITERATIONS, physicsClientId=c)
+            mount = next(j for j in range(pb.getNumJoints(self.body, physicsClientId=c))
+                         if pb.getJointInfo(self.body, j, physicsClientId=c)[12].decode() == MOUNT_PARENT)
+            for j in [mount] + [f.index for f in self.fingers]:
+                pb.changeDynamics(self.body, j, lateralFriction=HAND_FRICTION, physicsClientId=c)
         ball = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.02, rgbaColor=[1, 0, 0, 1], physicsClientId=c)
         self.target_body = pb.createMultiBody(
             0, -1, ball, basePosition=self.offset + np.asarray(scene.target.position), physicsClientId=c
@@ -350,7 +378,12 @@ class Simulation:
             raise PlannerInputError(
                 f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}"
             )
-        return pb.createMultiBody(0, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
+        mass = getattr(obs, "mass", None) or 0.0  # 0: PyBullet's static body
+        body = pb.createMultiBody(mass, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
+        if mass:
+            pb.changeDynamics(body, -1, lateralFriction=obs.friction, rollingFriction=1e-4,
+                              spinningFriction=1e-3, physicsClientId=c)
+        return body
 
     # --- state ---------------------------------------------------------------------------
     def set_configuration(self, q: np.ndarray) -> None:
@@ -452,9 +485,11 @@ class Simulation:
         self.obstacles[self._add_obstacle(obs)] = obs.name
 
     def execute(self, traj: Trajectory, n_frames: int = 24, controller=None,
-                control: SimulationSpec | None = None) -> SimulationRecord:
+                control: SimulationSpec | None = None, from_current: bool = False) -> SimulationRecord:
         """Run `traj` at its own rate under the scene's control (`SimulationSpec`, or
-        `control`); record what happened.
+        `control`); record what happened. The robot is first put at the trajectory's start,
+        unless `from_current` (a motion that continues the last: a grasp's lift). The hand's
+        fingers (`hand`) hold their `finger_command`.
 
         `controller(t, sim)`, when given, is called before every control step at time t (s);
         it may change the world (`add_obstacle`) and return a new trajectory to follow from
@@ -462,7 +497,8 @@ class Simulation:
         self.robot.check_executable(traj.joint_names, traj.q)
         control = control or self.control
         c = self.client
-        self.set_configuration(traj.q[0])
+        if not from_current:
+            self.set_configuration(traj.q[0])
         dt = float(np.mean(np.diff(traj.t))) if len(traj.t) > 1 else PHYSICS_DT
         sub = max(1, int(round(dt / PHYSICS_DT)))
         pb.setTimeStep(dt / sub, physicsClientId=c)
@@ -510,6 +546,7 @@ class Simulation:
                     forces=[40.0] * len(held_j),
                     physicsClientId=c,
                 )
+            self._command_fingers()
             touching = set()
             for s in range(sub):
                 if torque:
@@ -534,6 +571,44 @@ class Simulation:
                 rec.masks.append(mask)
                 rec.frame_steps.append(k)
         return rec
+
+    def _command_fingers(self) -> None:
+        """Drive the hand's joints to `finger_command` under the synergy's torque and speed
+        limits (`robot.hand.FINGER_TORQUE`, `FINGER_SPEED`)."""
+        for f in self.fingers:
+            pb.setJointMotorControl2(self.body, f.index, pb.POSITION_CONTROL,
+                                     targetPosition=self.finger_command[f.index], force=FINGER_TORQUE,
+                                     maxVelocity=FINGER_SPEED, physicsClientId=self.client)
+
+    def hold(self, duration: float, closing: bool = False, frames: int = 0) -> SimulationRecord:
+        """Hold the arm where it is for `duration` seconds (position control at its current
+        angles), the fingers at their command; with `closing` the grasp synergy first sets
+        every finger's command to its closed angle (they stop where contact holds them:
+        their motors' torque is `hand.FINGER_TORQUE`). Recorded like `execute`, at 100 Hz."""
+        if not self.fingers and closing:
+            raise PlannerInputError("this simulation has no hand to close (Simulation(hand=True))")
+        if closing:
+            self.finger_command = {f.index: f.closed for f in self.fingers}
+        q = self.joint_positions()
+        n = max(2, int(round(duration * 100)) + 1)
+        t = np.linspace(0.0, duration, n)
+        still = Trajectory(t, np.tile(q, (n, 1)), np.zeros((n, len(q))), tuple(self.robot.joint_names))
+        return self.execute(still, n_frames=frames, from_current=True, control=_POSITION)
+
+    def object_position(self, name: str) -> np.ndarray:
+        """The named obstacle's position now (root frame, m)."""
+        body = next((b for b, n in self.obstacles.items() if n == name), None)
+        if body is None:
+            raise PlannerInputError(f"no obstacle named {name!r} in the simulation")
+        position = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[0]
+        return np.asarray(position) - self.offset
+
+    def hand_contacts(self, name: str) -> list[str]:
+        """The robot's links (names) touching the named obstacle now."""
+        body = next(b for b, n in self.obstacles.items() if n == name)
+        pts = pb.getContactPoints(self.body, body, physicsClientId=self.client)
+        return sorted({pb.getJointInfo(self.body, p[3], physicsClientId=self.client)[12].decode()
+                       if p[3] >= 0 else "base" for p in pts if p[8] <= 0.0})
 
     def _torque_step(
         self, traj: Trajectory, t: float, control: SimulationSpec, dynamics: RobotDynamics

@@ -1,0 +1,138 @@
+"""Grasping: the scene's grasp target, the mk3 hand in the planner and in PyBullet, the
+grasp candidates, the hand allowed to touch only its object in the approach, and a grasp
+executed end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pybullet as pb
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from factorgraph_planner.cli import app
+from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.geometry.world import World
+from factorgraph_planner.planning.grasp import (
+    GRASP_DEPTH,
+    MAX_WIDTH,
+    analytic_score,
+    grasp_candidates,
+    grasp_scene,
+)
+from factorgraph_planner.planning.problem import TrajectoryProblem
+from factorgraph_planner.robot.hand import GRASP_FRAME_NAME, MOUNT_PARENT, mount_placement
+from factorgraph_planner.robot.model import Robot
+from factorgraph_planner.scene import Scene
+from factorgraph_planner.sim.simulation import Simulation
+
+from .conftest import SCENES
+
+runner = CliRunner()
+CAN_SCENE = SCENES / "icub_grasp_can.yaml"
+
+
+def _raw() -> dict:
+    return yaml.safe_load(CAN_SCENE.read_text())
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda r: r["target"].update(object="cup"), "no obstacle named 'cup'"),
+    (lambda r: r["obstacles"][1].pop("mass"), "has no mass"),
+    (lambda r: r["target"].update(object="table"), "has no mass"),
+    (lambda r: r.update(target={"tolerance": 0.01}), "a position or an object"),
+])
+def test_a_bad_grasp_target_is_refused_naming_the_field(change, words):
+    raw = _raw()
+    change(raw)
+    with pytest.raises(PlannerInputError, match=words) as err:
+        Scene.from_dict(raw, source=CAN_SCENE)
+    assert "target" in str(err.value)
+
+
+def test_commands_that_need_a_point_refuse_an_unresolved_grasp(tmp_path):
+    res = runner.invoke(app, ["plan", str(CAN_SCENE), "--out", str(tmp_path / "p")])
+    assert res.exit_code == 2 and "target.object" in res.output and "fgplan grasp" in res.output
+    with pytest.raises(PlannerInputError, match="fgplan grasp"):
+        TrajectoryProblem.from_scene(Scene.load(CAN_SCENE))
+
+
+def test_an_operational_frame_sits_where_its_parent_puts_it():
+    offset = np.array([0.11, -0.04, 0.015])
+    robot = Robot(["l_shoulder_pitch", "l_elbow", "l_wrist_pitch"], end_effector="grasp",
+                  frames={"grasp": ("l_hand", offset, np.zeros(3))})
+    for q in np.random.default_rng(0).uniform(-0.5, 0.5, (5, 3)):
+        q = np.clip(q, robot.lower, robot.upper)
+        expected = robot.frame_placement(q, "l_hand").act(offset)
+        assert np.allclose(robot.frame_position(q), expected, atol=1e-12)
+    with pytest.raises(PlannerInputError, match="unknown parent frame"):
+        Robot(["l_elbow"], frames={"g": ("no_such_frame", offset, np.zeros(3))})
+
+
+def test_the_planner_models_the_hand_where_pybullet_mounts_it():
+    """The mk3 hand's links replace the arm's finger-less hand in the planner's geometry, on
+    the same joint, and its palm is where PyBullet's merged URDF puts it."""
+    scene = grasp_scene(Scene.load(CAN_SCENE), grasp_candidates(Scene.load(CAN_SCENE))[0])
+    robot = Robot.from_spec(scene.robot, scene.source)
+    names = [lk.name for lk in robot.links]
+    assert MOUNT_PARENT not in names and "l_hand_thumb_fingertip_link" in names and len(names) >= 12
+    q = np.array(scene.robot.start) + 0.1
+    palm = robot.frame_placement(q, MOUNT_PARENT) * mount_placement()
+    with Simulation(scene, robot) as sim:
+        assert len(sim.fingers) == 11
+        sim.set_configuration(q)
+        c = sim.client
+        link = next(j for j in range(pb.getNumJoints(sim.body, physicsClientId=c))
+                    if pb.getJointInfo(sim.body, j, physicsClientId=c)[12].decode() == "l_hand_palm_link")
+        state = pb.getLinkState(sim.body, link, computeForwardKinematics=True, physicsClientId=sim.client)
+        R = np.array(pb.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+    assert np.allclose(np.asarray(state[4]) - sim.offset, palm.translation, atol=1e-5)
+    assert np.allclose(R, palm.rotation, atol=1e-5)
+    assert robot.end_effector == GRASP_FRAME_NAME
+
+
+def test_candidates_come_from_above_best_first_and_wide_objects_score_zero():
+    scene = Scene.load(CAN_SCENE)
+    cands = grasp_candidates(scene)
+    assert [c.score for c in cands] == sorted((c.score for c in cands), reverse=True)
+    top = 0.14 + 0.05
+    for c in cands:
+        assert c.position[2] == pytest.approx(top - GRASP_DEPTH)
+        assert c.approach[2] < -0.9  # downwards, at most 20 degrees tilted
+    assert cands[0].approach[2] == pytest.approx(-1.0)
+    assert analytic_score(MAX_WIDTH + 0.001, MAX_WIDTH + 0.001, 0.0) == 0.0
+    assert analytic_score(0.045, 0.045, 0.0) > analytic_score(0.045, 0.10, 0.0) > 0.0
+
+
+def test_the_hand_may_touch_its_object_but_nothing_else():
+    scene = grasp_scene(Scene.load(CAN_SCENE), grasp_candidates(Scene.load(CAN_SCENE))[0])
+    robot = Robot.from_spec(scene.robot, scene.source)
+    world = World(scene, robot)
+    hand = world.rigid_with(robot.end_effector)
+    assert "l_hand_palm_link" in hand and "l_forearm" not in hand
+    free = world.ignoring("can", hand)
+    result = TrajectoryProblem.from_scene(scene, robot=robot, world=world).solve()
+    assert result.success, result.report.reason
+    q = result.trajectory.q[-1]  # the grasp, at the end of the approach
+    names = [o.name for o in world.obstacles]
+    d_all, d_free = world.obstacle_distances(q), free.obstacle_distances(q)
+    can, table = names.index("can"), names.index("table")
+    clearance = scene.planning.clearance
+    assert d_all[can] < clearance <= d_free[can]  # the hand is round the can, the arm's other links clear it
+    assert d_free[table] == pytest.approx(d_all[table]) and d_all[table] >= clearance
+    assert not world.check(result.trajectory.t, result.trajectory.q).success  # the whole world refuses it
+
+
+@pytest.mark.long(seconds=40)
+def test_fgplan_grasp_lifts_the_can(tmp_path):
+    out = tmp_path / "grasp"
+    res = runner.invoke(app, ["grasp", str(CAN_SCENE), "--out", str(out)])
+    report = json.loads((out / "grasp_report.json").read_text())
+    assert res.exit_code == 0, res.output + str(report.get("reason"))
+    assert report["success"] is True and report["lift_m"] >= 0.05
+    assert report["execution"]["touching_links"] and not report["execution"]["other_contacts"]
+    assert report["reach"]["success"] is True and report["grasp_pose"]["frame"] == "root"
+    for name in ("grasp.png", "overlay.png", "grasp.gif", "trajectory.npz", "report.json"):
+        assert (out / name).stat().st_size > 1000
