@@ -24,6 +24,7 @@ from factorgraph_planner.scene import Scene
 
 LIMIT_MARGIN_RAD = 0.01  # the approach's IK stays this far inside the joint limits
 PATH_DEGREE = 5  # of the approach's joint path in its schedule s
+IK_SAMPLES = 30  # times of the approach the IK solves at (the path's fit reads them); at most all
 
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:
@@ -74,10 +75,11 @@ class ApproachMove:
         from its place at q_from to the target, its axis turning from its direction at
         q_from to the approach direction, both on the minimum-jerk schedule s(t).
 
-        Each time's configuration comes from the pointing IK warm-started at the previous
-        one, `LIMIT_MARGIN_RAD` inside the joint limits, with `joint_damping` (n,) on the
-        joints that should move least (the torso's, which would swing the rest of the
-        body). The joint path is then the least-squares polynomial
+        At `IK_SAMPLES` of the times, evenly spread and the last among them, the configuration
+        comes from the pointing IK warm-started at the previous one, `LIMIT_MARGIN_RAD`
+        inside the joint limits, with `joint_damping` (n,) on the joints that should move
+        least (the torso's, which would swing the rest of the body). The joint path at every
+        time is then the least-squares polynomial
         q(s) = q_from + sum_k c_k s^k (k = 1..`PATH_DEGREE`) through them: a joint reaching
         its (narrowed) limit bends the IK's path, which the polynomial smooths (a kink is an
         acceleration step), and its overshoot stays inside the true limits. As s has zero
@@ -89,9 +91,10 @@ class ApproachMove:
         q_from = np.asarray(q_from, float)
         lower = np.minimum(robot.lower + LIMIT_MARGIN_RAD, q_from)
         upper = np.maximum(robot.upper - LIMIT_MARGIN_RAD, q_from)
-        samples = np.empty((len(s), robot.nq))
+        at = np.unique(np.linspace(0, len(s) - 1, min(IK_SAMPLES, len(s))).round().astype(int))
+        samples = np.empty((len(at), robot.nq))
         q = q_from
-        for k, sk in enumerate(s):
+        for k, sk in enumerate(s[at]):
             direction = (1.0 - sk) * v0 + sk * self.direction
             direction /= np.linalg.norm(direction)
             # converged to 1e-10 rad: the samples are the fit's data
@@ -100,5 +103,5 @@ class ApproachMove:
                                         joint_damping=joint_damping)
             samples[k] = q
         basis = np.stack([s**k for k in range(1, PATH_DEGREE + 1)], axis=1)
-        coefficients, *_ = np.linalg.lstsq(basis, samples - q_from, rcond=None)
+        coefficients, *_ = np.linalg.lstsq(basis[at], samples - q_from, rcond=None)
         return np.clip(q_from + basis @ coefficients, robot.lower, robot.upper)

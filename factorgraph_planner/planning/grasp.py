@@ -137,6 +137,24 @@ def grasp_scene(scene: Scene, grasp: GraspCandidate) -> Scene:
     return scene.model_copy(update={"robot": robot, "target": target})
 
 
+_ROBOTS: dict[str, tuple] = {}  # robot spec (JSON) -> (Robot, BodySpheres), see `_grasp_robot`
+
+
+def _grasp_robot(spec_json: str, scene: Scene):
+    """The robot (with the hand and its grasp frame) and body spheres of a grasp scene,
+    kept per robot spec (`spec_json`; the last two): the scenes of a session share one, and
+    so its meshes' BVHs, which the exact check builds on first use (0.4 s with the hand)."""
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.robot.spheres import fit_body_spheres
+
+    if spec_json not in _ROBOTS:
+        robot = Robot.from_spec(scene.robot, scene.source)
+        while len(_ROBOTS) >= 2:
+            _ROBOTS.pop(next(iter(_ROBOTS)))
+        _ROBOTS[spec_json] = (robot, fit_body_spheres(robot))
+    return _ROBOTS[spec_json]
+
+
 @dataclass
 class GraspPlan:
     """The chosen grasp and its verified reach (`result`, a `PlanResult` of `problem`, a
@@ -162,8 +180,6 @@ def plan_grasp(scene: Scene, max_candidates: int = 5, progress=None) -> GraspPla
 
     from factorgraph_planner.geometry.world import World
     from factorgraph_planner.planning.problem import TrajectoryProblem
-    from factorgraph_planner.robot.model import Robot
-    from factorgraph_planner.robot.spheres import fit_body_spheres
 
     t0 = time.perf_counter()
     candidates = [g for g in grasp_candidates(scene) if g.score > 0][:max_candidates]
@@ -171,8 +187,7 @@ def plan_grasp(scene: Scene, max_candidates: int = 5, progress=None) -> GraspPla
     if not candidates:
         return GraspPlan(None, None, None, None, 0, verdicts, time.perf_counter() - t0)
     first = grasp_scene(scene, candidates[0])
-    robot = Robot.from_spec(first.robot, first.source)
-    spheres = fit_body_spheres(robot)
+    robot, spheres = _grasp_robot(first.robot.model_dump_json(), first)
     base = World(first, robot)
     for i, grasp in enumerate(candidates):
         gs = grasp_scene(scene, grasp)
