@@ -509,3 +509,36 @@ def test_simulate_exits_1_when_the_execution_fails_and_says_why(tmp_path, seed_s
     verdict = execution_verdict(touched, 0.01)
     assert not verdict["success"]
     assert verdict["reason"].startswith("contact at 3 steps (table: 3); final hand error nan cm")
+
+
+def test_a_ctrl_c_inside_a_c_callback_still_ends_the_run(tmp_path):
+    # numba compiles through llvmlite, which calls back into Python: a Ctrl-C landing there
+    # cannot propagate, and Python would print "Exception ignored" with a traceback and go on
+    # (it failed a clean-clone CI run of the test above); here a libc qsort's comparator
+    # stands in for llvmlite's callback
+    import subprocess
+    import sys
+
+    script = tmp_path / "callback.py"
+    script.write_text(
+        "import ctypes, sys\n"
+        "from factorgraph_planner.entry import _interrupt_again\n"
+        "sys.unraisablehook = _interrupt_again\n"
+        "CMP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))\n"
+        "calls = []\n"
+        "def compare(a, b):\n"
+        "    calls.append(1)\n"
+        "    if len(calls) == 1:\n"
+        "        raise KeyboardInterrupt\n"
+        "    return a[0] - b[0]\n"
+        "values = (ctypes.c_int * 3)(3, 1, 2)\n"
+        "try:\n"
+        "    ctypes.CDLL(None).qsort(values, 3, ctypes.sizeof(ctypes.c_int), CMP(compare))\n"
+        "    for _ in range(200):\n"
+        "        __import__('time').sleep(0.01)\n"
+        "    print('carried on')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted')\n")
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60)
+    assert res.stdout.strip() == "interrupted", res.stdout + res.stderr
+    assert "Traceback" not in res.stderr and "Exception ignored" not in res.stderr, res.stderr
