@@ -19,13 +19,19 @@ Frames: root frame; metres, radians.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.robot.hand import GRASP_FRAME_NAME, GRASP_FRAME_XYZ, MOUNT_PARENT, PALM_NORMAL
+
+if TYPE_CHECKING:
+    from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import BoxObstacle, CylinderObstacle, FrameSpec, Scene, SphereObstacle
 
 GRASP_DEPTH = 0.024  # m: the grasp centre below the object's top (the palm 5 mm above it)
@@ -164,20 +170,19 @@ class GraspPlan:
 
     grasp: GraspCandidate | None
     scene: Scene | None
-    problem: object | None
-    result: object | None
+    problem: TrajectoryProblem | None
+    result: PlanResult | None
     tried: int
     verdicts: list[dict]
     selection_time_s: float
 
 
-def plan_grasp(scene: Scene, max_candidates: int = 5, progress=None) -> GraspPlan:
+def plan_grasp(scene: Scene, max_candidates: int = 5,
+               progress: Callable[[str], None] | None = None) -> GraspPlan:
     """Plan the scene's grasp (`target.object`): its candidates best score first
     (`grasp_candidates`), each planned (`TrajectoryProblem` of `grasp_scene`: reach,
     approach, exact check) until one verifies, at most `max_candidates`. The candidates
     share one robot (with the hand and its grasp frame) and one exact world."""
-    import time
-
     from factorgraph_planner.geometry.world import World
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
