@@ -25,4 +25,4 @@ print(f"planned {chosen.tried} candidate(s) in {chosen.selection_time_s:.2f} s; 
 outcome = execute_grasp(chosen.scene, chosen.problem.robot, chosen.result.trajectory, frames=0)
 print("success:", outcome.held, f"| lifted {outcome.lift_m * 100:.1f} cm | touching {outcome.touching}")
 if not outcome.held:
-    sys.exit(outcome.reason(0.10))
+    sys.exit(outcome.reason())

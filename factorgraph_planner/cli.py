@@ -521,13 +521,13 @@ def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
     hand (reach, approach, close, lift 10 cm, hold 2 s: `sim.grasping.execute_grasp`); write
     grasp_report.json, the reach's report.json and trajectory.npz and the pictures into
     `out`; return the grasp report."""
-    from factorgraph_planner.planning.grasp import grasp_candidates, plan_grasp
+    from factorgraph_planner.planning.grasp import plan_grasp
     from factorgraph_planner.sim import figures
-    from factorgraph_planner.sim.grasping import LIFT_M, execute_grasp
+    from factorgraph_planner.sim.grasping import execute_grasp
 
-    candidates = grasp_candidates(scene)
     with console.status("choosing and planning the grasp") as status:
         chosen = plan_grasp(scene, max_candidates, progress=lambda m: status.update(f"grasp: {m}"))
+    candidates = chosen.candidates
     out.mkdir(parents=True, exist_ok=True)
     picture = figures.save_grasp_plot(out / "grasp.png", scene, candidates, chosen.grasp)
     files = {"grasp_picture": str(picture)}
@@ -537,8 +537,7 @@ def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
         "selection_time_s": round(chosen.selection_time_s, 4), "success": False, "lift_m": None,
     }
     if chosen.grasp is None:
-        reasons = "; ".join(str(v["reason"]) for v in chosen.verdicts) or "no candidate fits the hand"
-        report["reason"] = f"no grasp of {scene.target.object!r} verified ({chosen.tried} planned): {reasons}"
+        report["reason"] = f"{scene.target.object!r}: {chosen.reason()}"
     else:
         g, result = chosen.grasp, chosen.result
         result.trajectory.save(out / "trajectory.npz")
@@ -553,7 +552,7 @@ def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
             "grasp_pose": {"position": np.round(g.position, 5).tolist(), "rpy": np.round(rpy, 5).tolist(),
                            "frame": "root", "approach": np.round(g.approach, 5).tolist()},
             "execution": outcome.report(), "reach": reach,
-            "reason": None if outcome.held else outcome.reason(LIFT_M),
+            "reason": outcome.reason(),
         }
         frames = outcome.records["reach"].overlay_frames + outcome.records["lift"].overlay_frames
         masks = outcome.records["reach"].overlay_masks + outcome.records["lift"].overlay_masks

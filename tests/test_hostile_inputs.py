@@ -244,8 +244,9 @@ ROBOT_CASES = [
 ]
 
 
-def _icub_with(ws: Workspace, change: Callable[[dict], None]) -> Path:
-    raw = yaml.safe_load((SCENES / "icub_table_reach.yaml").read_text())
+def _icub_with(ws: Workspace, change: Callable[[dict], None], scene: str = "icub_table_reach.yaml") -> Path:
+    """A packaged iCub `scene` changed by `change`, written to a fresh folder."""
+    raw = yaml.safe_load((SCENES / scene).read_text())
     change(raw)
     path = ws.fresh("icub") / "scene.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
@@ -431,11 +432,7 @@ VIEW_AND_PERCEIVE_CASES = [
 ]
 
 def _can_with(ws: Workspace, change: Callable[[dict], None]) -> Path:
-    raw = yaml.safe_load((SCENES / "icub_grasp_can.yaml").read_text())
-    change(raw)
-    path = ws.fresh("grasp") / "scene.yaml"
-    path.write_text(yaml.safe_dump(raw, sort_keys=False))
-    return path
+    return _icub_with(ws, change, "icub_grasp_can.yaml")
 
 
 def _grasp(change: Callable[[dict], None], *options: str) -> Callable[[Workspace], list[str]]:

@@ -70,7 +70,6 @@ def _scenes(n: int, seed: int, others: tuple[int, int], label: str) -> list[Scen
         raw = base | {"name": f"{label}_{i:02d}_{kind}", "obstacles": obstacles,
                       "target": {"object": "object"},
                       "planning": base["planning"] | {"prior": "constant_acceleration"}}
-        raw["robot"] = {k: v for k, v in raw["robot"].items() if k not in ("approach_axis",)}
         out.append(Scene.from_dict(raw, source=SEED_SCENE))
     return out
 
@@ -89,7 +88,7 @@ def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = Non
     """One row per scene: scene, kind, held, lift_m, selection_time_s (choosing and
     planning the grasp), solve_time_s (the chosen reach's), candidates_tried, reason."""
     from factorgraph_planner.planning.grasp import plan_grasp
-    from factorgraph_planner.sim.grasping import LIFT_M, execute_grasp
+    from factorgraph_planner.sim.grasping import execute_grasp
 
     rows = []
     for i, scene in enumerate(scenes):
@@ -98,12 +97,10 @@ def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = Non
                "selection_time_s": chosen.selection_time_s, "candidates_tried": chosen.tried,
                "solve_time_s": None, "reason": None}
         if chosen.grasp is None:
-            row["reason"] = "no grasp verified: " + "; ".join(str(v["reason"]) for v in chosen.verdicts)[:300]
-            if not chosen.verdicts:
-                row["reason"] = "no candidate fits the hand"
+            row["reason"] = chosen.reason()[:300]
         else:
             outcome = execute_grasp(chosen.scene, chosen.problem.robot, chosen.result.trajectory, frames=0)
-            row |= {"held": outcome.held, "lift_m": outcome.lift_m, "reason": outcome.reason(LIFT_M),
+            row |= {"held": outcome.held, "lift_m": outcome.lift_m, "reason": outcome.reason(),
                     "solve_time_s": chosen.result.report.solve_time_s}
         rows.append(row)
         if progress:

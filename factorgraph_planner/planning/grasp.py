@@ -166,7 +166,8 @@ class GraspPlan:
     """The chosen grasp and its verified reach (`result`, a `PlanResult` of `problem`, a
     `TrajectoryProblem` of the grasp's scene `scene`), how many candidates were planned
     before it (`tried`, it included), each tried candidate's verdict, and the time spent
-    choosing and planning (s). `grasp` is None when no candidate verified."""
+    choosing and planning (s). `grasp` is None when no candidate verified. `candidates` are
+    all the object's, scored or not (what the grasp picture draws)."""
 
     grasp: GraspCandidate | None
     scene: Scene | None
@@ -175,6 +176,17 @@ class GraspPlan:
     tried: int
     verdicts: list[dict]
     selection_time_s: float
+    candidates: list[GraspCandidate]
+
+    def reason(self) -> str | None:
+        """Why no grasp was chosen (None when one was): no candidate fits the hand, or each
+        planned candidate's reason."""
+        if self.grasp is not None:
+            return None
+        if not self.verdicts:
+            return "no candidate fits the hand"
+        reasons = "; ".join(str(v["reason"]) for v in self.verdicts)
+        return f"no grasp verified ({self.tried} planned): {reasons}"
 
 
 def plan_grasp(scene: Scene, max_candidates: int = 5,
@@ -187,10 +199,11 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     t0 = time.perf_counter()
-    candidates = [g for g in grasp_candidates(scene) if g.score > 0][:max_candidates]
+    every = grasp_candidates(scene)
+    candidates = [g for g in every if g.score > 0][:max_candidates]
     verdicts: list[dict] = []
     if not candidates:
-        return GraspPlan(None, None, None, None, 0, verdicts, time.perf_counter() - t0)
+        return GraspPlan(None, None, None, None, 0, verdicts, time.perf_counter() - t0, every)
     first = grasp_scene(scene, candidates[0])
     robot, spheres = _grasp_robot(first.robot.model_dump_json(), first)
     base = World(first, robot)
@@ -203,5 +216,5 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
         result = problem.solve()
         verdicts.append(grasp.describe() | {"verified": bool(result.success), "reason": result.report.reason})
         if result.success:
-            return GraspPlan(grasp, gs, problem, result, i + 1, verdicts, time.perf_counter() - t0)
-    return GraspPlan(None, None, None, None, len(candidates), verdicts, time.perf_counter() - t0)
+            return GraspPlan(grasp, gs, problem, result, i + 1, verdicts, time.perf_counter() - t0, every)
+    return GraspPlan(None, None, None, None, len(candidates), verdicts, time.perf_counter() - t0, every)

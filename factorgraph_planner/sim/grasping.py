@@ -31,12 +31,13 @@ LIFT_STEP_S = 0.01  # s between the lift's samples
 
 @dataclass
 class GraspOutcome:
-    """What happened to the object: `held`, its rise (m), the hand's links touching it at
-    the end, the contacts with anything else during the reach (obstacle -> steps), and the
-    records of the phases (reach, close, lift, hold)."""
+    """What happened to the object: `held`, its rise (m) against the lift commanded (m), the
+    hand's links touching it at the end, the contacts with anything else during the reach
+    (obstacle -> steps), and the records of the phases (reach, close, lift, hold)."""
 
     held: bool
     lift_m: float
+    commanded_lift_m: float
     touching: list[str]
     other_contacts: dict[str, int]
     grasp_rpy: np.ndarray  # the end effector's orientation at the grasp (rad, root frame, fixed-axis)
@@ -47,11 +48,11 @@ class GraspOutcome:
         return {"held": self.held, "lift_m": round(self.lift_m, 5), "touching_links": self.touching,
                 "other_contacts": self.other_contacts}
 
-    def reason(self, lift_m: float) -> str | None:
+    def reason(self) -> str | None:
         """Why the grasp did not hold (None when it did)."""
         if self.held:
             return None
-        why = [f"the object rose {self.lift_m * 100:.1f} cm of the {lift_m * 100:.0f} cm lift "
+        why = [f"the object rose {self.lift_m * 100:.1f} cm of the {self.commanded_lift_m * 100:.0f} cm lift "
                f"(at least {MIN_LIFT_M * 100:.0f} cm needed)"]
         if not self.touching:
             why.append("the hand no longer touches it after the hold")
@@ -93,5 +94,5 @@ def execute_grasp(scene: Scene, robot: Robot, trajectory: Trajectory, lift_m: fl
         rise = float(sim.object_position(name)[2]) - z0
         touching = sim.hand_contacts(name)
     other = {k: v for k, v in reach.contact_bodies.items() if k != name}
-    return GraspOutcome(rise >= MIN_LIFT_M and bool(touching), rise, touching, other, np.asarray(rpy),
+    return GraspOutcome(rise >= MIN_LIFT_M and bool(touching), rise, lift_m, touching, other, np.asarray(rpy),
                         {"reach": reach, "close": close, "lift": lift, "hold": held})
