@@ -595,18 +595,21 @@ class Simulation:
         still = Trajectory(t, np.tile(q, (n, 1)), np.zeros((n, len(q))), tuple(self.robot.joint_names))
         return self.execute(still, n_frames=frames, from_current=True, control=_POSITION)
 
-    def object_position(self, name: str) -> np.ndarray:
-        """The named obstacle's position now (root frame, m)."""
+    def _obstacle_body(self, name: str) -> int:
+        """The PyBullet body of the named obstacle."""
         body = next((b for b, n in self.obstacles.items() if n == name), None)
         if body is None:
             raise PlannerInputError(f"no obstacle named {name!r} in the simulation")
-        position = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)[0]
+        return body
+
+    def object_position(self, name: str) -> np.ndarray:
+        """The named obstacle's position now (root frame, m)."""
+        position = pb.getBasePositionAndOrientation(self._obstacle_body(name), physicsClientId=self.client)[0]
         return np.asarray(position) - self.offset
 
     def hand_contacts(self, name: str) -> list[str]:
         """The robot's links (names) touching the named obstacle now."""
-        body = next(b for b, n in self.obstacles.items() if n == name)
-        pts = pb.getContactPoints(self.body, body, physicsClientId=self.client)
+        pts = pb.getContactPoints(self.body, self._obstacle_body(name), physicsClientId=self.client)
         return sorted({pb.getJointInfo(self.body, p[3], physicsClientId=self.client)[12].decode()
                        if p[3] >= 0 else "base" for p in pts if p[8] <= 0.0})
 
