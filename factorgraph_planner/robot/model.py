@@ -185,11 +185,13 @@ class Robot:
             self.model.inertias[frame.parentJoint] += frame.placement.act(
                 pin.Inertia(self.payload_kg, np.zeros(3), np.zeros((3, 3))))
             self.data = self.model.createData()
+        # frames and a hand count only when given: a robot without them keeps the fingerprint
+        # (and the cached geometry) it had before they existed
+        frames_key = repr(sorted((k, p, np.round(x, 9).tolist(), np.round(r, 9).tolist())
+                                 for k, (p, x, r) in self.extra_frames.items())) if self.extra_frames else ""
         self.fingerprint = hashlib.sha1(
             self.urdf_path.read_bytes() + repr((sorted(joints), np.round(q_lock, 9).tolist())).encode()
-            + repr(sorted((k, p, np.round(x, 9).tolist(), np.round(r, 9).tolist())
-                          for k, (p, x, r) in self.extra_frames.items())).encode()
-            + (f"hand={hand}:{HAND_GEOMETRY_VERSION}".encode() if hand else b"")
+            + frames_key.encode() + (f"hand={hand}:{HAND_GEOMETRY_VERSION}".encode() if hand else b"")
         ).hexdigest()[:16]
         self._links: list[LinkGeometry] | None = None
 
