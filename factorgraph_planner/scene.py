@@ -71,6 +71,9 @@ class RobotSpec(_Strict):
     # the end effector frame's axis that `target.approach` aligns (a direction in that
     # frame, normalized here): the hand's approach axis, e.g. the palm's normal
     approach_axis: Vec3 | None = None
+    # the end effector frame's axis that `target.closing` aligns, either sense (normalized
+    # here): the direction a hand's fingers and thumb close along, e.g. across the palm
+    closing_axis: Vec3 | None = None
     # operational frames added to the model, by name: a point of the hand to plan for (a
     # grasp centre, a tool tip), fixed in a frame of the URDF; `end_effector` may name one
     frames: dict[str, FrameSpec] = Field(default_factory=dict)
@@ -78,10 +81,10 @@ class RobotSpec(_Strict):
     # planned with in its open pre-shape and simulated with its fingers
     hand: Literal["mk3"] | None = None
 
-    @field_validator("approach_axis")
+    @field_validator("approach_axis", "closing_axis")
     @classmethod
-    def _unit_axis(cls, v: Vec3 | None) -> Vec3 | None:
-        return None if v is None else _unit(v, "approach_axis")
+    def _unit_axis(cls, v: Vec3 | None, info) -> Vec3 | None:
+        return None if v is None else _unit(v, info.field_name)
 
     @field_validator("velocity_limit", "acceleration_limit")
     @classmethod
@@ -159,7 +162,11 @@ class TargetSpec(_Strict):
     (`planning.duration`) ends at the pre-grasp point, that far back along `approach` from
     the target, and in `approach_duration` seconds more the hand moves from there to the
     target along the straight line, within `approach_line_tolerance` of it, its axis within
-    `approach_tolerance_deg` (`planning.approach.ApproachMove`)."""
+    `approach_tolerance_deg` (`planning.approach.ApproachMove`). With `closing`, the end
+    effector's closing axis (`robot.closing_axis`) lies along that direction (root frame,
+    either sense) within `closing_tolerance_deg` at the end and through the approach: the
+    roll about the approach axis, which is free without it (a box is closed on across its
+    narrow side)."""
 
     position: Vec3 | None = None  # None only with `object`
     # a grasp of the named obstacle (one with a mass) instead of a point: `fgplan grasp` (or
@@ -174,6 +181,8 @@ class TargetSpec(_Strict):
     approach_distance: float | None = Field(default=None, gt=0, le=0.3)  # metres
     approach_duration: float = Field(default=1.5, gt=0, le=60)  # seconds, after planning.duration
     approach_line_tolerance: float = Field(default=0.01, gt=0, le=0.05)  # metres
+    closing: Vec3 | None = None
+    closing_tolerance_deg: float = Field(default=10.0, gt=0, le=90)
 
     @model_validator(mode="after")
     def _segment_needs_a_direction(self) -> TargetSpec:
@@ -182,12 +191,19 @@ class TargetSpec(_Strict):
                              "that position, the hand touching it in the approach)")
         if self.approach_distance is not None and self.approach is None:
             raise ValueError("approach_distance needs target.approach, the direction of the segment")
+        if self.closing is not None:
+            if self.approach is None:
+                raise ValueError("closing needs target.approach: it fixes the roll about the approach axis")
+            if abs(sum(a * c for a, c in zip(self.approach, self.closing, strict=True))) > math.sin(
+                    math.radians(self.closing_tolerance_deg)):
+                raise ValueError("closing must be perpendicular to target.approach (within "
+                                 "closing_tolerance_deg): the hand closes across its approach")
         return self
 
-    @field_validator("approach")
+    @field_validator("approach", "closing")
     @classmethod
-    def _unit_approach(cls, v: Vec3 | None) -> Vec3 | None:
-        return None if v is None else _unit(v, "approach")
+    def _unit_approach(cls, v: Vec3 | None, info) -> Vec3 | None:
+        return None if v is None else _unit(v, info.field_name)
 
 
 class _Placed(_Strict):
@@ -522,6 +538,9 @@ class Scene(_Strict):
         if self.target.approach is not None and self.robot.approach_axis is None:
             raise PlannerInputError("target.approach needs the end effector frame's axis to align with it",
                                     file=self.source_file, field="robot.approach_axis")
+        if self.target.closing is not None and self.robot.closing_axis is None:
+            raise PlannerInputError("target.closing needs the end effector frame's axis to align with it",
+                                    file=self.source_file, field="robot.closing_axis")
 
     def _resolve_paths(self) -> Scene:
         base = self.source.parent if self.source else Path.cwd()

@@ -1,6 +1,8 @@
 """Reaching the grasp point: end-effector position minus the target (root frame, metres),
 optionally the approach axis (a unit axis of the end-effector frame) aligned with a
-desired direction. A unary factor on the last support state.
+desired direction, and the closing axis (another unit axis of that frame) along a desired
+direction in either sense (the roll about the approach). A unary factor on the last
+support state.
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from factors.weights import DEFAULT_WEIGHTS
 
 
 class Reach(FactorFamily):
-    """r = p_ee(q_K) - target [; R_ee a - direction]."""
+    """r = p_ee(q_K) - target [; s (R_ee a - direction)] [; s (R_ee b x closing)], s the
+    square root of `approach_weight` (a radian weighs as s metres); the cross product is
+    zero with b along `closing` in either sense."""
 
     name = "reach"
 
@@ -27,8 +31,11 @@ class Reach(FactorFamily):
         approach_direction=None,
         frame_rotation=None,
         approach_weight: float = 0.01,
+        closing_axis=None,
+        closing_direction=None,
     ):
-        """`frame_rotation(Q) -> (R (B,3,3), Jw (B,3,n))` is needed with an approach axis."""
+        """`frame_rotation(Q) -> (R (B,3,3), Jw (B,3,n))` is needed with an approach or a
+        closing axis."""
         super().__init__(weight)
         self.kin = kinematics
         self.ee_joint = np.array([ee_joint])
@@ -36,6 +43,8 @@ class Reach(FactorFamily):
         self.target = np.asarray(target, float)
         self.axis = None if approach_axis is None else np.asarray(approach_axis, float)
         self.direction = None if approach_direction is None else np.asarray(approach_direction, float)
+        self.closing_axis = None if closing_axis is None else np.asarray(closing_axis, float)
+        self.closing = None if closing_direction is None else np.asarray(closing_direction, float)
         self.frame_rotation = frame_rotation
         self.approach_scale = np.sqrt(approach_weight)
 
@@ -48,18 +57,26 @@ class Reach(FactorFamily):
         n = self.ctx.n_joints
         q = X[-1:, :n]
         c, Jc = self.kin.point_jacobians(q, self.ee_joint, self.ee_point)
-        m = 3 if self.axis is None else 6
+        closing = self.closing is not None
+        m = 3 + 3 * (self.axis is not None) + 3 * closing
         r = np.empty((1, m))
         J = np.zeros((1, m, self.ctx.state_dim))
         r[0, :3] = c[0, 0] - self.target
         J[0, :3, :n] = Jc[0, 0]
-        if self.axis is not None:
+        if m > 3:
             R, Jw = self.frame_rotation(q)
+        row = 3
+        if self.axis is not None:
             a = R[0] @ self.axis
-            r[0, 3:] = self.approach_scale * (a - self.direction)
+            r[0, 3:6] = self.approach_scale * (a - self.direction)
             # d(R a)/dq = -[R a]_x Jw
-            ax = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-            J[0, 3:, :n] = -self.approach_scale * ax @ Jw[0]
+            J[0, 3:6, :n] = -self.approach_scale * _skew(a) @ Jw[0]
+            row = 6
+        if closing:
+            b = R[0] @ self.closing_axis
+            r[0, row:] = self.approach_scale * np.cross(b, self.closing)
+            # d(b x c)/dq = -[c]_x db/dq = [c]_x [b]_x Jw
+            J[0, row:, :n] = self.approach_scale * _skew(self.closing) @ _skew(b) @ Jw[0]
         return r, (J if jacobian else None)
 
     def evaluate_rows(self, X: np.ndarray, jacobian: bool = True,
@@ -71,3 +88,8 @@ class Reach(FactorFamily):
             return r, None
         m = r.shape[1]
         return r, RowJacobian(np.zeros(m, np.int64), np.arange(m), J[0])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]_x, the matrix of the cross product v x ."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])

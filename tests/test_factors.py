@@ -88,6 +88,29 @@ def test_reach_with_approach_axis(small_problem, states):
     assert r.shape == (1, 6)
 
 
+def test_reach_with_a_closing_axis_takes_either_sense(small_problem, states):
+    from factors import Reach, TrajectoryContext
+
+    kin = small_problem.kinematics
+    jid, pt = kin.frame_point("l_hand")
+    ctx = small_problem.context
+    q = states[-1:, : ctx.n_joints]
+    R = kin.frame_rotation_jacobian(q, "l_hand")[0][0]
+    rows = {}
+    for sense in (1.0, -1.0, None):
+        closing = R @ [1.0, 0, 0] * sense if sense else np.array([0.0, 0.0, 1.0])
+        fam = Reach(kin, jid, pt, small_problem.target, approach_axis=[0, -1, 0],
+                    approach_direction=R @ [0, -1.0, 0], closing_axis=[1, 0, 0], closing_direction=closing,
+                    frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"))
+        fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
+        r, _ = assert_family_jacobian(fam, states)
+        assert r.shape == (1, 9)
+        rows[sense] = r[0, 6:]
+    # the final hand's own x axis, in either sense, leaves no closing residual; another does
+    assert np.abs(rows[1.0]).max() < 1e-12 and np.abs(rows[-1.0]).max() < 1e-12
+    assert np.abs(rows[None]).max() > 1e-3
+
+
 def test_gradient_is_the_derivative_of_cost(small_problem, states):
     fam = small_problem.family("obstacle")
     g = fam.gradient(states)

@@ -5,11 +5,13 @@ executed end to end."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pybullet as pb
 import pytest
 import yaml
+from scipy.spatial.transform import Rotation
 from typer.testing import CliRunner
 
 from factorgraph_planner.cli import app
@@ -43,6 +45,8 @@ def _raw() -> dict:
     (lambda r: r["obstacles"][1].pop("mass"), "has no mass"),
     (lambda r: r["target"].update(object="table"), "has no mass"),
     (lambda r: r.update(target={"tolerance": 0.01}), "a position or an object"),
+    (lambda r: r["target"].update(closing=[1, 0, 0]), "closing needs target.approach"),
+    (lambda r: r["target"].update(approach=[0, 0, -1], closing=[0, 0.5, 1]), "perpendicular"),
 ])
 def test_a_bad_grasp_target_is_refused_naming_the_field(change, words):
     raw = _raw()
@@ -93,17 +97,57 @@ def test_the_planner_models_the_hand_where_pybullet_mounts_it():
     assert robot.end_effector == GRASP_FRAME_NAME
 
 
-def test_candidates_come_from_above_best_first_and_wide_objects_score_zero():
+def test_candidates_come_best_first_and_wide_objects_score_zero():
     scene = Scene.load(CAN_SCENE)
     cands = grasp_candidates(scene)
     assert [c.score for c in cands] == sorted((c.score for c in cands), reverse=True)
     top = 0.14 + 0.05
+    above = [c for c in cands if c.approach[2] < -0.9]  # downwards, at most 20 degrees tilted
+    assert len(above) == 5 and cands[0].approach[2] == pytest.approx(-1.0)
     for c in cands:
         assert c.position[2] == pytest.approx(top - GRASP_DEPTH)
-        assert c.approach[2] < -0.9  # downwards, at most 20 degrees tilted
-    assert cands[0].approach[2] == pytest.approx(-1.0)
-    assert analytic_score(MAX_WIDTH + 0.001, MAX_WIDTH + 0.001, 0.0) == 0.0
-    assert analytic_score(0.045, 0.045, 0.0) > analytic_score(0.045, 0.10, 0.0) > 0.0
+    assert all(c.closing is None for c in above)  # a cylinder's roll is free from above
+    for shape, limit in MAX_WIDTH.items():
+        assert analytic_score(shape, limit + 0.001, 0.0) == 0.0
+        assert analytic_score(shape, 0.045, 0.0) > analytic_score(shape, 0.045, 0.3) > 0.0
+
+
+def test_a_box_is_closed_on_across_its_narrow_side():
+    raw = _raw()
+    raw["obstacles"][1] = {"name": "can", "type": "box", "size": [0.10, 0.04, 0.10],
+                           "position": [-0.35, -0.12, 0.14], "rpy": [0, 0, 0.5], "mass": 0.1}
+    cands = grasp_candidates(Scene.from_dict(raw, source=CAN_SCENE))
+    narrow = np.array([-np.sin(0.5), np.cos(0.5), 0.0])  # the box's y axis, turned 0.5 rad
+    fitting = [c for c in cands if c.score > 0]
+    assert len(fitting) == 9 and all(c.width == pytest.approx(0.04) for c in fitting)  # 0.10: too wide
+    for c in fitting:
+        assert abs(c.closing @ narrow) == pytest.approx(1.0)  # along the narrow side
+        assert abs(c.closing @ c.approach) < 1e-12  # across the approach
+        # the grasp centre is inside the box, at most GRASP_DEPTH below its top
+        local = Rotation.from_euler("z", 0.5).inv().apply(c.position - [-0.35, -0.12, 0.14])
+        assert np.all(np.abs(local) <= np.array([0.05, 0.02, 0.05]) + 1e-9)
+        assert local[2] >= 0.05 - GRASP_DEPTH - 1e-9
+    assert any(abs(c.approach[2]) < 1e-12 for c in fitting)  # one from the side
+
+
+def test_a_tall_cylinder_is_also_grasped_from_the_side():
+    side = [c for c in grasp_candidates(Scene.load(CAN_SCENE)) if abs(c.approach[2]) < 1e-12]
+    assert len(side) == 3
+    for c in side:
+        assert abs(c.closing[2]) < 1e-12 and abs(c.closing @ c.approach) < 1e-12  # horizontal, across
+        assert c.position[:2] == pytest.approx([-0.35, -0.12])  # on the axis
+
+
+def test_a_roll_the_wrist_cannot_reach_is_not_planned():
+    scene = Scene.load(CAN_SCENE)
+    down = grasp_candidates(scene)[0]
+    for closing, reachable in (([1.0, 0.0, 0.0], True), ([0.0, 1.0, 0.0], False)):
+        # closing along x: the fingers point away from the body; along y, across it
+        rolled = replace(down, closing=np.array(closing))
+        gs = grasp_scene(scene, rolled)
+        assert gs.target.closing == tuple(closing)
+        problem = TrajectoryProblem.from_scene(gs)
+        assert problem.goal_pose_reachable() is reachable
 
 
 def test_the_hand_may_touch_its_object_but_nothing_else():

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from factorgraph_planner.robot.ik import solve_pointing_ik, solve_position_ik, solve_position_ik_batch
+from factorgraph_planner.robot.ik import (
+    solve_pointing_ik,
+    solve_pose_ik_batch,
+    solve_position_ik,
+    solve_position_ik_batch,
+)
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
 from factors import numerical_jacobian
@@ -209,3 +214,29 @@ def test_pointing_ik_places_the_hand_and_points_its_axis(robot, seed_scene, rng)
     q_held, err_held, _ = solve_pointing_ik(robot, p, axis, v, q0, stall=1e-10, joint_damping=damping)
     assert err_held <= 1e-3
     assert np.abs(q_held - q0)[torso].max() < np.abs(q - q0)[torso].max()
+
+
+def test_batched_pose_ik_meets_a_reachable_pose_with_its_roll_in_either_sense(robot, seed_scene, rng):
+    # poses the arm can take (configurations' own hand positions, palm normals and the axis
+    # across the palm), from starts 0.2 rad away: met to 0.1 mm and 0.1 deg like the
+    # single-configuration pointing IK, the closing axis's sense left free
+    axis, across = np.array([0.0, -1.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    kin = BatchedKinematics(robot)
+    goals = np.clip(np.asarray(seed_scene.robot.start) + rng.uniform(-0.3, 0.3, (6, robot.nq)),
+                    robot.lower + 0.2, robot.upper - 0.2)
+    placements = [robot.frame_placement(q).copy() for q in goals]
+    p = np.array([M.translation for M in placements])
+    v = np.array([M.rotation @ axis for M in placements])
+    c = np.array([M.rotation @ across for M in placements]) * rng.choice([-1.0, 1.0], (6, 1))
+    q0 = np.clip(goals + 0.2 * rng.choice([-1.0, 1.0], goals.shape), robot.lower, robot.upper)
+    Q, E, A = solve_pose_ik_batch(kin, robot.end_effector, p, axis, v, q0, robot.lower, robot.upper,
+                                  closing_axis=across, closings=c, iterations=200, tol=1e-5)
+    assert np.all(E <= 1e-4) and np.all(A <= 0.1)
+    for b in range(len(goals)):
+        R = robot.frame_placement(Q[b]).rotation
+        assert abs((R @ across) @ c[b]) >= np.cos(np.radians(0.1))
+        q1, e1, a1 = solve_pointing_ik(robot, p[b], axis, v[b], q0[b], closing_axis=across, closing=c[b])
+        assert e1 <= 1e-4 and a1 <= 0.1
+    # without the roll, only the axis is held
+    _, E2, A2 = solve_pose_ik_batch(kin, robot.end_effector, p, axis, v, q0, robot.lower, robot.upper)
+    assert np.all(E2 <= 1e-4) and np.all(A2[:, 0] <= 0.1) and np.all(A2[:, 1] == 0.0)

@@ -86,7 +86,8 @@ def clutter_scenes(n: int = 20, seed: int = CLUTTER_SEED) -> list[Scene]:
 
 def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = None) -> list[dict]:
     """One row per scene: scene, kind, held, lift_m, selection_time_s (choosing and
-    planning the grasp), solve_time_s (the chosen reach's), candidates_tried, reason."""
+    planning the grasp), solve_time_s (the chosen reach's), candidates_tried, reason, and
+    the chosen grasp (`GraspCandidate.describe`, when one verified)."""
     from factorgraph_planner.planning.grasp import plan_grasp
     from factorgraph_planner.sim.grasping import execute_grasp
 
@@ -101,7 +102,7 @@ def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = Non
         else:
             outcome = execute_grasp(chosen.scene, chosen.problem.robot, chosen.result.trajectory, frames=0)
             row |= {"held": outcome.held, "lift_m": outcome.lift_m, "reason": outcome.reason(),
-                    "solve_time_s": chosen.result.report.solve_time_s}
+                    "solve_time_s": chosen.result.report.solve_time_s, "grasp": chosen.grasp.describe()}
         rows.append(row)
         if progress:
             progress(f"{i + 1}/{len(scenes)} {scene.name}: {'held' if row['held'] else 'NOT held'}"

@@ -795,7 +795,22 @@ class World:
                 f"final approach axis {angle:.1f} deg from target.approach (tolerance "
                 f"{scene.target.approach_tolerance_deg:g} deg)",
             ))
+        self._closing_findings([self.robot.frame_placement(q[-1]).rotation], "at the end", findings)
         return final_err, angle
+
+    def _closing_findings(self, rotations: list[np.ndarray], when: str, findings: list[Finding]) -> None:
+        """With `target.closing`: the end effector's closing axis (`robot.closing_axis`) at each
+        of `rotations` (root_R_ee) within `closing_tolerance_deg` of it in either sense; one
+        finding, saying `when`, for the worst one beyond."""
+        tgt = self.scene.target
+        if tgt.closing is None:
+            return
+        self.scene.check_approach()
+        b = np.array([R @ np.asarray(self.scene.robot.closing_axis, float) for R in rotations])
+        angle = float(np.degrees(np.arccos(np.clip(np.abs(b @ np.asarray(tgt.closing, float)).min(), 0, 1))))
+        if not angle <= tgt.closing_tolerance_deg:
+            findings.append(Finding(Failure.TARGET, f"the closing axis is {angle:.1f} deg from "
+                                    f"target.closing {when} (tolerance {tgt.closing_tolerance_deg:g} deg)"))
 
     def _approach_segment_findings(self, t: np.ndarray, q: np.ndarray, findings: list[Finding]
                                    ) -> tuple[float | None, float | None]:
@@ -838,6 +853,7 @@ class World:
             findings.append(Finding(Failure.TARGET, f"the approach axis turns {angle:.1f} deg from "
                                     f"target.approach during the approach (tolerance "
                                     f"{tgt.approach_tolerance_deg:g} deg)"))
+        self._closing_findings([M.rotation for M in placements], "during the approach", findings)
         return line_err, pregrasp_err
 
     def _failed(self, failure: Failure, reason: str, n: int) -> CheckReport:

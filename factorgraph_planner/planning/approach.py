@@ -38,13 +38,16 @@ def minimum_jerk(s: np.ndarray) -> np.ndarray:
 class ApproachMove:
     """The approach of a scene with `target.approach_distance`: its pre-grasp point and
     target (3,), direction a and the end effector's approach axis (unit, root and end-effector
-    frames) and its duration (s)."""
+    frames) and its duration (s); with a roll, the direction the end effector's
+    `closing_axis` keeps (`closing`, root frame, either sense)."""
 
     pregrasp: np.ndarray
     target: np.ndarray
     direction: np.ndarray
     axis: np.ndarray
     duration: float
+    closing_axis: np.ndarray | None = None
+    closing: np.ndarray | None = None
 
     @staticmethod
     def of(scene: Scene) -> ApproachMove | None:
@@ -55,8 +58,11 @@ class ApproachMove:
         scene.check_approach()  # the end effector's approach axis is given
         a = np.asarray(tgt.approach, float)
         target = np.asarray(tgt.position, float)
+        rolled = tgt.closing is not None
         return ApproachMove(target - tgt.approach_distance * a, target, a,
-                            np.asarray(scene.robot.approach_axis, float), float(tgt.approach_duration))
+                            np.asarray(scene.robot.approach_axis, float), float(tgt.approach_duration),
+                            np.asarray(scene.robot.closing_axis, float) if rolled else None,
+                            np.asarray(tgt.closing, float) if rolled else None)
 
     def reach_part(self, scene: Scene) -> Scene:
         """The scene whose plan the approach continues: the target at the pre-grasp point,
@@ -100,7 +106,8 @@ class ApproachMove:
             # converged to 1e-10 rad: the samples are the fit's data
             q, _, _ = solve_pointing_ik(robot, p0 + sk * (self.target - p0), self.axis, direction, q,
                                         iterations=50, stall=1e-10, lower=lower, upper=upper,
-                                        joint_damping=joint_damping)
+                                        joint_damping=joint_damping, closing_axis=self.closing_axis,
+                                        closing=self.closing)
             samples[k] = q
         basis = np.stack([s**k for k in range(1, PATH_DEGREE + 1)], axis=1)
         coefficients, *_ = np.linalg.lstsq(basis[at], samples - q_from, rcond=None)

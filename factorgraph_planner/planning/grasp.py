@@ -5,16 +5,16 @@ A candidate is a grasp from above: the mk3 hand (`sim.hand`) comes down along it
 direction a (unit, root frame: straight down, or tilted towards the robot or sideways),
 palm first, until its grasp centre (`hand.GRASP_FRAME_XYZ`, between the closed fingers and
 the thumb) is `GRASP_DEPTH` below the object's top; the fingers and the thumb then close
-across the object from opposite sides. The roll about a is left to the planner, so a
-candidate's width is the object's smallest horizontal extent (a cylinder's or sphere's
-diameter; a box's graspable width is only certain when it is its smaller side and the
-other is below the hand's span, which the score prices).
+across the object from opposite sides, along the hand's closing axis (`hand.CLOSING_AXIS`).
+For a cylinder or a sphere every roll about a closes on the same width, so the roll is left
+to the planner; a box's candidate fixes it (`target.closing`): the hand closes across the
+box's narrow side, its long side along the fingers' spread.
 
 The analytic score (the baseline the learned scorer is compared with) multiplies the
-width's fit to the hand's opening (best at `BEST_WIDTH`, zero beyond `MAX_WIDTH`), the
-alignment of the contact normals (1 for a cylinder's or sphere's antipodal points, lower for
-a box whose long side may be the one closed on) and the approach's tilt from the vertical.
-Frames: root frame; metres, radians.
+width's fit to the hand's opening (best at `BEST_WIDTH`, zero from the shape's
+`MAX_WIDTH`), the alignment of the contact normals (1 for the antipodal points of a
+cylinder, a sphere or a box closed across its narrow side) and the approach's tilt from the
+vertical. Frames: root frame; metres, radians.
 """
 
 from __future__ import annotations
@@ -28,7 +28,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.robot.hand import GRASP_FRAME_NAME, GRASP_FRAME_XYZ, MOUNT_PARENT, PALM_NORMAL
+from factorgraph_planner.robot.hand import (
+    CLOSING_AXIS,
+    GRASP_FRAME_NAME,
+    GRASP_FRAME_XYZ,
+    MOUNT_PARENT,
+    PALM_NORMAL,
+)
 
 if TYPE_CHECKING:
     from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
@@ -38,81 +44,86 @@ GRASP_DEPTH = 0.024  # m: the grasp centre below the object's top (the palm 5 mm
 PREGRASP_DISTANCE = 0.06  # m back along the approach: where the reach ends
 APPROACH_DURATION = 1.5  # s
 BEST_WIDTH = 0.045  # m: the width the hand's fingers and thumb close on best
-MAX_WIDTH = 0.065  # m: wider objects slip out of the top grasp (measured: radius 3.5 cm falls)
-HAND_SPAN = 0.08  # m: a box's long side beyond this cannot be closed on from above
+# m per shape: from this width on the top grasp does not hold (measured: cylinders of 3.5
+# cm radius fall, spheres of 4 cm radius are held)
+MAX_WIDTH = {"cylinder": 0.065, "box": 0.065, "sphere": 0.085}
 TILTS_DEG = (0.0, 20.0)  # the approach's tilts from straight down
 AZIMUTHS = 4  # tilted approaches, evenly round the vertical
+SIDE_SCORE = 0.8  # a side grasp's score against the same top grasp's
+# m of a side grasp's centre above the object's base: the hand's pinky side reaches 3.2 cm below it
+SIDE_MIN_HEIGHT = 0.04
+BOX_ELEVATIONS_DEG = (0.0, 20.0, 40.0, 60.0, 75.0, 90.0)  # a box's approaches from straight down
+SIDE_AZIMUTHS_DEG = (0.0, -30.0, 30.0)  # a cylinder's side approaches, from the robot's direction
 
 
 @dataclass(frozen=True)
 class GraspCandidate:
     """A grasp of `object`: the grasp centre `position` (root frame, m), the unit `approach`
-    direction the hand moves in at the end (root frame), the `width` it closes on (m) and
-    its analytic `score` in [0, 1]."""
+    direction the hand moves in at the end (root frame), the unit direction the hand closes
+    along (`closing`, root frame, either sense; None: any roll about the approach), the
+    `width` it closes on (m) and its analytic `score` in [0, 1]."""
 
     object: str
     position: np.ndarray
     approach: np.ndarray
     width: float
     score: float
+    closing: np.ndarray | None = None
 
     def describe(self) -> dict:
-        """JSON-ready: position, approach, tilt (degrees), width, score."""
+        """JSON-ready: position, approach, tilt (degrees), closing (or None), width, score."""
         tilt = float(np.degrees(np.arccos(np.clip(-self.approach[2], -1.0, 1.0))))
+        closing = None if self.closing is None else np.round(self.closing, 5).tolist()
         return {"object": self.object, "position": np.round(self.position, 5).tolist(),
                 "approach": np.round(self.approach, 5).tolist(), "tilt_deg": round(tilt, 2),
-                "width_m": round(self.width, 5), "score": round(self.score, 5)}
+                "closing": closing, "width_m": round(self.width, 5), "score": round(self.score, 5)}
 
 
-def _top_and_width(obj) -> tuple[np.ndarray, float, float, float]:
-    """The object's top centre (root frame), its smallest and largest horizontal extent
-    (m) and its height (m), for an upright box or cylinder or a sphere."""
+def _shape(obj) -> tuple[np.ndarray, float, list[tuple[float, np.ndarray | None]]]:
+    """An upright box or cylinder or a sphere: its centre (root frame), height (m) and the
+    widths a grasp may close on, each with the horizontal direction it closes along (root
+    frame; None for a cylinder or a sphere, whose every horizontal direction is one; a box's
+    horizontal sides, narrow first)."""
     c = np.asarray(obj.position, float)
     R = Rotation.from_euler("xyz", obj.rpy).as_matrix()
     if isinstance(obj, SphereObstacle):
-        return c + [0, 0, obj.radius], 2 * obj.radius, 2 * obj.radius, 2 * obj.radius
+        return c, 2 * obj.radius, [(2 * obj.radius, None)]
     if isinstance(obj, CylinderObstacle):
         if abs(R[2, 2]) < np.cos(np.radians(10)):
             raise PlannerInputError(f"{obj.name!r} lies on its side: only upright cylinders are grasped",
                                     field="target.object")
-        return c + [0, 0, obj.length / 2], 2 * obj.radius, 2 * obj.radius, obj.length
+        return c, obj.length, [(2 * obj.radius, None)]
     if isinstance(obj, BoxObstacle):
         up = int(np.argmax(np.abs(R[2])))
         if abs(R[2, up]) < np.cos(np.radians(10)):
             raise PlannerInputError(f"{obj.name!r} is tilted: only boxes standing on a face are grasped",
                                     field="target.object")
-        sides = [obj.size[i] for i in range(3) if i != up]
-        return c + [0, 0, obj.size[up] / 2], min(sides), max(sides), obj.size[up]
+        sides = sorted((i for i in range(3) if i != up), key=lambda i: obj.size[i])
+        widths = []
+        for i in sides:
+            across = R[:, i] - R[2, i] * np.array([0.0, 0.0, 1.0])
+            widths.append((float(obj.size[i]), across / np.linalg.norm(across)))
+        return c, float(obj.size[up]), widths
     raise PlannerInputError(f"{obj.name!r} is a {obj.type}: only boxes, cylinders and spheres are grasped",
                             field="target.object")
 
 
-def analytic_score(width: float, long_side: float, tilt: float) -> float:
-    """The baseline's score in [0, 1] of a top grasp closing on `width` (m) of an object
-    whose other horizontal side is `long_side` (m), approached `tilt` (rad) from vertical."""
-    if width >= MAX_WIDTH:
+def analytic_score(shape: str, width: float, tilt: float) -> float:
+    """The baseline's score in [0, 1] of a grasp of a `shape` ("box", "cylinder", "sphere")
+    closing across `width` (m) at its antipodal points, its approach `tilt` (rad) from
+    straight down: the cosine of the tilt, at least `SIDE_SCORE` (a side grasp's)."""
+    if width >= MAX_WIDTH[shape]:
         return 0.0
     fit = float(np.exp(-(((width - BEST_WIDTH) / 0.02) ** 2)))
-    # a box may be closed on across its long side (the roll is free): fails if beyond the span
-    alignment = 1.0 if long_side <= width + 1e-9 else (0.5 if long_side < HAND_SPAN else 0.25)
-    return fit * alignment * float(np.cos(tilt))
+    return fit * max(float(np.cos(tilt)), SIDE_SCORE)
 
 
-def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list[GraspCandidate]:
-    """The analytic top-grasp candidates of the scene's `target.object` from its known
-    geometry, best score first: straight down and tilted by `TILTS_DEG` at `AZIMUTHS`
-    azimuths (the first towards `robot_base`, default the root frame's origin)."""
-    name = scene.target.object
-    if name is None:
-        raise PlannerInputError("the scene names no object to grasp", file=scene.source_file,
-                                field="target.object")
-    scene.check_grasp_object()
-    obj = next(o for o in scene.obstacles if o.name == name)
-    top, width, long_side, height = _top_and_width(obj)
-    depth = min(GRASP_DEPTH, 0.5 * height)
-    base = np.zeros(3) if robot_base is None else np.asarray(robot_base, float)
-    towards = base[:2] - top[:2]
-    azimuth0 = float(np.arctan2(towards[1], towards[0]))
+def _top_candidates(name: str, shape: str, centre: np.ndarray, height: float, width: float,
+                    azimuth0: float) -> list[GraspCandidate]:
+    """A cylinder's or a sphere's from above (any roll): straight down and tilted by
+    `TILTS_DEG` at `AZIMUTHS` azimuths (the first from azimuth0's side), the grasp centre
+    `GRASP_DEPTH` below the top."""
+    grasp_centre = centre + [0.0, 0.0, height / 2 - min(GRASP_DEPTH, 0.5 * height)]
     out = []
     for tilt_deg in TILTS_DEG:
         tilt = np.radians(tilt_deg)
@@ -120,26 +131,113 @@ def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list
             az = azimuth0 + 2 * np.pi * k / AZIMUTHS
             # the hand moves down and away from the azimuth's side: it comes from there
             approach = np.array([-np.sin(tilt) * np.cos(az), -np.sin(tilt) * np.sin(az), -np.cos(tilt)])
-            centre = top - depth * np.array([0.0, 0.0, 1.0])
-            out.append(GraspCandidate(name, centre, approach, width, analytic_score(width, long_side, tilt)))
-    return sorted(out, key=lambda g: -g.score)
+            score = analytic_score(shape, width, tilt)
+            out.append(GraspCandidate(name, grasp_centre, approach, width, score))
+    return out
+
+
+def _cylinder_side_candidates(name: str, centre: np.ndarray, height: float, width: float,
+                              azimuth0: float) -> list[GraspCandidate]:
+    """A cylinder's from the side: the hand horizontal from the robot's side and
+    `SIDE_AZIMUTHS_DEG` either way of it, closing across the approach (horizontal), the grasp
+    centre on the axis `GRASP_DEPTH` below the top; none when that is below
+    `SIDE_MIN_HEIGHT` (the hand's side beside the thumb would reach the table)."""
+    z = centre[2] + height / 2 - min(GRASP_DEPTH, 0.5 * height)
+    if z < centre[2] - height / 2 + SIDE_MIN_HEIGHT:
+        return []
+    out = []
+    for offset in SIDE_AZIMUTHS_DEG:
+        az = azimuth0 + np.radians(offset)
+        approach = -np.array([np.cos(az), np.sin(az), 0.0])  # away from the robot's side
+        out.append(GraspCandidate(name, np.array([centre[0], centre[1], z]), approach, width,
+                                  analytic_score("cylinder", width, np.pi / 2),
+                                  np.cross(approach, [0.0, 0.0, 1.0])))
+    return out
+
+
+def _box_candidates(name: str, centre: np.ndarray, height: float,
+                    widths: list[tuple[float, np.ndarray | None]], azimuth0: float) -> list[GraspCandidate]:
+    """A box's, closing across one horizontal side (each narrower than the hand's limit):
+    the approach in the vertical plane across the closing, `BOX_ELEVATIONS_DEG` from
+    straight down (90: from the side) from the end of the other side facing the robot, and
+    up to 60 degrees from the other end. The grasp centre is where the approach line through the box's upper
+    point C (on its vertical axis, `GRASP_DEPTH` below the top) enters the box, moved
+    `GRASP_DEPTH` in along it (C itself from straight down); a side grasp's C at least
+    `SIDE_MIN_HEIGHT` above the base."""
+    towards = np.array([np.cos(azimuth0), np.sin(azimuth0), 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    depth = min(GRASP_DEPTH, 0.5 * height)
+    upper = centre + [0.0, 0.0, height / 2 - depth]
+    out = []
+    for (width, across), (length, _) in zip(widths, widths[::-1], strict=True):
+        along = np.cross(up, across)
+        along = along if along @ towards >= 0 else -along  # towards the robot's end
+        half = np.array([0.5 * length, 0.5 * height])  # the box in the (along, up) plane
+        for side in (1.0, -1.0):  # the hand comes from the robot's end, then from the other
+            for elevation_deg in BOX_ELEVATIONS_DEG:
+                if side < 0 and (elevation_deg == 0 or elevation_deg > 60):
+                    continue  # straight down once; the palm towards the body is out of the arm's reach
+                if elevation_deg == 90 and upper[2] < centre[2] - height / 2 + SIDE_MIN_HEIGHT:
+                    continue
+                e = np.radians(elevation_deg)
+                approach = -np.cos(e) * up - side * np.sin(e) * along
+                # back from C against the approach to the box's surface, in the plane
+                d = -np.array([approach @ along, approach[2]])
+                p = np.array([0.0, upper[2] - centre[2]])
+                steps = [(half[i] - p[i] * np.sign(d[i])) / abs(d[i]) for i in range(2) if abs(d[i]) > 1e-9]
+                back = max(min(steps) - depth, 0.0)
+                out.append(GraspCandidate(name, upper - back * approach, approach, width,
+                                          analytic_score("box", width, e), across))
+    return out
+
+
+def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list[GraspCandidate]:
+    """The analytic candidates of the scene's `target.object` from its known geometry, best
+    score first (`_box_candidates`, or `_top_candidates` and a cylinder's `_cylinder_side_candidates`), the
+    azimuths counted from the direction towards `robot_base` (default the root frame's
+    origin); among equal scores, the closing nearest the robot's direction first (the left
+    hand's fingers point away from the body, a wrist roll the arm reaches best)."""
+    name = scene.target.object
+    if name is None:
+        raise PlannerInputError("the scene names no object to grasp", file=scene.source_file,
+                                field="target.object")
+    scene.check_grasp_object()
+    obj = next(o for o in scene.obstacles if o.name == name)
+    centre, height, widths = _shape(obj)
+    base = np.zeros(3) if robot_base is None else np.asarray(robot_base, float)
+    towards = base[:2] - centre[:2]
+    azimuth0 = float(np.arctan2(towards[1], towards[0]))
+    if obj.type == "box":
+        out = _box_candidates(name, centre, height, widths, azimuth0)
+    else:
+        out = _top_candidates(name, obj.type, centre, height, widths[0][0], azimuth0)
+        if obj.type == "cylinder":
+            out += _cylinder_side_candidates(name, centre, height, widths[0][0], azimuth0)
+    direction = np.append(towards / max(np.linalg.norm(towards), 1e-9), 0.0)
+
+    def order(g: GraspCandidate) -> tuple[float, float]:
+        return -round(g.score, 9), 0.0 if g.closing is None else -abs(float(g.closing @ direction))
+
+    return sorted(out, key=order)
 
 
 def grasp_scene(scene: Scene, grasp: GraspCandidate) -> Scene:
     """The reach scene of one grasp: the end effector the hand's grasp centre (the frame
     `hand.GRASP_FRAME_NAME`, added to the robot), its approach axis the palm's normal, the
     target the grasp centre with the candidate's approach (`PREGRASP_DISTANCE` back along it,
-    `APPROACH_DURATION` long) and the object named, so that the check lets the hand touch
-    it in the approach segment."""
+    `APPROACH_DURATION` long) and closing direction (the roll, for a box) and the object
+    named, so that the check lets the hand touch it in the approach segment."""
     robot = scene.robot
     frames = dict(robot.frames)
     frames[GRASP_FRAME_NAME] = FrameSpec(parent=MOUNT_PARENT, position=GRASP_FRAME_XYZ)
     robot = robot.model_copy(update={"frames": frames, "end_effector": GRASP_FRAME_NAME,
-                                     "approach_axis": PALM_NORMAL, "hand": "mk3"})
+                                     "approach_axis": PALM_NORMAL, "closing_axis": CLOSING_AXIS,
+                                     "hand": "mk3"})
     target = scene.target.model_copy(update={
         "position": tuple(float(x) for x in grasp.position), "object": grasp.object,
         "approach": tuple(float(x) for x in grasp.approach), "approach_distance": PREGRASP_DISTANCE,
-        "approach_duration": APPROACH_DURATION})
+        "approach_duration": APPROACH_DURATION,
+        "closing": None if grasp.closing is None else tuple(float(x) for x in grasp.closing)})
     return scene.model_copy(update={"robot": robot, "target": target})
 
 
@@ -165,7 +263,8 @@ def _grasp_robot(spec_json: str, scene: Scene):
 class GraspPlan:
     """The chosen grasp and its verified reach (`result`, a `PlanResult` of `problem`, a
     `TrajectoryProblem` of the grasp's scene `scene`), how many candidates were planned
-    before it (`tried`, it included), each tried candidate's verdict, and the time spent
+    before it (`tried`, it included), each candidate's verdict (those the goal IK did not
+    reach are not planned: `planned` false), and the time spent
     choosing and planning (s). `grasp` is None when no candidate verified. `candidates` are
     all the object's, scored or not (what the grasp picture draws)."""
 
@@ -185,36 +284,52 @@ class GraspPlan:
             return None
         if not self.verdicts:
             return "no candidate fits the hand"
-        reasons = "; ".join(str(v["reason"]) for v in self.verdicts)
-        return f"no grasp verified ({self.tried} planned): {reasons}"
+        unreachable = sum(not v["planned"] for v in self.verdicts)
+        reasons = "; ".join(str(v["reason"]) for v in self.verdicts if v["planned"])
+        head = f"no grasp verified ({self.tried} planned"
+        if unreachable:
+            head += f", {unreachable} not reachable collision-free at their pre-grasp pose"
+        head += ")"
+        return head + (f": {reasons}" if reasons else "")
 
 
 def plan_grasp(scene: Scene, max_candidates: int = 5,
                progress: Callable[[str], None] | None = None) -> GraspPlan:
     """Plan the scene's grasp (`target.object`): its candidates best score first
-    (`grasp_candidates`), each planned (`TrajectoryProblem` of `grasp_scene`: reach,
-    approach, exact check) until one verifies, at most `max_candidates`. The candidates
-    share one robot (with the hand and its grasp frame) and one exact world."""
+    (`grasp_candidates`), each whose pre-grasp pose the goal IK reaches collision-free
+    (`TrajectoryProblem.goal_pose_reachable`) planned (`TrajectoryProblem` of `grasp_scene`:
+    reach, approach, exact check) until one verifies, at most `max_candidates` planned. The
+    candidates share one robot (with the hand and its grasp frame) and one exact world."""
     from factorgraph_planner.geometry.world import World
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     t0 = time.perf_counter()
     every = grasp_candidates(scene)
-    candidates = [g for g in every if g.score > 0][:max_candidates]
+    candidates = [g for g in every if g.score > 0]
     verdicts: list[dict] = []
     if not candidates:
         return GraspPlan(None, None, None, None, 0, verdicts, time.perf_counter() - t0, every)
     first = grasp_scene(scene, candidates[0])
     robot, spheres = _grasp_robot(first.robot.model_dump_json(), first)
     base = World(first, robot)
+    planned = 0
     for i, grasp in enumerate(candidates):
+        if planned >= max_candidates:
+            break
         gs = grasp_scene(scene, grasp)
+        problem = TrajectoryProblem.from_scene(gs, robot=robot, world=base.with_scene(gs), spheres=spheres)
+        if not problem.goal_pose_reachable():
+            verdicts.append(grasp.describe() | {
+                "verified": False, "planned": False,
+                "reason": "no collision-free IK solution at the pre-grasp pose"})
+            continue
+        planned += 1
         if progress:
             progress(f"candidate {i + 1}/{len(candidates)}: {grasp.describe()['tilt_deg']} deg tilt, "
                      f"score {grasp.score:.2f}")
-        problem = TrajectoryProblem.from_scene(gs, robot=robot, world=base.with_scene(gs), spheres=spheres)
         result = problem.solve()
-        verdicts.append(grasp.describe() | {"verified": bool(result.success), "reason": result.report.reason})
+        verdicts.append(grasp.describe() | {"verified": bool(result.success), "planned": True,
+                                            "reason": result.report.reason})
         if result.success:
-            return GraspPlan(grasp, gs, problem, result, i + 1, verdicts, time.perf_counter() - t0, every)
-    return GraspPlan(None, None, None, None, len(candidates), verdicts, time.perf_counter() - t0, every)
+            return GraspPlan(grasp, gs, problem, result, planned, verdicts, time.perf_counter() - t0, every)
+    return GraspPlan(None, None, None, None, planned, verdicts, time.perf_counter() - t0, every)

@@ -26,7 +26,7 @@ from factorgraph_planner.perception.pipeline import scene_world
 from factorgraph_planner.planning.approach import ApproachMove
 from factorgraph_planner.planning.posterior import Posterior, laplace_posterior
 from factorgraph_planner.planning.report import PlanReport
-from factorgraph_planner.robot.ik import solve_position_ik, solve_position_ik_batch
+from factorgraph_planner.robot.ik import solve_pose_ik_batch, solve_position_ik, solve_position_ik_batch
 from factorgraph_planner.robot.kinematics import BatchedKinematics
 from factorgraph_planner.robot.model import Robot
 from factorgraph_planner.robot.spheres import BodySpheres, fit_body_spheres, self_collision_sphere_pairs
@@ -164,6 +164,9 @@ GOAL_IK_RNG_SEED = 20261218
 # (40 and 150 chose the same goal in all 61 generated scenes and 61 held-out ones); the
 # others would run the batch to the cap
 GOAL_IK_ITERATIONS = 60
+# with a target orientation (`target.approach`), the batched pose IK's iterations that turn
+# a round's solutions to it (`_oriented`)
+GOAL_POSE_ITERATIONS = 60
 
 # task-space detours (metres, root frame) tried as via points when the straight line fails
 _VIA_OFFSETS = np.array(
@@ -342,6 +345,8 @@ class TrajectoryProblem:
             approach_axis=scene.robot.approach_axis if approach is not None else None,
             approach_direction=approach,
             frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, robot.end_effector),
+            closing_axis=scene.robot.closing_axis if scene.target.closing is not None else None,
+            closing_direction=scene.target.closing,
         ))
         if obstacles and problem.world.obstacles:
             sp = problem.spheres
@@ -540,6 +545,15 @@ class TrajectoryProblem:
             self.goal_ik_tried = tried
         return self._goal_ik[1], self._goal_ik[2]
 
+    def goal_pose_reachable(self) -> bool:
+        """Whether the goal IK (`goal_configuration`) found a collision-free configuration
+        at the target within its tolerance and, with `target.approach` (and `closing`), in
+        the target's orientation: a grasp candidate that fails this is not planned."""
+        q, err = self.goal_configuration()
+        posed, err_posed, aligned = self._oriented(q[None])
+        tol = self.scene.target.tolerance
+        return err <= tol and bool(aligned[0]) and err_posed[0] <= tol and self._configuration_free(q)
+
     def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS,
                       rounds: int = GOAL_IK_ROUNDS) -> tuple[np.ndarray, float, int]:
         """Goal IK from several seeds: the start first; if that misses the target's
@@ -556,8 +570,10 @@ class TrajectoryProblem:
         Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, self.target, self.q_start, r.lower,
                                        r.upper)
         q, err = Q[0], float(E[0])
-        if err <= tol and self._configuration_free(q):
-            return q, err, 1
+        if err <= tol:
+            posed, err_posed, aligned = self._oriented(Q[:1])
+            if aligned[0] and err_posed[0] <= tol and self._configuration_free(posed[0]):
+                return posed[0], float(err_posed[0]), 1
         rng = np.random.default_rng(GOAL_IK_RNG_SEED)
         Q_all, E_all = q[None], np.array([err])
         seeds = self._via_configurations(self.q_start)[2]
@@ -568,12 +584,33 @@ class TrajectoryProblem:
                                            iterations=GOAL_IK_ITERATIONS)
             Q_all, E_all = np.vstack([Q_all, Q]), np.concatenate([E_all, E])
             by_distance = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
-            for i in (i for i in by_distance if E[i] <= tol):
-                if self._configuration_free(Q[i]):
-                    return Q[i], float(E[i]), len(Q_all)
+            reached = np.array([i for i in by_distance if E[i] <= tol], int)
+            posed, err_posed, aligned = self._oriented(Q[reached])
+            for k in range(len(reached)):
+                if aligned[k] and err_posed[k] <= tol and self._configuration_free(posed[k]):
+                    return posed[k], float(err_posed[k]), len(Q_all)
             seeds = np.empty((0, r.nq))
         i = int(np.argmin(E_all))
         return Q_all[i], float(E_all[i]), len(Q_all)
+
+    def _oriented(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Goal IK solutions Q (B, n) at the target's position turned to the target's
+        orientation when it has one (`target.approach`, and `target.closing`: the batched
+        pose IK from each row): (Q, their position errors (B,) in metres, whether both axes
+        are within half their tolerances (B,)). Without an orientation Q itself, aligned."""
+        tgt, spec, r = self.scene.target, self.scene.robot, self.robot
+        if tgt.approach is None or not len(Q):
+            err = np.array([np.linalg.norm(r.frame_position(q) - self.target) for q in Q])
+            return Q, err, np.ones(len(Q), bool)
+        rolled = tgt.closing is not None
+        Q, err, angles = solve_pose_ik_batch(
+            self.kinematics, r.end_effector, self.target, np.asarray(spec.approach_axis, float),
+            np.asarray(tgt.approach, float), Q, r.lower, r.upper,
+            closing_axis=np.asarray(spec.closing_axis, float) if rolled else None,
+            closings=np.asarray(tgt.closing, float) if rolled else None, iterations=GOAL_POSE_ITERATIONS)
+        aligned = (angles[:, 0] <= 0.5 * tgt.approach_tolerance_deg) & (
+            angles[:, 1] <= 0.5 * tgt.closing_tolerance_deg)
+        return Q, err, aligned
 
     def _configuration_free(self, q: np.ndarray) -> bool:
         """q keeps the scene's clearance from every obstacle and has no self-contact (the

@@ -34,6 +34,11 @@ MOUNT_RPY = (-np.pi / 2, 0.0, 0.0)  # rad, fixed-axis roll, pitch, yaw
 GRASP_FRAME_NAME = "l_grasp"
 GRASP_FRAME_XYZ = (0.110, -0.040, 0.015)
 PALM_NORMAL = (0.0, -1.0, 0.0)  # in l_hand: out of the palm, the hand's approach axis
+# in l_hand: the direction the fingers and the thumb close along (either sense). The
+# fingers extend along +x and curl back over the object's far side (their closed tips at x
+# 9-10 cm), the thumb comes down from +z onto its near side (closed at x 6 cm): the object
+# is squeezed along x, and the fingers' spread (4.6 cm, index to pinky) lies along z
+CLOSING_AXIS = (1.0, 0.0, 0.0)
 # the grasp synergy: each flexion joint closes `CLOSED_FRACTION` of its range under
 # `FINGER_TORQUE`; the thumb's two base joints go from the pre-shape (`PRESHAPE`, rad) to
 # opposition (`OPPOSED`). The pre-shape keeps the thumb's tip 4.9 cm below the palm (fully

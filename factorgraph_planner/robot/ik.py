@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner.robot.kinematics_kernels import position_ik
+from factorgraph_planner.robot.kinematics_kernels import pose_ik, position_ik
 from factorgraph_planner.robot.model import Robot
 
 STALL_STEP_RAD = 1e-8
@@ -73,11 +73,15 @@ def solve_pointing_ik(
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
     joint_damping: np.ndarray | None = None,
+    closing_axis: np.ndarray | None = None,
+    closing: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float, float]:
     """q near q0 putting the end effector's origin at `target` (root frame, m) with its unit
     `axis` (end-effector frame) along the unit `direction` (root frame), within [lower, upper]
     (default: the joint limits): damped least squares on [p - target; w (R axis - direction)],
-    w = `axis_weight` (1/m: a radian of axis error weighs as w metres), until no joint moves
+    w = `axis_weight` (1/m: a radian of axis error weighs as w metres), with the rows
+    w (R closing_axis x closing) too when both are given (the roll: that axis along `closing`
+    in either sense), until no joint moves
     more than `stall` (rad) in an iteration; `joint_damping` (n,), added to `damping` per
     joint, makes those joints move less where others can do the task (the redundancy's
     weighted least norm). Returns (q, position error in metres, angle between R axis and
@@ -89,14 +93,21 @@ def solve_pointing_ik(
     q = np.clip(np.asarray(q0, float), lower, upper)
     extra = 0.0 if joint_damping is None else np.asarray(joint_damping, float)
     damped = np.diag(np.full(len(q), damping) + extra)
+    rolled = closing_axis is not None and closing is not None
+    if rolled:
+        closing_axis, closing = np.asarray(closing_axis, float), np.asarray(closing, float)
     for _ in range(iterations):
         M = robot.frame_placement(q)
         v = M.rotation @ axis
         e = np.concatenate([M.translation - target, axis_weight * (v - direction)])
         J = robot.frame_jacobian(q)
         # d(R axis)/dq = -[R axis]_x J_angular
-        skew = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-        A = np.vstack([J[:3], -axis_weight * skew @ J[3:]])
+        A = np.vstack([J[:3], -axis_weight * _skew(v) @ J[3:]])
+        if rolled:
+            b = M.rotation @ closing_axis
+            # d(b x c)/dq = [c]_x [b]_x J_angular
+            e = np.concatenate([e, axis_weight * np.cross(b, closing)])
+            A = np.vstack([A, axis_weight * _skew(closing) @ _skew(b) @ J[3:]])
         dq = -np.linalg.solve(A.T @ A + damped, A.T @ e)
         step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
         q_next = np.clip(q + step * dq, lower, upper)
@@ -107,6 +118,11 @@ def solve_pointing_ik(
     M = robot.frame_placement(q)
     angle = float(np.degrees(np.arccos(np.clip((M.rotation @ axis) @ direction, -1.0, 1.0))))
     return q, float(np.linalg.norm(M.translation - target)), angle
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """[v]_x, the matrix of the cross product v x ."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def solve_position_ik_batch(
@@ -136,3 +152,48 @@ def solve_position_ik_batch(
     return position_ik(q0, targets, lower, upper, kin.axes, kin.parents, kin.placement_R, kin.placement_p,
                        kin.ancestors, kin.planned, kin.col_of_joint, jid, local, iterations, damping, tol,
                        posture_weight, stall)
+
+
+def solve_pose_ik_batch(
+    kin,
+    frame: str,
+    targets: np.ndarray,
+    axis: np.ndarray,
+    directions: np.ndarray,
+    q0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    closing_axis: np.ndarray | None = None,
+    closings: np.ndarray | None = None,
+    iterations: int = 60,
+    damping: float = 1e-4,
+    axis_weight: float = 0.3,
+    tol: float = 1e-4,
+    stall: float = STALL_STEP_RAD,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`solve_pointing_ik` for B rows in one compiled loop (`kinematics_kernels.pose_ik`):
+    `frame`'s origin at targets (B, 3) (root frame, m), its unit `axis` (frame's own) along
+    directions (B, 3) and, when given, its `closing_axis` along closings (B, 3) in either
+    sense (the roll), from q0 (B, n) or (n,) (a single target, direction or closing (3,)
+    serves every row). Returns q (B, n), the position errors (B,) in
+    metres and the angles (B, 2) in degrees of the axis and of the closing axis (0 without
+    one)."""
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    q0 = np.atleast_2d(np.asarray(q0, float))
+    B = max(len(q0), len(np.atleast_2d(targets)))
+    q0 = np.ascontiguousarray(np.clip(np.broadcast_to(q0, (B, len(lower))), lower, upper))
+    model = kin.robot.model
+    f = model.frames[model.getFrameId(frame)]
+    rolled = closing_axis is not None and closings is not None
+
+    def rows(v) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(v, float), (B, 3)))
+
+    q, err, ang = pose_ik(
+        q0, rows(targets), rows(directions), rows(closings if rolled else np.zeros(3)), lower, upper,
+        kin.axes, kin.parents, kin.placement_R, kin.placement_p, kin.ancestors, kin.planned, kin.col_of_joint,
+        int(f.parentJoint), np.ascontiguousarray(f.placement.translation[None], float),
+        np.ascontiguousarray(f.placement.rotation, float), np.asarray(axis, float),
+        np.asarray(closing_axis if rolled else np.zeros(3), float), rolled, iterations, damping,
+        axis_weight, tol, stall)
+    return q, err, np.degrees(ang)

@@ -198,3 +198,109 @@ def position_ik(q0, targets, lower, upper, axes, parents, placement_R, placement
             moving = moved >= stall
         q_out[b] = q
     return q_out, err_out
+
+
+@numba.njit(cache=True)
+def pose_ik(q0, targets, directions, closings, lower, upper, axes, parents, placement_R, placement_p,
+            ancestors, planned, col_of_joint, joint_id, local, frame_R, axis, closing_axis, rolled,
+            iterations, damping, axis_weight, tol, stall):
+    """Damped least squares IK of a frame's pose, row by row from q0 (B, n) (rad, within
+    [lower, upper]): the frame (origin `local` (1, 3) and rotation `frame_R` (3, 3) in joint
+    `joint_id`'s frame) at `targets` (B, 3) with its unit `axis` along `directions` (B, 3)
+    and, when `rolled`, its unit `closing_axis` along `closings` (B, 3) in either sense.
+    The residual r = [c - target; w (R axis - direction); w (R closing_axis x closing)],
+    w = `axis_weight` (1/m); dq = -(A^T A + damping I)^-1 A^T r scaled so no joint moves more
+    than 0.3 rad, q clipped to the limits; a row stops when |c - target| < tol and both axis
+    residuals are below 1e-4, or when no joint moved more than `stall`. Returns q (B, n),
+    the position errors (B,) (m) and the two axes' angles (B, 2) (rad; 0 when not rolled)
+    at the last evaluation."""
+    B, n = q0.shape
+    nj = len(parents)
+    q_out = q0.copy()
+    err_out = np.full(B, np.inf)
+    ang_out = np.zeros((B, 2))
+    angles = np.zeros((1, nj))
+    b_idx = np.zeros(1, np.int64)
+    ids = np.array([joint_id], np.int64)
+    m = 9 if rolled else 6
+    Jr = np.zeros((m, n))
+    r = np.zeros(m)
+    A = np.empty((n, n))
+    rhs = np.empty(n)
+    for b in range(B):
+        q = q0[b].copy()
+        moving = True
+        for _ in range(iterations):
+            for j in planned:
+                angles[0, j] = q[col_of_joint[j]]
+            R, p = joint_frames(angles, axes, parents, placement_R, placement_p)
+            c = points_at(R, p, ids, local, b_idx, b_idx)
+            Rf = R[0, joint_id] @ frame_R
+            v = Rf @ axis
+            bb = Rf @ closing_axis
+            cl = closings[b]
+            for i in range(3):
+                r[i] = c[0, i] - targets[b, i]
+                r[3 + i] = axis_weight * (v[i] - directions[b, i])
+            if rolled:
+                r[6] = axis_weight * (bb[1] * cl[2] - bb[2] * cl[1])
+                r[7] = axis_weight * (bb[2] * cl[0] - bb[0] * cl[2])
+                r[8] = axis_weight * (bb[0] * cl[1] - bb[1] * cl[0])
+            err = np.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+            dot_v = v[0] * directions[b, 0] + v[1] * directions[b, 1] + v[2] * directions[b, 2]
+            ang_out[b, 0] = np.arccos(min(1.0, max(-1.0, dot_v)))
+            if rolled:
+                dot_c = abs(bb[0] * cl[0] + bb[1] * cl[1] + bb[2] * cl[2])
+                ang_out[b, 1] = np.arccos(min(1.0, dot_c))
+            err_out[b] = err
+            small = 0.0
+            for i in range(3, m):
+                small = max(small, abs(r[i]))
+            if (err < tol and small < 1e-4 * axis_weight) or not moving:
+                break
+            Jp = point_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, n, ids, c, b_idx, b_idx)[0]
+            for i in range(3):
+                for k in range(n):
+                    Jr[i, k] = Jp[i, k]
+            for k in range(n):
+                for i in range(3, m):
+                    Jr[i, k] = 0.0
+            for k in planned:
+                if not ancestors[joint_id, k]:
+                    continue
+                a0, a1, a2 = _root_axis(R, axes, 0, k)
+                col = col_of_joint[k]
+                # d v / dq_k = a_k x v
+                Jr[3, col] = axis_weight * (a1 * v[2] - a2 * v[1])
+                Jr[4, col] = axis_weight * (a2 * v[0] - a0 * v[2])
+                Jr[5, col] = axis_weight * (a0 * v[1] - a1 * v[0])
+                if rolled:
+                    # d (b x cl) / dq_k = (a_k x b) x cl
+                    g0, g1, g2 = a1 * bb[2] - a2 * bb[1], a2 * bb[0] - a0 * bb[2], a0 * bb[1] - a1 * bb[0]
+                    Jr[6, col] = axis_weight * (g1 * cl[2] - g2 * cl[1])
+                    Jr[7, col] = axis_weight * (g2 * cl[0] - g0 * cl[2])
+                    Jr[8, col] = axis_weight * (g0 * cl[1] - g1 * cl[0])
+            for i in range(n):
+                acc = 0.0
+                for k in range(m):
+                    acc += Jr[k, i] * r[k]
+                rhs[i] = -acc
+                for k2 in range(n):
+                    acc = 0.0
+                    for k in range(m):
+                        acc += Jr[k, i] * Jr[k, k2]
+                    A[i, k2] = acc
+                A[i, i] += damping
+            dq = np.linalg.solve(A, rhs)
+            big = 1e-12
+            for i in range(n):
+                big = max(big, abs(dq[i]))
+            step = min(1.0, 0.3 / big)
+            moved = 0.0
+            for i in range(n):
+                val = min(max(q[i] + step * dq[i], lower[i]), upper[i])
+                moved = max(moved, abs(val - q[i]))
+                q[i] = val
+            moving = moved >= stall
+        q_out[b] = q
+    return q_out, err_out, ang_out

@@ -63,13 +63,15 @@ class GraspOutcome:
 
 
 def lift_trajectory(robot: Robot, q_from: np.ndarray, axis: np.ndarray, lift_m: float,
-                    duration: float = LIFT_S) -> Trajectory:
+                    duration: float = LIFT_S, closing_axis: np.ndarray | None = None) -> Trajectory:
     """The lift from configuration q_from: the end effector straight up `lift_m` metres on
-    the minimum-jerk schedule in `duration` s, its `axis` (end-effector frame) kept where it
-    points at q_from."""
+    the minimum-jerk schedule in `duration` s, its `axis` (and `closing_axis`, when given;
+    end-effector frame) kept where they point at q_from."""
     M = robot.frame_placement(q_from)
     start, direction = M.translation.copy(), M.rotation @ np.asarray(axis, float)
-    move = ApproachMove(start, start + [0.0, 0.0, lift_m], direction, np.asarray(axis, float), duration)
+    closing = None if closing_axis is None else M.rotation @ np.asarray(closing_axis, float)
+    move = ApproachMove(start, start + [0.0, 0.0, lift_m], direction, np.asarray(axis, float), duration,
+                        None if closing_axis is None else np.asarray(closing_axis, float), closing)
     t = np.arange(0.0, duration + 0.5 * LIFT_STEP_S, LIFT_STEP_S)
     q = np.vstack([q_from, move.follow(robot, q_from, 0.0, t[1:])])
     qd = np.gradient(q, t, axis=0)
@@ -88,7 +90,8 @@ def execute_grasp(scene: Scene, robot: Robot, trajectory: Trajectory, lift_m: fl
         reach = sim.execute(trajectory, n_frames=frames)
         few = 4 if frames else 0
         close = sim.hold(CLOSE_S, closing=True, frames=few)
-        up = lift_trajectory(robot, sim.joint_positions(), np.asarray(scene.robot.approach_axis), lift_m)
+        up = lift_trajectory(robot, sim.joint_positions(), np.asarray(scene.robot.approach_axis), lift_m,
+                             closing_axis=scene.robot.closing_axis)
         lift = sim.execute(up, n_frames=2 * few, from_current=True)
         held = sim.hold(hold_s, frames=few)
         rise = float(sim.object_position(name)[2]) - z0
