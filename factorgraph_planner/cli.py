@@ -512,7 +512,7 @@ def learn_cmd(
 
 
 GRASP_OUTPUTS = ("grasp_report.json", "report.json", "trajectory.npz", "grasp.png", "overlay.png",
-                 "grasp.gif")
+                 "grasp.gif", "grasp_scene.yaml")
 
 
 def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
@@ -541,8 +541,16 @@ def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
     else:
         g, result = chosen.grasp, chosen.result
         result.trajectory.save(out / "trajectory.npz")
-        reach = result.report.as_dict() | {"scene": scene.name,
-                                           "files": {"trajectory": str(out / "trajectory.npz")}}
+        # the chosen grasp's reach scene (the hand, its grasp frame, the target's pose): what
+        # `fgplan view DIR` shows the trajectory in
+        import yaml
+
+        resolved = out / "grasp_scene.yaml"
+        resolved.write_text(yaml.safe_dump(chosen.scene.model_dump(mode="json", exclude_none=True),
+                                           sort_keys=False))
+        reach = result.report.as_dict() | {"scene": scene.name, "scene_file": str(resolved.resolve()),
+                                           "files": {"trajectory": str(out / "trajectory.npz"),
+                                                     "scene": str(resolved)}}
         write_json(out / "report.json", reach)
         with console.status("executing the grasp in PyBullet"):
             outcome = execute_grasp(chosen.scene, chosen.problem.robot, result.trajectory)

@@ -118,8 +118,10 @@ def test_a_box_is_closed_on_across_its_narrow_side():
                            "position": [-0.35, -0.12, 0.14], "rpy": [0, 0, 0.5], "mass": 0.1}
     cands = grasp_candidates(Scene.from_dict(raw, source=CAN_SCENE))
     narrow = np.array([-np.sin(0.5), np.cos(0.5), 0.0])  # the box's y axis, turned 0.5 rad
-    fitting = [c for c in cands if c.score > 0]
+    fitting = [c for c in cands if c.score > 0 and c.closing is not None]
     assert len(fitting) == 9 and all(c.width == pytest.approx(0.04) for c in fitting)  # 0.10: too wide
+    free = [c for c in cands if c.closing is None]  # from above, the roll free, scored lower
+    assert len(free) == 5 and max(c.score for c in free) < min(c.score for c in fitting)
     for c in fitting:
         assert abs(c.closing @ narrow) == pytest.approx(1.0)  # along the narrow side
         assert abs(c.closing @ c.approach) < 1e-12  # across the approach
@@ -180,3 +182,9 @@ def test_fgplan_grasp_lifts_the_can(tmp_path):
     assert report["reach"]["success"] is True and report["grasp_pose"]["frame"] == "root"
     for name in ("grasp.png", "overlay.png", "grasp.gif", "trajectory.npz", "report.json"):
         assert (out / name).stat().st_size > 1000
+    # the folder opens in the viewer: its report names the grasp's reach scene, which loads
+    grasp = Scene.load(out / "grasp_scene.yaml")
+    assert grasp.robot.hand == "mk3" and grasp.target.object == "can" and grasp.target.position is not None
+    res = runner.invoke(app, ["view", str(out), "--save", str(out / "grasp.viser")])
+    assert res.exit_code == 0, res.output
+    assert (out / "grasp.viser").stat().st_size > 1000

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,6 +50,7 @@ MAX_WIDTH = {"cylinder": 0.065, "box": 0.065, "sphere": 0.085}
 TILTS_DEG = (0.0, 20.0)  # the approach's tilts from straight down
 AZIMUTHS = 4  # tilted approaches, evenly round the vertical
 SIDE_SCORE = 0.8  # a side grasp's score against the same top grasp's
+FREE_ROLL_SCORE = 0.5  # a box's grasp from above with the roll free, against one closing across a side
 # m of a side grasp's centre above the object's base: the hand's pinky side reaches 3.2 cm below it
 SIDE_MIN_HEIGHT = 0.04
 BOX_ELEVATIONS_DEG = (0.0, 20.0, 40.0, 60.0, 75.0, 90.0)  # a box's approaches from straight down
@@ -209,6 +210,10 @@ def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list
     azimuth0 = float(np.arctan2(towards[1], towards[0]))
     if obj.type == "box":
         out = _box_candidates(name, centre, height, widths, azimuth0)
+        # and from above with the roll free, as a cylinder: the arm may reach a roll no
+        # candidate names, but may close across the long side or a diagonal
+        out += [replace(g, score=FREE_ROLL_SCORE * g.score)
+                for g in _top_candidates(name, "box", centre, height, widths[0][0], azimuth0)]
     else:
         out = _top_candidates(name, obj.type, centre, height, widths[0][0], azimuth0)
         if obj.type == "cylinder":
