@@ -59,6 +59,25 @@ def test_real_kinect_scans_table_and_objects():
     # stacked boxes (learn17, learn21) are split at their concave crease, not merged
     by_scan = {r.scan: r for r in rows}
     assert by_scan["learn17"].found == 2 and by_scan["learn21"].found == 3
+    # the dataset's overlap protocol (segments matched to the object they overlap most)
+    assert min(r.f_measure for r in rows) >= 0.9
+
+
+def test_the_overlap_f_measure_rewards_one_segment_per_object():
+    from factorgraph_planner.evaluation.perception import overlap_f_measure, part_f_measure
+
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(0, 0.05, (200, 3)), rng.uniform(0, 0.05, (200, 3)) + [0.3, 0, 0]
+    table = rng.uniform(0, 0.3, (300, 3)) - [0, 0, 0.5]  # far below: no point within the match radius
+    points, labels = np.vstack([a, b, table]), np.r_[np.full(200, 20), np.full(200, 30), np.full(300, 1)]
+    assert overlap_f_measure(points, labels, [a, b]) == {2: 1.0, 3: 1.0}
+    merged = overlap_f_measure(points, labels, [np.vstack([a, b])])
+    assert sorted(merged.values()) == [0.0, pytest.approx(2 * 0.5 / 1.5)]  # one object unmatched
+    split = [a[a[:, 0] < 0.025], a[a[:, 0] >= 0.025], b]
+    assert overlap_f_measure(points, labels, split)[2] == 1.0  # the protocol joins a split object
+    assert part_f_measure(points, labels, split)[20] < 0.8  # the part measure does not
+    with_table = overlap_f_measure(points, labels, [np.vstack([a, table]), b])
+    assert with_table[2] == pytest.approx(2 * (200 / 500) / (1 + 200 / 500))  # precision 0.4
 
 
 @pytest.fixture(scope="module")
