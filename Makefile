@@ -38,7 +38,8 @@ bench: $(STAMP) syslibs
 	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
 	$(PY) -m factorgraph_planner.evaluation.bench_table out/benchmarks.json
 
-# the grasp benchmark (40 single-object and 20 clutter scenes executed in PyBullet): ~40 min
+# the grasp benchmark (40 single-object and 20 clutter scenes executed in PyBullet, with the learned
+# scorer and with the analytic baseline): about an hour on 2 cores
 bench-grasp: $(STAMP) syslibs
 	$(PY) -m factorgraph_planner.evaluation.grasp_scenes
 

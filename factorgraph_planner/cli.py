@@ -515,9 +515,12 @@ GRASP_OUTPUTS = ("grasp_report.json", "report.json", "trajectory.npz", "grasp.pn
                  "grasp.gif", "grasp_scene.yaml")
 
 
-def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
-    """Choose and plan the grasp of the scene's `target.object` (`planning.grasp.plan_grasp`,
-    the analytic scorer on the object's known geometry), execute it in PyBullet with the mk3
+def grasp_object(scene, out: Path, max_candidates: int = 5, scorer=None,
+                 demos: list[Path] | None = None, known_geometry: bool = False) -> dict:
+    """Choose and plan the grasp of the scene's `target.object` (`planning.grasp.plan_grasp`
+    on the object's known geometry: ranked by `scorer`, a `learning.grasp_scorer.GraspScorer`,
+    else the analytic score; the reach with the demo prior of `demos` when given), execute it
+    in PyBullet with the mk3
     hand (reach, approach, close, lift 10 cm, hold 2 s: `sim.grasping.execute_grasp`); write
     grasp_report.json, the reach's report.json and trajectory.npz and the pictures into
     `out`; return the grasp report."""
@@ -525,14 +528,32 @@ def grasp_object(scene, out: Path, max_candidates: int = 5) -> dict:
     from factorgraph_planner.sim import figures
     from factorgraph_planner.sim.grasping import execute_grasp
 
+    primitive = None
+    if demos:
+        from factorgraph_planner.learning.demos import load_demos
+        from factorgraph_planner.learning.imitation import learn_reach_primitive
+
+        primitive = learn_reach_primitive([d for path in demos for d in load_demos(path)])
+    seen, perception, points = None, None, None
+    if not known_geometry:
+        from factorgraph_planner.sim.grasp_perception import perceived_object_scene
+
+        with console.status("seeing the object with the depth camera"):
+            seen, perception, points = perceived_object_scene(scene)
     with console.status("choosing and planning the grasp") as status:
-        chosen = plan_grasp(scene, max_candidates, progress=lambda m: status.update(f"grasp: {m}"))
+        chosen = plan_grasp(scene, max_candidates, progress=lambda m: status.update(f"grasp: {m}"),
+                            scorer=scorer, primitive=primitive, seen=seen)
     candidates = chosen.candidates
     out.mkdir(parents=True, exist_ok=True)
-    picture = figures.save_grasp_plot(out / "grasp.png", scene, candidates, chosen.grasp)
+    picture = figures.save_grasp_plot(out / "grasp.png", scene if seen is None else seen, candidates,
+                                      chosen.grasp, points=points,
+                                      score_label=f"{'learned' if scorer else 'analytic'} score")
     files = {"grasp_picture": str(picture)}
     report = {
-        "scene": scene.name, "object": scene.target.object, "scorer": "analytic", "perceived": False,
+        "scene": scene.name, "object": scene.target.object,
+        "scorer": "analytic" if scorer is None else "learned", "perceived": not known_geometry,
+        "perception": perception,
+        "demos": [str(p) for p in demos or []],
         "candidates": len(candidates), "candidates_tried": chosen.tried, "tried": chosen.verdicts,
         "selection_time_s": round(chosen.selection_time_s, 4), "success": False, "lift_m": None,
     }
@@ -580,12 +601,23 @@ def grasp_cmd(
                                                "name")],
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/grasp"),
     candidates: Annotated[int, typer.Option(help="at most this many grasps planned, best first")] = 5,
+    scorer: Annotated[str, typer.Option(help="rank the candidates by the learned scorer or the analytic "
+                                             "baseline")] = "learned",
+    model: Annotated[Path | None, typer.Option(help="the learned scorer's model file (default: the one "
+                                                    "shipped with the package)")] = None,
+    demos: Annotated[list[Path] | None, typer.Option(help="human reach demonstrations: the reach "
+                                                          "imitates them (a demo prior)")] = None,
+    known_geometry: Annotated[bool, typer.Option(
+        "--known-geometry", help="make the candidates on the scene's exact shape of the object, not on what "
+                                 "the depth camera sees")] = False,
 ) -> None:
     """Grasp the scene's object: choose a grasp from its known geometry, plan the reach and
     approach, close the iCub's mk3 hand in PyBullet, lift 10 cm, hold 2 s. Exit 0 when the
     object is held, 1 when not (or no grasp verified), 2 on bad input."""
     with _bad_input_exits():
         _require("sim", "grasp")
+        if scorer not in ("learned", "analytic"):
+            raise PlannerInputError(f"one of learned, analytic; got {scorer!r}", field="--scorer")
         scene = _scene_file(scene)
         sc = _load(scene)
         if sc.target.object is None:
@@ -593,8 +625,19 @@ def grasp_cmd(
                                     field="target.object")
         if not 1 <= candidates <= 50:
             raise PlannerInputError(f"must be 1-50, got {candidates}", field="--candidates")
-        prepare_outputs(out, GRASP_OUTPUTS, [scene])
-        report = grasp_object(sc, out, candidates)
+        if demos:
+            _require("imitation", "grasp --demos")
+        learned = None
+        if scorer == "learned":
+            _require("grasp", "grasp --scorer learned")
+            from factorgraph_planner.learning.grasp_scorer import GraspScorer
+
+            learned = GraspScorer.load(model)
+        prepare_outputs(out, GRASP_OUTPUTS, [scene, *(demos or [])])
+        if not known_geometry:
+            _require("perception", "grasp (without --known-geometry)")
+        report = grasp_object(sc, out, candidates, scorer=learned, demos=demos,
+                              known_geometry=known_geometry)
     ok = report["success"]
     lift = report["lift_m"]
     console.print(f"[{'green' if ok else 'red'}]{'held' if ok else 'NOT held'}[/] {report['object']}: "
@@ -702,6 +745,49 @@ def view_cmd(
             time.sleep(1.0)
     except KeyboardInterrupt:
         viewer.close()
+
+
+@app.command("grasp-train")
+def grasp_train_cmd(
+    trials: Annotated[int, typer.Option(help="grasp trials to run (PyBullet, the hand alone)")] = 200,
+    out: Annotated[Path, typer.Option(help="the model file to write (.npz: the trials; a .json beside "
+                                           "it says how it was made)")] = Path("out/grasp_scorer.npz"),
+    workers: Annotated[int, typer.Option(help="Ray worker processes of a local Ray")] = 2,
+    address: Annotated[str | None, typer.Option(help="join the Ray cluster at this address instead")] = None,
+    seed: Annotated[int, typer.Option(help="the generator of the training scenes")] = 20261226,
+) -> None:
+    """Train the learned grasp scorer: random object scenes, each candidate tried in PyBullet
+    (close, lift 10 cm, hold 2 s) as Ray tasks, the k-nearest-neighbour regression fit on
+    the outcomes and its AUC measured on held-out scenes' trials. Exit 2 on bad input."""
+    import sys
+
+    from rich.progress import Progress
+
+    with _bad_input_exits():
+        _require("grasp", "grasp-train")
+        _require("sim", "grasp-train")
+        if not 1 <= trials <= 100_000:
+            raise PlannerInputError(f"must be 1-100000, got {trials}", field="--trials")
+        if not 1 <= workers <= 256:
+            raise PlannerInputError(f"must be 1-256, got {workers}", field="--workers")
+        prepare_output_file(out, [], option="--out")
+        from factorgraph_planner.evaluation.grasp_training import train_scorer
+
+        command = " ".join(["fgplan", *sys.argv[1:]]) if sys.argv[1:2] == ["grasp-train"] else (
+            f"fgplan grasp-train --trials {trials} --seed {seed}")
+        with Progress(console=console, transient=True) as bar:
+            task = bar.add_task("grasp trials", total=trials)
+            scorer, figures = train_scorer(trials, workers, address, seed,
+                                           progress=lambda done, total: bar.update(task, completed=done),
+                                           command=command)
+        scorer.save(out)
+        write_json(out.with_suffix(".json"), figures)
+    auc = figures["held_out_auc"]
+    console.print(f"{figures['trials']} trials ({figures['held']} held) in "
+                  f"{figures['trials_wall_time_s']:.0f} s ({figures['trials_per_s']:.2f} a second), "
+                  "held-out AUC "
+                  + ("not measured (too few scenes)" if auc is None else f"{auc:.3f}"))
+    console.print(f"wrote {out}, {out.with_suffix('.json')}")
 
 
 @app.command("scenes")

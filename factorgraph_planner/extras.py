@@ -20,6 +20,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "perception": ("open3d",),  # point clouds, their obstacle models
     "imitation": ("dtaidistance",),  # demonstrations' time warping, the demo prior
     "robots": ("example-robot-data",),  # URDFs of other robots by name (`robot.description`)
+    "grasp": ("sklearn", "ray"),  # the learned grasp scorer and its trials (`fgplan grasp-train`)
 }
 
 

@@ -439,6 +439,14 @@ def _grasp(change: Callable[[dict], None], *options: str) -> Callable[[Workspace
     return lambda ws: ["grasp", str(_can_with(ws, change)), "--out", str(ws.fresh("out")), *options]
 
 
+def _closing_only(raw: dict) -> None:
+    raw["target"].update(approach=[0, 0, -1], closing=[1, 0, 0])
+
+
+def _train(option: str, value: str) -> Callable[[Workspace], list[str]]:
+    return lambda ws: ["grasp-train", option, value, "--out", str(ws.fresh() / "m.npz")]
+
+
 # the grasp's inputs: every case is refused before any planning (a valid grasp takes 30 s)
 GRASP_CASES = [
     Case(f"grasp: obstacles.1.{fld} = {name}", _grasp(_set(f"obstacles.1.{fld}", value)), named=(fld,))
@@ -457,7 +465,26 @@ GRASP_CASES = [
          lambda ws: ["plan", str(_can_with(ws, lambda r: None)), "--out", str(ws.fresh())],
          named=("target.object",)),
 ] + [Case(f"grasp: --candidates {v}", _grasp(lambda r: None, "--candidates", v), named=("--candidates",))
-     for v in ("0", "-1", "51", "abc")]
+     for v in ("0", "-1", "51", "abc")] + [
+    Case("grasp: --scorer best", _grasp(lambda r: None, "--scorer", "best"), named=("--scorer",)),
+    Case("grasp: --model that is no model",
+         lambda ws: [*_grasp(lambda r: None)(ws), "--model", str(_garbage(ws, "m.npz"))], named=("m.npz",)),
+    Case("grasp: --demos missing",
+         lambda ws: [*_grasp(lambda r: None)(ws), "--demos", str(ws.root / "no_demos")], named=("no_demos",)),
+    Case("grasp: --model missing",
+         lambda ws: [*_grasp(lambda r: None)(ws), "--model", str(ws.root / "no.npz")], named=("no.npz",)),
+    Case("plan: target.closing without target.approach",
+         lambda ws: ["plan", str(_icub_with(ws, _set("target.closing", [1, 0, 0]))), "--out",
+                     str(ws.fresh())], named=("closing",)),
+    Case("plan: target.closing without robot.closing_axis",
+         lambda ws: ["plan", str(_icub_with(ws, _closing_only)), "--out", str(ws.fresh())],
+         named=("robot.closing_axis",)),
+] + [Case(f"grasp-train: {opt} {v}", _train(opt, v), named=(opt,))
+     for opt, v in (("--trials", "0"), ("--trials", "abc"), ("--workers", "0"), ("--workers", "-2"))] + [
+    Case("grasp-train: --out a folder", lambda ws: ["grasp-train", "--trials", "1", "--out", str(ws.plan)],
+         named=("--out",)),
+]
+
 
 CASES = (_value_cases() + FILE_CASES + MESH_AND_CLOUD_CASES + ROBOT_CASES + SCENE_STRUCTURE_CASES
          + PLAN_OPTION_CASES + SIMULATE_CASES + LEARN_CASES + REACT_CASES + VIEW_AND_PERCEIVE_CASES

@@ -84,19 +84,31 @@ def clutter_scenes(n: int = 20, seed: int = CLUTTER_SEED) -> list[Scene]:
     return _scenes(n, seed, (2, 4), "clutter")
 
 
-def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = None) -> list[dict]:
+def grasp_rows(scenes: list[Scene], progress: Callable[[str], None] | None = None, scorer=None,
+               perceived: bool = False) -> list[dict]:
     """One row per scene: scene, kind, held, lift_m, selection_time_s (choosing and
     planning the grasp), solve_time_s (the chosen reach's), candidates_tried, reason, and
-    the chosen grasp (`GraspCandidate.describe`, when one verified)."""
+    the chosen grasp (`GraspCandidate.describe`, when one verified). `scorer` (a
+    `learning.grasp_scorer.GraspScorer`) ranks the candidates, else the analytic score; with
+    `perceived` the candidates are made on what the depth camera sees of the object
+    (`sim.grasp_perception`; its time, rendering included, in `perception_s`, the fitted
+    shape's type and centre error in `perceived_type`, `centre_error_m`)."""
     from factorgraph_planner.planning.grasp import plan_grasp
     from factorgraph_planner.sim.grasping import execute_grasp
 
     rows = []
     for i, scene in enumerate(scenes):
-        chosen = plan_grasp(scene)
+        seen, seen_row = None, {}
+        if perceived:
+            from factorgraph_planner.sim.grasp_perception import perceived_object_scene
+
+            seen, report, _ = perceived_object_scene(scene)
+            seen_row = {"perception_s": report["total_s"], "perceived_type": report["fitted"]["type"],
+                        "centre_error_m": report["centre_error_m"]}
+        chosen = plan_grasp(scene, scorer=scorer, seen=seen)
         row = {"scene": scene.name, "kind": scene.name.rsplit("_", 1)[-1], "held": False, "lift_m": None,
                "selection_time_s": chosen.selection_time_s, "candidates_tried": chosen.tried,
-               "solve_time_s": None, "reason": None}
+               "solve_time_s": None, "reason": None} | seen_row
         if chosen.grasp is None:
             row["reason"] = chosen.reason()[:300]
         else:
@@ -120,19 +132,25 @@ def summary(rows: list[dict]) -> dict:
 
 
 def main(out: str = "out/grasp_bench.json") -> None:
-    """`make bench-grasp`: both sets, each row printed as it comes, the rows and their
-    summaries written to `out`."""
+    """`make bench-grasp`: both sets with the learned scorer shipped with the package on the
+    perceived objects, and with the analytic baseline on their known geometry, each row
+    printed as it comes, the rows and their summaries written to `out`."""
     import json
     from pathlib import Path
 
     from rich.console import Console
 
+    from factorgraph_planner.learning.grasp_scorer import GraspScorer
+
     console = Console(stderr=True)
     result = {}
-    for name, scenes in (("single", single_object_scenes()), ("clutter", clutter_scenes())):
-        rows = grasp_rows(scenes, progress=console.print)
-        result[name] = {"summary": summary(rows), "rows": rows}
-        console.print(f"{name}: {result[name]['summary']}")
+    for scorer_name, scorer, perceived in (("learned_perceived", GraspScorer.load(), True),
+                                           ("analytic_known", None, False)):
+        for name, scenes in (("single", single_object_scenes()), ("clutter", clutter_scenes())):
+            rows = grasp_rows(scenes, progress=console.print, scorer=scorer, perceived=perceived)
+            key = f"{name}_{scorer_name}"
+            result[key] = {"summary": summary(rows), "rows": rows}
+            console.print(f"{key}: {result[key]['summary']}")
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(result, indent=1))
 

@@ -49,6 +49,7 @@ BEST_WIDTH = 0.045  # m: the width the hand's fingers and thumb close on best
 MAX_WIDTH = {"cylinder": 0.065, "box": 0.065, "sphere": 0.085}
 TILTS_DEG = (0.0, 20.0)  # the approach's tilts from straight down
 AZIMUTHS = 4  # tilted approaches, evenly round the vertical
+MIN_PROBABILITY = 0.2  # the learned scorer's: a candidate less likely to hold is not tried
 SIDE_SCORE = 0.8  # a side grasp's score against the same top grasp's
 FREE_ROLL_SCORE = 0.5  # a box's grasp from above with the roll free, against one closing across a side
 # m of a side grasp's centre above the object's base: the hand's pinky side reaches 3.2 cm below it
@@ -80,7 +81,7 @@ class GraspCandidate:
                 "closing": closing, "width_m": round(self.width, 5), "score": round(self.score, 5)}
 
 
-def _shape(obj) -> tuple[np.ndarray, float, list[tuple[float, np.ndarray | None]]]:
+def shape_of(obj) -> tuple[np.ndarray, float, list[tuple[float, np.ndarray | None]]]:
     """An upright box or cylinder or a sphere: its centre (root frame), height (m) and the
     widths a grasp may close on, each with the horizontal direction it closes along (root
     frame; None for a cylinder or a sphere, whose every horizontal direction is one; a box's
@@ -204,7 +205,7 @@ def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list
                                 field="target.object")
     scene.check_grasp_object()
     obj = next(o for o in scene.obstacles if o.name == name)
-    centre, height, widths = _shape(obj)
+    centre, height, widths = shape_of(obj)
     base = np.zeros(3) if robot_base is None else np.asarray(robot_base, float)
     towards = base[:2] - centre[:2]
     azimuth0 = float(np.arctan2(towards[1], towards[0]))
@@ -288,7 +289,7 @@ class GraspPlan:
         if self.grasp is not None:
             return None
         if not self.verdicts:
-            return "no candidate fits the hand"
+            return "no candidate fits the hand (none scored high enough to be tried)"
         unreachable = sum(not v["planned"] for v in self.verdicts)
         reasons = "; ".join(str(v["reason"]) for v in self.verdicts if v["planned"])
         head = f"no grasp verified ({self.tried} planned"
@@ -299,18 +300,32 @@ class GraspPlan:
 
 
 def plan_grasp(scene: Scene, max_candidates: int = 5,
-               progress: Callable[[str], None] | None = None) -> GraspPlan:
+               progress: Callable[[str], None] | None = None, scorer=None, primitive=None,
+               demo_weight: float | None = None, seen: Scene | None = None) -> GraspPlan:
     """Plan the scene's grasp (`target.object`): its candidates best score first
-    (`grasp_candidates`), each whose pre-grasp pose the goal IK reaches collision-free
+    (`grasp_candidates`; with a `scorer`, `learning.grasp_scorer.GraspScorer`, ranked by
+    its probability, those below `MIN_PROBABILITY` dropped, instead of the analytic score),
+    each whose pre-grasp pose the goal IK reaches collision-free
     (`TrajectoryProblem.goal_pose_reachable`) planned (`TrajectoryProblem` of `grasp_scene`:
     reach, approach, exact check) until one verifies, at most `max_candidates` planned. The
-    candidates share one robot (with the hand and its grasp frame) and one exact world."""
+    candidates share one robot (with the hand and its grasp frame) and one exact world. With
+    a `primitive` (`learning.imitation.learn_reach_primitive` of human reaches) each reach
+    gets its demo prior (`TrajectoryProblem.add_demo_prior`, at `demo_weight`): the reach to
+    the pre-grasp point imitates the demonstrations (imitation-based grasping). With `seen`
+    (the scene with the object as the camera sees it: `sim.grasp_perception`) the candidates
+    and their features are made on that object; the reaches are planned and checked in
+    `scene`."""
     from factorgraph_planner.geometry.world import World
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     t0 = time.perf_counter()
-    every = grasp_candidates(scene)
-    candidates = [g for g in every if g.score > 0]
+    shaped = scene if seen is None else seen
+    every = grasp_candidates(shaped)
+    if scorer is not None:  # the learned probabilities rank them (`learning.grasp_scorer`)
+        every = scorer.rank(shaped, every)
+        candidates = [g for g in every if g.score >= MIN_PROBABILITY]
+    else:
+        candidates = [g for g in every if g.score > 0]
     verdicts: list[dict] = []
     if not candidates:
         return GraspPlan(None, None, None, None, 0, verdicts, time.perf_counter() - t0, every)
@@ -323,6 +338,8 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
             break
         gs = grasp_scene(scene, grasp)
         problem = TrajectoryProblem.from_scene(gs, robot=robot, world=base.with_scene(gs), spheres=spheres)
+        if primitive is not None:
+            problem.add_demo_prior(primitive, weight=demo_weight)
         if not problem.goal_pose_reachable():
             verdicts.append(grasp.describe() | {
                 "verified": False, "planned": False,

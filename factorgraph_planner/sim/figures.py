@@ -288,10 +288,13 @@ def _footprint(obs, i: int, j: int):
     return None
 
 
-def save_grasp_plot(path: Path, scene, candidates, chosen=None, title: str | None = None) -> Path:
+def save_grasp_plot(path: Path, scene, candidates, chosen=None, title: str | None = None,
+                    points: np.ndarray | None = None, score_label: str = "analytic score") -> Path:
     """The grasp candidates of the scene's object from above (x-y) and from the side (x-z),
     root frame, metres: each candidate's grasp centre and approach direction (6 cm of it,
-    coloured by its score), the chosen one in red, the object and its neighbours outlined."""
+    coloured by its score), the chosen one in red, the object and its neighbours outlined
+    (the object as the candidates saw it: the primitive fitted to the camera's `points`
+    (N, 3), drawn as dots, when given)."""
     fig = Figure(figsize=(9, 4.4))
     axes = fig.subplots(1, 2)
     name = scene.target.object
@@ -307,6 +310,8 @@ def save_grasp_plot(path: Path, scene, candidates, chosen=None, title: str | Non
             patch.set(facecolor="#4f7fd0" if own else "0.75", alpha=0.6 if own else 0.35,
                       edgecolor="k", lw=0.6)
             ax.add_patch(patch)
+        if points is not None and len(points):
+            ax.plot(points[:, i], points[:, j], ".", color="k", ms=1.5, alpha=0.5, label="camera's points")
         for g in candidates:
             start = g.position - 0.06 * g.approach
             ax.annotate("", xy=(g.position[i], g.position[j]), xytext=(start[i], start[j]),
@@ -324,6 +329,6 @@ def save_grasp_plot(path: Path, scene, candidates, chosen=None, title: str | Non
         ax.set_ylabel(f"{names[1]} (m)")
         ax.grid(alpha=0.3)
     sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0, 1))
-    fig.colorbar(sm, ax=list(axes), label="analytic score", shrink=0.8)
+    fig.colorbar(sm, ax=list(axes), label=score_label, shrink=0.8)
     return _save_figure(fig, path, title or f"{scene.name}: grasps of {name} (arrows: approach, 6 cm)",
                         margins=Margins(right=1.6, wspace=0.35))

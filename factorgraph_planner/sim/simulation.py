@@ -202,6 +202,47 @@ def _add_inertial(link: ET.Element, mass: float, com: np.ndarray, inertia: np.nd
                   ixy=f"{i[0, 1]:.9g}", ixz=f"{i[0, 2]:.9g}", iyz=f"{i[1, 2]:.9g}")
 
 
+def add_obstacle_body(c: int, obs, offset: np.ndarray) -> int:
+    """A PyBullet body (in client c) of a scene's primitive or mesh obstacle, its pose the
+    scene's shifted by `offset` (m); with a mass a free body with the scene's friction, else
+    static. Returns the body id."""
+    orn = Rotation.from_euler("xyz", obs.rpy).as_quat()
+    pos = offset + np.asarray(obs.position)
+    colour = [0.55, 0.4, 0.25, 1.0] if obs.name == "table" else [0.3, 0.5, 0.8, 1.0]
+    if isinstance(obs, BoxObstacle):
+        half = np.asarray(obs.size) / 2
+        col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=colour, physicsClientId=c)
+    elif isinstance(obs, SphereObstacle):
+        col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=obs.radius, physicsClientId=c)
+        vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=obs.radius, rgbaColor=colour, physicsClientId=c)
+    elif isinstance(obs, CylinderObstacle):
+        col = pb.createCollisionShape(
+            pb.GEOM_CYLINDER, radius=obs.radius, height=obs.length, physicsClientId=c
+        )
+        vis = pb.createVisualShape(
+            pb.GEOM_CYLINDER, radius=obs.radius, length=obs.length, rgbaColor=colour, physicsClientId=c
+        )
+    elif isinstance(obs, MeshObstacle):
+        scale = [obs.scale] * 3 if isinstance(obs.scale, float) else list(obs.scale)
+        col = pb.createCollisionShape(
+            pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, physicsClientId=c
+        )
+        vis = pb.createVisualShape(
+            pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, rgbaColor=colour, physicsClientId=c
+        )
+    else:
+        raise PlannerInputError(
+            f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}"
+        )
+    mass = getattr(obs, "mass", None) or 0.0  # 0: PyBullet's static body
+    body = pb.createMultiBody(mass, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
+    if mass:
+        pb.changeDynamics(body, -1, lateralFriction=obs.friction, rollingFriction=1e-4,
+                          spinningFriction=1e-3, physicsClientId=c)
+    return body
+
+
 @dataclass
 class SimulationRecord:
     """What happened: commanded and measured joints (rad), hand positions (root frame, m),
@@ -348,42 +389,7 @@ class Simulation:
         self.close()
 
     def _add_obstacle(self, obs) -> int:
-        c = self.client
-        orn = Rotation.from_euler("xyz", obs.rpy).as_quat()
-        pos = self.offset + np.asarray(obs.position)
-        colour = [0.55, 0.4, 0.25, 1.0] if obs.name == "table" else [0.3, 0.5, 0.8, 1.0]
-        if isinstance(obs, BoxObstacle):
-            half = np.asarray(obs.size) / 2
-            col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=colour, physicsClientId=c)
-        elif isinstance(obs, SphereObstacle):
-            col = pb.createCollisionShape(pb.GEOM_SPHERE, radius=obs.radius, physicsClientId=c)
-            vis = pb.createVisualShape(pb.GEOM_SPHERE, radius=obs.radius, rgbaColor=colour, physicsClientId=c)
-        elif isinstance(obs, CylinderObstacle):
-            col = pb.createCollisionShape(
-                pb.GEOM_CYLINDER, radius=obs.radius, height=obs.length, physicsClientId=c
-            )
-            vis = pb.createVisualShape(
-                pb.GEOM_CYLINDER, radius=obs.radius, length=obs.length, rgbaColor=colour, physicsClientId=c
-            )
-        elif isinstance(obs, MeshObstacle):
-            scale = [obs.scale] * 3 if isinstance(obs.scale, float) else list(obs.scale)
-            col = pb.createCollisionShape(
-                pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, physicsClientId=c
-            )
-            vis = pb.createVisualShape(
-                pb.GEOM_MESH, fileName=str(obs.file), meshScale=scale, rgbaColor=colour, physicsClientId=c
-            )
-        else:
-            raise PlannerInputError(
-                f"obstacle type {obs.type} cannot be simulated", field=f"obstacles.{obs.name}"
-            )
-        mass = getattr(obs, "mass", None) or 0.0  # 0: PyBullet's static body
-        body = pb.createMultiBody(mass, col, vis, basePosition=pos, baseOrientation=orn, physicsClientId=c)
-        if mass:
-            pb.changeDynamics(body, -1, lateralFriction=obs.friction, rollingFriction=1e-4,
-                              spinningFriction=1e-3, physicsClientId=c)
-        return body
+        return add_obstacle_body(self.client, obs, self.offset)
 
     # --- state ---------------------------------------------------------------------------
     def set_configuration(self, q: np.ndarray) -> None:
