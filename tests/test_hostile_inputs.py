@@ -440,6 +440,7 @@ def _grasp(change: Callable[[dict], None], *options: str) -> Callable[[Workspace
 
 
 def _closing_only(raw: dict) -> None:
+    raw["robot"]["approach_axis"] = [0, -1, 0]
     raw["target"].update(approach=[0, 0, -1], closing=[1, 0, 0])
 
 
@@ -481,7 +482,7 @@ GRASP_CASES = [
          named=("robot.closing_axis",)),
 ] + [Case(f"grasp-train: {opt} {v}", _train(opt, v), named=(opt,))
      for opt, v in (("--trials", "0"), ("--trials", "abc"), ("--workers", "0"), ("--workers", "-2"))] + [
-    Case("grasp-train: --out a folder", lambda ws: ["grasp-train", "--trials", "1", "--out", str(ws.plan)],
+    Case("grasp-train: --out a folder", lambda ws: ["grasp-train", "--trials", "1", "--out", str(ws.fresh())],
          named=("--out",)),
 ]
 

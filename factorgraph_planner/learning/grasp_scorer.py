@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import time
+import zipfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -90,7 +91,7 @@ class GraspScorer:
             with np.load(path, allow_pickle=False) as data:
                 names = [str(n) for n in data["names"]]
                 features, held, meta = data["features"], data["held"], json.loads(str(data["meta"]))
-        except (OSError, ValueError, KeyError, EOFError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise PlannerInputError(f"not a grasp scorer model ({type(exc).__name__}: {exc})",
                                     file=str(path)) from None
         if names != list(FEATURE_NAMES):
