@@ -611,9 +611,10 @@ def grasp_cmd(
         "--known-geometry", help="make the candidates on the scene's exact shape of the object, not on what "
                                  "the depth camera sees")] = False,
 ) -> None:
-    """Grasp the scene's object: choose a grasp from its known geometry, plan the reach and
-    approach, close the iCub's mk3 hand in PyBullet, lift 10 cm, hold 2 s. Exit 0 when the
-    object is held, 1 when not (or no grasp verified), 2 on bad input."""
+    """Grasp the scene's object: see it with the depth camera (or take its known geometry),
+    choose a grasp (the learned scorer, or the analytic one), plan the reach and approach,
+    close the iCub's mk3 hand in PyBullet, lift 10 cm, hold 2 s. Exit 0 when the object is
+    held, 1 when not (or no grasp verified), 2 on bad input."""
     with _bad_input_exits():
         _require("sim", "grasp")
         if scorer not in ("learned", "analytic"):
