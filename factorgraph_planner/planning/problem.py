@@ -284,7 +284,8 @@ class TrajectoryProblem:
         self.spheres = spheres or fit_body_spheres(self.robot)
         log.info("problem of %s: kernels %.3f s, robot %.3f s, world %.3f s, body spheres %.3f s", scene.name,
                  t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3)
-        self._goal_ik: tuple[np.ndarray, np.ndarray, float] | None = None  # (target, q, error)
+        # (target, q, error, whether q is the collision-free solution the restarts looked for)
+        self._goal_ik: tuple[np.ndarray, np.ndarray, float, bool] | None = None
         self._vias: tuple[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
         self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
@@ -540,8 +541,8 @@ class TrajectoryProblem:
             return solve_position_ik(self.robot, self.target, q_seed)
         # cached for the target it was solved for (the replanner may move the target)
         if self._goal_ik is None or not np.array_equal(self._goal_ik[0], self.target):
-            q, err, tried = self.goal_restarts()
-            self._goal_ik = (self.target.copy(), q, err)
+            q, err, tried, found = self.goal_restarts()
+            self._goal_ik = (self.target.copy(), q, err, found)
             self.goal_ik_tried = tried
         return self._goal_ik[1], self._goal_ik[2]
 
@@ -549,13 +550,11 @@ class TrajectoryProblem:
         """Whether the goal IK (`goal_configuration`) found a collision-free configuration
         at the target within its tolerance and, with `target.approach` (and `closing`), in
         the target's orientation: a grasp candidate that fails this is not planned."""
-        q, err = self.goal_configuration()
-        posed, err_posed, aligned = self._oriented(q[None])
-        tol = self.scene.target.tolerance
-        return err <= tol and bool(aligned[0]) and err_posed[0] <= tol and self._configuration_free(q)
+        self.goal_configuration()
+        return self._goal_ik[3]
 
     def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS,
-                      rounds: int = GOAL_IK_ROUNDS) -> tuple[np.ndarray, float, int]:
+                      rounds: int = GOAL_IK_ROUNDS) -> tuple[np.ndarray, float, int, bool]:
         """Goal IK from several seeds: the start first; if that misses the target's
         tolerance or collides (the exact World check of the configuration: obstacles within
         the scene's clearance, or self-contact), also from the IK of the via points
@@ -563,17 +562,18 @@ class TrajectoryProblem:
         `random_seeds` configurations drawn uniformly within the joint limits (a fixed
         generator, so a scene always gets the same goal), until a round finds a
         collision-free solution within tolerance. Returns (q, error in metres, how many
-        seeds were tried): the collision-free solution within tolerance nearest the start
-        in joint space, else the one with the smallest error."""
+        seeds were tried, whether q is such a solution): the collision-free solution within
+        tolerance (and orientation, `_oriented`) nearest the start in joint space, else the
+        one with the smallest error."""
         r = self.robot
         tol = self.scene.target.tolerance
         Q, E = solve_position_ik_batch(self.kinematics, r.end_effector, self.target, self.q_start, r.lower,
                                        r.upper)
         q, err = Q[0], float(E[0])
         if err <= tol:
-            posed, err_posed, aligned = self._oriented(Q[:1])
+            posed, err_posed, aligned = self._oriented(Q[:1], E[:1])
             if aligned[0] and err_posed[0] <= tol and self._configuration_free(posed[0]):
-                return posed[0], float(err_posed[0]), 1
+                return posed[0], float(err_posed[0]), 1, True
         rng = np.random.default_rng(GOAL_IK_RNG_SEED)
         Q_all, E_all = q[None], np.array([err])
         seeds = self._via_configurations(self.q_start)[2]
@@ -585,23 +585,23 @@ class TrajectoryProblem:
             Q_all, E_all = np.vstack([Q_all, Q]), np.concatenate([E_all, E])
             by_distance = np.argsort(np.linalg.norm(Q - self.q_start, axis=1), kind="stable")
             reached = np.array([i for i in by_distance if E[i] <= tol], int)
-            posed, err_posed, aligned = self._oriented(Q[reached])
+            posed, err_posed, aligned = self._oriented(Q[reached], E[reached])
             for k in range(len(reached)):
                 if aligned[k] and err_posed[k] <= tol and self._configuration_free(posed[k]):
-                    return posed[k], float(err_posed[k]), len(Q_all)
+                    return posed[k], float(err_posed[k]), len(Q_all), True
             seeds = np.empty((0, r.nq))
         i = int(np.argmin(E_all))
-        return Q_all[i], float(E_all[i]), len(Q_all)
+        return Q_all[i], float(E_all[i]), len(Q_all), False
 
-    def _oriented(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Goal IK solutions Q (B, n) at the target's position turned to the target's
-        orientation when it has one (`target.approach`, and `target.closing`: the batched
-        pose IK from each row): (Q, their position errors (B,) in metres, whether both axes
-        are within half their tolerances (B,)). Without an orientation Q itself, aligned."""
+    def _oriented(self, Q: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Goal IK solutions Q (B, n) at the target's position (their errors E (B,), m)
+        turned to the target's orientation when it has one (`target.approach`, and
+        `target.closing`: the batched pose IK from each row): (Q, their position errors (B,)
+        in metres, whether both axes are within half their tolerances (B,)). Without an
+        orientation (Q, E) themselves, aligned."""
         tgt, spec, r = self.scene.target, self.scene.robot, self.robot
         if tgt.approach is None or not len(Q):
-            err = np.array([np.linalg.norm(r.frame_position(q) - self.target) for q in Q])
-            return Q, err, np.ones(len(Q), bool)
+            return Q, E, np.ones(len(Q), bool)
         rolled = tgt.closing is not None
         Q, err, angles = solve_pose_ik_batch(
             self.kinematics, r.end_effector, self.target, np.asarray(spec.approach_axis, float),

@@ -9,6 +9,7 @@ of many seeds runs in one compiled loop over the batched kinematics' chain.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from factorgraph_planner.robot.kinematics_kernels import pose_ik, position_ik
 from factorgraph_planner.robot.model import Robot
@@ -102,12 +103,12 @@ def solve_pointing_ik(
         e = np.concatenate([M.translation - target, axis_weight * (v - direction)])
         J = robot.frame_jacobian(q)
         # d(R axis)/dq = -[R axis]_x J_angular
-        A = np.vstack([J[:3], -axis_weight * _skew(v) @ J[3:]])
+        A = np.vstack([J[:3], -axis_weight * pin.skew(v) @ J[3:]])
         if rolled:
             b = M.rotation @ closing_axis
             # d(b x c)/dq = [c]_x [b]_x J_angular
             e = np.concatenate([e, axis_weight * np.cross(b, closing)])
-            A = np.vstack([A, axis_weight * _skew(closing) @ _skew(b) @ J[3:]])
+            A = np.vstack([A, axis_weight * pin.skew(closing) @ pin.skew(b) @ J[3:]])
         dq = -np.linalg.solve(A.T @ A + damped, A.T @ e)
         step = min(1.0, 0.3 / max(np.abs(dq).max(), 1e-12))
         q_next = np.clip(q + step * dq, lower, upper)
@@ -118,11 +119,6 @@ def solve_pointing_ik(
     M = robot.frame_placement(q)
     angle = float(np.degrees(np.arccos(np.clip((M.rotation @ axis) @ direction, -1.0, 1.0))))
     return q, float(np.linalg.norm(M.translation - target)), angle
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    """[v]_x, the matrix of the cross product v x ."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def solve_position_ik_batch(

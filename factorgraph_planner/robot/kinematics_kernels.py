@@ -146,6 +146,22 @@ def directional_jacobians_at(R, p, axes, ancestors, planned, col_of_joint, width
     return out
 
 
+@numba.njit(cache=True, inline="always")
+def _limited_step(q, dq, lower, upper):
+    """The IK's step, in place: q + s dq with s scaled so no joint moves more than 0.3 rad,
+    clipped to [lower, upper]. Returns how far the farthest joint moved (rad)."""
+    big = 1e-12
+    for i in range(len(q)):
+        big = max(big, abs(dq[i]))
+    step = min(1.0, 0.3 / big)
+    moved = 0.0
+    for i in range(len(q)):
+        v = min(max(q[i] + step * dq[i], lower[i]), upper[i])
+        moved = max(moved, abs(v - q[i]))
+        q[i] = v
+    return moved
+
+
 @numba.njit(cache=True)
 def position_ik(q0, targets, lower, upper, axes, parents, placement_R, placement_p, ancestors, planned,
                 col_of_joint, joint_id, local, iterations, damping, tol, posture_weight, stall):
@@ -185,17 +201,7 @@ def position_ik(q0, targets, lower, upper, axes, parents, placement_R, placement
                 for k in range(n):
                     A[i, k] = J[0, i] * J[0, k] + J[1, i] * J[1, k] + J[2, i] * J[2, k]
                 A[i, i] += damping + posture_weight
-            dq = np.linalg.solve(A, rhs)
-            big = 1e-12
-            for i in range(n):
-                big = max(big, abs(dq[i]))
-            step = min(1.0, 0.3 / big)
-            moved = 0.0
-            for i in range(n):
-                v = min(max(q[i] + step * dq[i], lower[i]), upper[i])
-                moved = max(moved, abs(v - q[i]))
-                q[i] = v
-            moving = moved >= stall
+            moving = _limited_step(q, np.linalg.solve(A, rhs), lower, upper) >= stall
         q_out[b] = q
     return q_out, err_out
 
@@ -291,16 +297,6 @@ def pose_ik(q0, targets, directions, closings, lower, upper, axes, parents, plac
                         acc += Jr[k, i] * Jr[k, k2]
                     A[i, k2] = acc
                 A[i, i] += damping
-            dq = np.linalg.solve(A, rhs)
-            big = 1e-12
-            for i in range(n):
-                big = max(big, abs(dq[i]))
-            step = min(1.0, 0.3 / big)
-            moved = 0.0
-            for i in range(n):
-                val = min(max(q[i] + step * dq[i], lower[i]), upper[i])
-                moved = max(moved, abs(val - q[i]))
-                q[i] = val
-            moving = moved >= stall
+            moving = _limited_step(q, np.linalg.solve(A, rhs), lower, upper) >= stall
         q_out[b] = q
     return q_out, err_out, ang_out
