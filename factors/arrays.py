@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import functools
+from collections import OrderedDict
+from collections.abc import Callable
+from typing import TypeVar
+
 import numba
 import numpy as np
+
+F = TypeVar("F", bound=Callable)
 
 
 def same_array(a: np.ndarray, b: np.ndarray) -> bool:
@@ -25,3 +32,38 @@ def add_outer(H, b, row):
         Hx = H[b, x]
         for y in range(width):
             Hx[y] += rx * row[y]
+
+
+def _value_key(a) -> tuple:
+    """A hashable key of an argument's value: an array's shape, dtype and bytes (as
+    `same_array` compares them), else the (hashable) value itself."""
+    if isinstance(a, np.ndarray):
+        return a.shape, a.dtype.str, a.tobytes()
+    return type(a).__name__, a
+
+
+def remembered(maxsize: int = 8) -> Callable[[F], F]:
+    """Decorator for a pure function of arrays and scalars (positional arguments): the
+    results for its last `maxsize` argument values are kept and returned again instead of
+    being recomputed (a grasp's candidates build one problem each, all with the robot's
+    same body spheres). The results are shared between callers, who must not write into
+    them; `cache_clear()` forgets them."""
+
+    def wrap(fn: F) -> F:
+        cache: OrderedDict = OrderedDict()
+
+        @functools.wraps(fn)
+        def inner(*args):
+            key = tuple(_value_key(a) for a in args)
+            if key in cache:
+                cache.move_to_end(key)
+                return cache[key]
+            out = cache[key] = fn(*args)
+            while len(cache) > maxsize:
+                cache.popitem(last=False)
+            return out
+
+        inner.cache_clear = cache.clear
+        return inner  # type: ignore[return-value]
+
+    return wrap

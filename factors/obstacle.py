@@ -16,6 +16,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from factors.arrays import remembered
 from factors.interval import IntervalFamily
 from factors.protocols import BodyPointKinematics, DistanceField
 from factors.weights import DEFAULT_WEIGHTS
@@ -38,11 +39,13 @@ def split_groups(centres: np.ndarray, group_of: np.ndarray, size: int = SUBGROUP
     return sub_of
 
 
+@remembered(maxsize=16)
 def bounding_groups(
     joint_ids: np.ndarray, centres: np.ndarray, radii: np.ndarray, group_of: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per group (spheres sharing a joint and a label): joint id, centre, radius covering
-    all of its spheres (metres, in that joint's frame)."""
+    all of its spheres (metres, in that joint's frame). Kept for the last few sphere sets
+    (`arrays.remembered`)."""
     groups = np.unique(group_of)
     gj, gc, gr = [], [], []
     for g in groups:
@@ -119,24 +122,12 @@ class ObstacleClearance(IntervalFamily):
         self.epsilon = float(epsilon)
         groups = self.sphere_joints if sphere_groups is None else np.asarray(sphere_groups)
         _, self.group_of = np.unique(groups, return_inverse=True)
-        self.group_joint, self.group_centre, self.group_radius = bounding_groups(
-            self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of
-        )
-        sub_of = split_groups(self.sphere_centres, self.group_of)
-        self.sub_joint, self.sub_centre, self.sub_radius = bounding_groups(
-            self.sphere_joints, self.sphere_centres, self.sphere_radii, sub_of
-        )
-        sub_group = np.array([self.group_of[np.argmax(sub_of == k)] for k in range(len(self.sub_joint))])
-        self.sub_flat, self.sub_start, self.sub_count = member_index(
-            [np.flatnonzero(sub_group == g) for g in range(len(self.group_joint))]
-        )
-        self.member_flat, self.member_start, self.member_count = member_index(
-            [np.flatnonzero(sub_of == k) for k in range(len(self.sub_joint))]
-        )
-        self.tree = SphereTree(
-            self.group_joint, self.group_centre, self.group_radius, self.sub_start, self.sub_count,
-            self.sub_flat, self.sub_joint, self.sub_centre, self.sub_radius, self.member_start,
-            self.member_count, self.member_flat, self.sphere_joints, self.sphere_centres, self.sphere_radii)
+        self.tree = sphere_tree(self.sphere_joints, self.sphere_centres, self.sphere_radii, self.group_of)
+        t = self.tree
+        self.group_joint, self.group_centre, self.group_radius = t.group_joint, t.group_centre, t.group_radius
+        self.sub_joint, self.sub_centre, self.sub_radius = t.sub_joint, t.sub_centre, t.sub_radius
+        self.sub_flat, self.sub_start, self.sub_count = t.sub_flat, t.sub_start, t.sub_count
+        self.member_flat, self.member_start, self.member_count = t.member_flat, t.member_start, t.member_count
 
     def _distance(self, points: np.ndarray) -> np.ndarray:
         dist = getattr(self.field, "distance", None)
@@ -191,6 +182,27 @@ def index_ranges(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
     total = int(counts.sum())
     offsets = np.repeat(starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
     return np.arange(total) + offsets
+
+
+@remembered()
+def sphere_tree(sphere_joints: np.ndarray, sphere_centres: np.ndarray, sphere_radii: np.ndarray,
+                group_of: np.ndarray) -> SphereTree:
+    """The `SphereTree` of spheres (joint ids (S,), centres in their joints' frames (S, 3) and
+    radii (S,), m) in groups `group_of` (S,): each group's bounding sphere, its sub-groups of
+    `SUBGROUP_SIZE` (`split_groups`) and theirs. Kept for the last few sphere sets
+    (`arrays.remembered`): every problem of one robot builds the same tree."""
+    spheres = (sphere_joints, sphere_centres, sphere_radii)
+    group_joint, group_centre, group_radius = bounding_groups(*spheres, group_of)
+    sub_of = split_groups(sphere_centres, group_of)
+    sub_joint, sub_centre, sub_radius = bounding_groups(*spheres, sub_of)
+    sub_group = group_of[np.unique(sub_of, return_index=True)[1]]  # each sub-group's group
+    sub_flat, sub_start, sub_count = member_index(
+        [np.flatnonzero(sub_group == g) for g in range(len(group_joint))])
+    member_flat, member_start, member_count = member_index(
+        [np.flatnonzero(sub_of == k) for k in range(len(sub_joint))])
+    return SphereTree(group_joint, group_centre, group_radius, sub_start, sub_count, sub_flat, sub_joint,
+                      sub_centre, sub_radius, member_start, member_count, member_flat, sphere_joints,
+                      sphere_centres, sphere_radii)
 
 
 def member_index(members: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

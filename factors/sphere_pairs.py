@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from factors.arrays import remembered
 from factors.placement import place_point
 
 
@@ -41,10 +42,12 @@ class PairRuns:
     group_spheres: np.ndarray  # group_spheres[group_sphere_start[g]:group_sphere_start[g + 1]]
 
     @staticmethod
+    @remembered()
     def build(pairs: np.ndarray, group_of: np.ndarray, epsilon: np.ndarray, radii: np.ndarray,
               group_radius: np.ndarray) -> PairRuns:
         """From sphere pairs (E, 2), each sphere's group (S,), each pair's margin (E,), the
-        spheres' radii (S,) and the groups' bounding radii (G,) (m)."""
+        spheres' radii (S,) and the groups' bounding radii (G,) (m). Kept for the last few
+        (`arrays.remembered`): the problems of one robot and start build the same runs."""
         gpair = np.sort(group_of[pairs], axis=1)
         group_pairs, pair_group = np.unique(gpair.reshape(-1, 2), axis=0, return_inverse=True)
         pair_group = pair_group.ravel()

@@ -503,6 +503,47 @@ def test_obstacle_prefilter_keeps_every_active_sphere(small_problem, rng):
     assert np.allclose(h[order], brute[bp, bs])
 
 
+def test_a_remembered_function_computes_once_per_value():
+    from factors.arrays import remembered
+
+    calls = []
+
+    @remembered(maxsize=2)
+    def total(a, scale):
+        calls.append(1)
+        return a.sum() * scale
+
+    a = np.arange(5.0)
+    assert total(a, 2) == total(a.copy(), 2) == 20.0 and len(calls) == 1  # the same values: once
+    assert total(a.astype(np.float32), 2) == 20.0 and len(calls) == 2  # another dtype is another value
+    assert total(a, 3) == 30.0 and len(calls) == 3
+    total(a, 2)  # evicted by the last two (at most two kept)
+    assert len(calls) == 4
+
+
+def test_problems_of_one_robot_share_their_sphere_trees_and_pair_runs(small_problem):
+    from factors.obstacle import ObstacleClearance
+    from factors.self_collision import SelfCollision
+
+    fam = small_problem.family("obstacle")
+
+    def obstacle(centres):
+        return ObstacleClearance(fam.kin, fam.field, fam.sphere_joints.copy(), centres.copy(),
+                                 fam.sphere_radii.copy(), sphere_groups=fam.group_of.copy())
+
+    first, again = obstacle(fam.sphere_centres), obstacle(fam.sphere_centres)
+    assert again.tree is first.tree  # built once for these spheres
+    assert np.array_equal(first.tree.group_radius, fam.tree.group_radius)
+    moved = fam.sphere_centres.copy()
+    moved[0, 0] += 0.01
+    other = obstacle(moved)
+    assert other.tree is not first.tree and other.tree.sphere_centre[0, 0] == moved[0, 0]
+    sc = small_problem.family("self_collision")
+    pair_runs = [SelfCollision(sc.kin, sc.sphere_joints, sc.sphere_centres, sc.sphere_radii, sc.pairs,
+                               sc.epsilon).runs for _ in range(2)]
+    assert pair_runs[0] is pair_runs[1]
+
+
 def test_compiled_limit_terms_are_those_of_the_dense_hinge(small_problem, rng):
     """The limit families' compiled `hinge_terms` give the nonzero entries of their dense
     `hinge` (the same terms, values and dh/dS, in the same order), inside and past the

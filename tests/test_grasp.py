@@ -18,8 +18,11 @@ from factorgraph_planner.cli import app
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.world import World
 from factorgraph_planner.planning.grasp import (
+    AZIMUTHS,
     GRASP_DEPTH,
     MAX_WIDTH,
+    ROUND_ROLLS_DEG,
+    TILTS_DEG,
     analytic_score,
     grasp_candidates,
     grasp_scene,
@@ -101,12 +104,18 @@ def test_candidates_come_best_first_and_wide_objects_score_zero():
     scene = Scene.load(CAN_SCENE)
     cands = grasp_candidates(scene)
     assert [c.score for c in cands] == sorted((c.score for c in cands), reverse=True)
-    top = 0.14 + 0.05
-    above = [c for c in cands if c.approach[2] < -0.9]  # downwards, at most 20 degrees tilted
-    assert len(above) == 5 and cands[0].approach[2] == pytest.approx(-1.0)
+    approaches = 1 + AZIMUTHS * (len(TILTS_DEG) - 1)  # straight down, and each tilt at each azimuth
+    top = [c for c in cands if c.approach[2] < -0.5]
+    assert len(top) == approaches * (1 + len(ROUND_ROLLS_DEG)) and cands[0].approach[2] == pytest.approx(-1.0)
     for c in cands:
-        assert c.position[2] == pytest.approx(top - GRASP_DEPTH)
-    assert all(c.closing is None for c in above)  # a cylinder's roll is free from above
+        assert c.position[2] == pytest.approx(0.14 + 0.05 - GRASP_DEPTH)
+    # a cylinder's roll is free from above, and each approach names the rolls too, after the free one
+    assert sum(c.closing is None for c in top) == approaches and cands[0].closing is None
+    named = [c for c in top if c.closing is not None]
+    assert all(abs(c.closing @ c.approach) < 1e-12 for c in named)
+    down = [c for c in named if c.approach[2] == pytest.approx(-1.0)]
+    angles = sorted(np.degrees(np.arctan2(c.closing[1], c.closing[0])) for c in down)
+    assert angles == pytest.approx(sorted(ROUND_ROLLS_DEG))
     for shape, limit in MAX_WIDTH.items():
         assert analytic_score(shape, limit + 0.001, 0.0) == 0.0
         assert analytic_score(shape, 0.045, 0.0) > analytic_score(shape, 0.045, 0.3) > 0.0
@@ -121,7 +130,8 @@ def test_a_box_is_closed_on_across_its_narrow_side():
     fitting = [c for c in cands if c.score > 0 and c.closing is not None]
     assert len(fitting) == 9 and all(c.width == pytest.approx(0.04) for c in fitting)  # 0.10: too wide
     free = [c for c in cands if c.closing is None]  # from above, the roll free, scored lower
-    assert len(free) == 5 and max(c.score for c in free) < min(c.score for c in fitting)
+    assert len(free) == 1 + AZIMUTHS * (len(TILTS_DEG) - 1)
+    assert max(c.score for c in free) < min(c.score for c in fitting)
     for c in fitting:
         assert abs(c.closing @ narrow) == pytest.approx(1.0)  # along the narrow side
         assert abs(c.closing @ c.approach) < 1e-12  # across the approach
@@ -150,6 +160,65 @@ def test_a_roll_the_wrist_cannot_reach_is_not_planned():
         assert gs.target.closing == tuple(closing)
         problem = TrajectoryProblem.from_scene(gs)
         assert problem.goal_pose_reachable() is reachable
+
+
+@pytest.mark.parametrize("height, gap, clash", [(0.09, 0.015, False), (0.11, 0.015, True),
+                                                (0.10, 0.01, True)])
+def test_an_approach_beside_a_taller_neighbour_is_not_planned(height, gap, clash):
+    # a 4 cm box `gap` from the can's side: the fingers come down beside it; where the
+    # approach's probes come within the clearance the full plan's check fails on it too
+    raw = _raw()
+    raw["obstacles"].append({"name": "jar", "type": "box", "size": [0.04, 0.04, height], "mass": 0.1,
+                             "position": [-0.35, -0.12 - 0.03 - gap - 0.02, 0.09 + height / 2 + 1e-4]})
+    scene = Scene.from_dict(raw, source=CAN_SCENE)
+    problem = TrajectoryProblem.from_scene(grasp_scene(scene, grasp_candidates(scene)[0]))
+    assert problem.goal_pose_reachable()
+    found = problem.approach_end_clash()
+    result = problem.solve()
+    assert result.success is not clash, result.report.reason
+    if clash:
+        assert "of the approach" in found and "from jar (clearance 1.0 cm)" in found
+        assert "vs jar" in result.report.reason
+    else:
+        assert found is None
+
+
+def test_the_hand_placed_alone_is_where_the_arm_puts_it():
+    scene = grasp_scene(Scene.load(CAN_SCENE), grasp_candidates(Scene.load(CAN_SCENE))[0])
+    robot = Robot.from_spec(scene.robot, scene.source)
+    world = World(scene, robot)
+    problem = TrajectoryProblem.from_scene(scene, robot=robot, world=world)
+    q, _ = problem.goal_configuration()  # the hand above the can, the nearest link a hand's
+    M = robot.frame_placement(q)
+    R, p = M.rotation.copy(), M.translation.copy()
+    d, link, obstacle = world.distance(q)
+    assert link in world.rigid_with(robot.end_effector)
+    assert world.rigid_links_clash(robot.end_effector, R, p, d + 0.05) == pytest.approx((d, link, obstacle))
+    assert world.rigid_links_clash(robot.end_effector, R, p, d - 1e-6) is None
+    down = world.rigid_links_clash(robot.end_effector, R, p - [0.0, 0.0, 0.1], 0.01)  # 10 cm down: in the can
+    assert down is not None and down[0] < 0 and down[2] == "can"
+
+
+@pytest.mark.parametrize("height, gap", [(0.09, 0.015), (0.11, 0.015), (0.10, 0.01)])
+def test_a_hand_that_clashes_alone_clashes_on_the_arm(height, gap):
+    # every named roll straight down beside the neighbour: the hand-only test (no IK) finds
+    # no clash the posed arm's approach would not find too
+    raw = _raw()
+    raw["obstacles"].append({"name": "jar", "type": "box", "size": [0.04, 0.04, height], "mass": 0.1,
+                             "position": [-0.35, -0.12 - 0.03 - gap - 0.02, 0.09 + height / 2 + 1e-4]})
+    scene = Scene.from_dict(raw, source=CAN_SCENE)
+    named = [c for c in grasp_candidates(scene) if c.closing is not None and c.approach[2] < -0.99]
+    assert len(named) == len(ROUND_ROLLS_DEG)
+    robot = Robot.from_spec(grasp_scene(scene, named[0]).robot, scene.source)  # with the hand
+    found = 0
+    for c in named:
+        problem = TrajectoryProblem.from_scene(grasp_scene(scene, c), robot=robot)
+        alone = problem.hand_clash()
+        if alone is not None:
+            found += 1
+            assert "jar" in alone
+            assert not problem.goal_pose_reachable() or problem.approach_end_clash() is not None
+    assert found > 0 if height > 0.09 else found == 0
 
 
 def test_the_hand_may_touch_its_object_but_nothing_else():

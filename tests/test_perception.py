@@ -111,6 +111,34 @@ def test_plan_against_the_perceived_table_is_verified_on_the_true_table(seen_see
     assert truth.min_clearance_m >= seed_scene.planning.clearance
 
 
+def test_the_same_cloud_is_segmented_alike_every_time(seen_seed, seed_scene):
+    # RANSAC's samples are drawn with a fixed seed: a benchmark on perceived scenes repeats
+    from factorgraph_planner.perception.segmentation import segment_tabletop
+
+    seen = seen_seed[0]
+    points = seen.cloud.in_root()
+    camera = seed_scene.perception.camera.position
+    first, again = (segment_tabletop(points, camera) for _ in range(2))
+    assert np.array_equal(first.plane, again.plane)
+    assert np.array_equal(first.table_points, again.table_points)
+
+
+def test_a_cloud_written_without_an_output_folder_goes_when_the_process_ends(seen_seed):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cloud = Path(seen_seed[1].obstacles[0].file)
+    assert cloud.is_file()  # the perceived scene names it, and it is there while the process runs
+    scene = SCENES / "icub_table_reach.yaml"
+    script = ("from factorgraph_planner.scene import Scene; from factorgraph_planner.sim.camera import "
+              f"perceive_scene; print(perceive_scene(Scene.load({str(scene)!r}))[1].obstacles[0].file)")
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    written = Path(run.stdout.strip().splitlines()[-1])
+    assert written.name == "cloud.pcd" and not written.exists() and not written.parent.parent.exists()
+
+
 def test_board_scene_object_is_found_and_enclosed(robot):
     from factorgraph_planner.scene import Scene
     from factorgraph_planner.sim.camera import perceive_scene

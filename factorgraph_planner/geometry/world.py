@@ -529,6 +529,35 @@ class World:
                     return False
         return not self._self_collisions(R, p, first_only=True)
 
+    def rigid_links_clash(self, frame: str, root_R_frame: np.ndarray, root_p_frame: np.ndarray,
+                          clearance: float) -> tuple[float, str, str] | None:
+        """The links rigid with `frame` (`rigid_with`: a hand's) placed as a body so that the
+        frame sits at (root_R_frame, root_p_frame), whatever the joints before them: the
+        nearest (distance in m, link, obstacle) closer than `clearance` to an obstacle they may
+        not touch (`ignoring`), None where every such pair keeps it. Exact (fcl) where the
+        bounding-sphere and hull bounds do not settle a pair. Needs no IK: a grasp candidate's
+        hand can be tested before the arm is posed."""
+        names = set(self.rigid_with(frame))
+        links = [i for i, lk in enumerate(self.links) if lk.name in names]
+        if not self.obstacles or not links:
+            return None
+        q_ref = np.clip(np.zeros(self.robot.nq), self.robot.lower, self.robot.upper)
+        R, p = self._joint_frames(q_ref)
+        M = self.robot.frame_placement(q_ref, frame)
+        turn = np.asarray(root_R_frame, float) @ M.rotation.T
+        R = np.einsum("ab,kjbc->kjac", turn, R)
+        p = (p - M.translation.copy()) @ turn.T + np.asarray(root_p_frame, float)
+        bounds = self._bounds(R, p)[0]
+        worst = None
+        for i in links:
+            for k in np.flatnonzero(bounds[i] < clearance):
+                if self._hull_bound(i, k, R[0], p[0]) >= clearance:
+                    continue
+                d = self._exact(i, k, R[0], p[0])
+                if d < clearance and (worst is None or d < worst[0]):
+                    worst = (d, self.links[i].name, self.obstacles[k].name)
+        return worst
+
     def obstacle_distances(self, q: np.ndarray) -> np.ndarray:
         """Smallest robot distance to each obstacle at q (O,), metres, negative when
         penetrating (`distance` per obstacle: every link considered)."""

@@ -98,15 +98,23 @@ class Perception:
         }
 
 
-def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
-    """Segment a cloud and build the obstacle models. With `world` and `q` the robot's own
-    points (at configuration q) are removed first."""
-    from factorgraph_planner.perception.models import build_models
+def segment(cloud: Cloud, spec: PerceptionSpec, world=None, q=None):
+    """The tabletop segmentation of a cloud (`segmentation.segment_tabletop` with the spec's
+    voxel and workspace): the table plane and the objects' points, no models. With `world`
+    and `q` the robot's own points (at configuration q) are removed first."""
     from factorgraph_planner.perception.segmentation import SegmentationParams, segment_tabletop
 
     params = SegmentationParams(voxel=spec.voxel, workspace=spec.workspace)
     mask = robot_filter(world, q, spec.robot_margin) if world is not None and q is not None else None
-    seg = segment_tabletop(cloud.in_root(), cloud.root_T_camera[:3, 3], params, mask, source=cloud.source)
+    return segment_tabletop(cloud.in_root(), cloud.root_T_camera[:3, 3], params, mask, source=cloud.source)
+
+
+def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
+    """Segment a cloud (`segment`) and build the obstacle models. With `world` and `q` the
+    robot's own points (at configuration q) are removed first."""
+    from factorgraph_planner.perception.models import build_models
+
+    seg = segment(cloud, spec, world, q)
     models = build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing)
     return Perception(cloud, seg, models)
 

@@ -2,7 +2,8 @@
 
 Steps, all on root-frame points (metres): crop to the workspace box, voxel downsample,
 remove the robot's own points (a mask from `robot_filter`), statistical outlier removal,
-RANSAC for the dominant plane (the table, refitted by least squares on its inliers), then
+RANSAC for the dominant plane (seeded, `_ransac_inliers`; the table, refitted by least
+squares on its inliers until they stop changing), then
 the points above it are clustered with DBSCAN.
 Plain Euclidean clustering merges objects that touch (a box stacked on another), so before
 DBSCAN the points on concave creases are set aside: a pair of neighbours whose normals
@@ -22,6 +23,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from factorgraph_planner.errors import PlannerInputError
+
+PLANE_SEED = 0  # the table plane's RANSAC samples (`_ransac_inliers`)
+PLANE_POLISH_ROUNDS = 20  # least-squares refits of the table plane after RANSAC, at most
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,41 @@ def _crease_points(points: np.ndarray, normals: np.ndarray, radius: float, angle
     return crease
 
 
+def _ransac_inliers(Q: np.ndarray, threshold: float, iterations: int) -> np.ndarray:
+    """Indices of the points Q (N, 3) within `threshold` (m) of the plane through three of
+    them that has the most such points, of `iterations` triples drawn with a fixed seed
+    (`PLANE_SEED`): RANSAC, all hypotheses scored in one matrix product. Open3D's
+    `segment_plane` draws its samples in parallel threads and differs from run to run on
+    the same cloud; this one does not, so a benchmark on perceived scenes repeats."""
+    rng = np.random.default_rng(PLANE_SEED)
+    a, b, c = (Q[i] for i in rng.integers(0, len(Q), (3, iterations)))
+    normal = np.cross(b - a, c - a)
+    length = np.linalg.norm(normal, axis=1)
+    ok = length > 1e-12  # three distinct, not collinear points
+    normal, a = normal[ok] / length[ok, None], a[ok]
+    if not len(normal):
+        return np.arange(len(Q))
+    support = (np.abs(Q @ normal.T - np.einsum("ij,ij->i", normal, a)) <= threshold).sum(axis=0)
+    best = int(np.argmax(support))  # the first of the best
+    return np.flatnonzero(np.abs((Q - a[best]) @ normal[best]) <= threshold)
+
+
+def _polished_plane(Q: np.ndarray, inliers: np.ndarray, threshold: float) -> np.ndarray:
+    """The plane (a, b, c, d) of points Q (N, 3) refitted by least squares on RANSAC's
+    inliers, then again on the points within `threshold` (m) of the last fit until that set
+    stops changing (at most `PLANE_POLISH_ROUNDS`): the plane of the table's points, not of
+    the three RANSAC drew."""
+    plane = _refit_plane(Q[inliers])
+    mask = np.zeros(len(Q), bool)
+    for _ in range(PLANE_POLISH_ROUNDS):
+        near = np.abs(Q @ plane[:3] + plane[3]) <= threshold
+        if np.array_equal(near, mask) or near.sum() < 3:
+            break
+        mask = near
+        plane = _refit_plane(Q[mask])
+    return plane
+
+
 def segment_tabletop(
     points: np.ndarray,
     camera_position: np.ndarray,
@@ -127,9 +166,8 @@ def segment_tabletop(
     seconds["filter"] = time.perf_counter() - t0
     if len(cloud.points) < 3:
         raise PlannerInputError("fewer than 3 points left after filtering: no table to find", file=source)
-    plane, inliers = cloud.segment_plane(p.plane_threshold, 3, p.plane_iterations, probability=0.9999)
     Q = np.asarray(cloud.points)
-    plane = _refit_plane(Q[np.asarray(inliers, int)])  # least squares on RANSAC's inliers
+    plane = _polished_plane(Q, _ransac_inliers(Q, p.plane_threshold, p.plane_iterations), p.plane_threshold)
     if plane[:3] @ np.asarray(camera_position, float) + plane[3] < 0:
         plane = -plane
     table = Q[np.abs(Q @ plane[:3] + plane[3]) <= p.plane_threshold]

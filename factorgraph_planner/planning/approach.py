@@ -34,6 +34,12 @@ def minimum_jerk(s: np.ndarray) -> np.ndarray:
     return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
 
 
+# Fractions of an approach at which a grasp candidate's is checked before its reach is planned
+# (`ApproachMove.hand_clash`, `TrajectoryProblem.approach_end_clash`): the hand's last stretch,
+# where it comes among the object's neighbours.
+APPROACH_PROBES = (0.5, 0.75, 1.0)
+
+
 @dataclass(frozen=True)
 class ApproachMove:
     """The approach of a scene with `target.approach_distance`: its pre-grasp point and
@@ -63,6 +69,32 @@ class ApproachMove:
                             np.asarray(scene.robot.approach_axis, float), float(tgt.approach_duration),
                             np.asarray(scene.robot.closing_axis, float) if rolled else None,
                             np.asarray(tgt.closing, float) if rolled else None)
+
+    def hand_clash(self, world, frame: str, clearance: float,
+                   fractions: tuple[float, ...] = APPROACH_PROBES) -> tuple[float, float, str, str] | None:
+        """With a named roll (`closing`): the links rigid with `frame` (a hand's, `frame` the
+        end effector) posed as a body on this approach's line at the `fractions` of its
+        length (1: the target) in its orientation, the approach axis along `direction` and
+        the closing axis along `closing`, with either sense of it: None where one sense keeps
+        `clearance` (m) from every obstacle of `world` (a `geometry.world.World`) they may not
+        touch at every fraction, else the first sense's first clash (fraction, distance in m,
+        link, obstacle). Without a named roll None: the hand's roll is the IK's to choose."""
+        if self.closing is None:
+            return None
+        body = np.stack([self.axis, self.closing_axis, np.cross(self.axis, self.closing_axis)], axis=1)
+        first = None
+        for sense in (1.0, -1.0):
+            c = sense * self.closing
+            root_R_frame = np.stack([self.direction, c, np.cross(self.direction, c)], axis=1) @ body.T
+            for fraction in fractions:
+                at = self.pregrasp + fraction * (self.target - self.pregrasp)
+                clash = world.rigid_links_clash(frame, root_R_frame, at, clearance)
+                if clash is not None:
+                    first = first or (fraction, *clash)
+                    break
+            else:
+                return None
+        return first
 
     def reach_part(self, scene: Scene) -> Scene:
         """The scene whose plan the approach continues: the target at the pre-grasp point,

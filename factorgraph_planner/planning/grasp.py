@@ -7,7 +7,8 @@ palm first, until its grasp centre (`hand.GRASP_FRAME_XYZ`, between the closed f
 the thumb) is `GRASP_DEPTH` below the object's top; the fingers and the thumb then close
 across the object from opposite sides, along the hand's closing axis (`hand.CLOSING_AXIS`).
 For a cylinder or a sphere every roll about a closes on the same width, so the roll is left
-to the planner; a box's candidate fixes it (`target.closing`): the hand closes across the
+to the planner (and, for the neighbours' sake, also named: `ROUND_ROLLS_DEG`); a box's
+candidate fixes it (`target.closing`): the hand closes across the
 box's narrow side, its long side along the fingers' spread.
 
 The analytic score (the baseline the learned scorer is compared with) multiplies the
@@ -47,15 +48,26 @@ BEST_WIDTH = 0.045  # m: the width the hand's fingers and thumb close on best
 # m per shape: from this width on the top grasp does not hold (measured: cylinders of 3.5
 # cm radius fall, spheres of 4 cm radius are held)
 MAX_WIDTH = {"cylinder": 0.065, "box": 0.065, "sphere": 0.085}
-TILTS_DEG = (0.0, 20.0)  # the approach's tilts from straight down
-AZIMUTHS = 4  # tilted approaches, evenly round the vertical
+# the approach's tilts from straight down, each tilted one at AZIMUTHS azimuths evenly round
+# the vertical (among neighbours a steeper tilt from another side may pass where the others
+# clash; BENCHMARKS.md, eleventh session)
+TILTS_DEG = (0.0, 20.0, 35.0)
+AZIMUTHS = 8
 MIN_PROBABILITY = 0.2  # the learned scorer's: a candidate less likely to hold is not tried
+# why a candidate was not planned (its verdict's "skipped"), and the reason it gives
+UNREACHABLE, CLASH = "pregrasp_unreachable", "approach_clash"
+UNREACHABLE_PREGRASP = "no collision-free IK solution at the pre-grasp pose"
 SIDE_SCORE = 0.8  # a side grasp's score against the same top grasp's
 FREE_ROLL_SCORE = 0.5  # a box's grasp from above with the roll free, against one closing across a side
 # m of a side grasp's centre above the object's base: the hand's pinky side reaches 3.2 cm below it
 SIDE_MIN_HEIGHT = 0.04
 BOX_ELEVATIONS_DEG = (0.0, 20.0, 40.0, 60.0, 75.0, 90.0)  # a box's approaches from straight down
 SIDE_AZIMUTHS_DEG = (0.0, -30.0, 30.0)  # a cylinder's side approaches, from the robot's direction
+# A round object's grasps from above also name these rolls (the closing direction's angle
+# from the root's x axis, degrees; the mk3 reaches -45 to 45 straight down), each tried after
+# the free roll of the same approach: among neighbours the roll the arm would take may put a
+# finger or the thumb into one, and another roll passes between them.
+ROUND_ROLLS_DEG = (-40.0, -20.0, 0.0, 20.0, 40.0)
 
 
 @dataclass(frozen=True)
@@ -135,6 +147,20 @@ def _top_candidates(name: str, shape: str, centre: np.ndarray, height: float, wi
             approach = np.array([-np.sin(tilt) * np.cos(az), -np.sin(tilt) * np.sin(az), -np.cos(tilt)])
             score = analytic_score(shape, width, tilt)
             out.append(GraspCandidate(name, grasp_centre, approach, width, score))
+            if shape != "box":
+                out += [GraspCandidate(name, grasp_centre, approach, width, score, closing)
+                        for closing in _rolls_across(approach)]
+    return out
+
+
+def _rolls_across(approach: np.ndarray) -> list[np.ndarray]:
+    """The closing directions of `ROUND_ROLLS_DEG` (root frame, unit) made perpendicular to
+    the unit `approach`."""
+    out = []
+    for roll in np.radians(ROUND_ROLLS_DEG):
+        c = np.array([np.cos(roll), np.sin(roll), 0.0])
+        c -= (c @ approach) * approach
+        out.append(c / np.linalg.norm(c))
     return out
 
 
@@ -221,8 +247,9 @@ def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list
             out += _cylinder_side_candidates(name, centre, height, widths[0][0], azimuth0)
     direction = np.append(towards / max(np.linalg.norm(towards), 1e-9), 0.0)
 
-    def order(g: GraspCandidate) -> tuple[float, float]:
-        return -round(g.score, 9), 0.0 if g.closing is None else -abs(float(g.closing @ direction))
+    def order(g: GraspCandidate) -> tuple[float, bool, float]:
+        named = g.closing is not None and obj.type != "box"  # a round object's named roll: after the free one
+        return -round(g.score, 9), named, 0.0 if g.closing is None else -abs(float(g.closing @ direction))
 
     return sorted(out, key=order)
 
@@ -290,12 +317,17 @@ class GraspPlan:
             return None
         if not self.verdicts:
             return "no candidate fits the hand (none scored high enough to be tried)"
-        unreachable = sum(not v["planned"] for v in self.verdicts)
+        skipped = [v for v in self.verdicts if not v["planned"]]
+        clashing = sum(v.get("skipped") == CLASH for v in skipped)
         reasons = "; ".join(str(v["reason"]) for v in self.verdicts if v["planned"])
         head = f"no grasp verified ({self.tried} planned"
-        if unreachable:
-            head += f", {unreachable} not reachable collision-free at their pre-grasp pose"
+        if len(skipped) - clashing:
+            head += f", {len(skipped) - clashing} not reachable collision-free at their pre-grasp pose"
+        if clashing:
+            head += f", {clashing} whose approach comes within the clearance of an obstacle"
         head += ")"
+        if not reasons and clashing:  # none planned: say where the first approach clashed
+            reasons = next(str(v["reason"]) for v in skipped if v.get("skipped") == CLASH)
         return head + (f": {reasons}" if reasons else "")
 
 
@@ -305,8 +337,11 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
     """Plan the scene's grasp (`target.object`): its candidates best score first
     (`grasp_candidates`; with a `scorer`, `learning.grasp_scorer.GraspScorer`, ranked by
     its probability, those below `MIN_PROBABILITY` dropped, instead of the analytic score),
-    each whose pre-grasp pose the goal IK reaches collision-free
-    (`TrajectoryProblem.goal_pose_reachable`) planned (`TrajectoryProblem` of `grasp_scene`:
+    each whose hand keeps the clearance on its approach line (`ApproachMove.hand_clash`, no
+    IK), whose pre-grasp pose the goal IK reaches collision-free
+    (`TrajectoryProblem.goal_pose_reachable`) and whose approach from there keeps the
+    clearance (`TrajectoryProblem.approach_end_clash`: the arm may come among the
+    neighbours too) planned (`TrajectoryProblem` of `grasp_scene`:
     reach, approach, exact check) until one verifies, at most `max_candidates` planned. The
     candidates share one robot (with the hand and its grasp frame) and one exact world. With
     a `primitive` (`learning.imitation.learn_reach_primitive` of human reaches) each reach
@@ -316,7 +351,8 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
     and their features are made on that object; the reaches are planned and checked in
     `scene`."""
     from factorgraph_planner.geometry.world import World
-    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.approach import ApproachMove
+    from factorgraph_planner.planning.problem import TrajectoryProblem, describe_clash
 
     t0 = time.perf_counter()
     shaped = scene if seen is None else seen
@@ -332,18 +368,31 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
     first = grasp_scene(scene, candidates[0])
     robot, spheres = _grasp_robot(first.robot.model_dump_json(), first)
     base = World(first, robot)
+
+    clearance = scene.planning.clearance
+    hand_world = base.ignoring(scene.target.object, base.rigid_with(robot.end_effector))  # as the check's
     planned = 0
     for i, grasp in enumerate(candidates):
         if planned >= max_candidates:
             break
         gs = grasp_scene(scene, grasp)
-        problem = TrajectoryProblem.from_scene(gs, robot=robot, world=base.with_scene(gs), spheres=spheres)
-        if primitive is not None:
-            problem.add_demo_prior(primitive, weight=demo_weight)
-        if not problem.goal_pose_reachable():
-            verdicts.append(grasp.describe() | {
-                "verified": False, "planned": False,
-                "reason": "no collision-free IK solution at the pre-grasp pose"})
+        # the hand alone on its approach line first (no IK, no problem built), then the
+        # arm's pre-grasp pose and its approach from there
+        alone = ApproachMove.of(gs).hand_clash(hand_world, robot.end_effector, clearance)
+        clash = None if alone is None else describe_clash(*alone, clearance)
+        if clash is None:
+            problem = TrajectoryProblem.from_scene(gs, robot=robot, world=base.with_scene(gs),
+                                                   spheres=spheres)
+            if primitive is not None:
+                problem.add_demo_prior(primitive, weight=demo_weight)
+            if not problem.goal_pose_reachable():
+                verdicts.append(grasp.describe() | {"verified": False, "planned": False,
+                                                    "skipped": UNREACHABLE, "reason": UNREACHABLE_PREGRASP})
+                continue
+            clash = problem.approach_end_clash()
+        if clash:
+            verdicts.append(grasp.describe() | {"verified": False, "planned": False, "skipped": CLASH,
+                                                "reason": f"the approach clashes: {clash}"})
             continue
         planned += 1
         if progress:

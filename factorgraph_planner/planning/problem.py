@@ -23,7 +23,7 @@ from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
-from factorgraph_planner.planning.approach import ApproachMove
+from factorgraph_planner.planning.approach import APPROACH_PROBES, ApproachMove
 from factorgraph_planner.planning.posterior import Posterior, laplace_posterior
 from factorgraph_planner.planning.report import PlanReport
 from factorgraph_planner.robot.ik import solve_pose_ik_batch, solve_position_ik, solve_position_ik_batch
@@ -55,6 +55,12 @@ from factors.gp import interpolate, prior_mean_through, prior_order
 from factors.weights import DEFAULT_WEIGHTS, default_weights
 
 log = logging.getLogger(__name__)  # stage timings at INFO (`fgplan --verbose` shows them)
+
+
+def describe_clash(fraction: float, distance: float, link: str, obstacle: str, clearance: float) -> str:
+    """A clash on an approach in words: where on it, the pair and its distance (cm)."""
+    return (f"at {fraction:.0%} of the approach {link} {distance * 100:.1f} cm from {obstacle} "
+            f"(clearance {clearance * 100:.1f} cm)")
 
 
 @dataclass(frozen=True)
@@ -552,6 +558,47 @@ class TrajectoryProblem:
         the target's orientation: a grasp candidate that fails this is not planned."""
         self.goal_configuration()
         return self._goal_ik[3]
+
+    def hand_clash(self, fractions: tuple[float, ...] = APPROACH_PROBES) -> str | None:
+        """With an approach that names the roll (`target.approach`, `target.closing`): where
+        the hand alone (the links rigid with the end effector), posed on the approach line at
+        the `fractions` of its length (the last 1: the grasp pose) in the target's orientation,
+        would come within the scene's clearance of an obstacle it may not touch, with either
+        sense of the closing direction (`ApproachMove.hand_clash` on `full_world`); None where
+        one sense keeps it at every fraction, or without a named roll. No IK: a grasp
+        candidate is tested before the arm is posed (`approach_end_clash` then tests the arm)."""
+        if self.approach is None:
+            return None
+        clearance = self.full_scene.planning.clearance
+        clash = self.approach.hand_clash(self.full_world, self.full_scene.robot.end_effector, clearance,
+                                         fractions)
+        return None if clash is None else describe_clash(*clash, clearance)
+
+    def approach_end_clash(self, fractions: tuple[float, ...] = APPROACH_PROBES) -> str | None:
+        """With an approach (`target.approach_distance`): where the hand would come within the
+        scene's clearance of an obstacle in it, None where it would not. The approach is
+        followed (`ApproachMove.follow`, as `solve` does) from the goal configuration at the
+        pre-grasp pose to the `fractions` of its duration (the last 1: the grasp pose), and
+        each configuration is checked on `full_world` (the hand may touch the grasped
+        object); the answer names the first configuration that fails, its fraction and
+        nearest link-obstacle pair. A grasp candidate whose approach clashes is not
+        planned, though the reach may end in another configuration than the goal IK's, whose
+        approach passes (1 of 36 clashing candidates verified on clutter scenes, BENCHMARKS.md)."""
+        if self.approach is None:
+            return None
+        q_goal, _ = self.goal_configuration()
+        times = self.approach.duration * np.asarray(fractions, float)
+        damping = np.zeros(self.robot.nq)
+        damping[self.torso_indices()] = APPROACH_TORSO_DAMPING
+        path = self.approach.follow(self.robot, q_goal, 0.0, times, joint_damping=damping)
+        clearance = self.full_scene.planning.clearance
+        for fraction, q in zip(fractions, path):
+            if not self.full_world.configuration_free(q, clearance):
+                d, link, obstacle = self.full_world.distance(q)
+                if d < clearance:
+                    return describe_clash(fraction, d, link, obstacle, clearance)
+                return f"at {fraction:.0%} of the approach the robot touches itself"
+        return None
 
     def goal_restarts(self, random_seeds: int = GOAL_IK_RANDOM_SEEDS,
                       rounds: int = GOAL_IK_ROUNDS) -> tuple[np.ndarray, float, int, bool]:

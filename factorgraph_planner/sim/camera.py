@@ -23,6 +23,7 @@ from factorgraph_planner.perception.pipeline import (
     perceive,
     scene_world,
     sdf_error,
+    segment,
 )
 from factorgraph_planner.perception.pointcloud import Cloud, camera_pose_vector, depth_to_cloud, write_cloud
 from factorgraph_planner.robot.model import Robot
@@ -69,11 +70,40 @@ def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
     )
 
 
+def segment_scene(scene, robot=None, noisy: bool = True):
+    """See `scene` with its depth camera in PyBullet (robot at the start configuration) and
+    segment the tabletop only (`perception.pipeline.segment`: the robot's points removed, no
+    obstacle models or distance field, which a grasp's perception does not use). Returns
+    (the cloud, the segmentation, {"render_s", "perceive_s"})."""
+    robot = robot or Robot.from_spec(scene.robot, scene.source)
+    true_world = scene_world(scene, robot)
+    t0 = time.perf_counter()
+    with Simulation(scene, robot) as sim:
+        cloud = capture(sim, scene.perception, noisy=noisy)
+    t1 = time.perf_counter()
+    seg = segment(cloud, scene.perception, true_world, np.asarray(scene.robot.start))
+    return cloud, seg, {"render_s": t1 - t0, "perceive_s": time.perf_counter() - t1}
+
+
+_SESSION: tempfile.TemporaryDirectory | None = None
+
+
+def _session_directory() -> str:
+    """A temporary directory for this process's clouds written without an output folder
+    (the perceived scene names its cloud file): removed when the interpreter exits."""
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = tempfile.TemporaryDirectory(prefix="fgp_perceived_")
+    return _SESSION.name
+
+
 def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = True):
     """See `scene` with its depth camera in PyBullet (robot at the start configuration),
     perceive it, and return (perception, the scene with its obstacles replaced by the seen
     cloud, a report with counts, timings and the SDF's error against the true obstacles).
-    With `out`, write cloud.pcd, perceived_scene.yaml, perceived.png and perception.json."""
+    With `out`, write cloud.pcd, perceived_scene.yaml, perceived.png and perception.json;
+    without, the cloud the perceived scene names goes to a temporary directory removed when
+    the process exits."""
     import yaml
 
     robot = robot or Robot.from_spec(scene.robot, scene.source)
@@ -88,7 +118,7 @@ def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = Tru
     if true_world.obstacles:
         lo, hi = (np.asarray(c, float) for c in scene.perception.workspace)
         report["sdf_error"] = sdf_error(seen.models.sdf, true_world.field, lo, hi)
-    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="fgp_perceived_"))
+    out_dir = Path(out) if out is not None else Path(tempfile.mkdtemp(dir=_session_directory()))
     cloud_file = write_cloud(cloud, out_dir / "cloud.pcd")
     obstacle = PointCloudObstacle(
         name="camera",

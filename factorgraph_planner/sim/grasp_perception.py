@@ -1,13 +1,14 @@
 """The object to grasp as the depth camera sees it: its segment and the primitive fitted to it.
 
 The scene's depth camera (`perception.camera`, its noise) renders the scene in PyBullet with
-the robot at its start (`sim.camera.perceive_scene`); the tabletop segmentation splits the
-objects. The scene names the object to grasp (`target.object`); of the segments, the one
-whose centroid lies nearest that object's position (horizontally) is taken as it, the
-cloud's full-resolution points within a voxel of that segment's (downsampled) points are
-gathered, and a primitive is fitted to them (`perception.object_fit.fit_primitive`). The
-candidates are then made on that primitive instead of the scene's exact shape; the mass and
-friction are the scene's (a camera does not see them). Root frame, metres.
+the robot at its start, and the tabletop segmentation splits the objects
+(`sim.camera.segment_scene`: no obstacle models or distance field are built). The scene
+names the object to grasp (`target.object`); of the segments, the one whose centroid lies
+nearest that object's position (horizontally) is taken as it, the cloud's full-resolution
+points within a voxel of that segment's (downsampled) points are gathered, and a primitive
+is fitted to them (`perception.object_fit.fit_primitive`). The candidates are then made on
+that primitive instead of the scene's exact shape; the mass and friction are the scene's (a
+camera does not see them). Root frame, metres.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from scipy.spatial import cKDTree
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.perception.object_fit import fit_primitive
 from factorgraph_planner.scene import Scene
-from factorgraph_planner.sim.camera import perceive_scene
+from factorgraph_planner.sim.camera import segment_scene
 
 MATCH_M = 0.1  # m: a segment's centroid farther than this from the named object is not it
 
@@ -35,8 +36,7 @@ def perceived_object_scene(scene: Scene, robot=None) -> tuple[Scene, dict, np.nd
     t0 = time.perf_counter()
     # the simulator draws a target: put it inside the object (the camera does not render it)
     looked = scene.model_copy(update={"target": scene.target.model_copy(update={"position": true.position})})
-    seen, _, seen_report = perceive_scene(looked, robot)
-    seg = seen.segmentation
+    cloud, seg, seen_report = segment_scene(looked, robot)
     if not seg.objects:
         raise PlannerInputError(f"the camera sees no object on the table where {name!r} is",
                                 file=scene.source_file, field="target.object")
@@ -47,7 +47,7 @@ def perceived_object_scene(scene: Scene, robot=None) -> tuple[Scene, dict, np.nd
         raise PlannerInputError(f"no segment of the camera's lies within {MATCH_M * 100:.0f} cm of "
                                 f"{name!r} (nearest {gap[k] * 100:.1f} cm)", file=scene.source_file,
                                 field="target.object")
-    raw = seen.cloud.in_root()
+    raw = cloud.in_root()
     height = raw @ seg.plane[:3] + seg.plane[3]
     near, _ = cKDTree(seg.objects[k]).query(raw, distance_upper_bound=scene.perception.voxel)
     points = raw[np.isfinite(near) & (height > 0.012)]
