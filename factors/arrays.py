@@ -43,9 +43,9 @@ def _value_key(a) -> tuple:
 
 
 def remembered(maxsize: int = 8) -> Callable[[F], F]:
-    """Decorator for a pure function of arrays and scalars (positional arguments): the
-    results for its last `maxsize` argument values are kept and returned again instead of
-    being recomputed (a grasp's candidates build one problem each, all with the robot's
+    """Decorator for a pure function of arrays and scalars: the results for its last
+    `maxsize` argument values (positional or by name) are kept and returned again instead
+    of being recomputed (a grasp's candidates build one problem each, all with the robot's
     same body spheres). The results are shared between callers, who must not write into
     them; `cache_clear()` forgets them."""
 
@@ -53,12 +53,13 @@ def remembered(maxsize: int = 8) -> Callable[[F], F]:
         cache: OrderedDict = OrderedDict()
 
         @functools.wraps(fn)
-        def inner(*args):
-            key = tuple(_value_key(a) for a in args)
+        def inner(*args, **kwargs):
+            key = (tuple(_value_key(a) for a in args),
+                   tuple((name, _value_key(v)) for name, v in sorted(kwargs.items())))
             if key in cache:
                 cache.move_to_end(key)
                 return cache[key]
-            out = cache[key] = fn(*args)
+            out = cache[key] = fn(*args, **kwargs)
             while len(cache) > maxsize:
                 cache.popitem(last=False)
             return out

@@ -519,6 +519,8 @@ def test_a_remembered_function_computes_once_per_value():
     assert total(a, 3) == 30.0 and len(calls) == 3
     total(a, 2)  # evicted by the last two (at most two kept)
     assert len(calls) == 4
+    assert total(a, scale=2) == 20.0 and len(calls) == 5  # by name: another call, then kept too
+    assert total(a, scale=2) == 20.0 and len(calls) == 5
 
 
 def test_problems_of_one_robot_share_their_sphere_trees_and_pair_runs(small_problem):
