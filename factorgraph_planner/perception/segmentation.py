@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 from factorgraph_planner.errors import PlannerInputError
 
 PLANE_SEED = 0  # the table plane's RANSAC samples (`_ransac_inliers`)
+PLANE_SCORE_POINTS = 4000  # points each RANSAC hypothesis is scored on, at most
 PLANE_POLISH_ROUNDS = 20  # least-squares refits of the table plane after RANSAC, at most
 
 
@@ -95,7 +96,8 @@ def _crease_points(points: np.ndarray, normals: np.ndarray, radius: float, angle
 def _ransac_inliers(Q: np.ndarray, threshold: float, iterations: int) -> np.ndarray:
     """Indices of the points Q (N, 3) within `threshold` (m) of the plane through three of
     them that has the most such points, of `iterations` triples drawn with a fixed seed
-    (`PLANE_SEED`): RANSAC, all hypotheses scored in one matrix product. Open3D's
+    (`PLANE_SEED`): RANSAC, all hypotheses scored in one matrix product on at most
+    `PLANE_SCORE_POINTS` of the points, the inliers then taken from all. Open3D's
     `segment_plane` draws its samples in parallel threads and differs from run to run on
     the same cloud; this one does not, so a benchmark on perceived scenes repeats."""
     rng = np.random.default_rng(PLANE_SEED)
@@ -106,7 +108,11 @@ def _ransac_inliers(Q: np.ndarray, threshold: float, iterations: int) -> np.ndar
     normal, a = normal[ok] / length[ok, None], a[ok]
     if not len(normal):
         return np.arange(len(Q))
-    support = (np.abs(Q @ normal.T - np.einsum("ij,ij->i", normal, a)) <= threshold).sum(axis=0)
+    # each hypothesis scored on the same random `PLANE_SCORE_POINTS` of the points (all of
+    # them when fewer): the table's plane holds most of a tabletop cloud, a few thousand
+    # points tell it from the others, and the scoring is the algorithm's cost
+    scored = Q if len(Q) <= PLANE_SCORE_POINTS else Q[rng.choice(len(Q), PLANE_SCORE_POINTS, replace=False)]
+    support = (np.abs(scored @ normal.T - np.einsum("ij,ij->i", normal, a)) <= threshold).sum(axis=0)
     best = int(np.argmax(support))  # the first of the best
     return np.flatnonzero(np.abs((Q - a[best]) @ normal[best]) <= threshold)
 
