@@ -109,14 +109,18 @@ def segment(cloud: Cloud, spec: PerceptionSpec, world=None, q=None):
     return segment_tabletop(cloud.in_root(), cloud.root_T_camera[:3, 3], params, mask, source=cloud.source)
 
 
-def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
-    """Segment a cloud (`segment`) and build the obstacle models. With `world` and `q` the
-    robot's own points (at configuration q) are removed first."""
+def with_models(cloud: Cloud, seg, spec: PerceptionSpec, prefix: str = "perceived") -> Perception:
+    """The perception of a segmented cloud: its obstacle models (table box, hulls, grid SDF;
+    `models.build_models`, names prefixed by `prefix`) built from the segmentation `seg`."""
     from factorgraph_planner.perception.models import build_models
 
-    seg = segment(cloud, spec, world, q)
-    models = build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing)
-    return Perception(cloud, seg, models)
+    return Perception(cloud, seg, build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing))
+
+
+def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:
+    """Segment a cloud (`segment`) and build the obstacle models (`with_models`). With `world`
+    and `q` the robot's own points (at configuration q) are removed first."""
+    return with_models(cloud, segment(cloud, spec, world, q), spec, prefix)
 
 
 _CACHE: dict[tuple, Perception] = {}

@@ -20,10 +20,10 @@ from factorgraph_planner.perception.pipeline import (
     add_depth_noise,
     camera_pose,
     intrinsics,
-    perceive,
     scene_world,
     sdf_error,
     segment,
+    with_models,
 )
 from factorgraph_planner.perception.pointcloud import Cloud, camera_pose_vector, depth_to_cloud, write_cloud
 from factorgraph_planner.robot.model import Robot
@@ -70,11 +70,10 @@ def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
     )
 
 
-def segment_scene(scene, robot=None, noisy: bool = True):
-    """See `scene` with its depth camera in PyBullet (robot at the start configuration) and
-    segment the tabletop only (`perception.pipeline.segment`: the robot's points removed, no
-    obstacle models or distance field, which a grasp's perception does not use). Returns
-    (the cloud, the segmentation, {"render_s", "perceive_s"})."""
+def _seen_and_segmented(scene, robot, noisy: bool):
+    """`scene` rendered by its depth camera in PyBullet (robot at the start configuration)
+    and the tabletop segmented, the robot's own points removed: (the scene's exact World,
+    the cloud, the segmentation, {"render_s", "perceive_s"})."""
     robot = robot or Robot.from_spec(scene.robot, scene.source)
     true_world = scene_world(scene, robot)
     t0 = time.perf_counter()
@@ -82,7 +81,16 @@ def segment_scene(scene, robot=None, noisy: bool = True):
         cloud = capture(sim, scene.perception, noisy=noisy)
     t1 = time.perf_counter()
     seg = segment(cloud, scene.perception, true_world, np.asarray(scene.robot.start))
-    return cloud, seg, {"render_s": t1 - t0, "perceive_s": time.perf_counter() - t1}
+    return true_world, cloud, seg, {"render_s": t1 - t0, "perceive_s": time.perf_counter() - t1}
+
+
+def segment_scene(scene, robot=None, noisy: bool = True):
+    """See `scene` with its depth camera in PyBullet (robot at the start configuration) and
+    segment the tabletop only (`perception.pipeline.segment`: the robot's points removed, no
+    obstacle models or distance field, which a grasp's perception does not use). Returns
+    (the cloud, the segmentation, {"render_s", "perceive_s"})."""
+    _, cloud, seg, times = _seen_and_segmented(scene, robot, noisy)
+    return cloud, seg, times
 
 
 _SESSION: tempfile.TemporaryDirectory | None = None
@@ -106,15 +114,11 @@ def perceive_scene(scene, robot=None, out: Path | None = None, noisy: bool = Tru
     the process exits."""
     import yaml
 
-    robot = robot or Robot.from_spec(scene.robot, scene.source)
-    true_world = scene_world(scene, robot)
+    true_world, cloud, seg, times = _seen_and_segmented(scene, robot, noisy)
     t0 = time.perf_counter()
-    with Simulation(scene, robot) as sim:
-        cloud = capture(sim, scene.perception, noisy=noisy)
-    t1 = time.perf_counter()
-    seen = perceive(cloud, scene.perception, "camera", true_world, np.asarray(scene.robot.start))
-    t2 = time.perf_counter()
-    report = seen.summary() | {"render_s": t1 - t0, "perceive_s": t2 - t1, "noisy": noisy}
+    seen = with_models(cloud, seg, scene.perception, "camera")
+    report = seen.summary() | {"render_s": times["render_s"],
+                               "perceive_s": times["perceive_s"] + time.perf_counter() - t0, "noisy": noisy}
     if true_world.obstacles:
         lo, hi = (np.asarray(c, float) for c in scene.perception.workspace)
         report["sdf_error"] = sdf_error(seen.models.sdf, true_world.field, lo, hi)

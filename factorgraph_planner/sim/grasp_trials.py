@@ -38,6 +38,7 @@ from factorgraph_planner.sim.simulation import (
     HAND_FRICTION,
     HAND_SOLVER_ITERATIONS,
     PHYSICS_DT,
+    PyBulletClient,
     _quiet,
     add_obstacle_body,
 )
@@ -101,24 +102,13 @@ class TrialOutcome:
     touching: bool
 
 
-class HandTrials:
+class HandTrials(PyBulletClient):
     """A PyBullet client (DIRECT) that runs grasp trials one after another (`run`)."""
 
     def __init__(self):
         with _quiet():
             self.client = pb.connect(pb.DIRECT)
         self.urdf = str(hand_alone_urdf())
-
-    def close(self) -> None:
-        """Disconnect."""
-        if pb.isConnected(self.client):
-            pb.disconnect(self.client)
-
-    def __enter__(self) -> HandTrials:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def run(self, scene: Scene, candidate: GraspCandidate) -> TrialOutcome:
         """One trial of `candidate` on `scene`'s obstacles (the object named

@@ -20,6 +20,7 @@ import xml.etree.ElementTree as ET
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Self
 
 import numpy as np
 import pinocchio as pin
@@ -289,7 +290,25 @@ def execution_verdict(sim_report: dict, tolerance: float) -> dict:
     return {"success": not failed, "reason": "; ".join(failed) or None}
 
 
-class Simulation:
+class PyBulletClient:
+    """A PyBullet connection (`self.client`, set by the subclass) that `close` ends, also on
+    leaving a `with` block."""
+
+    client: int
+
+    def close(self) -> None:
+        """Disconnect from PyBullet."""
+        if pb.isConnected(self.client):
+            pb.disconnect(self.client)
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class Simulation(PyBulletClient):
     """A PyBullet world of one scene. Positions in and out are in the robot's root frame."""
 
     def __init__(
@@ -376,17 +395,6 @@ class Simulation:
         self.overlay_size = overlay_size
         self.set_configuration(np.asarray(scene.robot.start))
         self.view = self._framed_view()
-
-    def close(self) -> None:
-        """Disconnect from PyBullet."""
-        if pb.isConnected(self.client):
-            pb.disconnect(self.client)
-
-    def __enter__(self) -> Simulation:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def _add_obstacle(self, obs) -> int:
         return add_obstacle_body(self.client, obs, self.offset)
