@@ -7,6 +7,7 @@ unexpected error (one line and the log file with its traceback), 130 Ctrl-C.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -15,7 +16,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
@@ -101,6 +101,20 @@ def _bad_input_exits():
         raise typer.Exit(3) from None
 
 
+FIGURES_IN_HELPER = False  # set by the installed command (`entry.main`): see `_figure_drawer`
+
+
+def _figure_drawer():
+    """The drawer of a command's figures: in the installed command (a fresh process, which
+    would spend a second loading matplotlib after its plan) a helper process that loads it
+    while the command plans (`figure_helper`); elsewhere (a test session, a notebook, where
+    matplotlib is loaded once for many plans) this process."""
+    from factorgraph_planner.extras import has_figures
+    from factorgraph_planner.sim.figure_helper import FigureDrawer
+
+    return FigureDrawer(helper=FIGURES_IN_HELPER and has_figures())
+
+
 PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png")
 SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
@@ -138,9 +152,12 @@ def plan_scene(
     support_states: int | None = None,
     demos: list[Path] | None = None,
     demo_weight: float | None = None,
+    drawer=None,
 ) -> dict:
     """Plan `scene` (with a demo prior learned from `demos` when given), write
-    trajectory.npz and report.json into `out`, return the report."""
+    trajectory.npz, limits.png, clearance.png and report.json into `out`, return the report.
+    The figures are drawn by `drawer` (a `figure_helper.FigureDrawer`; default: in this
+    process)."""
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     if demos:
@@ -167,16 +184,21 @@ def plan_scene(
     from factorgraph_planner.extras import has_figures
 
     if has_figures():
-        from factorgraph_planner.sim import figures
+        from factorgraph_planner.sim.figure_helper import FigureDrawer
+        from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure
 
+        drawer = drawer or FigureDrawer()
         verdict = "verified" if result.success else "FAILED"
         title = f"{scene.name}: {problem.prior} prior, {verdict}"
-        files["limits"] = str(figures.save_limits_plot(out / "limits.png", problem.robot, result.trajectory,
-                                                       problem.dynamics, title=title,
-                                                       acceleration_enforced=problem.world.acceleration_enforced))
-        files["clearance"] = str(figures.save_clearance_plot(out / "clearance.png", problem.world,
-                                                             result.trajectory, scene.planning.clearance,
-                                                             title=title))
+        # the limits figure is drawn (by a helper) while the clearance figure is measured
+        drawer.submit(LimitsFigure.of_plan(problem.robot, result.trajectory, problem.dynamics, title=title,
+                                           acceleration_enforced=problem.world.acceleration_enforced),
+                      out / "limits.png")
+        drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
+                                              title=title), out / "clearance.png")
+        drawer.finish()
+        files["limits"] = str(out / "limits.png")
+        files["clearance"] = str(out / "clearance.png")
     else:
         console.print("[yellow]no figures[/]:", escape("limits.png and clearance.png need the [viz] extra "
                                                        "(pip install 'factorgraph-planner[viz]')"))
@@ -237,6 +259,8 @@ def _executable_trajectory(scene, trajectory_path: Path):
 def simulate_trajectory(scene, trajectory_path: Path, out: Path, label: str = "plan") -> dict:
     """Run a trajectory in PyBullet; write sim_report.json, the overlay PNG, the GIF and
     the joint plot into `out`; return the simulation report."""
+    import numpy as np
+
     from factorgraph_planner.sim import figures
     from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 
@@ -329,7 +353,7 @@ def plan(
     ] = False,
 ) -> None:
     """Plan a reach; write DIR/trajectory.npz and DIR/report.json (and the simulation's)."""
-    with _bad_input_exits():
+    with _bad_input_exits(), _figure_drawer() as drawer:
         scene = _scene_file(scene)
         if simulate:
             _require("sim", "plan --simulate")
@@ -337,14 +361,15 @@ def plan(
             _require("perception", "plan --perceived")
             _require("sim", "plan --perceived")  # its depth camera renders in PyBullet
         sc = _load(scene).with_updates(steps=steps, support_states=support_states, optimizer=optimizer)
-        if demo_weight is not None and not (np.isfinite(demo_weight) and demo_weight >= 0):
+        if demo_weight is not None and not (math.isfinite(demo_weight) and demo_weight >= 0):
             raise PlannerInputError(f"must be a finite number >= 0, got {demo_weight}", field="--demo-weight")
         prepare_outputs(out, PLAN_OUTPUTS + (SIM_OUTPUTS if simulate else ()), [scene, *(demos or [])])
         if perceived:
             prepare_outputs(out / "perception", PERCEIVE_OUTPUTS, [scene], option="--out (its perception/)")
-            report = plan_perceived(sc, out, demos=demos, demo_weight=demo_weight)
+            report = plan_perceived(sc, out, demos=demos, demo_weight=demo_weight, drawer=drawer)
         else:
-            report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight)
+            report = plan_scene(sc, out, no_obstacles=no_obstacles, demos=demos, demo_weight=demo_weight,
+                                drawer=drawer)
         _print_report(report, out)
         executed = True
         if simulate:
@@ -414,7 +439,7 @@ def react_cmd(
 
         sc = _load(scene)
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
-        if latency is not None and not (np.isfinite(latency) and 0 <= latency <= 60):
+        if latency is not None and not (math.isfinite(latency) and 0 <= latency <= 60):
             raise PlannerInputError(f"must be between 0 and 60 s, got {latency}", field="--latency")
         prepare_outputs(out, REACT_OUTPUTS, [scene])
         with console.status("reactive run") as status:
@@ -524,6 +549,8 @@ def grasp_object(scene, out: Path, max_candidates: int = 5, scorer=None,
     hand (reach, approach, close, lift 10 cm, hold 2 s: `sim.grasping.execute_grasp`); write
     grasp_report.json, the reach's report.json and trajectory.npz and the pictures into
     `out`; return the grasp report."""
+    import numpy as np
+
     from factorgraph_planner.planning.grasp import plan_grasp
     from factorgraph_planner.sim import figures
     from factorgraph_planner.sim.grasping import execute_grasp
@@ -806,6 +833,8 @@ def scenes_cmd() -> None:
 @app.command()
 def show(scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")]) -> None:
     """Print the scene, the robot summary and the start clearance."""
+    import numpy as np
+
     from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.robot.model import Robot
 
@@ -837,11 +866,11 @@ def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out
     with _bad_input_exits():
         _require("sim", "demo")
     show(scene_path)
-    with _bad_input_exits():
+    with _bad_input_exits(), _figure_drawer() as drawer:
         sc = _load(scene_path)
         prepare_outputs(out, PLAN_OUTPUTS + SIM_OUTPUTS + VIEW_OUTPUTS)
         prepare_outputs(out / "no_obstacles", PLAN_OUTPUTS + SIM_OUTPUTS, option="--out (its no_obstacles/)")
-        report = plan_scene(sc, out)
+        report = plan_scene(sc, out, drawer=drawer)
         _print_report(report, out)
         _print_sim(simulate_trajectory(sc, out / "trajectory.npz", out, label="plan"))
         if has_extra("viz"):
@@ -850,7 +879,7 @@ def demo(out: Annotated[Path, typer.Option(help="output directory")] = Path("out
             console.print(f"  viewer recording: {recording} (fgplan view {out} for the live view)")
         ablation = out / "no_obstacles"
         console.print("[bold]ablation[/bold]: the same reach without the obstacle family")
-        ab = plan_scene(sc, ablation, no_obstacles=True)
+        ab = plan_scene(sc, ablation, no_obstacles=True, drawer=drawer)
         _print_report(ab, ablation)
         _print_sim(simulate_trajectory(sc, ablation / "trajectory.npz", ablation, label="no obstacles"))
     console.print(f"demo done in {time.perf_counter() - t0:.1f} s; outputs in {out.resolve()}")

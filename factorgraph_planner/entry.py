@@ -6,6 +6,7 @@ line. There too it exits 130 with one line."""
 from __future__ import annotations
 
 import _thread
+import gc
 import sys
 import threading
 
@@ -43,7 +44,10 @@ def main() -> None:
     (`_interrupt_again`)."""
     sys.unraisablehook = _interrupt_again
     try:
+        from factorgraph_planner import cli
         from factorgraph_planner.cli import app
+
+        cli.FIGURES_IN_HELPER = True  # a fresh process: its figures load matplotlib beside the plan
     except BaseException as exc:
         if caused_by_interrupt(exc):
             print("interrupted while starting: nothing was written", file=sys.stderr)
@@ -58,3 +62,7 @@ def main() -> None:
         if exc.code == 130 and not INTERRUPT_NOTICE.reported:  # typer's own silent exit on Ctrl-C
             print("interrupted", file=sys.stderr)
         raise
+    finally:
+        # The interpreter's shutdown collects the whole heap, numba's many type objects
+        # included: 0.3-0.4 s after a plan. Frozen objects are left to the process's exit.
+        gc.freeze()

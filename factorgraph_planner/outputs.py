@@ -17,12 +17,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
+import sys
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-
-import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 
@@ -84,14 +83,27 @@ def atomic_path(path: Path) -> Iterator[Path]:
     """A temporary path beside `path`, with its suffix (writers choose their format by it),
     renamed to `path` when the block completes and removed when it raises."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
-    os.close(fd)
+    tmp = _new_file(path.parent, f".{path.stem}.", f".tmp{path.suffix}")
     try:
         yield Path(tmp)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _new_file(folder: Path, prefix: str, suffix: str) -> str:
+    """Create an empty file of a new random name in `folder` with the permissions of any
+    file the user makes (0o666 less the umask; `tempfile.mkstemp`'s are 0o600, which the
+    rename would keep) and return its path."""
+    for _ in range(100):
+        name = os.path.join(folder, f"{prefix}{secrets.token_hex(6)}{suffix}")
+        try:
+            os.close(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+        except FileExistsError:
+            continue
+        return name
+    raise FileExistsError(f"no free temporary name in {folder}")
 
 
 def strict(value):
@@ -101,9 +113,10 @@ def strict(value):
         return {str(k): strict(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [strict(v) for v in value]
-    if isinstance(value, np.ndarray):
+    np = sys.modules.get("numpy")  # without numpy loaded no value is one of its types
+    if np is not None and isinstance(value, np.ndarray):
         return strict(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
+    if np is not None and isinstance(value, (np.floating, np.integer, np.bool_)):
         value = value.item()
     if isinstance(value, bool) or value is None or isinstance(value, (int, str)):
         return value

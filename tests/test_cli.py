@@ -310,18 +310,27 @@ def test_an_interrupted_run_leaves_no_report_and_no_partial_file(tmp_path, monke
 def test_ctrl_c_at_any_moment_exits_130_with_one_line_or_finishes(tmp_path, after_s):
     # a real SIGINT to the installed command, while it imports, plans or draws: exit 130,
     # one line and none of its outputs, or (when the run was done) exit 0 and all of them.
-    # From 0.3 s on: in Python's own first tens of milliseconds (its site module, before any
-    # of this package runs) an interrupt ends in Python's traceback whatever a program does
+    # From 0.3 s on, and once the command has had 0.15 s of CPU: in Python's own first tens
+    # of milliseconds of CPU (its site module, before any of this package runs) an interrupt
+    # ends in Python's traceback whatever a program does, and on a loaded machine those can
+    # take longer than 0.3 s of wall time
+    import os
     import signal
     import subprocess
     import sys
     import time
+
+    def cpu_seconds(pid: int) -> float:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
 
     out = tmp_path / "plan"
     fgplan = Path(sys.executable).parent / "fgplan"
     proc = subprocess.Popen([str(fgplan), "plan", str(SEED), "--out", str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(after_s)
+    while proc.poll() is None and cpu_seconds(proc.pid) < 0.15:
+        time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert "Traceback" not in err, err
@@ -342,7 +351,7 @@ def test_a_crash_exits_3_with_the_log_and_leaves_no_stale_report(tmp_path, monke
     def broken(*args, **kwargs):
         raise RuntimeError("the plotting library broke")
 
-    monkeypatch.setattr(figures, "save_limits_plot", broken)
+    monkeypatch.setattr(figures, "draw_limits", broken)
     res = runner.invoke(app, ["plan", str(SEED), "--out", str(out), "--steps", "50"])
     assert res.exit_code == 3 and "RuntimeError: the plotting library broke" in res.output
     log = res.output.split("traceback in ")[1].split(")")[0].strip()

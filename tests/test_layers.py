@@ -185,6 +185,19 @@ def test_importing_the_package_or_the_command_line_loads_no_heavy_library():
     assert _modules_after("from factorgraph_planner import Scene") == set()
 
 
+def test_the_command_line_loads_numpy_only_for_a_command_that_needs_it():
+    # `fgplan --help` and the commands' argument parsing need typer and rich; numpy (a
+    # third of the help's 0.3 s) loads with the first command that computes
+    import subprocess
+    import sys
+
+    probe = ("import sys\nfrom typer.testing import CliRunner\nfrom factorgraph_planner.cli import app\n"
+             "assert CliRunner().invoke(app, ['--help']).exit_code == 0\nprint('numpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True,
+                         cwd=REPO_ROOT)
+    assert out.stdout.split() == ["False"]
+
+
 def test_planning_a_box_scene_loads_no_library_it_does_not_use():
     # trimesh and scipy only build what the cache keeps (the links' hulls, the body
     # spheres): the first run may fill the cache, the second plans from it

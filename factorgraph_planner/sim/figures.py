@@ -5,13 +5,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from factorgraph_planner.extras import load
 from factorgraph_planner.outputs import atomic_path
-from factorgraph_planner.robot.model import Robot
-from factorgraph_planner.trajectory import Trajectory
+from factorgraph_planner.sim.figure_jobs import CLEARANCE_SAMPLES, ClearanceFigure, LimitsFigure
+
+if TYPE_CHECKING:  # a figure helper process draws without loading the robot's libraries
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.trajectory import Trajectory
 
 imageio = load("viz", "imageio.v2", "figures")
 # figures are drawn on matplotlib's Figure itself, never through pyplot (no GUI backend, no
@@ -135,37 +139,32 @@ def save_limits_plot(
 ) -> Path:
     """Velocity, acceleration and joint torque of every joint over time, each as a fraction
     of its limit (|qd| / velocity limit, |qdd| / acceleration limit, |tau| / torque limit;
-    1 is the limit), as the kinodynamic check measures them: central differences of the
-    dense positions and pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`). Without
-    `acceleration_enforced` (`World.acceleration_enforced`) the acceleration panel says its
-    limit was only reported."""
-    from factorgraph_planner.robot.kinodynamic import derivatives
+    1 is the limit), as the kinodynamic check measures them (`LimitsFigure.of_plan`).
+    Without `acceleration_enforced` (`World.acceleration_enforced`) the acceleration panel
+    says its limit was only reported."""
+    return draw_limits(LimitsFigure.of_plan(robot, planned, dynamics, title, acceleration_enforced), path)
 
-    qd, qdd = derivatives(planned.t, planned.q)
-    tau = dynamics.torques(planned.q, qd, qdd)
-    rows = [("velocity", np.abs(qd) / robot.velocity_limit, robot.velocity_limit, "rad/s"),
-            ("acceleration", np.abs(qdd) / robot.acceleration_limit, robot.acceleration_limit, "rad/s^2"),
-            ("torque", np.abs(tau) / dynamics.torque_limit, dynamics.torque_limit, "N m")]
+
+def draw_limits(figure: LimitsFigure, path: Path) -> Path:
+    """Write limits.png of `figure`: one panel per quantity, a line per joint (its limit in
+    the legend), the limit as a dotted line at 1."""
     fig = Figure(figsize=(9, 7.5))
-    axes = fig.subplots(3, 1, sharex=True)
-    for ax, (what, ratio, limit, unit) in zip(axes, rows):
-        for j, name in enumerate(robot.joint_names):
-            ax.plot(planned.t, ratio[:, j], lw=1.0, color=f"C{j % 10}", ls="-" if j < 10 else "--",
-                    label=f"{name} ({limit[j]:.3g} {unit})")
+    axes = fig.subplots(len(figure.panels), 1, sharex=True)
+    for ax, panel in zip(axes, figure.panels):
+        for j, name in enumerate(figure.joint_names):
+            ax.plot(figure.t, panel.ratio[:, j], lw=1.0, color=f"C{j % 10}", ls="-" if j < 10 else "--",
+                    label=f"{name} ({panel.limit[j]:.3g} {panel.unit})")
         ax.axhline(1.0, color="k", lw=1.0, ls=":")
-        peak = ratio.max(initial=0.0)
+        peak = panel.ratio.max(initial=0.0)
         ax.set_ylim(0.0, max(1.1, 1.05 * peak))
-        ax.set_ylabel(f"|{what}| / limit", fontsize=8)
-        note = "" if what != "acceleration" or acceleration_enforced else (
+        ax.set_ylabel(f"|{panel.what}| / limit", fontsize=8)
+        note = "" if panel.what != "acceleration" or figure.acceleration_enforced else (
             " (reported, not enforced: the constant-velocity prior without robot.acceleration_limit)")
-        ax.set_title(f"{what}: peak {peak:.2f} x its limit{note}", fontsize=9)
+        ax.set_title(f"{panel.what}: peak {peak:.2f} x its limit{note}", fontsize=9)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=6, ncol=2, loc="upper right", title="joint (its limit)", title_fontsize=6)
     axes[-1].set_xlabel("t (s)", fontsize=8)
-    return _save_figure(fig, path, title, margins=Margins(top=0.75 if title else 0.4))
-
-
-CLEARANCE_SAMPLES = 150  # configurations of a trajectory the clearance figure measures exactly
+    return _save_figure(fig, path, figure.title, margins=Margins(top=0.75 if figure.title else 0.4))
 
 
 def save_clearance_plot(path: Path, world, planned: Trajectory, clearance: float, title: str | None = None,
@@ -173,29 +172,58 @@ def save_clearance_plot(path: Path, world, planned: Trajectory, clearance: float
     """Each obstacle's smallest distance to the robot over time (cm, the exact meshes,
     `World.clearance_profile`, at `samples` evenly spread configurations), the required
     `clearance` (m) as a dotted line, and shaded where a distance is below it or the robot
-    touches itself."""
-    idx = np.unique(np.linspace(0, len(planned.t) - 1, min(samples, len(planned.t))).round().astype(int))
-    t = planned.t[idx]
-    distances, self_contact = world.clearance_profile(planned.q[idx])
+    touches itself (`ClearanceFigure.of_plan`)."""
+    return draw_clearance(ClearanceFigure.of_plan(world, planned, clearance, title, samples), path)
+
+
+def draw_clearance(figure: ClearanceFigure, path: Path) -> Path:
+    """Write clearance.png of `figure`: a line per obstacle (cm), the required clearance
+    dotted, steps below it shaded red and self-contact purple."""
+    t, distances, clearance = figure.t, figure.distances, figure.clearance
     fig = Figure(figsize=(9, 4))
     ax = fig.subplots()
-    for k, obs in enumerate(world.obstacles):
-        ax.plot(t, 100 * distances[:, k], lw=1.2, label=obs.name)
+    for k, name in enumerate(figure.obstacle_names):
+        ax.plot(t, 100 * distances[:, k], lw=1.2, label=name)
     ax.axhline(100 * clearance, color="k", lw=1.0, ls=":",
                label=f"required clearance {100 * clearance:.1f} cm")
-    low = (distances < clearance).any(axis=1) if len(world.obstacles) else np.zeros(len(t), bool)
+    low = (distances < clearance).any(axis=1) if len(figure.obstacle_names) else np.zeros(len(t), bool)
     step = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    for mask, colour, what in ((low, "red", "below the clearance"), (self_contact, "purple", "self-contact")):
+    shaded = ((low, "red", "below the clearance"), (figure.self_contact, "purple", "self-contact"))
+    for mask, colour, what in shaded:
         for j, tj in enumerate(t[mask]):
             ax.axvspan(tj - step / 2, tj + step / 2, color=colour, alpha=0.2, lw=0,
                        label=what if j == 0 else None)
     ax.set_xlabel("t (s)", fontsize=8)
     ax.set_ylabel("smallest distance to the robot (cm)", fontsize=8)
     least = f"min {100 * distances.min():.2f} cm" if distances.size else "no obstacles"
-    ax.set_title(f"exact clearance at {len(t)} of {len(planned.t)} steps: {least}", fontsize=9)
+    ax.set_title(f"exact clearance at {len(t)} of {figure.steps} steps: {least}", fontsize=9)
     ax.tick_params(labelsize=7)
     ax.legend(fontsize=7, loc="upper right")
-    return _save_figure(fig, path, title, margins=Margins(left=0.6, top=0.65 if title else 0.4))
+    return _save_figure(fig, path, figure.title, margins=Margins(left=0.6, top=0.65 if figure.title else 0.4))
+
+
+def draw(job: LimitsFigure | ClearanceFigure, path: Path) -> Path:
+    """Write the figure `job` describes to `path` (PNG)."""
+    drawers = {LimitsFigure: draw_limits, ClearanceFigure: draw_clearance}
+    if type(job) not in drawers:
+        raise TypeError(f"no figure is drawn from a {type(job).__name__}")
+    return drawers[type(job)](job, Path(path))
+
+
+def warm_up() -> None:
+    """Draw a small throwaway figure (lines, a legend, a title, PNG into memory), so that
+    the fonts and matplotlib's caches are loaded before the first real figure."""
+    import io
+
+    fig = Figure(figsize=(2, 1.5))
+    ax = fig.subplots()
+    ax.plot([0, 1], [0, 1], label="a")
+    ax.axhline(0.5, ls=":")
+    ax.axvspan(0.2, 0.3, alpha=0.2)
+    ax.set_title("warm-up", fontsize=9)
+    ax.legend(fontsize=6)
+    fig.suptitle("warm-up", fontsize=10)
+    fig.savefig(io.BytesIO(), format="png", dpi=90)
 
 
 def save_perception_plot(path: Path, perception, title: str | None = None, max_points: int = 6000) -> Path:

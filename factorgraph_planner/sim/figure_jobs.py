@@ -1,0 +1,83 @@
+"""What a plan's figures show, computed without matplotlib: `LimitsFigure` (limits.png)
+and `ClearanceFigure` (clearance.png) hold plain arrays and strings, so they pickle to a
+helper process (`figure_helper`) that draws them while the command goes on;
+`figures.draw(job, path)` draws one."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:  # the helper process unpickles these without loading the robot's libraries
+    from factorgraph_planner.robot.model import Robot
+    from factorgraph_planner.trajectory import Trajectory
+
+CLEARANCE_SAMPLES = 150  # configurations of a trajectory the clearance figure measures exactly
+
+
+@dataclass(frozen=True)
+class LimitsPanel:
+    """One panel of limits.png: `ratio` (N, n), each joint's |value| / limit over time;
+    `limit` (n,) the limits in `unit`; `what` names the quantity ("velocity", ...)."""
+
+    what: str
+    ratio: np.ndarray
+    limit: np.ndarray
+    unit: str
+
+
+@dataclass(frozen=True)
+class LimitsFigure:
+    """Velocity, acceleration and joint torque of every joint over time `t` (N,) s, each as
+    a fraction of its limit (1 is the limit), as the kinodynamic check measures them.
+    `acceleration_enforced` False says the acceleration limit was only reported."""
+
+    t: np.ndarray
+    joint_names: tuple[str, ...]
+    panels: tuple[LimitsPanel, ...]
+    title: str | None = None
+    acceleration_enforced: bool = True
+
+    @classmethod
+    def of_plan(cls, robot: Robot, planned: Trajectory, dynamics, title: str | None = None,
+                acceleration_enforced: bool = True) -> LimitsFigure:
+        """The figure of `planned`: central differences of its dense positions (rad) and
+        pinocchio's inverse dynamics (`dynamics`, a `RobotDynamics`: N m, gravity included)."""
+        from factorgraph_planner.robot.kinodynamic import derivatives
+
+        qd, qdd = derivatives(planned.t, planned.q)
+        tau = dynamics.torques(planned.q, qd, qdd)
+        vel, acc, torque = robot.velocity_limit, robot.acceleration_limit, dynamics.torque_limit
+        panels = (LimitsPanel("velocity", np.abs(qd) / vel, vel, "rad/s"),
+                  LimitsPanel("acceleration", np.abs(qdd) / acc, acc, "rad/s^2"),
+                  LimitsPanel("torque", np.abs(tau) / torque, torque, "N m"))
+        t = np.asarray(planned.t, float)
+        return cls(t, tuple(robot.joint_names), panels, title, acceleration_enforced)
+
+
+@dataclass(frozen=True)
+class ClearanceFigure:
+    """Each obstacle's smallest distance to the robot (`distances` (B, O), m; the exact
+    meshes) at times `t` (B,) s, where the robot touches itself (`self_contact` (B,)), the
+    required `clearance` (m), and how many steps the trajectory has (`steps`)."""
+
+    t: np.ndarray
+    distances: np.ndarray
+    self_contact: np.ndarray
+    obstacle_names: tuple[str, ...]
+    clearance: float
+    steps: int
+    title: str | None = None
+
+    @classmethod
+    def of_plan(cls, world, planned: Trajectory, clearance: float, title: str | None = None,
+                samples: int = CLEARANCE_SAMPLES) -> ClearanceFigure:
+        """The figure of `planned` in `world` (`World.clearance_profile` at `samples`
+        evenly spread configurations)."""
+        n = len(planned.t)
+        idx = np.unique(np.linspace(0, n - 1, min(samples, n)).round().astype(int))
+        distances, self_contact = world.clearance_profile(planned.q[idx])
+        return cls(np.asarray(planned.t[idx], float), distances, self_contact,
+                   tuple(o.name for o in world.obstacles), float(clearance), n, title)
