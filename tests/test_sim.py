@@ -122,6 +122,19 @@ def test_torque_control_with_small_gains_tracks_the_plan(sim, seed_plan, seed_sc
     assert bare["tracking_error_max_rad"] > 5 * rep["tracking_error_max_rad"]
 
 
+def test_the_torque_loop_runs_fast_enough_for_its_lightest_joint():
+    """The explicit PD is stable for steps below 2 I / kd and 2 sqrt(I / kp); the loop runs
+    at half of that: the iiwa's wrist (0.001 kg m^2) with kd 1 at 150 Hz control needs 7 steps
+    (1 kHz), the iCub's lightest joint (0.011 kg m^2) none beyond one."""
+    from factorgraph_planner.sim.simulation import torque_substeps
+
+    dt = 4.0 / 600
+    assert torque_substeps(dt, 10.0, 1.0, 0.001) == 7
+    assert torque_substeps(dt, 10.0, 1.0, 0.011) == 1
+    assert torque_substeps(dt, 0.0, 0.0, 0.001) == 1  # no gains: nothing to keep stable
+    assert torque_substeps(dt, 1e4, 0.0, 0.001) == 22  # a stiff kp alone: 2 sqrt(I / kp) = 0.63 ms
+
+
 def test_the_picture_camera_is_framed_and_projects_points(sim, seed_scene):
     """The framed camera looks at the scene's centre (it lands mid-image), a point behind it
     projects to nothing, and the target lands inside the image (the overlay rings it)."""

@@ -46,6 +46,16 @@ class RobotDynamics:
         out = np.array([pin.rnea(model, data, q, v, a) for q, v, a in self._model_vectors(Q, V, A)])
         return out.reshape(-1, self.n_joints)[:, self._idx]
 
+    def joint_inertias(self, Q: np.ndarray) -> np.ndarray:
+        """The inertia each joint moves alone (B, n) kg m^2 at positions Q (B, n): the
+        diagonal of the joint-space mass matrix (`pin.crba`)."""
+        model, data = self.model, self.data
+        Q = np.atleast_2d(Q)
+        out = np.empty(Q.shape)
+        for b, (q, _, _) in enumerate(self._model_vectors(Q, Q, Q)):
+            out[b] = np.diag(pin.crba(model, data, q))[self._idx]
+        return out
+
     def torque_derivatives(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """tau (B, n) and its analytic derivatives d tau/d q, d tau/d qd, d tau/d qdd

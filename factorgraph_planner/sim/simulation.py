@@ -57,6 +57,8 @@ OVERLAY_SIZE = (960, 720)
 _POSITION = SimulationSpec(control="position")  # how `hold` keeps the arm still
 HAND_SOLVER_ITERATIONS = 150  # PyBullet's default 50 let 8 of 36 closings drop the object
 HAND_FRICTION = 1.0  # Coulomb friction of the mk3 hand's links (silicone fingertips)
+TORQUE_STABILITY = 0.5  # a torque step's share of the explicit PD's stability limit (`torque_substeps`)
+INERTIA_SAMPLES = 10  # configurations of a trajectory whose joint inertias bound the torque step
 POSITION_GAIN = 0.4  # PyBullet position-control gains (error-reduction form)
 VELOCITY_GAIN = 1.0
 
@@ -253,6 +255,7 @@ class SimulationRecord:
     q_cmd: np.ndarray
     q: np.ndarray
     hand: np.ndarray
+    physics_hz: float | None = None  # the physics (and torque loop's) rate it ran at
     contact_steps: list[int] = field(default_factory=list)
     contact_bodies: dict[str, int] = field(default_factory=dict)
     frames: list[np.ndarray] = field(default_factory=list)
@@ -273,6 +276,7 @@ class SimulationRecord:
             "contact_steps": len(self.contact_steps),
             "contact_bodies": dict(self.contact_bodies),
             "steps": len(self.t),
+            "physics_hz": self.physics_hz,
         }
 
 
@@ -288,6 +292,20 @@ def execution_verdict(sim_report: dict, tolerance: float) -> dict:
     if not (np.isfinite(err) and err <= tolerance):
         failed.append(f"final hand error {err * 100:.2f} cm exceeds the tolerance {tolerance * 100:.2f} cm")
     return {"success": not failed, "reason": "; ".join(failed) or None}
+
+
+def torque_substeps(dt: float, kp: float, kd: float, inertia: float) -> int:
+    """Physics steps per control step of `dt` s under torque control with gains kp (N m/rad)
+    and kd (N m s/rad), for the lightest joint's `inertia` (kg m^2, the smallest diagonal
+    entry of the joint-space mass matrix). PyBullet applies a commanded torque unchanged over
+    its step, so the PD is an explicit integrator there: stable only for steps below
+    2 I / kd and 2 sqrt(I / kp). Each step is kept within `TORQUE_STABILITY` of both (the
+    iiwa's wrist, 0.001 kg m^2, with kd 1 needs 1 kHz, as its real torque loop runs)."""
+    limits = [2.0 * inertia / kd] if kd > 0 else []
+    limits += [2.0 * np.sqrt(inertia / kp)] if kp > 0 else []
+    if not limits:
+        return 1
+    return max(1, int(np.ceil(dt / (TORQUE_STABILITY * min(limits)))))
 
 
 class PyBulletClient:
@@ -515,19 +533,23 @@ class Simulation(PyBulletClient):
             self.set_configuration(traj.q[0])
         dt = float(np.mean(np.diff(traj.t))) if len(traj.t) > 1 else PHYSICS_DT
         sub = max(1, int(round(dt / PHYSICS_DT)))
-        pb.setTimeStep(dt / sub, physicsClientId=c)
         torque = control.control == "torque"
         if torque:  # free the planned joints of PyBullet's velocity motors
             pb.setJointMotorControlArray(self.body, self.planned, pb.VELOCITY_CONTROL,
                                          forces=[0.0] * len(self.planned), physicsClientId=c)
             dynamics = RobotDynamics(self.robot)
+            sampled = traj.q[np.linspace(0, len(traj.t) - 1, min(INERTIA_SAMPLES, len(traj.t))).astype(int)]
+            lightest = float(dynamics.joint_inertias(sampled).min())
+            sub = max(sub, torque_substeps(dt, control.kp, control.kd, lightest))
+        pb.setTimeStep(dt / sub, physicsClientId=c)
         held_j = list(self.held)
         held_q = [self.held[j] for j in held_j]
         steps = np.unique(np.linspace(0, len(traj.t) - 1, n_frames).round().astype(int)) if n_frames else []
         frame_at = set(np.asarray(steps).tolist())
         overlay_at = set(np.asarray(steps[::OVERLAY_EVERY]).tolist()) | set(np.asarray(steps[-1:]).tolist())
         rec = SimulationRecord(
-            traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3))
+            traj.t.copy(), traj.q.copy(), np.zeros_like(traj.q), np.zeros((len(traj.t), 3)),
+            physics_hz=sub / dt,
         )
         following = traj
         for k in range(len(traj.t)):
