@@ -23,9 +23,14 @@ from factorgraph_planner.planning.grasp import (
     MAX_WIDTH,
     ROUND_ROLLS_DEG,
     TILTS_DEG,
+    WIDE_ROLL,
     analytic_score,
+    box_width_along,
     grasp_candidates,
     grasp_scene,
+    plan_grasp,
+    realized_roll,
+    shape_of,
 )
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.robot.hand import GRASP_FRAME_NAME, MOUNT_PARENT, mount_placement
@@ -140,6 +145,41 @@ def test_a_box_is_closed_on_across_its_narrow_side():
         assert np.all(np.abs(local) <= np.array([0.05, 0.02, 0.05]) + 1e-9)
         assert local[2] >= 0.05 - GRASP_DEPTH - 1e-9
     assert any(abs(c.approach[2]) < 1e-12 for c in fitting)  # one from the side
+
+
+def test_a_free_roll_on_a_box_is_judged_by_the_side_the_arm_closes_across():
+    # a 3 x 7 cm box turned 63 degrees: the width it presents along a closing direction,
+    # and a free-roll grasp rescored as the roll the arm takes
+    raw = _raw()
+    raw["obstacles"][1] = {"name": "can", "type": "box", "size": [0.03, 0.07, 0.08],
+                           "position": [-0.35, -0.12, 0.13], "rpy": [0, 0, -1.1], "mass": 0.1}
+    scene = Scene.from_dict(raw, source=CAN_SCENE)
+    widths = shape_of(scene.obstacles[1])[2]
+    narrow, long_side = widths[0][1], widths[1][1]
+    assert box_width_along(widths, narrow) == pytest.approx((0.03, 1.0))
+    assert box_width_along(widths, -long_side) == pytest.approx((0.07, 1.0))
+    diagonal = (narrow + long_side) / np.sqrt(2)
+    assert box_width_along(widths, diagonal) == pytest.approx((0.1 / np.sqrt(2), 1 / np.sqrt(2)))
+    free = next(c for c in grasp_candidates(scene) if c.closing is None)
+    across = realized_roll(free, widths, narrow)
+    assert across.width == pytest.approx(0.03) and across.closing @ narrow == pytest.approx(1.0)
+    assert across.score == pytest.approx(analytic_score("box", 0.03, 0.0))
+    assert realized_roll(free, widths, long_side).score == 0.0  # 7 cm: beyond the hand's MAX_WIDTH
+    assert realized_roll(free, widths, diagonal).score < across.score
+
+
+@pytest.mark.long(seconds=8)
+def test_a_box_is_not_grasped_across_a_side_wider_than_the_hand():
+    # single_16 of the benchmark, a 3.2 x 7.3 cm box turned 63 degrees: the rolls that close
+    # across its narrow side are out of the wrist's reach or bring the thumb to the table,
+    # and the arm's own roll from above closes across 7.5-7.9 cm (that grasp slipped out of
+    # the hand): none is planned, and the reason says so
+    from factorgraph_planner.evaluation.grasp_scenes import single_object_scenes
+
+    chosen = plan_grasp(single_object_scenes()[16])
+    wide = [v for v in chosen.verdicts if v.get("skipped") == WIDE_ROLL]
+    assert len(wide) >= 5 and all(v["closing"] is None and "closes across 7." in v["reason"] for v in wide)
+    assert chosen.grasp is None and "free roll the arm takes closes across a side too wide" in chosen.reason()
 
 
 def test_a_tall_cylinder_is_also_grasped_from_the_side():

@@ -81,6 +81,31 @@ def test_trials_run_as_ray_tasks_and_fit_a_scorer_that_round_trips(tmp_path):
     assert np.allclose(back.probability(X), scorer.probability(X))
 
 
+@pytest.mark.long(seconds=320)
+def test_a_few_hundred_trials_fit_a_scorer_that_ranks_held_out_scenes_better_than_chance():
+    # the offline training's small case (the issue: a few hundred trials in make test):
+    # 240 trials on 20 scenes, a cylinder, a box and a sphere in turn, on Ray's two workers;
+    # fit on the first 16 scenes, the area under the ROC curve on the last 4
+    from factorgraph_planner.evaluation.grasp_training import train_scorer
+
+    scorer, figures = train_scorer(240, workers=2, seed=20261230, command="test")
+    assert figures["trials"] == 240 and figures["scenes"] == 20 and figures["held_out_trials"] == 48
+    assert 0 < figures["held"] < 240  # both outcomes occur
+    assert figures["held_out_auc"] > 0.6, figures  # clearly better than chance (0.79 measured)
+
+
+def test_the_training_trials_cover_every_kind_of_object_with_a_few_candidates_each():
+    from collections import Counter
+
+    from factorgraph_planner.evaluation.grasp_training import CANDIDATES_PER_SCENE, trial_jobs
+
+    jobs = trial_jobs(150, seed=5)
+    kinds = {i: next(o.type for o in s.obstacles if o.name == s.target.object) for i, s, _ in jobs}
+    assert set(kinds.values()) == {"cylinder", "box", "sphere"}  # not the first kind only
+    per_scene = Counter(i for i, _, _ in jobs)
+    assert max(per_scene.values()) <= CANDIDATES_PER_SCENE and len(per_scene) >= 150 // CANDIDATES_PER_SCENE
+
+
 def test_the_regression_learns_a_width_limit_and_its_auc_is_measured():
     rng = np.random.default_rng(0)
     X = rng.uniform(0, 1, (400, len(FEATURE_NAMES)))

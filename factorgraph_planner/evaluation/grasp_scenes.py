@@ -45,13 +45,15 @@ def _object(rng: np.random.Generator, kind: str, name: str, xy: np.ndarray, mass
     return {"name": name, **shape, "position": position, **extra}, radius
 
 
-def _scenes(n: int, seed: int, others: tuple[int, int], label: str) -> list[Scene]:
+def _scenes(n: int, seed: int, others: tuple[int, int], label: str, first: int = 0) -> list[Scene]:
+    """`n` scenes of one object on the table (with `others` (min, max) neighbours), the
+    object's kind `KINDS` in turn from the `first`-th."""
     rng = np.random.default_rng(seed)
     base = Scene.load(SEED_SCENE).model_dump(mode="json", exclude_none=True)
     table = base["obstacles"][0]
     out = []
     for i in range(n):
-        kind = KINDS[i % len(KINDS)]
+        kind = KINDS[(first + i) % len(KINDS)]
         xy = rng.uniform(*OBJECT_REGION)
         obj, radius = _object(rng, kind, "object", xy, mass=True)
         placed = [(xy, radius)]

@@ -28,13 +28,16 @@ from factorgraph_planner.scene import Scene
 
 TRAIN_SEED = 20261226
 HELD_OUT = 0.2  # the share of the scenes whose trials measure the AUC
+CANDIDATES_PER_SCENE = 12  # trials per training scene (`trial_jobs`)
 CHUNK = 8  # trials per Ray task (one PyBullet client each), fewer when a set is small
 
 
 def trial_jobs(trials: int, seed: int = TRAIN_SEED) -> list[tuple[int, Scene, GraspCandidate]]:
     """At least `trials` jobs (scene index, scene, candidate): scenes made in turn alone and
-    among 2-4 others, each with all its candidates, until there are enough (the last scene's
-    cut to the count)."""
+    among 2-4 others, the object a cylinder, a box and a sphere in turn, each with
+    `CANDIDATES_PER_SCENE` of its candidates drawn at random (all when it has fewer), until
+    there are enough (the last scene's cut to the count): a round object has about 130
+    candidates, so many scenes each with a few, not a few scenes with all."""
     if trials < 1:
         raise PlannerInputError(f"at least one trial, got {trials}", field="--trials")
     rng = np.random.default_rng(seed)
@@ -42,8 +45,10 @@ def trial_jobs(trials: int, seed: int = TRAIN_SEED) -> list[tuple[int, Scene, Gr
     i = 0
     while len(jobs) < trials:
         others = (0, 0) if i % 2 == 0 else (2, 4)
-        scene = _scenes(1, int(rng.integers(2**31)), others, f"train_{i:04d}")[0]
-        jobs += [(i, scene, g) for g in grasp_candidates(scene)]
+        scene = _scenes(1, int(rng.integers(2**31)), others, f"train_{i:04d}", first=i)[0]
+        every = grasp_candidates(scene)
+        keep = np.sort(rng.choice(len(every), min(CANDIDATES_PER_SCENE, len(every)), replace=False))
+        jobs += [(i, scene, every[k]) for k in keep]
         i += 1
     return jobs[:trials]
 

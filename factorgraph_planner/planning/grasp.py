@@ -55,7 +55,7 @@ TILTS_DEG = (0.0, 20.0, 35.0)
 AZIMUTHS = 8
 MIN_PROBABILITY = 0.2  # the learned scorer's: a candidate less likely to hold is not tried
 # why a candidate was not planned (its verdict's "skipped"), and the reason it gives
-UNREACHABLE, CLASH = "pregrasp_unreachable", "approach_clash"
+UNREACHABLE, CLASH, WIDE_ROLL = "pregrasp_unreachable", "approach_clash", "free_roll_too_wide"
 UNREACHABLE_PREGRASP = "no collision-free IK solution at the pre-grasp pose"
 SIDE_SCORE = 0.8  # a side grasp's score against the same top grasp's
 FREE_ROLL_SCORE = 0.5  # a box's grasp from above with the roll free, against one closing across a side
@@ -219,6 +219,38 @@ def _box_candidates(name: str, centre: np.ndarray, height: float,
     return out
 
 
+def box_width_along(widths: list[tuple[float, np.ndarray | None]],
+                    closing: np.ndarray) -> tuple[float, float]:
+    """What a box (`shape_of`'s widths: its horizontal sides and their directions) presents
+    to a hand closing along `closing` (root frame): the extent of its footprint along the
+    closing's horizontal part (m) and that part's |cos| to the nearest side's direction
+    (1: across a face, as `grasp_features` measures the alignment)."""
+    d = np.array([closing[0], closing[1], 0.0])
+    d /= max(float(np.linalg.norm(d)), 1e-12)
+    extent = sum(w * abs(float(d @ a)) for w, a in widths)
+    return float(extent), max(abs(float(d @ a)) for _, a in widths)
+
+
+def realized_roll(grasp: GraspCandidate, widths: list[tuple[float, np.ndarray | None]],
+                  closing: np.ndarray, scorer=None, scene: Scene | None = None) -> GraspCandidate:
+    """A box's grasp with the roll free (`grasp.closing` None) as the arm takes it: closing
+    along `closing` (root frame: the hand's closing axis where the arm puts it), on the width
+    the box presents along it (`box_width_along`), scored again: by `scorer` (the learned
+    probability of the named roll, on `scene`'s object) or analytically (the width's fit and
+    the tilt times the alignment); 0 from the hand's width limit `MAX_WIDTH` on, whatever
+    the scorer says (the benchmark's free rolls that closed across 7.9 and 9.9 cm of a box
+    slipped out of the hand). The free roll's score assumed the narrow side."""
+    closing = np.asarray(closing, float) / np.linalg.norm(closing)
+    width, alignment = box_width_along(widths, closing)
+    named = replace(grasp, closing=closing, width=width)
+    if width >= MAX_WIDTH["box"]:
+        return replace(named, score=0.0)
+    if scorer is not None:
+        return scorer.rank(scene, [named])[0]
+    tilt = float(np.arccos(np.clip(-grasp.approach[2], -1.0, 1.0)))
+    return replace(named, score=analytic_score("box", width, tilt) * alignment)
+
+
 def grasp_candidates(scene: Scene, robot_base: np.ndarray | None = None) -> list[GraspCandidate]:
     """The analytic candidates of the scene's `target.object` from its known geometry, best
     score first (`_box_candidates`, or `_top_candidates` and a cylinder's `_cylinder_side_candidates`), the
@@ -319,12 +351,15 @@ class GraspPlan:
             return "no candidate fits the hand (none scored high enough to be tried)"
         skipped = [v for v in self.verdicts if not v["planned"]]
         clashing = sum(v.get("skipped") == CLASH for v in skipped)
+        wide = sum(v.get("skipped") == WIDE_ROLL for v in skipped)
         reasons = "; ".join(str(v["reason"]) for v in self.verdicts if v["planned"])
         head = f"no grasp verified ({self.tried} planned"
-        if len(skipped) - clashing:
-            head += f", {len(skipped) - clashing} not reachable collision-free at their pre-grasp pose"
+        if len(skipped) - clashing - wide:
+            head += f", {len(skipped) - clashing - wide} not reachable collision-free at their pre-grasp pose"
         if clashing:
             head += f", {clashing} whose approach comes within the clearance of an obstacle"
+        if wide:
+            head += f", {wide} whose free roll the arm takes closes across a side too wide"
         head += ")"
         if not reasons and clashing:  # none planned: say where the first approach clashed
             reasons = next(str(v["reason"]) for v in skipped if v.get("skipped") == CLASH)
@@ -368,6 +403,14 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
     first = grasp_scene(scene, candidates[0])
     robot, spheres = _grasp_robot(first.robot.model_dump_json(), first)
     base = World(first, robot)
+    shaped_obj = next(o for o in shaped.obstacles if o.name == scene.target.object)
+    widths = shape_of(shaped_obj)[2]
+    floor = MIN_PROBABILITY if scorer is not None else 1e-9  # what a candidate's score must reach
+
+    def as_taken(grasp: GraspCandidate, q: np.ndarray) -> GraspCandidate:
+        """A box's free-roll grasp with the roll the arm takes at configuration q."""
+        closing = robot.frame_placement(q).rotation @ np.asarray(CLOSING_AXIS, float)
+        return realized_roll(grasp, widths, closing, scorer, shaped)
 
     clearance = scene.planning.clearance
     hand_world = base.ignoring(scene.target.object, base.rigid_with(robot.end_effector))  # as the check's
@@ -390,6 +433,15 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
                                                     "skipped": UNREACHABLE, "reason": UNREACHABLE_PREGRASP})
                 continue
             clash = problem.approach_end_clash()
+            if clash is None and grasp.closing is None and shaped_obj.type == "box":
+                # the roll the arm takes at the pre-grasp pose decides the side it closes across
+                taken = as_taken(grasp, problem.goal_configuration()[0])
+                if taken.score < floor:
+                    verdicts.append(grasp.describe() | {
+                        "verified": False, "planned": False, "skipped": WIDE_ROLL,
+                        "reason": f"the arm's roll closes across {taken.width * 100:.1f} cm of the box "
+                                  f"(score {taken.score:.2f})"})
+                    continue
         if clash:
             verdicts.append(grasp.describe() | {"verified": False, "planned": False, "skipped": CLASH,
                                                 "reason": f"the approach clashes: {clash}"})
@@ -399,8 +451,15 @@ def plan_grasp(scene: Scene, max_candidates: int = 5,
             progress(f"candidate {i + 1}/{len(candidates)}: {grasp.describe()['tilt_deg']} deg tilt, "
                      f"score {grasp.score:.2f}")
         result = problem.solve()
-        verdicts.append(grasp.describe() | {"verified": bool(result.success), "planned": True,
-                                            "reason": result.report.reason})
-        if result.success:
+        verified, reason = bool(result.success), result.report.reason
+        if grasp.closing is None and shaped_obj.type == "box" and result.trajectory is not None:
+            taken = as_taken(grasp, result.trajectory.q[-1])  # the roll the plan ends in
+            if verified and taken.score < floor:
+                verified = False
+                reason = (f"the plan's roll closes across {taken.width * 100:.1f} cm of the box "
+                          f"(score {taken.score:.2f})")
+            grasp = taken
+        verdicts.append(grasp.describe() | {"verified": verified, "planned": True, "reason": reason})
+        if verified:
             return GraspPlan(grasp, gs, problem, result, planned, verdicts, time.perf_counter() - t0, every)
     return GraspPlan(None, None, None, None, planned, verdicts, time.perf_counter() - t0, every)
