@@ -54,8 +54,18 @@ def _run(args: list, cwd: Path, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([str(a) for a in args], cwd=cwd, capture_output=True, text=True, timeout=900, **kw)
 
 
+@pytest.fixture
+def fresh_venv(tmp_path):
+    """A new virtual environment under tmp_path, removed when the test ends: with [all] installed it
+    holds 2.5 GB, and pytest keeps the temporary folders of its last runs."""
+    env_dir = tmp_path / "venv"
+    venv.create(env_dir, with_pip=True)
+    yield env_dir
+    shutil.rmtree(env_dir, ignore_errors=True)
+
+
 @pytest.mark.long(seconds=140)
-def test_wheel_in_a_fresh_venv(tmp_path):
+def test_wheel_in_a_fresh_venv(tmp_path, fresh_venv):
     # built from a copy of the sources: setuptools writes build/ beside what it builds
     src = tmp_path / "src"
     shutil.copytree(REPO_ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(
@@ -64,8 +74,7 @@ def test_wheel_in_a_fresh_venv(tmp_path):
     built = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", dist, src], tmp_path)
     assert built.returncode == 0, built.stderr
     (wheel,) = dist.glob("factorgraph_planner-*.whl")
-    env_dir = tmp_path / "venv"
-    venv.create(env_dir, with_pip=True)
+    env_dir = fresh_venv
     pip, fgplan = env_dir / "bin" / "pip", env_dir / "bin" / "fgplan"
     core = _run([pip, "install", "-q", wheel], tmp_path)
     assert core.returncode == 0, core.stderr
