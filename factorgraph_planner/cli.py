@@ -120,6 +120,7 @@ SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
 PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
 VIEW_OUTPUTS = ("plan.viser",)
+RISK_OUTPUTS = ("risk.json",)
 
 
 def _load(scene_path: Path):
@@ -693,6 +694,63 @@ def simulate_cmd(
         report = simulate_trajectory(sc, trajectory, out)
     _print_sim(report)
     raise typer.Exit(0 if report["success"] else 1)
+
+
+def risk_of_trajectory(scene, trajectory_path: Path, out: Path, worlds: int = 1000, seed: int = 0) -> dict:
+    """Sample `worlds` worlds of `scene`'s uncertain obstacles (their `position_std`), test
+    the trajectory in `trajectory_path` in each exactly (`geometry.risk.sample_contacts`),
+    write risk.json into `out` and return it."""
+    from factorgraph_planner.geometry.risk import sample_contacts
+    from factorgraph_planner.perception.pipeline import scene_world
+
+    uncertain = [o.name for o in scene.obstacles if getattr(o, "position_std", None) is not None]
+    if not uncertain:
+        raise PlannerInputError("no obstacle has a position_std: there is no uncertainty to sample",
+                                file=scene.source_file, field="obstacles")
+    traj, robot = _executable_trajectory(scene, trajectory_path)
+    with console.status(f"testing the trajectory in {worlds} sampled worlds"):
+        world = scene_world(scene, robot)
+        t0 = time.perf_counter()
+        estimate = sample_contacts(world, traj.q, worlds, seed)
+        elapsed = time.perf_counter() - t0
+    delta = scene.planning.collision_risk
+    report = estimate.as_dict() | {
+        "scene": scene.name, "trajectory": str(trajectory_path), "uncertain_obstacles": uncertain,
+        "collision_risk": delta, "time_s": elapsed,
+        "within_risk": None if delta is None else estimate.fraction <= delta,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "risk.json", report)
+    return report
+
+
+@app.command("risk")
+def risk_cmd(
+    scene: Annotated[Path, typer.Argument(help="scene YAML file, or a packaged scene's name")],
+    trajectory: Annotated[Path, typer.Option(help="trajectory.npz from `fgplan plan`")],
+    worlds: Annotated[int, typer.Option(min=1, max=1_000_000, help="worlds to sample")] = 1000,
+    seed: Annotated[int, typer.Option(help="seed of the sampled worlds")] = 0,
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("out/risk"),
+) -> None:
+    """The fraction of sampled worlds (obstacles moved by their position_std) in which the
+    trajectory touches an obstacle, with its 95 % interval; exit 1 when it exceeds the
+    scene's planning.collision_risk."""
+    with _bad_input_exits():
+        scene = _scene_file(scene)
+        sc = _load(scene)
+        prepare_outputs(out, RISK_OUTPUTS, [scene, trajectory])
+        report = risk_of_trajectory(sc, trajectory, out, worlds, seed)
+    lo, hi = report["interval_95"]
+    console.print(f"contact in {report['contacts']} of {report['worlds'] - report['start_contacts']} worlds: "
+                  f"{100 * report['contact_fraction']:.2f} % "
+                  f"(95 % interval {100 * lo:.2f}-{100 * hi:.2f} %); "
+                  f"{report['start_contacts']} more worlds touch at the start, counted apart")
+    delta = report["collision_risk"]
+    if delta is not None:
+        verdict = "within" if report["within_risk"] else "[red]ABOVE[/]"
+        console.print(f"{verdict} the scene's collision_risk {100 * delta:.2f} %")
+    console.print(f"report: {out / 'risk.json'}")
+    raise typer.Exit(1 if report["within_risk"] is False else 0)
 
 
 def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = None):

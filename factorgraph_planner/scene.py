@@ -218,6 +218,17 @@ class _Solid(_Placed):
 
     mass: float | None = Field(default=None, gt=0, le=10)
     friction: float = Field(default=0.8, gt=0, le=5)
+    # the standard deviation of its position along the root frame's x, y, z (metres): where
+    # it is is uncertain (a Gaussian, independent per axis); `planning.collision_risk` plans
+    # for it and `fgplan risk` samples it
+    position_std: Vec3 | None = None
+
+    @field_validator("position_std")
+    @classmethod
+    def _std_non_negative(cls, v: Vec3 | None) -> Vec3 | None:
+        if v is not None and not all(math.isfinite(x) and 0 <= x <= 1 for x in v):
+            raise ValueError(f"position_std must be finite, >= 0 and at most 1 m per axis, got {list(v)}")
+        return v
 
 
 class BoxObstacle(_Solid):
@@ -306,6 +317,10 @@ class PlanningSpec(_Strict):
     # and inverse planning's figures are tuned with it; the jerk prior (C2 plans, slower
     # solves: BENCHMARKS.md) is chosen here
     prior: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
+    # chance-constrained clearance: each obstacle with a `position_std` is kept far enough
+    # that the probability of contact at every checked configuration is at most this
+    # (`geometry.risk`); None: the deterministic clearance only
+    collision_risk: float | None = Field(default=None, gt=0, lt=0.5)
 
 
 class SimulationSpec(_Strict):

@@ -584,6 +584,46 @@ class World:
                 best = (d, i, k)
         return best
 
+    def distance_to(self, obs, q: np.ndarray) -> float:
+        """Smallest distance (m, negative when penetrating) of the robot at configuration q to
+        an obstacle spec that need not be in this world (every link; exact, fcl, where the
+        bounding spheres do not settle it)."""
+        model = obstacle_model(obs)
+        R, p = self._joint_frames(q)
+        c = self._link_centres(R, p)[0]
+        bounds = np.linalg.norm(c - model.centre, axis=1) - self._link_radius - model.radius
+        best = float("inf")
+        for i in np.argsort(bounds, kind="stable").tolist():
+            if bounds[i] >= best:
+                break
+            o = self._link_object(i, R[0], p[0])
+            best = min(best, float(fcl.distance(o, model.obj, fcl.DistanceRequest(), fcl.DistanceResult())))
+        return best
+
+    def obstacle_link_distances(self, Q: np.ndarray, obstacle: str, reach: float
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The exact distances (m) between `obstacle` and the links at configurations Q (B, n)
+        for every (configuration, link) pair whose bounding-sphere bound is below `reach` m:
+        configuration indices (P,), link indices (P,), distances (P,)."""
+        k = [o.name for o in self.obstacles].index(obstacle)
+        R, p = self._joint_frames(Q)
+        b_idx, i_idx = np.nonzero(self._bounds(R, p)[:, :, k] < reach)
+        d = np.array([self._exact(i, k, R[b], p[b]) for b, i in zip(b_idx.tolist(), i_idx.tolist())])
+        return b_idx, i_idx, d.reshape(len(b_idx))
+
+    def link_touches_moved(self, q: np.ndarray, link: int, obstacle: str, offset: np.ndarray) -> bool:
+        """Whether link index `link` at configuration q touches `obstacle` translated by
+        `offset` (m, root frame): fcl's collision test of the link's mesh."""
+        model = self.obstacles[[o.name for o in self.obstacles].index(obstacle)]
+        R, p = self._joint_frames(q)
+        home = model.obj.getTranslation().copy()
+        model.obj.setTranslation(home + np.asarray(offset, float))
+        try:
+            o = self._link_object(link, R[0], p[0])
+            return bool(fcl.collide(o, model.obj, fcl.CollisionRequest(), fcl.CollisionResult()))
+        finally:
+            model.obj.setTranslation(home)
+
     def clearance_profile(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """At configurations q (B, n): each obstacle's smallest distance to the robot (B, O),
         metres (`obstacle_distances`), and whether the robot touches itself (B,)."""
@@ -907,6 +947,11 @@ class World:
         seg = np.repeat(np.arange(len(n)), n)
         frac = (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n) + 1) / n[seg]
         return np.vstack([q[:1], q[seg] + frac[:, None] * (q[seg + 1] - q[seg])])
+
+    def dense_configurations(self, q: np.ndarray, max_step: float) -> np.ndarray:
+        """The configurations q (N, n) subdivided until no link's bounding sphere moves more
+        than `max_step` metres from one to the next (the exact check's stepping)."""
+        return self._densify(np.asarray(q, float), max_step)
 
     def start_clearance(self) -> tuple[float, str, str]:
         """Exact clearance of the scene's start configuration."""

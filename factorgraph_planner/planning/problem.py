@@ -21,6 +21,7 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
+from factorgraph_planner.geometry.risk import risk_scene
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
 from factorgraph_planner.planning.approach import APPROACH_PROBES, ApproachMove
@@ -272,6 +273,12 @@ class TrajectoryProblem:
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
         t2 = time.perf_counter()
         world = world or scene_world(scene, self.robot)
+        # `planning.collision_risk`: the uncertain obstacles grown by the margins of their
+        # chance constraints (`geometry.risk`); the problem plans and checks in that scene
+        self.nominal_scene, self.nominal_world = scene, world
+        scene, self.inflations = risk_scene(scene, world)
+        if self.inflations:
+            world = world.with_scene(scene)
         # a scene ending in a grasp's approach: the graph plans the reach to its pre-grasp
         # point (`reach_part`), `solve` appends the approach and checks it all on `full_world`
         self.approach = ApproachMove.of(scene)
@@ -315,6 +322,16 @@ class TrajectoryProblem:
         self.q_start = np.asarray(scene.robot.start, float)
         scene.require_position_target("planning")
         self.target = np.asarray(scene.target.position, float)
+
+    def risk_summary(self) -> dict | None:
+        """report.json's `collision_risk`: the chance constraint's delta and each uncertain
+        obstacle's growth and the contact bound it keeps (`geometry.risk.Inflation`); None
+        for a deterministic plan."""
+        if not self.inflations:
+            return None
+        return {"delta": self.nominal_scene.planning.collision_risk,
+                "bound": float(sum(f.bound for f in self.inflations)),
+                "obstacles": [f.as_dict() for f in self.inflations]}
 
     # --- composition ---------------------------------------------------------------------
     @classmethod
@@ -995,6 +1012,7 @@ class TrajectoryProblem:
             torso_excursion_rad=_torso_excursion(self.torso_indices(), traj.q), jerk_rms=traj.jerk_rms(),
             mean_sq_jerk=traj.mean_sq_jerk(), prior=self.prior, goal_ik_error_m=ik_err,
             goal_ik_seeds=self.goal_ik_tried, target_tolerance_m=self.scene.target.tolerance,
+            collision_risk=self.risk_summary(),
         )
         return PlanResult(traj, self.context.times.copy(), X, check, report, problem=self)
 

@@ -65,6 +65,8 @@ class PlanReport(Mapping):
     goal_ik_error_m: float  # of the closest goal configuration found
     goal_ik_seeds: int  # how many seeds goal IK tried
     target_tolerance_m: float = field(repr=False, default=0.01)
+    # `planning.collision_risk`'s delta and the uncertain obstacles' growth (None: deterministic)
+    collision_risk: dict | None = field(repr=False, default=None)
 
     @property
     def status(self) -> PlanStatus:
@@ -119,6 +121,7 @@ class PlanReport(Mapping):
             "prior": self.prior,
             "goal_ik_error_m": self.goal_ik_error_m,
             "goal_ik_seeds": self.goal_ik_seeds,
+            "collision_risk": self.collision_risk,
         }
 
     def __getitem__(self, key: str):
