@@ -115,7 +115,7 @@ def _figure_drawer():
     return FigureDrawer(helper=FIGURES_IN_HELPER and has_figures())
 
 
-PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png")
+PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png", "posterior.png")
 SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
 PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
@@ -156,7 +156,8 @@ def plan_scene(
     drawer=None,
 ) -> dict:
     """Plan `scene` (with a demo prior learned from `demos` when given), write
-    trajectory.npz, limits.png, clearance.png and report.json into `out`, return the report.
+    trajectory.npz, limits.png, clearance.png, posterior.png and report.json (with the
+    hand's standard deviation under the plan's posterior) into `out`, return the report.
     The figures are drawn by `drawer` (a `figure_helper.FigureDrawer`; default: in this
     process)."""
     from factorgraph_planner.planning.problem import TrajectoryProblem
@@ -184,9 +185,14 @@ def plan_scene(
     files = {"trajectory": str(out / "trajectory.npz")}
     from factorgraph_planner.extras import has_figures
 
+    t0 = time.perf_counter()
+    posterior = result.posterior()
+    hand_std = result.hand_std(posterior)
+    uncertainty = {"hand_std_end_m": float(hand_std[-1]), "hand_std_max_m": float(hand_std.max()),
+                   "posterior_time_s": time.perf_counter() - t0}
     if has_figures():
         from factorgraph_planner.sim.figure_helper import FigureDrawer
-        from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure
+        from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure, PosteriorFigure
 
         drawer = drawer or FigureDrawer()
         verdict = "verified" if result.success else "FAILED"
@@ -197,13 +203,17 @@ def plan_scene(
                       out / "limits.png")
         drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
                                               title=title), out / "clearance.png")
+        drawer.submit(PosteriorFigure.of_plan(result, posterior, hand_std, title=title),
+                      out / "posterior.png")
         drawer.finish()
         files["limits"] = str(out / "limits.png")
         files["clearance"] = str(out / "clearance.png")
+        files["posterior"] = str(out / "posterior.png")
     else:
-        console.print("[yellow]no figures[/]:", escape("limits.png and clearance.png need the [viz] extra "
-                                                       "(pip install 'factorgraph-planner[viz]')"))
-    report = result.report.as_dict() | {
+        console.print("[yellow]no figures[/]:", escape(
+            "limits.png, clearance.png and posterior.png need the [viz] extra "
+            "(pip install 'factorgraph-planner[viz]')"))
+    report = result.report.as_dict() | uncertainty | {
         "scene": scene.name,
         "scene_file": str(Path(scene.source).resolve()) if scene.source else None,  # for `fgplan view`
         "no_obstacles": no_obstacles,
@@ -697,19 +707,21 @@ def simulate_cmd(
 
 
 def risk_of_trajectory(scene, trajectory_path: Path, out: Path, worlds: int = 1000, seed: int = 0) -> dict:
-    """Sample `worlds` worlds of `scene`'s uncertain obstacles (their `position_std`), test
+    """Sample `worlds` worlds of `scene`'s uncertain obstacles (their `position_std`, the
+    perceived models' covariances), test
     the trajectory in `trajectory_path` in each exactly (`geometry.risk.sample_contacts`),
     write risk.json into `out` and return it."""
-    from factorgraph_planner.geometry.risk import sample_contacts
+    from factorgraph_planner.geometry.risk import sample_contacts, uncertain_obstacles
     from factorgraph_planner.perception.pipeline import scene_world
 
-    uncertain = [o.name for o in scene.obstacles if getattr(o, "position_std", None) is not None]
-    if not uncertain:
-        raise PlannerInputError("no obstacle has a position_std: there is no uncertainty to sample",
-                                file=scene.source_file, field="obstacles")
     traj, robot = _executable_trajectory(scene, trajectory_path)
     with console.status(f"testing the trajectory in {worlds} sampled worlds"):
         world = scene_world(scene, robot)
+        uncertain = uncertain_obstacles(world)
+        if not uncertain:
+            raise PlannerInputError("no obstacle has a position_std (nor a point cloud, whose models "
+                                    "have their sensor's): there is no uncertainty to sample",
+                                    file=scene.source_file, field="obstacles")
         t0 = time.perf_counter()
         estimate = sample_contacts(world, traj.q, worlds, seed)
         elapsed = time.perf_counter() - t0

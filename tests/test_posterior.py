@@ -4,11 +4,14 @@ covariance."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factors import GoalConfiguration, GPPrior, StartState
+from factors.gp import interpolated_parts, interpolation_operator
 from tests.toy_robot import GOAL
 
 
@@ -74,3 +77,41 @@ def test_the_seed_plans_posterior_is_a_covariance_pinned_at_the_start(seed_plan)
     start_sd = np.sqrt(np.diag(post.state_covariance(0))[:n])
     middle_sd = np.sqrt(np.diag(post.state_covariance(len(post.times) // 2))[:n])
     assert start_sd.max() <= 2e-5 and middle_sd.min() > 10 * start_sd.max()
+
+
+def test_the_dense_covariance_is_that_of_the_interpolated_samples(seed_plan):
+    # q(t) is linear in the support states: the covariance through the GP interpolation is
+    # exact, and 20,000 draws pushed through the same operator have it up to Monte Carlo noise
+    problem = seed_plan.problem
+    post = seed_plan.posterior()
+    W = interpolation_operator(problem.context.times, seed_plan.trajectory.t[::60], problem.context.order)
+    C = post.dense_covariance(W, problem.robot.nq)
+    Q = np.array([interpolated_parts(W, X)[0] for X in post.sample(20_000, seed=2)])
+    E = np.einsum("smi,smj->mij", Q - Q.mean(axis=0), Q - Q.mean(axis=0)) / len(Q)
+    assert np.abs(E - C).max() <= 0.03 * np.abs(C).max()
+    assert np.allclose(C[0], 0.0, atol=1e-9)  # the start is held
+
+
+def test_the_hand_is_as_certain_at_the_end_as_the_reach_holds_it(seed_plan):
+    # the reach prices the hand's position error at weight w = 1 / sigma^2: at the end the
+    # hand's standard deviation is that sigma (0.32 mm at the default 1e7), along the way the
+    # GP prior alone holds it, looser
+    std = seed_plan.hand_std()
+    reach = next(f for f in seed_plan.problem.families if f.name == "reach")
+    assert std.shape == seed_plan.trajectory.t.shape and std[0] < 1e-4
+    assert std[-1] == pytest.approx(1 / np.sqrt(reach.weight), rel=0.05)
+    assert std.max() > 10 * std[-1]
+
+
+def test_the_plan_command_reports_and_draws_the_posterior(tmp_path):
+    from typer.testing import CliRunner
+
+    from factorgraph_planner.cli import app
+    from tests.conftest import SCENES
+
+    res = CliRunner().invoke(app, ["plan", str(SCENES / "icub_table_uncertain.yaml"), "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert 0 < report["hand_std_end_m"] < report["hand_std_max_m"]
+    assert report["posterior_time_s"] < report["solve_time_s"]
+    assert (tmp_path / "posterior.png").stat().st_size > 20_000 and report["files"]["posterior"]

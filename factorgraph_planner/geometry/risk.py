@@ -137,17 +137,25 @@ def _capped(world: World, obs, wanted: dict[str, float], q0: np.ndarray, keep: f
     return dict.fromkeys(granted, 0.0)
 
 
-def risk_scene(scene: Scene, world: World) -> tuple[Scene, list[Inflation]]:
+def uncertain_faces(scene: Scene) -> int:
+    """How many faces of the scene's obstacles have a standard deviation (`face_sigmas`)."""
+    return sum(s > 0 for o in scene.obstacles if getattr(o, "position_std", None) is not None
+               for s in face_sigmas(o).values())
+
+
+def risk_scene(scene: Scene, world: World, faces: int | None = None) -> tuple[Scene, list[Inflation]]:
     """The scene the risk-aware planner plans in (`planning.collision_risk`): each obstacle with
     a `position_std` grown face by face (module docstring), with the growth of each face
     `Inflation`; the scene itself and no inflations without a risk or uncertain obstacle.
-    `world` is the nominal scene's (the start configuration's distances)."""
+    `world` is the nominal scene's (the start configuration's distances); `faces` the count
+    the budget is split over (default `uncertain_faces(scene)`; more where perceived models
+    share it)."""
     delta = scene.planning.collision_risk
     uncertain = [o for o in scene.obstacles if getattr(o, "position_std", None) is not None]
     if delta is None or not uncertain:
         return scene, []
     # the budget split over the faces that can move (module docstring: Boole's inequality)
-    faces = sum(s > 0 for o in uncertain for s in face_sigmas(o).values())
+    faces = uncertain_faces(scene) if faces is None else faces
     z, clearance = risk_quantile(delta / max(faces, 1)), scene.planning.clearance
     q0 = np.asarray(scene.robot.start, float)
     obstacles, inflations = [], []
@@ -201,25 +209,37 @@ class ContactEstimate:
                 "seed": self.seed}
 
 
-def sample_offsets(scene: Scene, count: int, seed: int) -> dict[str, np.ndarray]:
-    """Position offsets (count, 3) in metres of each obstacle with a `position_std`, by name:
-    N(0, diag(std^2)), reproducible by `seed`."""
+def sample_offsets(world: World, count: int, seed: int) -> dict[str, np.ndarray]:
+    """Position offsets (count, 3) in metres of each obstacle of `world` with a position
+    covariance (`ObstacleModel.position_cov`), by name: N(0, cov), reproducible by `seed`."""
     rng = np.random.default_rng(seed)
-    return {o.name: rng.standard_normal((count, 3)) * np.asarray(o.position_std, float)
-            for o in scene.obstacles if getattr(o, "position_std", None) is not None}
+    out = {}
+    for model in world.obstacles:
+        if model.position_cov is None:
+            continue
+        values, vectors = np.linalg.eigh(model.position_cov)
+        root = vectors * np.sqrt(np.clip(values, 0.0, None))
+        out[model.name] = rng.standard_normal((count, 3)) @ root.T
+    return out
+
+
+def uncertain_obstacles(world: World) -> list[str]:
+    """The names of `world`'s obstacles with a position covariance."""
+    return [m.name for m in world.obstacles if m.position_cov is not None]
 
 
 def sample_contacts(world: World, q: np.ndarray, count: int, seed: int = 0,
                     max_step: float = 0.0025) -> ContactEstimate:
     """Contacts of the trajectory q (N, n) (scene joint order, its first row the start) over
-    `count` worlds of `world`'s nominal scene, each uncertain obstacle moved by its sampled
-    offset (`sample_offsets`). Exact: the trajectory is densified until no link's bounding
+    `count` worlds drawn about `world`, each of its uncertain obstacles (a scene obstacle's
+    `position_std`, a perceived one's covariance) moved by its sampled offset
+    (`sample_offsets`). Exact: the trajectory is densified until no link's bounding
     sphere moves more than `max_step` m a step; a configuration whose link is farther from
     the nominal obstacle than the offset's length cannot touch the moved one (a translation
     moves every distance by at most its length), the others are tested with fcl."""
     if count < 1:
         raise ValueError(f"count must be at least 1, got {count}")
-    offsets = sample_offsets(world.scene, count, seed)
+    offsets = sample_offsets(world, count, seed)
     Q = world.dense_configurations(np.asarray(q, float), max_step)
     touched = {name: np.zeros(count, bool) for name in offsets}
     at_start = np.zeros(count, bool)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import bisect
 import copy
+import dataclasses
 import hashlib
 import json
 import weakref
@@ -122,24 +123,33 @@ EXACT_RUN = 3  # self-collision: configurations tested on the meshes after the h
 
 @dataclass
 class ObstacleModel:
-    """One obstacle: exact fcl geometry, its primitive for the factors, a bounding sphere."""
+    """One obstacle: exact fcl geometry, its primitive for the factors, a bounding sphere, and
+    the covariance (3, 3) of its position in m^2, root frame, where it is uncertain (a scene
+    obstacle's `position_std`, a perceived one's from its points and the sensor's noise)."""
 
     name: str
     obj: fcl.CollisionObject
     primitive: Primitive
     centre: np.ndarray
     radius: float
+    position_cov: np.ndarray | None = None
 
 
 def perceived_obstacle_models(models: PerceivedModels) -> list[ObstacleModel]:
     """fcl meshes and half-space bodies of perceived obstacles (root frame)."""
-    out = []
-    for name, mesh in zip(models.names, models.meshes):
-        sphere = mesh.bounding_sphere.primitive
-        obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
-        polytope = ConvexPolytope.from_mesh(name, mesh)
-        out.append(ObstacleModel(name, obj, polytope, sphere.center, sphere.radius))
-    return out
+    covs = models.position_covs or [None] * len(models.names)
+    return [mesh_obstacle_model(name, mesh, cov)
+            for name, mesh, cov in zip(models.names, models.meshes, covs)]
+
+
+def mesh_obstacle_model(name: str, mesh: trimesh.Trimesh, position_cov: np.ndarray | None = None
+                        ) -> ObstacleModel:
+    """The model of a closed convex mesh (root frame): its BVH, its half-spaces, its bounding
+    sphere."""
+    sphere = mesh.bounding_sphere.primitive
+    obj = fcl.CollisionObject(_bvh(mesh), fcl.Transform())
+    return ObstacleModel(name, obj, ConvexPolytope.from_mesh(name, mesh), sphere.center, sphere.radius,
+                         position_cov)
 
 
 def obstacle_field(obstacles: list[ObstacleModel], perceived: list[PerceivedModels]) -> FieldUnion:
@@ -181,7 +191,8 @@ def obstacle_model(obs) -> ObstacleModel:
         obj = fcl.CollisionObject(geom, fcl.Transform(R, np.asarray(obs.position, float)))
     else:
         obj = fcl.CollisionObject(geom, fcl.Transform(R, p))
-    return ObstacleModel(obs.name, obj, prim, p, radius)
+    std = getattr(obs, "position_std", None)
+    return ObstacleModel(obs.name, obj, prim, p, radius, None if std is None else np.diag(np.square(std)))
 
 
 def _read_mesh(path) -> trimesh.Trimesh:
@@ -586,9 +597,9 @@ class World:
 
     def distance_to(self, obs, q: np.ndarray) -> float:
         """Smallest distance (m, negative when penetrating) of the robot at configuration q to
-        an obstacle spec that need not be in this world (every link; exact, fcl, where the
-        bounding spheres do not settle it)."""
-        model = obstacle_model(obs)
+        an obstacle (a scene spec or an `ObstacleModel`) that need not be in this world (every
+        link; exact, fcl, where the bounding spheres do not settle it; no penetration depth)."""
+        model = obs if isinstance(obs, ObstacleModel) else obstacle_model(obs)
         R, p = self._joint_frames(q)
         c = self._link_centres(R, p)[0]
         bounds = np.linalg.norm(c - model.centre, axis=1) - self._link_radius - model.radius
@@ -690,6 +701,20 @@ class World:
         (`check_kernels.relative_motion`)."""
         return relative_motion(R, p, int(self._link_joint[ia]), int(self._link_joint[ib]),
                                self._link_centre[ia], float(self._link_radius[ia]))
+
+    def with_perceived(self, models: list[PerceivedModels]) -> World:
+        """This world with its perceived obstacles' models replaced by `models` (one per
+        perception, in order: grown for a chance constraint, say); the scene's own obstacles
+        are kept."""
+        if len(models) != len(self.perceptions):
+            raise ValueError(f"{len(self.perceptions)} perceptions, {len(models)} models given")
+        other = copy.copy(self)
+        other.perceptions = [dataclasses.replace(p, models=m) for p, m in zip(self.perceptions, models)]
+        other.obstacles = [m for _, m in self._models_by_spec]
+        for m in models:
+            other.obstacles.extend(perceived_obstacle_models(m))
+        other.field = obstacle_field(other.obstacles, models)
+        return other
 
     def with_scene(self, scene: Scene) -> World:
         """The same robot geometry in a scene with other obstacles or target (cheap: the

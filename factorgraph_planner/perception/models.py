@@ -16,6 +16,8 @@ import trimesh
 from factorgraph_planner.geometry.grid_field import GridSDF
 from factorgraph_planner.geometry.perceived import PerceivedModels
 from factorgraph_planner.perception.segmentation import TabletopSegmentation
+from factorgraph_planner.perception.uncertainty import model_covariances
+from factorgraph_planner.scene import DepthNoiseSpec
 
 
 def _plane_frame(normal: np.ndarray) -> np.ndarray:
@@ -57,17 +59,27 @@ SDF_MARGIN = 0.15  # metres of grid around the models; beyond it the SDF is a lo
 
 
 def build_models(
-    seg: TabletopSegmentation, prefix: str, table_thickness: float = 0.03, sdf_spacing: float = 0.01
+    seg: TabletopSegmentation, prefix: str, table_thickness: float = 0.03, sdf_spacing: float = 0.01,
+    camera_origin: np.ndarray | None = None, noise: DepthNoiseSpec | None = None,
 ) -> PerceivedModels:
     """Meshes for the table and each object, and their SDF sampled on the models' bounding
-    box grown by SDF_MARGIN."""
+    box grown by SDF_MARGIN; with the camera's centre (root frame) and its noise, each
+    model's position covariance (`uncertainty.model_covariances`)."""
     names = [f"{prefix}/table"]
     meshes = [table_box(seg, table_thickness)]
     for k, pts in enumerate(seg.objects):
         if len(pts) >= 4:
             names.append(f"{prefix}/object{k + 1}")
             meshes.append(object_hull(seg, pts))
+    covs, plane = (None, None) if camera_origin is None or noise is None else model_covariances(
+        seg, names, camera_origin, noise)
+    return PerceivedModels(names, meshes, sdf_of(meshes, sdf_spacing), seg.plane, covs,
+                           None if plane is None else plane.as_dict())
+
+
+def sdf_of(meshes: list[trimesh.Trimesh], spacing: float) -> GridSDF:
+    """The grid SDF of the union of `meshes`, sampled at `spacing` m on their bounding box
+    grown by SDF_MARGIN."""
     lo = np.min([m.bounds[0] for m in meshes], axis=0) - SDF_MARGIN
     hi = np.max([m.bounds[1] for m in meshes], axis=0) + SDF_MARGIN
-    sdf = GridSDF.from_meshes(meshes, lo, hi, sdf_spacing)
-    return PerceivedModels(names, meshes, sdf, seg.plane)
+    return GridSDF.from_meshes(meshes, lo, hi, spacing)

@@ -114,7 +114,8 @@ def with_models(cloud: Cloud, seg, spec: PerceptionSpec, prefix: str = "perceive
     `models.build_models`, names prefixed by `prefix`) built from the segmentation `seg`."""
     from factorgraph_planner.perception.models import build_models
 
-    return Perception(cloud, seg, build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing))
+    return Perception(cloud, seg, build_models(seg, prefix, spec.table_thickness, spec.sdf_spacing,
+                                               cloud.root_T_camera[:3, 3], spec.noise))
 
 
 def perceive(cloud: Cloud, spec: PerceptionSpec, prefix: str = "perceived", world=None, q=None) -> Perception:

@@ -34,6 +34,21 @@ class Posterior:
         d = self.mean.shape[1]
         return self.covariance[k * d : (k + 1) * d, k * d : (k + 1) * d]
 
+    def dense_covariance(self, W: np.ndarray, n: int, J: np.ndarray | None = None) -> np.ndarray:
+        """Covariances (M, m, m) of the positions q(t) (M times, n joints: m = n) that the
+        GP interpolation operator W (o M, o K, `factors.gp.interpolation_operator`) gives from
+        the support states, exact (q(t) is linear in them); with Jacobians J (M, m, n) those
+        of J_t q(t): a point's position to first order (m = 3 for the hand, metres)."""
+        K, d = self.mean.shape
+        o = d // n
+        M = W.shape[0] // o
+        B = W[:M].reshape(M, o, K).transpose(0, 2, 1)  # q(t_m) = sum_{k, c} B[m, k, c] x_k's part c
+        if J is None:
+            J = np.broadcast_to(np.eye(n), (M, n, n))
+        G = np.einsum("maj,mkc->makcj", J, B).reshape(M * J.shape[1], K * d)  # x flattened as k d + c n + j
+        GS = (G @ self.covariance).reshape(M, J.shape[1], K * d)
+        return GS @ G.reshape(M, J.shape[1], K * d).transpose(0, 2, 1)
+
     def sample(self, count: int, seed: int = 0) -> np.ndarray:
         """`count` draws of the support states (count, K, d), reproducible by `seed`."""
         if count < 1:

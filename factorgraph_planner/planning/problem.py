@@ -21,9 +21,9 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.kernel_warm_up import warm_up_kernels
-from factorgraph_planner.geometry.risk import risk_scene
 from factorgraph_planner.geometry.world import CheckReport, Failure, World
 from factorgraph_planner.perception.pipeline import scene_world
+from factorgraph_planner.perception.risk_models import risk_world
 from factorgraph_planner.planning.approach import APPROACH_PROBES, ApproachMove
 from factorgraph_planner.planning.posterior import Posterior, laplace_posterior
 from factorgraph_planner.planning.report import PlanReport
@@ -52,7 +52,13 @@ from factors import (
     VelocityLimits,
     build_graph,
 )
-from factors.gp import interpolate, prior_mean_through, prior_order
+from factors.gp import (
+    interpolate,
+    interpolated_parts,
+    interpolation_operator,
+    prior_mean_through,
+    prior_order,
+)
 from factors.weights import DEFAULT_WEIGHTS, default_weights
 
 log = logging.getLogger(__name__)  # stage timings at INFO (`fgplan --verbose` shows them)
@@ -220,6 +226,23 @@ class PlanResult:
         p = self.problem
         return laplace_posterior(p.families, p.keys, self.support_times, self.support_states)
 
+    def hand_std(self, posterior: Posterior | None = None) -> np.ndarray:
+        """The end effector's position standard deviation (M,) in metres at the dense output's
+        times (the reach's, for a scene with an approach): the square root of the largest
+        eigenvalue of J q(t)'s covariance under `posterior()` (default: computed here), J
+        the end effector's position Jacobian at the plan (first order, root frame)."""
+        if self.problem is None:
+            raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
+        p = self.problem
+        posterior = posterior or self.posterior()
+        t = p.output_times(len(self.trajectory.t) if p.approach is None else None)
+        W = interpolation_operator(p.context.times, t, p.context.order)
+        Q = interpolated_parts(W, self.support_states)[0]
+        jid, pt = p.kinematics.frame_point(p.robot.end_effector)
+        _, J = p.kinematics.point_jacobians(Q, np.array([jid]), pt[None])
+        cov = posterior.dense_covariance(W, p.robot.nq, J[:, 0])
+        return np.sqrt(np.clip(np.linalg.eigvalsh(cov)[:, -1], 0.0, None))
+
     def sample(self, count: int, seed: int = 0) -> list[Trajectory]:
         """`count` trajectories drawn from `posterior()`, each its support states through the
         GP interpolation at the plan's output times (dense `Trajectory`s; for a scene with an
@@ -273,12 +296,11 @@ class TrajectoryProblem:
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
         t2 = time.perf_counter()
         world = world or scene_world(scene, self.robot)
-        # `planning.collision_risk`: the uncertain obstacles grown by the margins of their
-        # chance constraints (`geometry.risk`); the problem plans and checks in that scene
+        # `planning.collision_risk`: the uncertain obstacles (and perceived models) grown by the
+        # margins of their chance constraints (`geometry.risk`, `perception.risk_models`); the
+        # problem plans and checks in that scene
         self.nominal_scene, self.nominal_world = scene, world
-        scene, self.inflations = risk_scene(scene, world)
-        if self.inflations:
-            world = world.with_scene(scene)
+        scene, world, self.inflations = risk_world(scene, world)
         # a scene ending in a grasp's approach: the graph plans the reach to its pre-grasp
         # point (`reach_part`), `solve` appends the approach and checks it all on `full_world`
         self.approach = ApproachMove.of(scene)

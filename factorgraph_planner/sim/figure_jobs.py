@@ -1,5 +1,6 @@
-"""What a plan's figures show, computed without matplotlib: `LimitsFigure` (limits.png)
-and `ClearanceFigure` (clearance.png) hold plain arrays and strings, so they pickle to a
+"""What a plan's figures show, computed without matplotlib: `LimitsFigure` (limits.png),
+`ClearanceFigure` (clearance.png) and `PosteriorFigure` (posterior.png) hold plain arrays and
+strings, so they pickle to a
 helper process (`figure_helper`) that draws them while the command goes on;
 `figures.draw(job, path)` draws one."""
 
@@ -81,3 +82,44 @@ class ClearanceFigure:
         distances, self_contact = world.clearance_profile(planned.q[idx])
         return cls(np.asarray(planned.t[idx], float), distances, self_contact,
                    tuple(o.name for o in world.obstacles), float(clearance), n, title)
+
+
+POSTERIOR_SAMPLES = 20  # trajectories drawn from the posterior for posterior.png's hand paths
+
+
+@dataclass(frozen=True)
+class PosteriorFigure:
+    """The plan's posterior (`PlanResult.posterior`) over time `t` (M,) s: each joint's mean
+    `q` (M, n) rad and standard deviation `q_std` (M, n), the hand's standard deviation
+    `hand_std` (M,) m (first order), and the hand paths (root frame, m) of the plan (`hand`,
+    (M, 3)) and of trajectories drawn from the posterior (`sampled_hands` (S, M, 3))."""
+
+    t: np.ndarray
+    joint_names: tuple[str, ...]
+    q: np.ndarray
+    q_std: np.ndarray
+    hand_std: np.ndarray
+    hand: np.ndarray
+    sampled_hands: np.ndarray
+    title: str | None = None
+
+    @classmethod
+    def of_plan(cls, result, posterior, hand_std: np.ndarray, title: str | None = None,
+                samples: int = POSTERIOR_SAMPLES, seed: int = 0) -> PosteriorFigure:
+        """The figure of `result` (a `PlanResult`) and its `posterior` (`hand_std` from
+        `result.hand_std(posterior)`); `samples` trajectories drawn with `seed`."""
+        from factors.gp import interpolation_operator
+
+        p = result.problem
+        traj = result.trajectory if p.approach is None else p.dense(result.support_states)
+        W = interpolation_operator(p.context.times, traj.t, p.context.order)
+        q_std = np.sqrt(np.clip(np.einsum("mjj->mj", posterior.dense_covariance(W, p.robot.nq)), 0.0, None))
+        jid, pt = p.kinematics.frame_point(p.robot.end_effector)
+
+        def hand_path(Q: np.ndarray) -> np.ndarray:
+            return p.kinematics.point_positions(Q, np.array([jid]), pt[None])[:, 0]
+
+        hand = hand_path(traj.q)
+        sampled = np.array([hand_path(d.q) for d in result.sample(samples, seed)]).reshape(-1, len(traj.t), 3)
+        return cls(np.asarray(traj.t, float), tuple(p.robot.joint_names), np.asarray(traj.q, float), q_std,
+                   np.asarray(hand_std, float), hand, sampled, title)

@@ -11,7 +11,12 @@ import numpy as np
 
 from factorgraph_planner.extras import load
 from factorgraph_planner.outputs import atomic_path
-from factorgraph_planner.sim.figure_jobs import CLEARANCE_SAMPLES, ClearanceFigure, LimitsFigure
+from factorgraph_planner.sim.figure_jobs import (
+    CLEARANCE_SAMPLES,
+    ClearanceFigure,
+    LimitsFigure,
+    PosteriorFigure,
+)
 
 if TYPE_CHECKING:  # a figure helper process draws without loading the robot's libraries
     from factorgraph_planner.robot.model import Robot
@@ -202,9 +207,42 @@ def draw_clearance(figure: ClearanceFigure, path: Path) -> Path:
     return _save_figure(fig, path, figure.title, margins=Margins(left=0.6, top=0.65 if figure.title else 0.4))
 
 
-def draw(job: LimitsFigure | ClearanceFigure, path: Path) -> Path:
+def draw_posterior(figure: PosteriorFigure, path: Path) -> Path:
+    """Write posterior.png of `figure`: each joint's mean with its +-2 sigma band (rad), the
+    hand's standard deviation over time (mm, log scale), and the plan's hand path seen from
+    above with the hand paths of trajectories drawn from the posterior."""
+    fig = Figure(figsize=(13, 4))
+    ax_q, ax_h, ax_p = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.4, 1.0, 1.0]})
+    colours = [f"C{j % 10}" for j in range(len(figure.joint_names))]
+    for j, name in enumerate(figure.joint_names):
+        mean, band = figure.q[:, j], 2 * figure.q_std[:, j]
+        ax_q.plot(figure.t, mean, lw=1.0, color=colours[j], label=name)
+        ax_q.fill_between(figure.t, mean - band, mean + band, color=colours[j], alpha=0.12, lw=0)
+    ax_q.set_xlabel("t (s)", fontsize=8)
+    ax_q.set_ylabel("joint mean and +-2 sigma (rad)", fontsize=8)
+    ax_q.legend(fontsize=6, ncol=2, loc="upper left")
+    ax_h.semilogy(figure.t, np.maximum(1000 * figure.hand_std, 1e-6), color="k", lw=1.2)
+    ax_h.set_xlabel("t (s)", fontsize=8)
+    ax_h.set_ylabel("hand position sigma, largest direction (mm)", fontsize=8)
+    ax_h.set_title(f"end {1000 * figure.hand_std[-1]:.2f} mm, max {1000 * figure.hand_std.max():.1f} mm",
+                   fontsize=9)
+    for k, path_k in enumerate(figure.sampled_hands):
+        ax_p.plot(100 * path_k[:, 0], 100 * path_k[:, 1], lw=0.6, color="C0", alpha=0.35,
+                  label="drawn from the posterior" if k == 0 else None)
+    ax_p.plot(100 * figure.hand[:, 0], 100 * figure.hand[:, 1], lw=1.6, color="k", label="the plan (MAP)")
+    ax_p.set_xlabel("x (cm, root frame)", fontsize=8)
+    ax_p.set_ylabel("y (cm)", fontsize=8)
+    ax_p.set_aspect("equal", adjustable="datalim")
+    ax_p.set_title(f"hand paths from above ({len(figure.sampled_hands)} samples)", fontsize=9)
+    ax_p.legend(fontsize=7, loc="best")
+    for ax in (ax_q, ax_h, ax_p):
+        ax.tick_params(labelsize=7)
+    return _save_figure(fig, path, figure.title, margins=Margins(left=0.6, top=0.65 if figure.title else 0.4))
+
+
+def draw(job: LimitsFigure | ClearanceFigure | PosteriorFigure, path: Path) -> Path:
     """Write the figure `job` describes to `path` (PNG)."""
-    drawers = {LimitsFigure: draw_limits, ClearanceFigure: draw_clearance}
+    drawers = {LimitsFigure: draw_limits, ClearanceFigure: draw_clearance, PosteriorFigure: draw_posterior}
     if type(job) not in drawers:
         raise TypeError(f"no figure is drawn from a {type(job).__name__}")
     return drawers[type(job)](job, Path(path))
