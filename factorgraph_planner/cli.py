@@ -22,6 +22,7 @@ from rich.markup import escape
 
 from factorgraph_planner.errors import INTERRUPT_NOTICE, PlannerInputError, caused_by_interrupt
 from factorgraph_planner.outputs import (
+    atomic_path,
     begin_run,
     prepare_output_file,
     prepare_outputs,
@@ -115,7 +116,9 @@ def _figure_drawer():
     return FigureDrawer(helper=FIGURES_IN_HELPER and has_figures())
 
 
-PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png", "posterior.png")
+PLAN_OUTPUTS = ("report.json", "trajectory.npz", "limits.png", "clearance.png", "posterior.png",
+                "posterior_samples.npz")
+POSTERIOR_SAMPLES = 20  # trajectories drawn from a plan's posterior for its picture and the viewer
 SIM_OUTPUTS = ("sim_report.json", "overlay.png", "reach.gif", "joints.png")
 REACT_OUTPUTS = ("react_report.json", "overlay.png", "reach.gif", "joints.png", "executed.npz")
 PERCEIVE_OUTPUTS = ("perception.json", "cloud.pcd", "perceived_scene.yaml", "perceived.png")
@@ -160,6 +163,8 @@ def plan_scene(
     hand's standard deviation under the plan's posterior) into `out`, return the report.
     The figures are drawn by `drawer` (a `figure_helper.FigureDrawer`; default: in this
     process)."""
+    import numpy as np
+
     from factorgraph_planner.planning.problem import TrajectoryProblem
 
     if demos:
@@ -190,6 +195,11 @@ def plan_scene(
     hand_std = result.hand_std(posterior)
     uncertainty = {"hand_std_end_m": float(hand_std[-1]), "hand_std_max_m": float(hand_std.max()),
                    "posterior_time_s": time.perf_counter() - t0}
+    # the hand paths of trajectories drawn from the posterior: posterior.png and `fgplan view`
+    sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
+    with atomic_path(out / "posterior_samples.npz") as tmp:
+        np.savez(tmp, hand=sampled_hands)  # (samples, steps, 3) m at the plan's dense times
+    files["posterior_samples"] = str(out / "posterior_samples.npz")
     if has_figures():
         from factorgraph_planner.sim.figure_helper import FigureDrawer
         from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure, PosteriorFigure
@@ -203,8 +213,8 @@ def plan_scene(
                       out / "limits.png")
         drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
                                               title=title), out / "clearance.png")
-        drawer.submit(PosteriorFigure.of_plan(result, posterior, hand_std, title=title),
-                      out / "posterior.png")
+        drawer.submit(PosteriorFigure.of_plan(result, posterior, hand_std, title=title,
+                                              sampled_hands=sampled_hands), out / "posterior.png")
         drawer.finish()
         files["limits"] = str(out / "limits.png")
         files["clearance"] = str(out / "clearance.png")
@@ -785,8 +795,26 @@ def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = No
             ev = EventSpec.model_validate(raw)
             if ev.add is not None:
                 appearing.append((ev.t, ev.add))
+    samples = trajectory_path.parent / "posterior_samples.npz"  # `fgplan plan` writes it beside the plan
+    sampled_hands = _read_hand_samples(samples) if samples.is_file() and react is None else None
     return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port,
-                      marks=marks, appearing=appearing)
+                      marks=marks, appearing=appearing, sampled_hands=sampled_hands)
+
+
+def _read_hand_samples(path: Path):
+    """The posterior's sampled hand paths (S, M, 3) of posterior_samples.npz; the input error
+    naming the file when it is not such an array."""
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            hand = np.asarray(data["hand"], float)
+    except (OSError, ValueError, KeyError) as exc:
+        raise PlannerInputError(f"not a posterior sample file ({exc})", file=str(path)) from None
+    if hand.ndim != 3 or hand.shape[1] < 2 or hand.shape[2] != 3 or not np.isfinite(hand).all():
+        raise PlannerInputError(f"hand paths of shape {hand.shape}, expected (samples, steps, 3), finite",
+                                file=str(path))
+    return hand
 
 
 def save_recording(scene, trajectory_path: Path, out: Path, react: dict | None = None) -> Path:

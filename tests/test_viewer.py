@@ -53,6 +53,7 @@ def test_the_viewer_holds_the_scene_and_follows_its_slider(viewer, seed_plan, se
     assert len(viewer.sphere_nodes.batched_positions) == len(seed_problem.spheres.radii)
     assert viewer.clearance.shape == (len(viewer.t), 1) and viewer.clearance.min() >= 0.01 - 1e-6
     assert "PlanResult(verified" in repr(seed_plan) and len(repr(seed_plan)) < 200
+    assert len(viewer.sample_nodes) == 20  # hand paths drawn from the plan's posterior
 
 
 def test_a_saved_recording_replays_the_plan(viewer, tmp_path):
@@ -60,7 +61,8 @@ def test_a_saved_recording_replays_the_plan(viewer, tmp_path):
     head = _decoded(path)
     assert abs(head["durationSeconds"] - len(viewer.t) * (viewer.t[1] - viewer.t[0])) < 1e-6
     text = json.dumps(head["messages"], default=str)
-    for node in ("/target", "/obstacles/table", "/hand_path", f"/robot/{viewer.robot.links[0].name}"):
+    for node in ("/target", "/obstacles/table", "/hand_path", f"/robot/{viewer.robot.links[0].name}",
+                 "/posterior/hand_19"):
         assert f'"{node}' in text, node
     assert viewer.step == 0  # back at the start after recording
 
@@ -71,7 +73,11 @@ def test_fgplan_view_saves_a_plans_recording(tmp_path):
     assert planned.exit_code == 0
     res = runner.invoke(app, ["view", str(out), "--save", str(out / "plan.viser")])
     assert res.exit_code == 0, res.output
-    assert _decoded(out / "plan.viser")["durationSeconds"] > 5.9
+    head = _decoded(out / "plan.viser")
+    assert head["durationSeconds"] > 5.9 and '"/posterior/hand_0' in json.dumps(head["messages"], default=str)
+    np.savez(out / "posterior_samples.npz", hand=np.zeros((2, 5)))
+    res = runner.invoke(app, ["view", str(out), "--save", str(tmp_path / "bad.viser")])
+    assert res.exit_code == 2 and "posterior_samples.npz" in res.output
     (out / "report.json").write_text(json.dumps({"scene": "x"}))
     res = runner.invoke(app, ["view", str(out), "--save", str(tmp_path / "again.viser")])
     assert res.exit_code == 2 and "give --scene" in res.output

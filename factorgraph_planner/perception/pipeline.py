@@ -95,7 +95,19 @@ class Perception:
             "objects": len(seg.objects),
             "models": self.models.names,
             "plane": seg.plane.tolist(),
+            "uncertainty": self.uncertainty(),
         }
+
+    def uncertainty(self) -> dict | None:
+        """The models' position uncertainty from the sensor's noise (`perception.uncertainty`):
+        the table plane's offset, height and tilt standard deviations and each model's position
+        standard deviation along its most uncertain direction (m); None without a noise model."""
+        m = self.models
+        if m.position_covs is None:
+            return None
+        return {"table": m.plane_uncertainty,
+                "position_std_m": {name: float(np.sqrt(max(np.linalg.eigvalsh(c)[-1], 0.0)))
+                                   for name, c in zip(m.names, m.position_covs)}}
 
 
 def segment(cloud: Cloud, spec: PerceptionSpec, world=None, q=None):

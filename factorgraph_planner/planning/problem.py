@@ -243,6 +243,17 @@ class PlanResult:
         cov = posterior.dense_covariance(W, p.robot.nq, J[:, 0])
         return np.sqrt(np.clip(np.linalg.eigvalsh(cov)[:, -1], 0.0, None))
 
+    def sample_hand_paths(self, count: int, seed: int = 0) -> np.ndarray:
+        """The end effector's paths (count, M, 3) in metres, root frame, of `sample(count,
+        seed)`'s trajectories at their M dense times."""
+        p = self.problem
+        if p is None:
+            raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
+        jid, pt = p.kinematics.frame_point(p.robot.end_effector)
+        paths = [p.kinematics.point_positions(d.q, np.array([jid]), pt[None])[:, 0]
+                 for d in self.sample(count, seed)]
+        return np.array(paths).reshape(count, -1, 3)
+
     def sample(self, count: int, seed: int = 0) -> list[Trajectory]:
         """`count` trajectories drawn from `posterior()`, each its support states through the
         GP interpolation at the plan's output times (dense `Trajectory`s; for a scene with an
@@ -253,17 +264,19 @@ class PlanResult:
         steps = len(self.trajectory.t) if self.problem.approach is None else None
         return [self.problem.dense(X, steps) for X in draws]
 
-    def show(self, port: int = 0, host: str = "127.0.0.1"):
+    def show(self, port: int = 0, host: str = "127.0.0.1", samples: int = 20):
         """The plan in an interactive 3D viewer in the browser (`planning.viewer.PlanViewer`,
         the [viz] extra): the robot under a time slider, the obstacles, target, hand path,
-        body spheres and clearance. Returns the viewer (its `port`; `close()` stops it)."""
+        body spheres and clearance, and the hand paths of `samples` trajectories drawn from
+        the posterior (0: none). Returns the viewer (its `port`; `close()` stops it)."""
         from factorgraph_planner.planning.viewer import PlanViewer
 
         if self.problem is None:
             raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
         p = self.problem
+        hands = self.sample_hand_paths(samples) if samples else None
         return PlanViewer(p.full_scene, p.robot, self.trajectory, world=p.full_world, spheres=p.spheres,
-                          host=host, port=port)
+                          host=host, port=port, sampled_hands=hands)
 
 
 class TrajectoryProblem:

@@ -42,13 +42,15 @@ class PlanViewer:
     exact geometry) gives the clearance plot and the closest pair, `spheres` the body
     spheres. A reactive run's times go on the slider as `marks` ((t, label), e.g. an event
     and its switch), and the obstacles its events add as `appearing` ((t, obstacle spec)),
-    shown from their time on. The server listens on `host`:`port` (0: a free port) until
-    `close`."""
+    shown from their time on; `sampled_hands` (S, M, 3) m draws the hand paths of
+    trajectories drawn from the plan's posterior. The server listens on `host`:`port` (0: a
+    free port) until `close`."""
 
     def __init__(self, scene: Scene, robot: Robot, trajectory: Trajectory, world: World | None = None,
                  spheres: BodySpheres | None = None, host: str = "127.0.0.1", port: int = 0,
                  steps: int = VIEW_STEPS, marks: list[tuple[float, str]] | None = None,
-                 appearing: list[tuple[float, object]] | None = None):
+                 appearing: list[tuple[float, object]] | None = None,
+                 sampled_hands: np.ndarray | None = None):
         viser = load("viz", "viser", "the interactive viewer")
         if port == 0:
             import socket
@@ -67,6 +69,7 @@ class PlanViewer:
         self._playing = threading.Event()
         self.marks, self.appearing = list(marks or []), []
         self._add_scene()
+        self.sample_nodes = self._add_samples(sampled_hands)
         for t_add, obs in appearing or []:
             node = self._add_obstacle(obs, f"/events/{obs.name}")
             if node is not None:
@@ -98,6 +101,18 @@ class PlanViewer:
         self.hand_path = hand
         segments = np.stack([hand[:-1], hand[1:]], axis=1)
         sc.add_line_segments("/hand_path", segments, colors=(40, 90, 220), thickness=0.004)
+
+    def _add_samples(self, sampled_hands: np.ndarray | None) -> list:
+        """The hand paths (S, M, 3) of trajectories drawn from the plan's posterior, thin and
+        light under /posterior (`PlanResult.sample_hand_paths`); none without them."""
+        if sampled_hands is None:
+            return []
+        nodes = []
+        for k, path in enumerate(np.asarray(sampled_hands, float)):
+            segments = np.stack([path[:-1], path[1:]], axis=1)
+            nodes.append(self.server.scene.add_line_segments(f"/posterior/hand_{k}", segments,
+                                                             colors=(140, 180, 240), thickness=0.0015))
+        return nodes
 
     def _add_obstacle(self, obs, name: str, colour=(150, 110, 70)):
         """A scene obstacle as a viser node (None for a point cloud, whose points are not

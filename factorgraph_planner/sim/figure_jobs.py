@@ -105,9 +105,10 @@ class PosteriorFigure:
 
     @classmethod
     def of_plan(cls, result, posterior, hand_std: np.ndarray, title: str | None = None,
-                samples: int = POSTERIOR_SAMPLES, seed: int = 0) -> PosteriorFigure:
+                sampled_hands: np.ndarray | None = None) -> PosteriorFigure:
         """The figure of `result` (a `PlanResult`) and its `posterior` (`hand_std` from
-        `result.hand_std(posterior)`); `samples` trajectories drawn with `seed`."""
+        `result.hand_std(posterior)`; `sampled_hands` from `result.sample_hand_paths`,
+        default POSTERIOR_SAMPLES of them, seed 0)."""
         from factors.gp import interpolation_operator
 
         p = result.problem
@@ -115,11 +116,7 @@ class PosteriorFigure:
         W = interpolation_operator(p.context.times, traj.t, p.context.order)
         q_std = np.sqrt(np.clip(np.einsum("mjj->mj", posterior.dense_covariance(W, p.robot.nq)), 0.0, None))
         jid, pt = p.kinematics.frame_point(p.robot.end_effector)
-
-        def hand_path(Q: np.ndarray) -> np.ndarray:
-            return p.kinematics.point_positions(Q, np.array([jid]), pt[None])[:, 0]
-
-        hand = hand_path(traj.q)
-        sampled = np.array([hand_path(d.q) for d in result.sample(samples, seed)]).reshape(-1, len(traj.t), 3)
+        hand = p.kinematics.point_positions(traj.q, np.array([jid]), pt[None])[:, 0]
+        sampled = result.sample_hand_paths(POSTERIOR_SAMPLES) if sampled_hands is None else sampled_hands
         return cls(np.asarray(traj.t, float), tuple(p.robot.joint_names), np.asarray(traj.q, float), q_std,
                    np.asarray(hand_std, float), hand, sampled, title)
