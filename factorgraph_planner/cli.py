@@ -190,16 +190,13 @@ def plan_scene(
     files = {"trajectory": str(out / "trajectory.npz")}
     from factorgraph_planner.extras import has_figures
 
-    t0 = time.perf_counter()
-    posterior = result.posterior()
-    hand_std = result.hand_std(posterior)
-    uncertainty = {"hand_std_end_m": float(hand_std[-1]), "hand_std_max_m": float(hand_std.max()),
-                   "posterior_time_s": time.perf_counter() - t0}
-    # the hand paths of trajectories drawn from the posterior: posterior.png and `fgplan view`
-    sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
-    with atomic_path(out / "posterior_samples.npz") as tmp:
-        np.savez(tmp, hand=sampled_hands)  # (samples, steps, 3) m at the plan's dense times
-    files["posterior_samples"] = str(out / "posterior_samples.npz")
+    posterior, uncertainty = _posterior_of(result)
+    if posterior is not None:
+        # the hand paths of trajectories drawn from the posterior: posterior.png and `fgplan view`
+        sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
+        with atomic_path(out / "posterior_samples.npz") as tmp:
+            np.savez(tmp, hand=sampled_hands)  # (samples, steps, 3) m at the plan's dense times
+        files["posterior_samples"] = str(out / "posterior_samples.npz")
     if has_figures():
         from factorgraph_planner.sim.figure_helper import FigureDrawer
         from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure, PosteriorFigure
@@ -213,16 +210,18 @@ def plan_scene(
                       out / "limits.png")
         drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
                                               title=title), out / "clearance.png")
-        drawer.submit(PosteriorFigure.of_plan(result, posterior, hand_std, title=title,
-                                              sampled_hands=sampled_hands), out / "posterior.png")
+        if posterior is not None:
+            drawer.submit(PosteriorFigure.of_plan(result, posterior, uncertainty["hand_std"], title=title,
+                                                  sampled_hands=sampled_hands), out / "posterior.png")
+            files["posterior"] = str(out / "posterior.png")
         drawer.finish()
         files["limits"] = str(out / "limits.png")
         files["clearance"] = str(out / "clearance.png")
-        files["posterior"] = str(out / "posterior.png")
     else:
         console.print("[yellow]no figures[/]:", escape(
             "limits.png, clearance.png and posterior.png need the [viz] extra "
             "(pip install 'factorgraph-planner[viz]')"))
+    uncertainty.pop("hand_std", None)
     report = result.report.as_dict() | uncertainty | {
         "scene": scene.name,
         "scene_file": str(Path(scene.source).resolve()) if scene.source else None,  # for `fgplan view`
@@ -232,6 +231,26 @@ def plan_scene(
     }
     write_json(out / "report.json", report)
     return report
+
+
+def _posterior_of(result) -> tuple:
+    """The plan's posterior and report.json's figures of it: the hand position's standard
+    deviation (m, along its most uncertain direction, first order) at the end and its largest
+    along the reach, the time (s) they took, and the per-step sigma (`hand_std`, not written).
+    (None, the figures as None) where the plan's states are not finite or GTSAM cannot
+    eliminate its graph there (the plan's report says why it failed)."""
+    import numpy as np
+
+    t0 = time.perf_counter()
+    if np.isfinite(result.support_states).all():
+        try:
+            posterior = result.posterior()
+            std = result.hand_std(posterior)
+            return posterior, {"hand_std_end_m": float(std[-1]), "hand_std_max_m": float(std.max()),
+                               "posterior_time_s": time.perf_counter() - t0, "hand_std": std}
+        except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException and the like
+            console.print(f"[yellow]no posterior[/] of this plan: {escape(str(exc).splitlines()[0])}")
+    return None, {"hand_std_end_m": None, "hand_std_max_m": None, "posterior_time_s": None}
 
 
 def plan_perceived(scene, out: Path, **plan_options) -> dict:
