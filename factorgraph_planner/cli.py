@@ -468,9 +468,13 @@ def react_cmd(
         typer.Option(help="seconds from an event to switching to the update", show_default="0.5"),
     ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/react"),
+    perceive: Annotated[bool, typer.Option(help="see the changes with the depth camera: the events change "
+                                                "the world only, the planner is not told")] = False,
+    camera_hz: Annotated[float, typer.Option(help="the depth camera's rate with --perceive")] = 30.0,
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with
-    iSAM2 and switch to it without stopping. Writes react_report.json and the pictures."""
+    iSAM2 and switch to it without stopping. Writes react_report.json and the pictures
+    (with --perceive also latency.png)."""
     with _bad_input_exits():
         scene = _scene_file(scene)
         _require("sim", "react")
@@ -481,10 +485,11 @@ def react_cmd(
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
         if latency is not None and not (math.isfinite(latency) and 0 <= latency <= 60):
             raise PlannerInputError(f"must be between 0 and 60 s, got {latency}", field="--latency")
-        prepare_outputs(out, REACT_OUTPUTS, [scene])
+        prepare_outputs(out, REACT_OUTPUTS + (("latency.png",) if perceive else ()), [scene])
         with console.status("reactive run") as status:
             timing = {} if latency is None else {"latency": latency}  # None: run_reactive's default
-            run = run_reactive(sc, events, progress=lambda m: status.update(m), **timing)
+            run = run_reactive(sc, events, progress=lambda m: status.update(m), perceive=perceive,
+                               camera_hz=camera_hz, **timing)
     rec, report = run.record, run.report
     title = (
         f"{sc.name} (reactive): hand error {report['final_hand_error_m'] * 100:.1f} cm, "
@@ -498,6 +503,9 @@ def react_cmd(
         "gif": str(figures.save_gif(out / "reach.gif", rec.frames)),
         "joints": str(figures.save_joint_plot(out / "joints.png", run.record_robot, run.executed, rec.q)),
     }
+    if perceive:
+        report["files"]["latency"] = str(figures.save_latency_plot(
+            out / "latency.png", report["perception"]["frames"], title=f"{sc.name}: the sensing loop"))
     run.executed.save(out / "executed.npz")
     report["scene_file"] = str(Path(scene).resolve())  # for `fgplan view`
     report["events"] = [ev.model_dump(mode="json") for ev in (events if events is not None else sc.events)]
@@ -508,6 +516,15 @@ def react_cmd(
             f"{r['method']}, {r['wall_time_s'] * 1e3:.0f} ms with the exact check "
             f"({'in time' if r['in_time'] else 'LATE'}), "
             + ("verified" if r["verified"] else f"NOT verified: {r['reason']}")
+        )
+    if perceive:
+        summary = report["perception"]["summary"]
+        lat, per = summary["latency"], summary["perception"]
+        console.print(
+            f"camera {camera_hz:g} Hz: {summary['frames']} frames, {summary['updates']} changed the plan; "
+            f"perception {1e3 * per['median_s']:.1f} ms median" + (
+                f", image to new plan {1e3 * lat['median_s']:.1f} ms median, {1e3 * lat['p95_s']:.1f} ms p95"
+                if lat["median_s"] is not None else "") + "; rendering apart"
         )
     ok = report["success"]
     console.print(

@@ -454,16 +454,19 @@ def check_weight(value, field: str, file: str | None = None) -> float:
 
 class EventSpec(_Strict):
     """A change of the world mid-reach: at time `t` (s from the start of the reach) an
-    obstacle appears (`add`) or the target moves to `target` (root frame, metres)."""
+    obstacle appears (`add`), one is taken away (`remove`, by name), or the target moves to
+    `target` (root frame, metres)."""
 
     t: float = Field(ge=0, allow_inf_nan=False)
     add: Obstacle | None = None
     target: Vec3 | None = None
+    remove: str | None = None
 
     @model_validator(mode="after")
     def _one_change(self) -> EventSpec:
-        if (self.add is None) == (self.target is None):
-            raise ValueError("an event either adds an obstacle (`add`) or moves the target (`target`)")
+        if sum(x is not None for x in (self.add, self.target, self.remove)) != 1:
+            raise ValueError("an event either adds an obstacle (`add`), removes one (`remove`) or moves the "
+                             "target (`target`)")
         return self
 
 

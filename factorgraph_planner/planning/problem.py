@@ -547,6 +547,22 @@ class TrajectoryProblem:
             fam.field = self.world.field
         return changed
 
+    def remove_obstacles(self, names) -> list[FactorFamily]:
+        """Remove the obstacles named `names` from the scene and the exact world (a name not
+        in the scene is an error), and hand the obstacle families the new distance field.
+        Returns the families whose data changed."""
+        names = set(names)
+        missing = names - {o.name for o in self.scene.obstacles}
+        if missing:
+            raise ValueError(f"no obstacles named {sorted(missing)} to remove")
+        self.scene = self.scene.model_copy(update={"obstacles": [o for o in self.scene.obstacles
+                                                                 if o.name not in names]})
+        self.world = self.world.with_scene(self.scene)
+        changed = [f for f in self.families if isinstance(f, ObstacleClearance)]
+        for fam in changed:
+            fam.field = self.world.field
+        return changed
+
     def move_target(self, target: np.ndarray) -> list[FactorFamily]:
         """Move the reach target to `target` (m, root frame) in the scene, the world and the
         reach family. Returns the families whose data changed (the reach family)."""

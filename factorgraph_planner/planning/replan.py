@@ -303,10 +303,11 @@ class Replanner:
 
     # --- the update ----------------------------------------------------------------------
     def update(self, t_now: float, measured_state: np.ndarray | None = None, add_obstacles=(),
-               target: np.ndarray | None = None) -> ReplanUpdate:
+               target: np.ndarray | None = None, remove_obstacles=()) -> ReplanUpdate:
         """Fix the plan before `t_now` (s), hold the measured state [q; qd] there (default:
-        the planned one), add obstacles (scene obstacle models), move the target (m, root
-        frame); return the updated plan from t_now on. A failed update's check is the full
+        the planned one), remove obstacles (by name: first, so that a moved obstacle is
+        removed and added again), add obstacles (scene obstacle models), move the target (m,
+        root frame); return the updated plan from t_now on. A failed update's check is the full
         report of what is wrong. When iSAM2 gives up eliminating (GTSAM's indeterminate
         system) and the Dogleg twin cannot make the update either, the answer is the plan
         before it, with that reason first; such a replanner raises on further updates.
@@ -326,7 +327,8 @@ class Replanner:
         k_before, self._k = self._k, k
         new, remove = gtsam.NonlinearFactorGraph(), []
         measurement_at, n_anchors = self._hold_the_past(new, remove, t_now, k, x_meas)
-        changed_list = self._changed_intervals(new, remove, k, k_before, add_obstacles, target)
+        changed_list = self._changed_intervals(new, remove, k, k_before, add_obstacles, target,
+                                               remove_obstacles)
         X_before = self.X.copy()
         traj, check, iterations = self._steps_after(new, remove, measurement_at, n_anchors, changed_list,
                                                     X_before, t_now)
@@ -387,7 +389,7 @@ class Replanner:
         return measurement_at, n_anchors
 
     def _changed_intervals(self, new: gtsam.NonlinearFactorGraph, remove: list[int], k: int, k_before: int,
-                           add_obstacles, target: np.ndarray | None) -> list[int]:
+                           add_obstacles, target: np.ndarray | None, remove_obstacles=()) -> list[int]:
         """Change the problem (`TrajectoryProblem.add_obstacles`, `move_target`; the
         families whose data changed forget their cached rows) and add to `new` the
         factors of the intervals to swap (their old ones listed in `remove`): for the
@@ -397,6 +399,9 @@ class Replanner:
         K = p.context.n_states
         changed: set[int] = set()
         stale: list[FactorFamily] = []  # the families whose data change (their cached rows are forgotten)
+        if remove_obstacles:
+            stale += p.remove_obstacles(remove_obstacles)
+            changed |= set(range(k, K - 1))
         if add_obstacles:
             stale += p.add_obstacles(add_obstacles)
             changed |= set(range(k, K - 1))

@@ -54,19 +54,25 @@ def render_depth(client: int, spec: CameraSpec, world_offset: np.ndarray) -> np.
     return np.where(zbuf >= 1.0 - 1e-7, np.nan, depth)
 
 
-def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
-    """The cloud a depth camera sees in a running `Simulation` (root frame pose attached).
-    The target marker (a visual-only ball) is moved out of sight while rendering."""
+def depth_image(sim, spec: PerceptionSpec, noisy: bool = True) -> np.ndarray:
+    """The depth image (H, W) m a depth camera takes in a running `Simulation`, with the
+    sensor's noise when `noisy`. The target marker (a visual-only ball) is moved out of
+    sight while rendering."""
     pos, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
     pb.resetBasePositionAndOrientation(sim.target_body, [0, 0, -100], orn, physicsClientId=sim.client)
     try:
         depth = render_depth(sim.client, spec.camera, sim.offset)
     finally:
         pb.resetBasePositionAndOrientation(sim.target_body, pos, orn, physicsClientId=sim.client)
-    if noisy:
-        depth = add_depth_noise(depth, spec.noise)
+    return add_depth_noise(depth, spec.noise) if noisy else depth
+
+
+def capture(sim, spec: PerceptionSpec, noisy: bool = True) -> Cloud:
+    """The cloud a depth camera sees in a running `Simulation` (root frame pose attached;
+    `depth_image` back-projected)."""
     return depth_to_cloud(
-        depth, intrinsics(spec.camera), camera_pose(spec.camera), source="PyBullet depth camera"
+        depth_image(sim, spec, noisy), intrinsics(spec.camera), camera_pose(spec.camera),
+        source="PyBullet depth camera",
     )
 
 

@@ -248,6 +248,37 @@ def draw(job: LimitsFigure | ClearanceFigure | PosteriorFigure, path: Path) -> P
     return drawers[type(job)](job, Path(path))
 
 
+def save_latency_plot(path: Path, frames: list[dict], title: str | None = None) -> Path:
+    """The sensing loop's latency per camera frame (ms, `sim.sensing.FrameRecord.as_dict()`
+    rows): the perception's time of every frame, and for the frames that changed the plan
+    their perception, update and check stacked, against the 20 ms (median) and 40 ms (p95)
+    goals; the simulator's rendering (not counted) in grey."""
+    fig = Figure(figsize=(10, 4))
+    ax = fig.subplots()
+    t = np.array([f["t"] for f in frames])
+    ax.plot(t, [1e3 * f["render_s"] for f in frames], color="0.75", lw=0.8, label="rendering (not counted)")
+    ax.plot(t, [1e3 * f["perception_s"] for f in frames], color="C0", lw=1.0, marker=".", ms=3,
+            label="perception")
+    changed = [f for f in frames if f["update_s"] is not None]
+    if changed:
+        tc = np.array([f["t"] for f in changed])
+        width = max(float(np.median(np.diff(t))) if len(t) > 1 else 0.03, 0.01) * 0.8
+        bottom = np.zeros(len(changed))
+        for key, colour, label in (("perception_s", "C0", None), ("update_s", "C1", "iSAM2 update"),
+                                   ("check_s", "C2", "exact check")):
+            h = np.array([1e3 * f[key] for f in changed])
+            ax.bar(tc, h, width, bottom=bottom, color=colour, label=label, alpha=0.9)
+            bottom += h
+    for level, style, what in ((20, "--", "median"), (40, ":", "p95")):
+        ax.axhline(level, color="k", lw=0.8, ls=style, label=f"{level} ms goal ({what})")
+    ax.set_xlabel("t (s)", fontsize=8)
+    ax.set_ylabel("from the image to the new plan (ms)", fontsize=8)
+    ax.set_title(f"{len(frames)} frames, {len(changed)} changed the plan", fontsize=9)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="upper right")
+    return _save_figure(fig, path, title, margins=Margins(left=0.6, top=0.65 if title else 0.4))
+
+
 def warm_up() -> None:
     """Draw a small throwaway figure (lines, a legend, a title, PNG into memory), so that
     the fonts and matplotlib's caches are loaded before the first real figure."""

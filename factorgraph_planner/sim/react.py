@@ -11,6 +11,7 @@ as such. Times in seconds, positions in the root frame (metres).
 
 from __future__ import annotations
 
+import math
 import re
 import time
 from collections.abc import Callable
@@ -20,8 +21,9 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.extras import load
+from factorgraph_planner.perception.change import ChangeParams
 from factorgraph_planner.planning.problem import TrajectoryProblem
-from factorgraph_planner.planning.replan import Replanner, scratch_problem
+from factorgraph_planner.planning.replan import Replanner, ReplanUpdate, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
 from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 from factorgraph_planner.trajectory import Trajectory
@@ -114,6 +116,11 @@ HAND_TOLERANCE_M = 0.02
 # verification (BENCHMARKS.md, "Replanning"), so the switch does not wait on a slow one; a
 # plan from scratch may need more
 DEFAULT_LATENCY_S = 0.5
+# with the camera in the loop: from the frame that saw a change to the switch (the latency
+# bar of an update from image to plan is 20 ms median, 40 ms p95; this leaves room for a
+# plan from scratch less)
+DEFAULT_PERCEIVE_LATENCY_S = 0.2
+DEFAULT_CAMERA_HZ = 30.0
 
 
 def _shifted(traj: Trajectory, offset: float) -> Trajectory:
@@ -124,17 +131,33 @@ def _shifted(traj: Trajectory, offset: float) -> Trajectory:
 def run_reactive(
     scene: Scene,
     events: list[EventSpec] | None = None,
-    latency: float = DEFAULT_LATENCY_S,
+    latency: float | None = None,
     n_frames: int = 24,
     progress: Callable[[str], None] | None = None,
     fallback: bool = True,
+    perceive: bool = False,
+    camera_hz: float = DEFAULT_CAMERA_HZ,
+    change_params: ChangeParams | None = None,
 ) -> ReactiveRun:
     """Plan `scene`, execute it in PyBullet and answer each event (default: the scene's
-    `events`) with an iSAM2 update switched in `latency` seconds after the event. With
-    `fallback`, an update that does not verify is replaced by a plan of the rest from
-    scratch (same latency budget; the reaction records which one answered). The stages:
-    the events checked (`_pending_events`), the plan, each event applied to the simulated
-    world (`_apply_event`) and answered (`_answer`), the run's report (`_run_report`)."""
+    `events`) with an iSAM2 update switched in `latency` seconds (default
+    `DEFAULT_LATENCY_S`) after the event. With `fallback`, an update that does not verify is
+    replaced by a plan of the rest from scratch (same latency budget; the reaction records
+    which one answered). The stages: the events checked (`_pending_events`), the plan, each
+    event applied to the simulated world (`_apply_event`) and answered (`_answer`), the
+    run's report (`_run_report`).
+
+    With `perceive`, the events only change the simulated world: the planner is not told.
+    The scene's depth camera renders at `camera_hz` while the robot moves, and what it sees
+    change against the static scene of its first frame (`sim.sensing.SensingLoop`) is
+    answered `latency` (default `DEFAULT_PERCEIVE_LATENCY_S`) after the frame; each answer is
+    also checked against the true geometry of the moment. The report's `perception` gives
+    every frame's latency (perception, update, check; rendering apart)."""
+    _check_removals(scene, events if events is not None else scene.events)
+    if perceive:
+        return _run_perceiving(scene, events, DEFAULT_PERCEIVE_LATENCY_S if latency is None else latency,
+                               n_frames, progress, fallback, camera_hz, change_params)
+    latency = DEFAULT_LATENCY_S if latency is None else latency
     say = progress or (lambda _m: None)
     pending = _pending_events(scene, events, latency)
     horizon = scene.planning.duration
@@ -170,6 +193,121 @@ def run_reactive(
     return ReactiveRun(scene, plan.success, executed, reactions, rec, problem.robot, report)
 
 
+def _run_perceiving(scene: Scene, events: list[EventSpec] | None, latency: float, n_frames: int,
+                    progress: Callable[[str], None] | None, fallback: bool, camera_hz: float,
+                    change_params: ChangeParams | None) -> ReactiveRun:
+    """`run_reactive` with the sensing loop (its `perceive`)."""
+    from factorgraph_planner.sim.sensing import latency_summary
+
+    if not (math.isfinite(camera_hz) and 0.5 <= camera_hz <= 200):
+        raise PlannerInputError(f"a camera rate of 0.5-200 Hz, got {camera_hz}", field="--camera-hz")
+    say = progress or (lambda _m: None)
+    say("planning the reach")
+    problem = TrajectoryProblem.from_scene(scene)
+    plan = problem.solve()
+    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
+    run = _Perceiving(scene, problem, Replanner(problem, initial=plan), latency, fallback, camera_hz,
+                      change_params, say, pending)
+    say(f"executing in PyBullet with the camera at {camera_hz:g} Hz")
+    with Simulation(scene, problem.robot) as sim:
+        rec = sim.execute(plan.trajectory, n_frames=n_frames, controller=run.controller)
+    executed = Trajectory(rec.t, rec.q_cmd, np.gradient(rec.q_cmd, rec.t, axis=0),
+                          plan.trajectory.joint_names)
+    report = _run_report(scene, plan, run.reactions, rec.report(run.target), latency, run.target)
+    report["success"] = report["success"] and all(f.true_verified is not False for f in run.frames)
+    loop = run.loop
+    report["perception"] = {
+        "camera_hz": camera_hz, "static_render_s": loop.static_render_s if loop else None,
+        "static_perception_s": loop.static_perception_s if loop else None,
+        "summary": latency_summary(run.frames), "frames": [f.as_dict() for f in run.frames]}
+    return ReactiveRun(scene, plan.success, executed, run.reactions, rec, problem.robot, report)
+
+
+class _Perceiving:
+    """The controller of a perceiving run: the world's events applied to the simulation,
+    the camera's frames at its rate, what they show changed answered by the replanner."""
+
+    def __init__(self, scene: Scene, problem: TrajectoryProblem, replanner: Replanner, latency: float,
+                 fallback: bool, camera_hz: float, change_params: ChangeParams | None,
+                 say: Callable[[str], None], pending: list[EventSpec]):
+        self.scene, self.problem, self.latency, self.fallback = scene, problem, latency, fallback
+        self.period, self.params, self.say, self.pending = 1.0 / camera_hz, change_params, say, pending
+        self.active = _Active(replanner, 0.0)
+        self.reactions: list[Reaction] = []
+        self.switches: list[tuple[float, Trajectory]] = []
+        self.frames: list = []
+        self.target = np.asarray(scene.target.position, float)
+        self.truth = scene  # the world as it is: the scene and the events so far
+        self.loop = None
+        self.next_frame = 0.0
+
+    def controller(self, t: float, sim) -> Trajectory | None:
+        """`Simulation.execute`'s controller: events, then a frame when one is due, then the
+        switch to an answer whose time has come."""
+        from factorgraph_planner.sim.sensing import SensingLoop
+
+        if self.loop is None:  # the static scene: the first frame, before anything moves
+            self.loop = SensingLoop(sim, self.scene.perception, self.problem.world, self.problem.spheres,
+                                    np.asarray(self.scene.robot.start, float), self.params)
+            self.next_frame = self.period
+        while self.pending and t >= self.pending[0].t - 1e-9:
+            ev = self.pending.pop(0)
+            change, self.target = _apply_event(sim, ev, self.target)
+            self.truth = _changed_scene(self.truth, ev)
+            self.say(f"t = {t:.2f} s: {change} (the planner is not told)")
+        if t >= self.next_frame - 1e-9:
+            self.next_frame += self.period
+            self._frame(t, sim)
+        if self.switches and t >= self.switches[0][0] - 1e-9:
+            return self.switches.pop(0)[1]
+        return None
+
+    def _frame(self, t: float, sim) -> None:
+        record, seen = self.loop.frame(t, sim.joint_positions())
+        self.frames.append(record)
+        if not seen or t + self.latency >= self.scene.planning.duration:
+            return
+        t_switch = t + self.latency
+        change = "; ".join([f"{n} gone" for n in seen.remove]
+                           + [f"box {o.name} at {list(o.position)} size {list(o.size)}" for o in seen.add])
+        reaction, traj, _ = answer_change(self.active, t, t_switch, f"seen: {change}", self.latency,
+                                          self.fallback, self.say, add=seen.add, remove=seen.remove)
+        record.update_s = reaction.update_time_s
+        record.check_s = max(0.0, reaction.wall_time_s - reaction.update_time_s)
+        record.change, record.verified = change, reaction.verified
+        if len(traj.t) > 1:  # the answer against the true geometry of the moment (not in the latency)
+            true_world = self.problem.world.with_scene(self.truth)
+            checked = true_world.check(traj.t, traj.q, start=traj.q[0], fail_fast=True)
+            record.true_verified = bool(checked.success)
+        self.say(f"t = {t:.2f} s: seen {change}; update {reaction.update_time_s * 1e3:.1f} ms")
+        self.reactions.append(reaction)
+        self.switches.append((t_switch, traj))
+
+
+def _check_removals(scene: Scene, events: list[EventSpec]) -> None:
+    """Each `remove` event names an obstacle there at its time: the scene's, or one an
+    earlier event added (the input error names the event)."""
+    present = {o.name for o in scene.obstacles}
+    for i, ev in sorted(enumerate(events), key=lambda ie: ie[1].t):
+        if ev.add is not None:
+            present.add(ev.add.name)
+        elif ev.remove is not None:
+            if ev.remove not in present:
+                raise PlannerInputError(f"no obstacle {ev.remove!r} to remove at t = {ev.t} s (there: "
+                                        f"{', '.join(sorted(present)) or 'none'})", file=scene.source_file,
+                                        field=f"events.{i}.remove")
+            present.discard(ev.remove)
+
+
+def _changed_scene(scene: Scene, ev: EventSpec) -> Scene:
+    """The scene after the event: an obstacle added or removed, or the target moved."""
+    if ev.add is not None:
+        return scene.model_copy(update={"obstacles": list(scene.obstacles) + [ev.add]})
+    if ev.remove is not None:
+        return scene.model_copy(update={"obstacles": [o for o in scene.obstacles if o.name != ev.remove]})
+    return scene.model_copy(update={"target": scene.target.model_copy(update={"position": ev.target})})
+
+
 @dataclass
 class _Active:
     """The replanner whose plan the robot follows, and the time (s) its plan starts at."""
@@ -201,6 +339,9 @@ def _apply_event(sim, ev: EventSpec, target: np.ndarray) -> tuple[str, np.ndarra
     if ev.add is not None:
         sim.add_obstacle(ev.add)
         return f"{ev.add.type} {ev.add.name} at {list(ev.add.position)}", target
+    if ev.remove is not None:
+        sim.remove_obstacle(ev.remove)
+        return f"{ev.remove} removed", target
     target = np.asarray(ev.target, float)
     _, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
     pb.resetBasePositionAndOrientation(
@@ -215,9 +356,19 @@ def _answer(active: _Active, ev: EventSpec, t: float, t_switch: float, change: s
     update, or, when it does not verify and `fallback` is on, a plan of the rest from
     scratch from the predicted state at the switch (which then becomes the active
     replanner's). Returns the reaction and the trajectory to switch to (absolute times)."""
+    return answer_change(active, t, t_switch, change, latency, fallback, say,
+                         add=[ev.add] if ev.add is not None else (),
+                         remove=[ev.remove] if ev.remove is not None else (), target=ev.target)[:2]
+
+
+def answer_change(active: _Active, t: float, t_switch: float, change: str, latency: float, fallback: bool,
+                  say: Callable[[str], None], add=(), remove=(), target=None
+                  ) -> tuple[Reaction, Trajectory, ReplanUpdate]:
+    """`_answer` for any change: obstacles to `add` (specs), to `remove` (names), a new
+    `target`; also returns the replanner's update (its update and check times)."""
     t0 = time.perf_counter()
     rp, offset = active.replanner, active.offset
-    upd = rp.update(t_switch - offset, add_obstacles=[ev.add] if ev.add is not None else (), target=ev.target)
+    upd = rp.update(t_switch - offset, add_obstacles=list(add), remove_obstacles=list(remove), target=target)
     traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
     computed = upd.update_time_s
     reason = "; ".join(upd.check.reasons) or None
@@ -237,7 +388,7 @@ def _answer(active: _Active, ev: EventSpec, t: float, t_switch: float, change: s
     wall = time.perf_counter() - t0
     reaction = Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
                         method)
-    return reaction, traj
+    return reaction, traj, upd
 
 
 def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict, latency: float,

@@ -516,6 +516,12 @@ class Simulation(PyBulletClient):
         """Put a scene obstacle into the running world (static; its contacts are recorded)."""
         self.obstacles[self._add_obstacle(obs)] = obs.name
 
+    def remove_obstacle(self, name: str) -> None:
+        """Take the named obstacle out of the running world."""
+        body = self._obstacle_body(name)
+        pb.removeBody(body, physicsClientId=self.client)
+        del self.obstacles[body]
+
     def execute(self, traj: Trajectory, n_frames: int = 24, controller=None,
                 control: SimulationSpec | None = None, from_current: bool = False) -> SimulationRecord:
         """Run `traj` at its own rate under the scene's control (`SimulationSpec`, or

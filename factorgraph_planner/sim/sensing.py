@@ -1,0 +1,122 @@
+"""The reactive run's sensing loop: the simulated depth camera renders at its rate while the
+robot moves, the perception side finds what is new against the static scene seen in the
+first frame (`perception.change`), and what changed goes to the replanner.
+
+Per frame the latency from the image's arrival to the new plan in hand is split into
+perception (back-projection, change detection, clustering, tracking), update (the iSAM2
+update) and check (the exact check of the updated plan); PyBullet's rendering is timed apart
+and not counted (a real camera delivers the image). Times in seconds, root frame, metres.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from factorgraph_planner.perception.change import ChangeDetector, ChangeParams, ObstacleTracker, TrackUpdate
+from factorgraph_planner.perception.pipeline import camera_pose, intrinsics, perceive
+from factorgraph_planner.perception.pointcloud import depth_to_cloud
+from factorgraph_planner.robot.kinematics import BatchedKinematics
+from factorgraph_planner.robot.spheres import BodySpheres
+from factorgraph_planner.scene import PerceptionSpec
+from factorgraph_planner.sim.camera import depth_image
+
+
+@dataclass
+class FrameRecord:
+    """One camera frame: its time `t` (s, the reach's clock), rendering (not counted), the
+    perception's time, the new points and boxes it found; for a frame that changed the
+    plan, the update's and the check's times, what changed, whether the answer verified on
+    what the planner knows and on the true geometry."""
+
+    t: float
+    render_s: float
+    perception_s: float
+    new_points: int
+    boxes: int
+    update_s: float | None = None
+    check_s: float | None = None
+    change: str | None = None
+    verified: bool | None = None
+    true_verified: bool | None = None  # the answer checked against the true geometry of the moment
+
+    @property
+    def latency_s(self) -> float:
+        """Image to new plan in hand: perception, update and check (s)."""
+        return self.perception_s + (self.update_s or 0.0) + (self.check_s or 0.0)
+
+    def as_dict(self) -> dict:
+        """JSON-ready dict, the latency included."""
+        return asdict(self) | {"latency_s": self.latency_s}
+
+
+class SensingLoop:
+    """The camera and the perception of one reactive run in a running `Simulation`: the
+    static scene perceived from the first frame (`pipeline.perceive`, the robot's points
+    removed at its start), then per frame the new points (`ChangeDetector`) and the tracked
+    obstacles (`ObstacleTracker`)."""
+
+    def __init__(self, sim, spec: PerceptionSpec, world, spheres: BodySpheres, q_start: np.ndarray,
+                 params: ChangeParams | None = None, noisy: bool = True):
+        self.sim, self.spec, self.noisy = sim, spec, noisy
+        self.params = params or ChangeParams()
+        kin = BatchedKinematics(world.robot)
+        joints, centres, radii = spheres.joint_ids, spheres.centres, spheres.radii
+        self._frame = 0
+
+        def body(q: np.ndarray):
+            return kin.point_positions(np.atleast_2d(q), joints, centres)[0], radii
+
+        t0 = time.perf_counter()
+        first = self._capture()
+        t1 = time.perf_counter()
+        static = perceive(first, spec, "static", world, q_start)
+        self.static_render_s, self.static_perception_s = t1 - t0, time.perf_counter() - t1
+        self.static_models = static.models
+        self.detector = ChangeDetector(static.models.sdf.distance, static.models.plane, spec.workspace, body,
+                                       self.params)
+        self.tracker = ObstacleTracker(self.params)
+
+    def _capture(self):
+        """The next frame's cloud (each frame its own noise draw)."""
+        return self._cloud(self._depth())
+
+    def _depth(self) -> np.ndarray:
+        """The next frame's depth image (H, W) m, its noise drawn (the sensor's part)."""
+        self._frame += 1
+        noise = self.spec.noise.model_copy(update={"seed": self.spec.noise.seed + self._frame})
+        return depth_image(self.sim, self.spec.model_copy(update={"noise": noise}), noisy=self.noisy)
+
+    def _cloud(self, depth: np.ndarray):
+        return depth_to_cloud(depth, intrinsics(self.spec.camera), camera_pose(self.spec.camera),
+                              source="PyBullet depth camera")
+
+    def frame(self, t: float, q: np.ndarray) -> tuple[FrameRecord, TrackUpdate]:
+        """Render a frame at time t with the robot at configuration q (measured), find what
+        changed; returns the frame's record (perception times: from the depth image on, its
+        back-projection included) and the tracker's update."""
+        t0 = time.perf_counter()
+        depth = self._depth()
+        t1 = time.perf_counter()
+        change = self.detector.frame(self._cloud(depth).in_root(), q)
+        upd = self.tracker.step(change.boxes)
+        record = FrameRecord(t, t1 - t0, time.perf_counter() - t1, change.new_points, len(change.boxes))
+        return record, upd
+
+
+def latency_summary(frames: list[FrameRecord]) -> dict:
+    """Medians and 95th percentiles (s) of the perception time over every frame and of the
+    latency (perception, update, check) over the frames that changed the plan; the frame
+    count, how many changed it, the rendering's median."""
+    def stats(values: list[float]) -> dict:
+        if not values:
+            return {"median_s": None, "p95_s": None}
+        return {"median_s": float(np.median(values)), "p95_s": float(np.percentile(values, 95))}
+
+    updates = [f for f in frames if f.update_s is not None]
+    return {"frames": len(frames), "updates": len(updates),
+            "perception": stats([f.perception_s for f in frames]),
+            "latency": stats([f.latency_s for f in updates]),
+            "render_median_s": float(np.median([f.render_s for f in frames])) if frames else None}
