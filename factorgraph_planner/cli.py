@@ -191,13 +191,12 @@ def plan_scene(
     from factorgraph_planner.extras import has_figures
 
     posterior, uncertainty = _posterior_of(result)
-    if posterior is not None:
-        # the hand paths of trajectories drawn from the posterior: posterior.png and `fgplan view`
-        sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
-        with atomic_path(out / "posterior_samples.npz") as tmp:
-            np.savez(tmp, hand=sampled_hands)  # (samples, steps, 3) m at the plan's dense times
-        files["posterior_samples"] = str(out / "posterior_samples.npz")
-    if has_figures():
+    if has_figures():  # the [viz] extra: the figures, and the posterior's samples its viewer draws
+        if posterior is not None:
+            sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
+            with atomic_path(out / "posterior_samples.npz") as tmp:
+                np.savez(tmp, hand=sampled_hands)  # (samples, steps, 3) m at the plan's dense times
+            files["posterior_samples"] = str(out / "posterior_samples.npz")
         from factorgraph_planner.sim.figure_helper import FigureDrawer
         from factorgraph_planner.sim.figure_jobs import ClearanceFigure, LimitsFigure, PosteriorFigure
 
