@@ -203,16 +203,17 @@ def plan_scene(
         drawer = drawer or FigureDrawer()
         verdict = "verified" if result.success else "FAILED"
         title = f"{scene.name}: {problem.prior} prior, {verdict}"
-        # the limits figure is drawn (by a helper) while the clearance figure is measured
+        # the limits and posterior figures are drawn (by a helper) while the clearance figure
+        # is measured
         drawer.submit(LimitsFigure.of_plan(problem.robot, result.trajectory, problem.dynamics, title=title,
                                            acceleration_enforced=problem.world.acceleration_enforced),
                       out / "limits.png")
-        drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
-                                              title=title), out / "clearance.png")
         if posterior is not None:
             drawer.submit(PosteriorFigure.of_plan(result, posterior, uncertainty["hand_std"], title=title,
                                                   sampled_hands=sampled_hands), out / "posterior.png")
             files["posterior"] = str(out / "posterior.png")
+        drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
+                                              title=title), out / "clearance.png")
         drawer.finish()
         files["limits"] = str(out / "limits.png")
         files["clearance"] = str(out / "clearance.png")

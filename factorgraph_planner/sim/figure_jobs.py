@@ -85,6 +85,7 @@ class ClearanceFigure:
 
 
 POSTERIOR_SAMPLES = 20  # trajectories drawn from the posterior for posterior.png's hand paths
+POSTERIOR_POINTS = 120  # times of the dense output posterior.png draws
 
 
 @dataclass(frozen=True)
@@ -118,5 +119,7 @@ class PosteriorFigure:
         jid, pt = p.kinematics.frame_point(p.robot.end_effector)
         hand = p.kinematics.point_positions(traj.q, np.array([jid]), pt[None])[:, 0]
         sampled = result.sample_hand_paths(POSTERIOR_SAMPLES) if sampled_hands is None else sampled_hands
-        return cls(np.asarray(traj.t, float), tuple(p.robot.joint_names), np.asarray(traj.q, float), q_std,
-                   np.asarray(hand_std, float), hand, sampled, title)
+        # the figure's resolution: POSTERIOR_POINTS times of the dense output (the last kept)
+        k = np.unique(np.linspace(0, len(traj.t) - 1, min(POSTERIOR_POINTS, len(traj.t))).round().astype(int))
+        return cls(np.asarray(traj.t, float)[k], tuple(p.robot.joint_names), np.asarray(traj.q, float)[k],
+                   q_std[k], np.asarray(hand_std, float)[k], hand[k], np.asarray(sampled)[:, k], title)

@@ -209,8 +209,8 @@ def draw_clearance(figure: ClearanceFigure, path: Path) -> Path:
 
 def draw_posterior(figure: PosteriorFigure, path: Path) -> Path:
     """Write posterior.png of `figure`: each joint's mean with its +-2 sigma band (rad), the
-    hand's standard deviation over time (mm, log scale), and the plan's hand path seen from
-    above with the hand paths of trajectories drawn from the posterior."""
+    hand's standard deviation over time (mm), and the plan's hand path seen from above with
+    the hand paths of trajectories drawn from the posterior."""
     fig = Figure(figsize=(13, 4))
     ax_q, ax_h, ax_p = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1.4, 1.0, 1.0]})
     colours = [f"C{j % 10}" for j in range(len(figure.joint_names))]
@@ -221,7 +221,8 @@ def draw_posterior(figure: PosteriorFigure, path: Path) -> Path:
     ax_q.set_xlabel("t (s)", fontsize=8)
     ax_q.set_ylabel("joint mean and +-2 sigma (rad)", fontsize=8)
     ax_q.legend(fontsize=6, ncol=2, loc="upper left")
-    ax_h.semilogy(figure.t, np.maximum(1000 * figure.hand_std, 1e-6), color="k", lw=1.2)
+    ax_h.plot(figure.t, 1000 * figure.hand_std, color="k", lw=1.2)
+    ax_h.set_ylim(bottom=0)
     ax_h.set_xlabel("t (s)", fontsize=8)
     ax_h.set_ylabel("hand position sigma, largest direction (mm)", fontsize=8)
     ax_h.set_title(f"end {1000 * figure.hand_std[-1]:.2f} mm, max {1000 * figure.hand_std.max():.1f} mm",
