@@ -38,9 +38,8 @@ import numpy as np
 
 from factorgraph_planner.geometry.distance_field import rpy_matrix
 from factorgraph_planner.geometry.world import World
-from factorgraph_planner.scene import BoxObstacle, CylinderObstacle, Scene, SphereObstacle
+from factorgraph_planner.scene import BoxObstacle, CylinderObstacle, Scene
 
-RISK_SHAPES = (BoxObstacle, CylinderObstacle, SphereObstacle)
 CAP_ROUNDS = 6  # attempts to shrink a face's growth until the start keeps the clearance
 
 
