@@ -827,10 +827,11 @@ def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = No
 
         for r in react.get("reactions", []):
             marks += [(r["t_event"], f"event: {r['change']}"), (r["t_switch"], f"switch ({r['method']})")]
-        for raw in react.get("events", []):
-            ev = EventSpec.model_validate(raw)
-            if ev.add is not None:
-                appearing.append((ev.t, ev.add))
+        evs = sorted((EventSpec.model_validate(raw) for raw in react.get("events", [])), key=lambda e: e.t)
+        for i, ev in enumerate(evs):
+            if ev.add is not None:  # shown from its time until an event removes it
+                gone = next((e.t for e in evs[i + 1:] if e.remove == ev.add.name), float("inf"))
+                appearing.append((ev.t, ev.add, gone))
     samples = trajectory_path.parent / "posterior_samples.npz"  # `fgplan plan` writes it beside the plan
     sampled_hands = _read_hand_samples(samples) if samples.is_file() and react is None else None
     return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port,

@@ -261,7 +261,8 @@ def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     viewer = _viewer(Scene.load(scene), out / "executed.npz", react=report)
     try:
         assert [label.split(":")[0] for _, label in viewer.marks] == ["event", "switch (isam2)"]
-        ((_, box),) = viewer.appearing
+        ((_, gone, box),) = viewer.appearing
+        assert gone == float("inf")  # no event removes it
         viewer.show_time(0.2)
         assert not box.visible
         viewer.show_time(0.7)  # after the event at 0.5 s, before its switch at 1.0 s

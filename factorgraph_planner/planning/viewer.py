@@ -41,15 +41,15 @@ class PlanViewer:
     """A viser server showing one plan (`Trajectory` of `robot` in `scene`); `world` (the
     exact geometry) gives the clearance plot and the closest pair, `spheres` the body
     spheres. A reactive run's times go on the slider as `marks` ((t, label), e.g. an event
-    and its switch), and the obstacles its events add as `appearing` ((t, obstacle spec)),
-    shown from their time on; `sampled_hands` (S, M, 3) m draws the hand paths of
-    trajectories drawn from the plan's posterior. The server listens on `host`:`port` (0: a
-    free port) until `close`."""
+    and its switch), and the obstacles its events add as `appearing` ((t, obstacle spec) or
+    (t, obstacle spec, t removed)), shown from their time on (until their removal);
+    `sampled_hands` (S, M, 3) m draws the hand paths of trajectories drawn from the plan's
+    posterior. The server listens on `host`:`port` (0: a free port) until `close`."""
 
     def __init__(self, scene: Scene, robot: Robot, trajectory: Trajectory, world: World | None = None,
                  spheres: BodySpheres | None = None, host: str = "127.0.0.1", port: int = 0,
                  steps: int = VIEW_STEPS, marks: list[tuple[float, str]] | None = None,
-                 appearing: list[tuple[float, object]] | None = None,
+                 appearing: list[tuple] | None = None,
                  sampled_hands: np.ndarray | None = None):
         viser = load("viz", "viser", "the interactive viewer")
         if port == 0:
@@ -70,10 +70,10 @@ class PlanViewer:
         self.marks, self.appearing = list(marks or []), []
         self._add_scene()
         self.sample_nodes = self._add_samples(sampled_hands)
-        for t_add, obs in appearing or []:
+        for t_add, obs, *until in appearing or []:
             node = self._add_obstacle(obs, f"/events/{obs.name}")
             if node is not None:
-                self.appearing.append((float(t_add), node))
+                self.appearing.append((float(t_add), float(until[0]) if until else np.inf, node))
         self._add_robot()
         self._add_spheres(spheres)
         self._add_panel()
@@ -209,8 +209,8 @@ class PlanViewer:
                 for name, mesh in zip(self._link_names, self.link_meshes):
                     mesh.color = CLOSEST_COLOUR if name == link else ROBOT_COLOUR
                 text += f"; closest: {link} to {obstacle}, {100 * d:.2f} cm"
-            for t_add, node in self.appearing:
-                node.visible = bool(self.t[k] >= t_add)
+            for t_add, t_gone, node in self.appearing:
+                node.visible = bool(t_add <= self.t[k] < t_gone)
             passed = [label for t_mark, label in self.marks if t_mark <= self.t[k] + 1e-9]
             if passed:
                 text += f"; last: {passed[-1]}"
