@@ -468,8 +468,8 @@ def react_cmd(
         typer.Option(help="seconds from an event to switching to the update", show_default="0.5"),
     ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("out/react"),
-    perceive: Annotated[bool, typer.Option(help="see the changes with the depth camera: the events change "
-                                                "the world only, the planner is not told")] = False,
+    perceive: Annotated[bool, typer.Option(help="see the changes with the depth camera: obstacle events "
+                                                "change the world only, the planner is not told")] = False,
     camera_hz: Annotated[float, typer.Option(help="the depth camera's rate with --perceive")] = 30.0,
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with

@@ -72,9 +72,10 @@ def test_the_tracker_confirms_moves_and_forgets():
 @pytest.mark.long(seconds=40)
 def test_the_reach_sees_a_box_appear_and_go(tmp_path):
     # the react scene's box appears at 0.5 s and is taken away at 2.5 s; the planner is told
-    # neither: the camera (10 Hz) sees both, and the plan is updated for each
+    # neither: the camera (10 Hz) sees both, and the plan is updated for each. The target
+    # moves at 3.5 s: that, the user's command, the planner is told
     scene = yaml.safe_load((SCENES / "icub_table_react.yaml").read_text())
-    scene["events"].append({"t": 2.5, "remove": "falling_box"})
+    scene["events"] += [{"t": 2.5, "remove": "falling_box"}, {"t": 3.5, "target": [-0.36, -0.10, 0.17]}]
     path = tmp_path / "scene.yaml"
     path.write_text(json.dumps(scene))
     out = tmp_path / "react"
@@ -85,6 +86,8 @@ def test_the_reach_sees_a_box_appear_and_go(tmp_path):
     assert len(changed) == 2 and "box seen1" in changed[0]["change"] and changed[1]["change"] == "seen1 gone"
     assert 0.5 < changed[0]["t"] < 0.9 and 2.5 < changed[1]["t"] < 3.0
     assert all(f["verified"] and f["true_verified"] for f in changed)
+    assert [r["change"].split(" ")[0] for r in report["reactions"]] == ["seen:", "seen:", "target"]
+    assert report["target"] == [-0.36, -0.10, 0.17]
     assert report["contact_steps"] == 0 and report["final_hand_error_m"] <= 0.02
     assert (out / "latency.png").stat().st_size > 10_000
 

@@ -147,7 +147,8 @@ def run_reactive(
     event applied to the simulated world (`_apply_event`) and answered (`_answer`), the
     run's report (`_run_report`).
 
-    With `perceive`, the events only change the simulated world: the planner is not told.
+    With `perceive`, the obstacle events only change the simulated world: the planner is not
+    told (a new target, the user's command, it is).
     The scene's depth camera renders at `camera_hz` while the robot moves, and what it sees
     change against the static scene of its first frame (`sim.sensing.SensingLoop`) is
     answered `latency` (default `DEFAULT_PERCEIVE_LATENCY_S`) after the frame; each answer is
@@ -254,7 +255,15 @@ class _Perceiving:
             ev = self.pending.pop(0)
             change, self.target = _apply_event(sim, ev, self.target)
             self.truth = _changed_scene(self.truth, ev)
-            self.say(f"t = {t:.2f} s: {change} (the planner is not told)")
+            if ev.target is not None and t + self.latency < self.scene.planning.duration:
+                # a new target is the user's command, not something to see: the planner is told
+                reaction, traj, _ = answer_change(self.active, t, t + self.latency, change, self.latency,
+                                                  self.fallback, self.say, target=ev.target)
+                self.reactions.append(reaction)
+                self.switches.append((t + self.latency, traj))
+                self.switches.sort(key=lambda st: st[0])
+            else:
+                self.say(f"t = {t:.2f} s: {change} (the planner is not told)")
         if t >= self.next_frame - 1e-9:
             self.next_frame += self.period
             self._frame(t, sim)
