@@ -58,3 +58,16 @@ def test_a_convex_model_grows_by_its_faces_margins():
     assert moving_facets(box, cov) == 2
     same, none = grown_mesh(box, np.diag([0.001**2] * 3), z=2.5, clearance=0.01)  # covered by the clearance
     assert same is box and none == 0.0
+
+
+def test_a_grown_models_inflation_names_its_moving_faces():
+    from factorgraph_planner.perception.risk_models import mesh_inflation
+
+    box = trimesh.creation.box(extents=(0.1, 0.2, 0.3))
+    inf = mesh_inflation("m", box, np.diag([0.01**2, 0.0, 0.0]), z=2.5, clearance=0.01, scale=0.5)
+    assert sorted(inf.sigma.values()) == pytest.approx([0.01, 0.01])  # the two x faces
+    assert sorted(inf.granted.values()) == pytest.approx([0.0075, 0.0075])
+    # each face keeps Phi(-(clearance + granted) / sigma) = Phi(-1.75); the two together twice that
+    from statistics import NormalDist
+
+    assert inf.bound == pytest.approx(2 * NormalDist().cdf(-1.75))

@@ -24,16 +24,35 @@ def face_sigmas_of_mesh(mesh: trimesh.Trimesh, cov: np.ndarray) -> np.ndarray:
     return np.sqrt(np.clip(np.einsum("fi,ij,fj->f", n, cov, n), 0.0, None))
 
 
-def moving_facets(mesh: trimesh.Trimesh, cov: np.ndarray) -> int:
-    """How many planar faces (trimesh's facets, and the triangles in none) of a convex mesh
-    have a standard deviation along their normal: its share of the Boole split."""
-    sig = face_sigmas_of_mesh(mesh, cov) > 1e-12
+def planar_faces(mesh: trimesh.Trimesh) -> list[np.ndarray]:
+    """The triangles (index arrays) of each planar face of a convex mesh: trimesh's facets,
+    then each triangle in none alone."""
     in_facet = np.zeros(len(mesh.faces), bool)
-    count = 0
+    groups = []
     for facet in mesh.facets:
         in_facet[facet] = True
-        count += bool(sig[facet].any())
-    return count + int((sig & ~in_facet).sum())
+        groups.append(np.asarray(facet))
+    return groups + [np.array([i]) for i in np.flatnonzero(~in_facet)]
+
+
+def moving_facets(mesh: trimesh.Trimesh, cov: np.ndarray) -> int:
+    """How many planar faces (`planar_faces`) of a convex mesh have a standard deviation
+    along their normal: its share of the Boole split."""
+    sig = face_sigmas_of_mesh(mesh, cov) > 1e-12
+    return sum(bool(sig[g].any()) for g in planar_faces(mesh))
+
+
+def mesh_inflation(name: str, mesh: trimesh.Trimesh, cov: np.ndarray, z: float, clearance: float,
+                   scale: float) -> Inflation:
+    """The `Inflation` of a mesh grown by `grown_mesh(mesh, cov, z, clearance, scale)`, one
+    entry per moving planar face ("face0", ...): its sigma, wanted and granted margins (m)."""
+    sig = face_sigmas_of_mesh(mesh, cov)
+    wanted = np.maximum(0.0, z * sig - clearance)
+    faces = [g for g in planar_faces(mesh) if sig[g].max() > 1e-12]
+    keys = [f"face{i}" for i in range(len(faces))]
+    return Inflation(name, {k: float(sig[g].max()) for k, g in zip(keys, faces)},
+                     {k: float(wanted[g].max()) for k, g in zip(keys, faces)},
+                     {k: scale * float(wanted[g].max()) for k, g in zip(keys, faces)}, clearance)
 
 
 def grown_mesh(mesh: trimesh.Trimesh, cov: np.ndarray, z: float, clearance: float, scale: float = 1.0
@@ -79,14 +98,16 @@ def risk_world(scene: Scene, world: World) -> tuple[Scene, World, list[Inflation
     for k, m in perceived:
         meshes = []
         for name, mesh, cov in zip(m.names, m.meshes, m.position_covs):
-            keep = min(clearance, world.distance_to(mesh_obstacle_model(name, mesh), q0))
-            scale, (g, wanted) = 1.0, grown_mesh(mesh, cov, z, clearance)
-            while wanted and world.distance_to(mesh_obstacle_model(name, g), q0) < keep and scale > 1e-3:
-                scale /= 2
-                g, _ = grown_mesh(mesh, cov, z, clearance, scale)
-            sigma = float(face_sigmas_of_mesh(mesh, cov).max())
-            inflations.append(Inflation(name, {"faces": sigma}, {"faces": wanted}, {"faces": scale * wanted},
-                                        clearance))
+            scale, (g, largest) = 1.0, grown_mesh(mesh, cov, z, clearance)
+            if largest:  # grown: no nearer to the start than the clearance (or than it was)
+                keep = min(clearance, world.distance_to(mesh_obstacle_model(name, mesh), q0))
+                while world.distance_to(mesh_obstacle_model(name, g), q0) < keep:
+                    scale /= 2
+                    if scale < 1e-3:
+                        g, scale = mesh, 0.0
+                        break
+                    g, _ = grown_mesh(mesh, cov, z, clearance, scale)
+            inflations.append(mesh_inflation(name, mesh, cov, z, clearance, scale))
             meshes.append(g)
         if any(g is not mesh for g, mesh in zip(meshes, m.meshes)):
             models[k] = replace(m, meshes=meshes, sdf=sdf_of(meshes, scene.perception.sdf_spacing))
