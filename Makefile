@@ -34,7 +34,7 @@ test: $(STAMP) syslibs
 
 bench: $(STAMP) syslibs
 	mkdir -p out
-	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py tests/test_bench_inverse.py tests/test_bench_risk.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
+	$(PY) -m pytest -q tests/test_benchmarks.py tests/test_bench_replan.py tests/test_bench_perception.py tests/test_bench_smooth.py tests/test_bench_inverse.py tests/test_bench_risk.py tests/test_bench_sensing.py -s --benchmark-only --benchmark-columns=min,median,max,rounds \
 	  --benchmark-sort=name --benchmark-json=out/benchmarks.json
 	$(PY) -m factorgraph_planner.evaluation.bench_table out/benchmarks.json
 
