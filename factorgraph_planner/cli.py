@@ -190,7 +190,7 @@ def plan_scene(
     files = {"trajectory": str(out / "trajectory.npz")}
     from factorgraph_planner.extras import has_figures
 
-    posterior, uncertainty = _posterior_of(result)
+    posterior, hand_std, uncertainty = _posterior_of(result)
     if has_figures():  # the [viz] extra: the figures, and the posterior's samples its viewer draws
         if posterior is not None:
             sampled_hands = result.sample_hand_paths(POSTERIOR_SAMPLES)
@@ -209,7 +209,7 @@ def plan_scene(
                                            acceleration_enforced=problem.world.acceleration_enforced),
                       out / "limits.png")
         if posterior is not None:
-            drawer.submit(PosteriorFigure.of_plan(result, posterior, uncertainty["hand_std"], title=title,
+            drawer.submit(PosteriorFigure.of_plan(result, posterior, hand_std, title=title,
                                                   sampled_hands=sampled_hands), out / "posterior.png")
             files["posterior"] = str(out / "posterior.png")
         drawer.submit(ClearanceFigure.of_plan(problem.world, result.trajectory, scene.planning.clearance,
@@ -221,7 +221,6 @@ def plan_scene(
         console.print("[yellow]no figures[/]:", escape(
             "limits.png, clearance.png and posterior.png need the [viz] extra "
             "(pip install 'factorgraph-planner[viz]')"))
-    uncertainty.pop("hand_std", None)
     report = result.report.as_dict() | uncertainty | {
         "scene": scene.name,
         "scene_file": str(Path(scene.source).resolve()) if scene.source else None,  # for `fgplan view`
@@ -234,11 +233,11 @@ def plan_scene(
 
 
 def _posterior_of(result) -> tuple:
-    """The plan's posterior and report.json's figures of it: the hand position's standard
-    deviation (m, along its most uncertain direction, first order) at the end and its largest
-    along the reach, the time (s) they took, and the per-step sigma (`hand_std`, not written).
-    (None, the figures as None) where the plan's states are not finite or GTSAM cannot
-    eliminate its graph there (the plan's report says why it failed)."""
+    """The plan's posterior, the hand's sigma per dense step (m, along its most uncertain
+    direction, first order) and report.json's figures of them: that sigma at the end and its
+    largest along the reach, and the time (s) they took. (None, None, the figures as None)
+    where the plan's states are not finite or GTSAM cannot eliminate its graph there (the
+    plan's report says why it failed)."""
     import numpy as np
 
     t0 = time.perf_counter()
@@ -246,11 +245,11 @@ def _posterior_of(result) -> tuple:
         try:
             posterior = result.posterior()
             std = result.hand_std(posterior)
-            return posterior, {"hand_std_end_m": float(std[-1]), "hand_std_max_m": float(std.max()),
-                               "posterior_time_s": time.perf_counter() - t0, "hand_std": std}
+            return posterior, std, {"hand_std_end_m": float(std[-1]), "hand_std_max_m": float(std.max()),
+                                    "posterior_time_s": time.perf_counter() - t0}
         except RuntimeError as exc:  # GTSAM's IndeterminantLinearSystemException and the like
             console.print(f"[yellow]no posterior[/] of this plan: {escape(str(exc).splitlines()[0])}")
-    return None, {"hand_std_end_m": None, "hand_std_max_m": None, "posterior_time_s": None}
+    return None, None, {"hand_std_end_m": None, "hand_std_max_m": None, "posterior_time_s": None}
 
 
 def plan_perceived(scene, out: Path, **plan_options) -> dict:

@@ -69,19 +69,27 @@ def test_the_tracker_confirms_moves_and_forgets():
     assert not tr.step([])  # forgotten for good
 
 
-@pytest.mark.long(seconds=40)
-def test_the_reach_sees_a_box_appear_and_go(tmp_path):
-    # the react scene's box appears at 0.5 s and is taken away at 2.5 s; the planner is told
-    # neither: the camera (10 Hz) sees both, and the plan is updated for each. The target
-    # moves at 3.5 s: that, the user's command, the planner is told
+def _perceiving_run(tmp_path, events: list[dict]) -> tuple[dict, object]:
+    """`fgplan react --perceive --camera-hz 10` of the react scene with `events` instead of its
+    own: the run's report and its output folder."""
     scene = yaml.safe_load((SCENES / "icub_table_react.yaml").read_text())
-    scene["events"] += [{"t": 2.5, "remove": "falling_box"}, {"t": 3.5, "target": [-0.36, -0.10, 0.17]}]
+    scene["events"] = events
     path = tmp_path / "scene.yaml"
     path.write_text(json.dumps(scene))
     out = tmp_path / "react"
     res = runner.invoke(app, ["react", str(path), "--perceive", "--camera-hz", "10", "--out", str(out)])
     assert res.exit_code == 0, res.output
-    report = json.loads((out / "react_report.json").read_text())
+    return json.loads((out / "react_report.json").read_text()), out
+
+
+@pytest.mark.long(seconds=40)
+def test_the_reach_sees_a_box_appear_and_go(tmp_path):
+    # the react scene's box appears at 0.5 s and is taken away at 2.5 s; the planner is told
+    # neither: the camera (10 Hz) sees both, and the plan is updated for each. The target
+    # moves at 3.5 s: that, the user's command, the planner is told
+    own = yaml.safe_load((SCENES / "icub_table_react.yaml").read_text())["events"]
+    report, out = _perceiving_run(tmp_path, own + [{"t": 2.5, "remove": "falling_box"},
+                                                   {"t": 3.5, "target": [-0.36, -0.10, 0.17]}])
     changed = [f for f in report["perception"]["frames"] if f["change"]]
     assert len(changed) == 2 and "box seen1" in changed[0]["change"] and changed[1]["change"] == "seen1 gone"
     assert 0.5 < changed[0]["t"] < 0.9 and 2.5 < changed[1]["t"] < 3.0
@@ -94,12 +102,5 @@ def test_the_reach_sees_a_box_appear_and_go(tmp_path):
 
 @pytest.mark.long(seconds=25)
 def test_a_static_scene_changes_nothing(tmp_path):
-    scene = yaml.safe_load((SCENES / "icub_table_react.yaml").read_text())
-    scene["events"] = []
-    path = tmp_path / "scene.yaml"
-    path.write_text(json.dumps(scene))
-    out = tmp_path / "r"
-    res = runner.invoke(app, ["react", str(path), "--perceive", "--camera-hz", "10", "--out", str(out)])
-    assert res.exit_code == 0, res.output
-    report = json.loads((out / "react_report.json").read_text())
+    report, _ = _perceiving_run(tmp_path, [])
     assert report["perception"]["summary"]["updates"] == 0 and report["perception"]["summary"]["frames"] >= 59

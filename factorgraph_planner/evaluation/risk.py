@@ -10,6 +10,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from factorgraph_planner.geometry.risk import sample_contacts
 from factorgraph_planner.perception.pipeline import scene_world
 from factorgraph_planner.planning.problem import TrajectoryProblem
@@ -70,8 +72,6 @@ def risk_summary(rows: list[dict]) -> dict:
     time (s), the largest and mean contact fraction and upper end of its interval, the
     largest posterior / solve time ratio; and the median ratio of the risk-aware solve time
     to the deterministic one."""
-    import numpy as np
-
     out: dict = {"scenes": len(rows)}
     for tag in ("deterministic", "risk"):
         r = [row[tag] for row in rows]

@@ -80,8 +80,7 @@ def risk_world(scene: Scene, world: World) -> tuple[Scene, World, list[Inflation
     (`grown_mesh`; all of a mesh's margins halved until the start keeps the clearance). The
     risk budget is split over every moving face of both. Unchanged without a risk."""
     delta = scene.planning.collision_risk
-    perceived = [(k, m) for k, p in enumerate(world.perceptions) for m in [p.models]
-                 if m.position_covs is not None]
+    perceived = [(k, p.models) for k, p in enumerate(world.perceptions) if p.models.position_covs is not None]
     if delta is None:
         return scene, world, []
     faces = uncertain_faces(scene) + sum(moving_facets(mesh, cov) for _, m in perceived

@@ -249,9 +249,7 @@ class PlanResult:
         p = self.problem
         if p is None:
             raise ValueError("this PlanResult does not know its problem (not from TrajectoryProblem.solve)")
-        jid, pt = p.kinematics.frame_point(p.robot.end_effector)
-        paths = [p.kinematics.point_positions(d.q, np.array([jid]), pt[None])[:, 0]
-                 for d in self.sample(count, seed)]
+        paths = [p.kinematics.frame_positions(d.q, p.robot.end_effector) for d in self.sample(count, seed)]
         return np.array(paths).reshape(count, -1, 3)
 
     def sample(self, count: int, seed: int = 0) -> list[Trajectory]:
@@ -536,27 +534,25 @@ class TrajectoryProblem:
         return self.states_from_waypoints(self.context.times, np.array(q))
 
     def add_obstacles(self, obstacles) -> list[FactorFamily]:
-        """Add obstacles (scene obstacle specs, root frame) to the scene and the exact world,
-        and hand the obstacle families (the hard hinge and the preferred clearance alike)
-        the new distance field. Returns the families whose data changed: their cached
-        evaluations are stale (`BatchEvaluator.invalidate`)."""
-        self.scene = self.scene.model_copy(update={"obstacles": list(self.scene.obstacles) + list(obstacles)})
-        self.world = self.world.with_scene(self.scene)
-        changed = [f for f in self.families if isinstance(f, ObstacleClearance)]
-        for fam in changed:
-            fam.field = self.world.field
-        return changed
+        """Add obstacles (scene obstacle specs, root frame): `change_obstacles(add=obstacles)`."""
+        return self.change_obstacles(add=obstacles)
 
     def remove_obstacles(self, names) -> list[FactorFamily]:
-        """Remove the obstacles named `names` from the scene and the exact world (a name not
-        in the scene is an error), and hand the obstacle families the new distance field.
-        Returns the families whose data changed."""
-        names = set(names)
+        """Remove the obstacles named `names`: `change_obstacles(remove=names)`."""
+        return self.change_obstacles(remove=names)
+
+    def change_obstacles(self, add=(), remove=()) -> list[FactorFamily]:
+        """Remove the obstacles named in `remove` (a name not in the scene is an error), then
+        add the obstacle specs in `add` (root frame; a moved obstacle is in both), in the scene
+        and the exact world at once, and hand the obstacle families (the hard hinge and the
+        preferred clearance alike) the new distance field. Returns the families whose data
+        changed: their cached evaluations are stale (`BatchEvaluator.invalidate`)."""
+        names = set(remove)
         missing = names - {o.name for o in self.scene.obstacles}
         if missing:
             raise ValueError(f"no obstacles named {sorted(missing)} to remove")
-        self.scene = self.scene.model_copy(update={"obstacles": [o for o in self.scene.obstacles
-                                                                 if o.name not in names]})
+        kept = [o for o in self.scene.obstacles if o.name not in names]
+        self.scene = self.scene.model_copy(update={"obstacles": kept + list(add)})
         self.world = self.world.with_scene(self.scene)
         changed = [f for f in self.families if isinstance(f, ObstacleClearance)]
         for fam in changed:

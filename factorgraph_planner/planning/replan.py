@@ -390,7 +390,7 @@ class Replanner:
 
     def _changed_intervals(self, new: gtsam.NonlinearFactorGraph, remove: list[int], k: int, k_before: int,
                            add_obstacles, target: np.ndarray | None, remove_obstacles=()) -> list[int]:
-        """Change the problem (`TrajectoryProblem.add_obstacles`, `move_target`; the
+        """Change the problem (`TrajectoryProblem.change_obstacles`, `move_target`; the
         families whose data changed forget their cached rows) and add to `new` the
         factors of the intervals to swap (their old ones listed in `remove`): for the
         proximal steps every interval that was free before this update, linearized at the
@@ -399,11 +399,8 @@ class Replanner:
         K = p.context.n_states
         changed: set[int] = set()
         stale: list[FactorFamily] = []  # the families whose data change (their cached rows are forgotten)
-        if remove_obstacles:
-            stale += p.remove_obstacles(remove_obstacles)
-            changed |= set(range(k, K - 1))
-        if add_obstacles:
-            stale += p.add_obstacles(add_obstacles)
+        if add_obstacles or remove_obstacles:  # one new world for both
+            stale += p.change_obstacles(add=add_obstacles, remove=remove_obstacles)
             changed |= set(range(k, K - 1))
         if target is not None:
             stale += p.move_target(target)

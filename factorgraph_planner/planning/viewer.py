@@ -96,8 +96,7 @@ class PlanViewer:
         target = np.asarray(self.scene.target.position, float)
         sc.add_icosphere("/target", radius=max(self.scene.target.tolerance, 0.01), color=(230, 30, 30),
                          position=target, opacity=0.6)
-        jid, pt = self.kinematics.frame_point(self.robot.end_effector)
-        hand = self.kinematics.point_positions(self.trajectory.q, np.array([jid]), pt[None])[:, 0]
+        hand = self.kinematics.frame_positions(self.trajectory.q, self.robot.end_effector)
         self.hand_path = hand
         segments = np.stack([hand[:-1], hand[1:]], axis=1)
         sc.add_line_segments("/hand_path", segments, colors=(40, 90, 220), thickness=0.004)

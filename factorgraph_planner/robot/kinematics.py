@@ -148,6 +148,11 @@ class BatchedKinematics:
         off = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
         return int(f.parentJoint), f.placement.act(off)
 
+    def frame_positions(self, Q: np.ndarray, frame: str) -> np.ndarray:
+        """Root-frame positions (B, 3) of `frame`'s origin at configurations Q (B, n)."""
+        jid, pt = self.frame_point(frame)
+        return self.point_positions(Q, np.array([jid]), pt[None])[:, 0]
+
     def frame_rotation_jacobian(self, Q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
         """root_R_frame (B, 3, 3) and the angular Jacobian (B, 3, n) of `frame`."""
         model = self.robot.model

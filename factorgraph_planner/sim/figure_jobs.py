@@ -116,8 +116,7 @@ class PosteriorFigure:
         traj = result.trajectory if p.approach is None else p.dense(result.support_states)
         W = interpolation_operator(p.context.times, traj.t, p.context.order)
         q_std = np.sqrt(np.clip(np.einsum("mjj->mj", posterior.dense_covariance(W, p.robot.nq)), 0.0, None))
-        jid, pt = p.kinematics.frame_point(p.robot.end_effector)
-        hand = p.kinematics.point_positions(traj.q, np.array([jid]), pt[None])[:, 0]
+        hand = p.kinematics.frame_positions(traj.q, p.robot.end_effector)
         sampled = result.sample_hand_paths(POSTERIOR_SAMPLES) if sampled_hands is None else sampled_hands
         # the figure's resolution: POSTERIOR_POINTS times of the dense output (the last kept)
         k = np.unique(np.linspace(0, len(traj.t) - 1, min(POSTERIOR_POINTS, len(traj.t))).round().astype(int))

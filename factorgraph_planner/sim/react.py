@@ -23,7 +23,7 @@ from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.extras import load
 from factorgraph_planner.perception.change import ChangeParams
 from factorgraph_planner.planning.problem import TrajectoryProblem
-from factorgraph_planner.planning.replan import Replanner, ReplanUpdate, scratch_problem
+from factorgraph_planner.planning.replan import Replanner, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
 from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 from factorgraph_planner.trajectory import Trajectory
@@ -257,11 +257,10 @@ class _Perceiving:
             self.truth = _changed_scene(self.truth, ev)
             if ev.target is not None and t + self.latency < self.scene.planning.duration:
                 # a new target is the user's command, not something to see: the planner is told
-                reaction, traj, _ = answer_change(self.active, t, t + self.latency, change, self.latency,
-                                                  self.fallback, self.say, target=ev.target)
+                reaction, traj = _answer(self.active, ev, t, t + self.latency, change, self.latency,
+                                         self.fallback, self.say)
                 self.reactions.append(reaction)
-                self.switches.append((t + self.latency, traj))
-                self.switches.sort(key=lambda st: st[0])
+                self.switches.append((t + self.latency, traj))  # in time order: one latency for all
             else:
                 self.say(f"t = {t:.2f} s: {change} (the planner is not told)")
         if t >= self.next_frame - 1e-9:
@@ -279,7 +278,7 @@ class _Perceiving:
         t_switch = t + self.latency
         change = "; ".join([f"{n} gone" for n in seen.remove]
                            + [f"box {o.name} at {list(o.position)} size {list(o.size)}" for o in seen.add])
-        reaction, traj, _ = answer_change(self.active, t, t_switch, f"seen: {change}", self.latency,
+        reaction, traj = answer_change(self.active, t, t_switch, f"seen: {change}", self.latency,
                                           self.fallback, self.say, add=seen.add, remove=seen.remove)
         record.update_s = reaction.update_time_s
         record.check_s = max(0.0, reaction.wall_time_s - reaction.update_time_s)
@@ -367,14 +366,13 @@ def _answer(active: _Active, ev: EventSpec, t: float, t_switch: float, change: s
     replanner's). Returns the reaction and the trajectory to switch to (absolute times)."""
     return answer_change(active, t, t_switch, change, latency, fallback, say,
                          add=[ev.add] if ev.add is not None else (),
-                         remove=[ev.remove] if ev.remove is not None else (), target=ev.target)[:2]
+                         remove=[ev.remove] if ev.remove is not None else (), target=ev.target)
 
 
 def answer_change(active: _Active, t: float, t_switch: float, change: str, latency: float, fallback: bool,
-                  say: Callable[[str], None], add=(), remove=(), target=None
-                  ) -> tuple[Reaction, Trajectory, ReplanUpdate]:
+                  say: Callable[[str], None], add=(), remove=(), target=None) -> tuple[Reaction, Trajectory]:
     """`_answer` for any change: obstacles to `add` (specs), to `remove` (names), a new
-    `target`; also returns the replanner's update (its update and check times)."""
+    `target`."""
     t0 = time.perf_counter()
     rp, offset = active.replanner, active.offset
     upd = rp.update(t_switch - offset, add_obstacles=list(add), remove_obstacles=list(remove), target=target)
@@ -397,7 +395,7 @@ def answer_change(active: _Active, t: float, t_switch: float, change: str, laten
     wall = time.perf_counter() - t0
     reaction = Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
                         method)
-    return reaction, traj, upd
+    return reaction, traj
 
 
 def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict, latency: float,
