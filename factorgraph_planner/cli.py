@@ -473,7 +473,7 @@ def react_cmd(
 ) -> None:
     """Run the reach in PyBullet; when an event changes the world, update the plan with
     iSAM2 and switch to it without stopping. Writes react_report.json and the pictures
-    (with --perceive also latency.png)."""
+    (with --perceive also latency.png and obstacles.png)."""
     with _bad_input_exits():
         scene = _scene_file(scene)
         _require("sim", "react")
@@ -484,7 +484,7 @@ def react_cmd(
         events = [parse_event(e, i) for i, e in enumerate(event)] if event else None
         if latency is not None and not (math.isfinite(latency) and 0 <= latency <= 60):
             raise PlannerInputError(f"must be between 0 and 60 s, got {latency}", field="--latency")
-        prepare_outputs(out, REACT_OUTPUTS + (("latency.png",) if perceive else ()), [scene])
+        prepare_outputs(out, REACT_OUTPUTS + (("latency.png", "obstacles.png") if perceive else ()), [scene])
         with console.status("reactive run") as status:
             timing = {} if latency is None else {"latency": latency}  # None: run_reactive's default
             run = run_reactive(sc, events, progress=lambda m: status.update(m), perceive=perceive,
@@ -505,6 +505,9 @@ def react_cmd(
     if perceive:
         report["files"]["latency"] = str(figures.save_latency_plot(
             out / "latency.png", report["perception"]["frames"], title=f"{sc.name}: the sensing loop"))
+        report["files"]["obstacles"] = str(figures.save_obstacle_track(
+            out / "obstacles.png", rec.t, rec.hand, run.tracks, report["perception"]["frames"],
+            title=f"{sc.name}: what moved and what the camera saw"))
     run.executed.save(out / "executed.npz")
     report["scene_file"] = str(Path(scene).resolve())  # for `fgplan view`
     report["events"] = [ev.model_dump(mode="json") for ev in (events if events is not None else sc.events)]

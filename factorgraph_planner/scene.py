@@ -452,21 +452,59 @@ def check_weight(value, field: str, file: str | None = None) -> float:
     return float(value)
 
 
+MAX_OBSTACLE_SPEED = 0.5  # m/s: a moving obstacle the camera (30 Hz) sees move < 2 cm a frame
+
+
+class MotionSpec(_Strict):
+    """How an obstacle moves for `duration` seconds from its event on, as a rigid translation
+    (its orientation kept), from where it is then (root frame, metres): it slides at
+    `velocity` (m/s), or it swings as a pendulum bob about `pivot` round `axis` (unit), let go
+    at rest `amplitude` (rad) out: it is turned about the axis (right hand) by amplitude x
+    (1 - cos(2 pi tau / period)), tau the time since the event (s), so it passes its lowest
+    point at a quarter period and is `amplitude` out on the other side at half of one."""
+
+    obstacle: str
+    duration: float = Field(gt=0)
+    velocity: Vec3 | None = None
+    pivot: Vec3 | None = None
+    axis: Vec3 | None = None
+    amplitude: float | None = Field(default=None, gt=0, le=math.pi / 2)
+    period: float | None = Field(default=None, gt=0)
+
+    @field_validator("axis")
+    @classmethod
+    def _unit_axis(cls, v: Vec3 | None, info) -> Vec3 | None:
+        return None if v is None else _unit(v, info.field_name)
+
+    @model_validator(mode="after")
+    def _slide_or_swing(self) -> MotionSpec:
+        swing = (self.pivot, self.axis, self.amplitude, self.period)
+        if (self.velocity is None) == all(x is None for x in swing):
+            raise ValueError("a motion either slides (`velocity`) or swings (`pivot`, `axis`, `amplitude`, "
+                             "`period`)")
+        if self.velocity is None and any(x is None for x in swing):
+            raise ValueError("a swing needs `pivot`, `axis`, `amplitude` and `period`")
+        if self.velocity is not None and math.sqrt(sum(v * v for v in self.velocity)) > MAX_OBSTACLE_SPEED:
+            raise ValueError(f"a slide faster than {MAX_OBSTACLE_SPEED} m/s: {list(self.velocity)}")
+        return self
+
+
 class EventSpec(_Strict):
     """A change of the world mid-reach: at time `t` (s from the start of the reach) an
-    obstacle appears (`add`), one is taken away (`remove`, by name), or the target moves to
-    `target` (root frame, metres)."""
+    obstacle appears (`add`), one is taken away (`remove`, by name), one starts to move
+    (`move`), or the target moves to `target` (root frame, metres)."""
 
     t: float = Field(ge=0, allow_inf_nan=False)
     add: Obstacle | None = None
     target: Vec3 | None = None
     remove: str | None = None
+    move: MotionSpec | None = None
 
     @model_validator(mode="after")
     def _one_change(self) -> EventSpec:
-        if sum(x is not None for x in (self.add, self.target, self.remove)) != 1:
-            raise ValueError("an event either adds an obstacle (`add`), removes one (`remove`) or moves the "
-                             "target (`target`)")
+        if sum(x is not None for x in (self.add, self.target, self.remove, self.move)) != 1:
+            raise ValueError("an event either adds an obstacle (`add`), removes one (`remove`), moves one "
+                             "(`move`) or moves the target (`target`)")
         return self
 
 

@@ -1,7 +1,9 @@
-"""Benchmark (make bench): the camera in the reactive loop (issue 33) on 20 boxes dropped on
-the seed plan's hand path, the planner not told (`evaluation.sensing`): successes, contacts,
-final hand error, how soon the camera's answer came, perception and latency; written to
-out/sensing_bench.json and printed."""
+"""Benchmarks (make bench): the camera in the reactive loop (issue 33), the planner not told
+(`evaluation.sensing`): on 20 boxes dropped on the seed plan's hand path (successes,
+contacts, final hand error, how soon the camera's answer came, perception and latency;
+out/sensing_bench.json), and on the 20 scenarios of five boxes dropped, five dropped and
+taken away, five slid across the table and five spheres swung into the path
+(out/reactive_bench.json); both printed."""
 
 from __future__ import annotations
 
@@ -30,3 +32,21 @@ def test_dropped_boxes_seen_by_the_camera(benchmark):
     print(f"\nsensing: {summary}")
     benchmark.extra_info.update(summary)
     assert summary["runs"] == 20
+
+
+def test_dropped_removed_slid_and_swung_seen_by_the_camera(benchmark):
+    # the 20 scenarios of `scenarios.reactive_scenarios` (five of each kind), the planner not
+    # told; the executed motion checked against the true, moving world
+    from factorgraph_planner.evaluation.sensing import reactive_runs, reactive_summary
+
+    benchmark.group = "sensing"
+    rows: list = []
+    benchmark.pedantic(lambda: rows.extend(reactive_runs(Scene.load(SCENES / "icub_table_reach.yaml"))),
+                       rounds=1, iterations=1)
+    summary = reactive_summary(rows)
+    OUT.mkdir(exist_ok=True)
+    (OUT / "reactive_bench.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    print(f"\nreactive scenarios: {json.dumps(summary)}")
+    benchmark.extra_info.update(summary["all"])
+    assert summary["all"]["runs"] == 20 and all(summary[k]["runs"] == 5 for k in ("dropped", "removed",
+                                                                                  "slid", "swung"))

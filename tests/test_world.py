@@ -166,10 +166,9 @@ def _every_mesh_test(world, R, p):
     return hits
 
 
-def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
-    # the seed plan (no contact), the arm folding onto the chest, the torso swinging the idle
-    # right arm into the hip: the hull bounds and relative-motion skipping find every contact
-    # that testing every candidate configuration finds, and nothing else
+def _touching_motions(world, robot) -> list[np.ndarray]:
+    """Two straight motions from the start that touch the robot itself: the left arm folding
+    onto the chest, the torso swinging the idle right arm into the hip (150 steps each)."""
     names = robot.joint_names
     folded = np.zeros(robot.nq)
     for joint, value in (("l_shoulder_pitch", -1.2), ("l_shoulder_yaw", 1.39), ("l_elbow", 1.85)):
@@ -178,10 +177,15 @@ def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
     twisted[names.index("torso_roll")], twisted[names.index("torso_yaw")] = -0.4, 0.6
     s = np.linspace(0.0, 1.0, 150)[:, None]
     start = np.asarray(world.scene.robot.start, float)
-    motions = [seed_plan.trajectory.q] + [np.clip(start + s * (goal - start), robot.lower, robot.upper)
-                                          for goal in (folded, twisted)]
+    return [np.clip(start + s * (goal - start), robot.lower, robot.upper) for goal in (folded, twisted)]
+
+
+def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
+    # the seed plan (no contact) and the two touching motions: the hull bounds and
+    # relative-motion skipping find every contact that testing every candidate
+    # configuration finds, and nothing else
     contacts = 0
-    for q in motions:
+    for q in [seed_plan.trajectory.q] + _touching_motions(world, robot):
         R, p = world._joint_frames(world._densify(q, 0.005))
         brute = _every_mesh_test(world, R, p)
         assert set(world._self_collisions(R, p)) == brute
@@ -189,6 +193,45 @@ def test_self_collision_skips_only_what_cannot_touch(world, robot, seed_plan):
         if brute:
             assert world._self_collisions(R, p, first_only=True)[0] in brute
     assert contacts > 20
+
+
+def test_at_the_checks_resolution_every_touching_pair_is_still_found(world, robot, seed_plan):
+    # with a resolution a pair is tested on its meshes only every `resolution` m of relative
+    # motion: the contacts found are true ones, and every pair that touches on a motion is
+    # found touching on it; the seed plan stays free of contact
+    for motion in _touching_motions(world, robot):
+        R, p = world._joint_frames(world._densify(motion, 0.005))
+        brute = _every_mesh_test(world, R, p)
+        hits = set(world._self_collisions(R, p, resolution=0.005))
+        assert brute and hits <= brute and {pair for _, pair in hits} == {pair for _, pair in brute}
+    R, p = world._joint_frames(world._densify(seed_plan.trajectory.q, 0.005))
+    assert world._self_collisions(R, p, resolution=0.005) == []
+
+
+def test_slab_spheres_hold_each_hull_and_bound_the_distances(world, robot, rng):
+    from factorgraph_planner.geometry.world import slab_spheres
+
+    tighter = 0
+    for lk in robot.links:
+        centres, radii = slab_spheres(lk.hull_vertices, lk.hull_faces)
+        v = lk.hull_vertices
+        w = rng.dirichlet(np.full(len(v), 0.05), size=2000)  # points inside the hull, many near its faces
+        inside = np.vstack([v, w @ v])
+        covered = (np.linalg.norm(inside[:, None] - centres[None], axis=2) <= radii[None] + 1e-12).any(axis=1)
+        assert covered.all(), lk.name
+        tighter += bool(radii.max() < 0.8 * lk.radius)
+    assert tighter >= 10  # the long links' spheres are far smaller than their bounding sphere
+    # the tightened bounds stay below the exact distances
+    Q = np.vstack([rng.uniform(robot.lower, robot.upper, size=(6, robot.nq)), world.scene.robot.start])
+    R, p = world._joint_frames(Q)
+    bounds = world._bounds(R, p)
+    flat = bounds.ravel().copy()
+    world._tighten(flat, R, p, np.inf)
+    tight = flat.reshape(bounds.shape)
+    assert (tight >= bounds).all() and (tight > bounds + 0.01).any()
+    for b in range(len(Q)):
+        for i in range(len(world.links)):
+            assert tight[b, i, 0] <= world._exact(i, 0, R[b], p[b]) + 1e-9
 
 
 def test_with_scene_keeps_the_models_of_unchanged_obstacles(seed_scene, world):

@@ -68,16 +68,53 @@ def _convex_hull(vertices: np.ndarray, faces: np.ndarray) -> fcl.Convex:
     return fcl.Convex(np.asarray(vertices, float), len(faces), flat)
 
 
+SLABS = 4  # spheres per link in the check's second bound (`slab_spheres`)
+
+
+def slab_spheres(vertices: np.ndarray, faces: np.ndarray,
+                 count: int = SLABS) -> tuple[np.ndarray, np.ndarray]:
+    """Spheres (centres (count, 3), radii (count,), the hull's frame, m) whose union contains
+    the convex hull (vertices, triangles): the hull cut into `count` slabs of equal width
+    across its principal axis, each slab's piece in the sphere round its corners (the
+    hull's vertices in the slab and its edges' crossings of the slab's two planes, which
+    span that piece). For a long link they are far tighter than its one bounding sphere."""
+    v = np.asarray(vertices, float)
+    axis = np.linalg.svd(v - v.mean(axis=0), full_matrices=False)[2][0]
+    t = v @ axis
+    faces = np.asarray(faces, np.int64)
+    edges = np.vstack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    ta, tb = t[edges[:, 0]], t[edges[:, 1]]
+    cuts = np.linspace(t.min(), t.max(), count + 1)
+    centres, radii = np.zeros((count, 3)), np.zeros(count)
+    for s in range(count):
+        lo, hi = cuts[s], cuts[s + 1]
+        corners = [v[(t >= lo) & (t <= hi)]]
+        for c in (lo, hi):
+            cross = (np.minimum(ta, tb) < c) & (np.maximum(ta, tb) > c)
+            a, b = v[edges[cross, 0]], v[edges[cross, 1]]
+            f = ((c - ta[cross]) / (tb[cross] - ta[cross]))[:, None]
+            corners.append(a + f * (b - a))
+        pts = np.vstack(corners)
+        centres[s] = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        radii[s] = np.linalg.norm(pts - centres[s], axis=1).max() + 1e-9
+    return centres, radii
+
+
 class LinkShapes:
     """The fcl shapes of `robot.links`, in each link's joint frame: the convex hulls, built
     at once, and the meshes' BVHs, each built the first time a query needs it (a link that
     never comes near an obstacle or another link never needs its mesh; building all of the
-    iCub's takes a second)."""
+    iCub's takes a second); the spheres covering each hull (`slab_spheres`, (L, SLABS, 3) and
+    (L, SLABS))."""
 
     def __init__(self, robot: Robot):
         self.links = robot.links
         self.hulls = [_convex_hull(lk.hull_vertices, lk.hull_faces) for lk in self.links]
         self._meshes: list[fcl.BVHModel | None] = [None] * len(self.links)
+        slabs = [slab_spheres(lk.hull_vertices, lk.hull_faces) for lk in self.links]
+        self.slab_centres = np.array([c for c, _ in slabs])
+        self.slab_radii = np.array([r for _, r in slabs])
 
     def mesh(self, i: int) -> fcl.BVHModel:
         """Link i's mesh as an fcl BVH."""
@@ -97,6 +134,9 @@ def link_shapes(robot: Robot) -> LinkShapes:
     return _LINK_SHAPES[robot]
 
 
+# m beyond the clearance: the pairs whose bound the slab spheres tighten (those a check may
+# need to settle: below the clearance, or near the smallest distance it reports)
+SLAB_REACH = 0.03
 HULL_TOLERANCE_M = 1e-5  # GJK's convergence slack: a hull distance minus this is a lower bound
 
 
@@ -307,7 +347,7 @@ START_TOLERANCE_RAD = 1e-4  # how far the trajectory's first configuration may b
 
 
 @dataclass
-class _ObstacleContacts:
+class ObstacleContacts:
     """What a check found between links and obstacles: the smallest distance (m), its
     (link, obstacle) pair and trajectory step, and the steps and obstacles closer than the
     clearance."""
@@ -651,24 +691,32 @@ class World:
         R, p = self._joint_frames(q)
         return sorted({pair for _, pair in self._self_collisions(R, p)})
 
-    def _self_collisions(self, R: np.ndarray, p: np.ndarray,
-                         first_only: bool = False) -> list[tuple[int, tuple[str, str]]]:
+    def _self_collisions(self, R: np.ndarray, p: np.ndarray, first_only: bool = False,
+                         resolution: float | None = None) -> list[tuple[int, tuple[str, str]]]:
         """(configuration index, link pair) of every self-contact among B configurations
         (only the first found with `first_only`).
 
-        A pair is tested at the configurations where its links' bounding spheres overlap, in
-        order. Their convex hulls' distance h bounds the meshes' from below, and no point of
-        one link moves farther than `_relative_motion` relative to the other: the pair cannot
-        touch before that motion adds up to h, so those configurations are skipped. Where the
+        A pair is tested at the configurations where its links' bounding spheres overlap and
+        so do some two of their slab spheres (`_slabs_meet`), in order. Their convex hulls'
+        distance h bounds the meshes' from below, and no point of one link moves farther than
+        `_relative_motion` relative to the other: the pair cannot touch before that motion
+        adds up to h, so those configurations are skipped. Where the
         hulls overlap the meshes are tested (fcl.collide), and so are the next `EXACT_RUN`
-        configurations before the hulls again (links whose hulls stay interlocked)."""
+        configurations before the hulls again (links whose hulls stay interlocked). With a
+        `resolution` (m), the configurations a pair is tested at on its meshes are spaced by
+        at most that much of its relative motion (the check's: the configurations were
+        densified until no link moves more than it a step), not at every configuration: a
+        pair of slow links (the chest and a shoulder's housing, 0.6 mm apart, interlocked
+        hulls, under 1 mm of relative motion a step) is tested as finely as the hand is."""
         if not len(self.self_pairs):
             return []
         near = overlapping_pairs(self._link_centres(R, p), self._pair_a, self._pair_b, self._pair_reach)
         out = []
         for m in np.flatnonzero(near.any(axis=0)):
             ia, ib = self.self_pairs[m]
-            ks = np.flatnonzero(near[:, m])
+            ks = self._slabs_meet(R, p, ia, ib, np.flatnonzero(near[:, m]))
+            if not len(ks):
+                continue
             span = slice(ks[0], ks[-1] + 1)  # the motion is needed over the candidates' span only
             moved = np.concatenate([np.zeros(ks[0]), self._relative_motion(R[span], p[span], ia, ib)])
             moved = moved.tolist()
@@ -690,8 +738,26 @@ class World:
                     out.append((k, (self.links[ia].name, self.links[ib].name)))
                     if first_only:
                         return out
+                elif resolution:  # the last configuration within `resolution` of motion from k
+                    nxt = bisect.bisect_right(moved, moved[k] + resolution) - 1
+                    if nxt > k + 1:
+                        i = bisect.bisect_left(ks, nxt)
+                        if i == len(ks) or ks[i] != nxt:  # not a candidate: the one before it, if after k
+                            i = max(i - 1, bisect.bisect_right(ks, k))
+                        continue
                 i += 1
         return out
+
+    def _slabs_meet(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int, ks: np.ndarray) -> np.ndarray:
+        """The configurations among `ks` at which some slab sphere of link ia meets one of
+        link ib (`slab_spheres`: their union holds each hull, so elsewhere the links are apart)."""
+        S = self._shapes
+        ja, jb = self._link_joint[ia], self._link_joint[ib]
+        ca = np.einsum("kab,sb->ksa", R[ks, ja], S.slab_centres[ia]) + p[ks, ja][:, None]
+        cb = np.einsum("kab,sb->ksa", R[ks, jb], S.slab_centres[ib]) + p[ks, jb][:, None]
+        gap = (np.linalg.norm(ca[:, :, None] - cb[:, None], axis=3) - S.slab_radii[ia][:, None]
+               - S.slab_radii[ib][None])
+        return ks[gap.reshape(len(ks), -1).min(axis=1) <= 0]
 
     def _relative_motion(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int) -> np.ndarray:
         """(B,) an upper bound on how far any point of link ia has moved relative to link ib
@@ -763,7 +829,8 @@ class World:
                 f"(min {obs.min_d:.4f} m, {obs.min_pair[0]} vs {obs.min_pair[1]}); "
                 f"obstacles: {', '.join(sorted(obs.colliding_obs))}",
             ))
-        hits = [] if fail_fast and obs.colliding else self._self_collisions(R, p, first_only=fail_fast)
+        hits = [] if fail_fast and obs.colliding else self._self_collisions(
+            R, p, first_only=fail_fast, resolution=max(clearance, 0.005) / 2)
         self_steps = {int(step_of[b]) for b, _ in hits}
         self_pairs = {pair for _, pair in hits}
         if self_steps:
@@ -796,18 +863,32 @@ class World:
             findings=findings,
         )
 
+    def obstacle_contacts(self, q: np.ndarray, clearance: float | None = None,
+                          fail_fast: bool = False) -> ObstacleContacts:
+        """The obstacle part of `check` alone, for configurations q (N, n) that need not
+        begin at the start nor end at the target (a stretch of a trajectory): densified as
+        `check` does, the exact link-obstacle distances below `clearance` (default the
+        scene's) found; steps index q's rows."""
+        clearance = self.scene.planning.clearance if clearance is None else clearance
+        q = np.atleast_2d(np.asarray(q, float))
+        Q = self._densify(q, max(clearance, 0.005) / 2)
+        R, p = self._joint_frames(Q)
+        step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
+        return self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
+
     def _obstacle_contacts(self, R: np.ndarray, p: np.ndarray, step_of: np.ndarray, clearance: float,
-                           fail_fast: bool) -> _ObstacleContacts:
+                           fail_fast: bool) -> ObstacleContacts:
         """The exact link-obstacle distances a check needs, at the dense configurations'
         joint frames (R, p): pairs in ascending order of their bounding-sphere bound, each
         settled by the bound, then the link's convex hull, then its mesh, until no pair left
         can collide or lower the minimum (`step_of`: each configuration's trajectory step)."""
-        found = _ObstacleContacts()
+        found = ObstacleContacts()
         if not self.obstacles:
             return found
         bounds = self._bounds(R, p)
         n_links, n_obs = bounds.shape[1:]
         flat_bounds = bounds.ravel()
+        self._tighten(flat_bounds, R, p, clearance + SLAB_REACH)
         # the loop reads Python scalars (numpy's per-element indexing costs microseconds);
         # the lambda reads the smallest distance found so far (late binding is the point)
         for flat in _ascending(flat_bounds, clearance, lambda: found.min_d):
@@ -833,6 +914,26 @@ class World:
                 if fail_fast:
                     break
         return found
+
+    def _tighten(self, flat_bounds: np.ndarray, R: np.ndarray, p: np.ndarray, below: float) -> None:
+        """Raise the bounding-sphere bounds `flat_bounds` (B * L * O, from `_bounds`) below
+        `below` (m) in place to the slab spheres' (`LinkShapes.slab_centres`): the least over
+        a link's spheres of the obstacle's distance to the centre less the radius, still a
+        lower bound on the link's distance, and far tighter for a long link beside a table."""
+        flat = np.flatnonzero(flat_bounds < below)
+        if not len(flat):
+            return
+        n_links, n_obs = len(self.links), len(self.obstacles)
+        b, rest = np.divmod(flat, n_links * n_obs)
+        i, k = np.divmod(rest, n_obs)
+        j = self._link_joint[i]
+        centres = np.einsum("cab,csb->csa", R[b, j], self._shapes.slab_centres[i]) + p[b, j][:, None]
+        tight = np.empty(len(flat))
+        for obstacle in np.unique(k).tolist():
+            sel = k == obstacle
+            d, _ = self.obstacles[obstacle].primitive.distance_and_gradient(centres[sel].reshape(-1, 3))
+            tight[sel] = (d.reshape(-1, SLABS) - self._shapes.slab_radii[i[sel]]).min(axis=1)
+        flat_bounds[flat] = np.maximum(flat_bounds[flat], tight)
 
     def _limit_findings(self, t: np.ndarray, q: np.ndarray, findings: list[Finding]
                         ) -> tuple[float, np.ndarray, float]:

@@ -687,17 +687,20 @@ class Replanner:
 
 
 def scratch_problem(problem: TrajectoryProblem, state_now: np.ndarray, t_now: float,
-                    extra_obstacles=()) -> TrajectoryProblem:
+                    extra_obstacles=(), clearance: float | None = None) -> TrajectoryProblem:
     """The same changed problem planned from scratch, the replanner's fallback: start at the
     measured state [q; qd (; qdd)] at t_now (s), the remaining duration, the scene's
     obstacles plus `extra_obstacles`, the problem's GP prior (also when it was given
-    apart from the scene)."""
+    apart from the scene); `clearance` (m) instead of the scene's when given."""
     n = problem.robot.nq
     sc: Scene = problem.scene
+    planning = {"duration": sc.planning.duration - t_now}
+    if clearance is not None:
+        planning["clearance"] = clearance
     scene = sc.model_copy(update={
         "robot": sc.robot.model_copy(update={"start": [float(v) for v in state_now[:n]]}),
         "obstacles": list(sc.obstacles) + list(extra_obstacles),
-        "planning": sc.planning.model_copy(update={"duration": sc.planning.duration - t_now}),
+        "planning": sc.planning.model_copy(update=planning),
     })
     fresh = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=problem.world.with_scene(scene),
                                          spheres=problem.spheres, prior=problem.prior)

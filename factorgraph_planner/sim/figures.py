@@ -280,6 +280,40 @@ def save_latency_plot(path: Path, frames: list[dict], title: str | None = None) 
     return _save_figure(fig, path, title, margins=Margins(left=0.6, top=0.65 if title else 0.4))
 
 
+def save_obstacle_track(path: Path, t: np.ndarray, hand: np.ndarray, tracks: dict[str, np.ndarray],
+                        frames: list[dict], title: str | None = None) -> Path:
+    """The reactive run from above (root x, y, m): the executed hand path `hand` (N, 3) at
+    times t (N,) coloured by time, each changing obstacle's true centre over the same times
+    (`tracks`: name -> (N, 3), NaN while it is not there) and the boxes the camera handed to
+    the planner (`FrameRecord.handed` of `frames`), outlined in the colour of their time."""
+    from matplotlib import colormaps
+    from matplotlib.patches import Rectangle
+
+    fig = Figure(figsize=(6.5, 5.5))
+    ax = fig.subplots()
+    cmap, span = colormaps["viridis"], max(float(t[-1] - t[0]), 1e-9)
+    colour = lambda when: cmap((when - t[0]) / span)  # noqa: E731
+    ax.scatter(hand[:, 0], hand[:, 1], c=t, cmap=cmap, s=4, label="hand (executed)")
+    for name, xyz in tracks.items():
+        there = np.isfinite(xyz[:, 0])
+        ax.plot(xyz[there, 0], xyz[there, 1], color="C3", lw=2.0, alpha=0.8)
+        if there.any():
+            ax.annotate(name, xyz[there][-1, :2], fontsize=6, color="C3")
+    boxes = [(f["t"], b) for f in frames for b in (f.get("handed") or [])]
+    for when, (_, centre, size) in boxes:
+        corner = (centre[0] - size[0] / 2, centre[1] - size[1] / 2)
+        ax.add_patch(Rectangle(corner, size[0], size[1], fill=False, lw=0.7, ec=colour(when), alpha=0.8))
+    ax.plot([], [], color="C3", lw=2.0, label="obstacles (true centre)")
+    ax.plot([], [], color="0.4", lw=0.7, label=f"{len(boxes)} boxes handed to the planner")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m, root)", fontsize=8)
+    ax.set_ylabel("y (m, root)", fontsize=8)
+    ax.set_title(f"from above, colour: time 0-{span:.1f} s", fontsize=9)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, loc="best")
+    return _save_figure(fig, path, title, margins=Margins(left=0.6, top=0.65 if title else 0.4))
+
+
 def warm_up() -> None:
     """Draw a small throwaway figure (lines, a legend, a title, PNG into memory), so that
     the fonts and matplotlib's caches are loaded before the first real figure."""

@@ -15,12 +15,13 @@ import math
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.extras import load
+from factorgraph_planner.geometry.motion import Truth, check_over_time
 from factorgraph_planner.perception.change import ChangeParams
 from factorgraph_planner.planning.problem import TrajectoryProblem
 from factorgraph_planner.planning.replan import Replanner, scratch_problem
@@ -104,6 +105,9 @@ class ReactiveRun:
     record: object
     record_robot: object
     report: dict = field(default_factory=dict)
+    # with the camera in the loop: each obstacle the events add or move, its true centre at
+    # the record's times (N, 3), NaN while it is not there (root frame, m)
+    tracks: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -161,11 +165,16 @@ def run_reactive(
     latency = DEFAULT_LATENCY_S if latency is None else latency
     say = progress or (lambda _m: None)
     pending = _pending_events(scene, events, latency)
+    moving = [i for i, ev in enumerate(pending) if ev.move is not None]
+    if moving:
+        raise PlannerInputError("an obstacle's motion is seen, not told: run it with the camera in the loop "
+                                "(--perceive)", file=scene.source_file, field=f"events.{moving[0]}.move")
     horizon = scene.planning.duration
     say("planning the reach")
     problem = TrajectoryProblem.from_scene(scene)
     plan = problem.solve()
-    active = _Active(Replanner(problem, initial=plan), 0.0)
+    active = _Active(Replanner(problem, initial=plan), 0.0, plan.trajectory,
+                     clearance=scene.planning.clearance)
     reactions: list[Reaction] = []
     switches: list[tuple[float, Trajectory]] = []
     target = np.asarray(scene.target.position, float)
@@ -203,25 +212,45 @@ def _run_perceiving(scene: Scene, events: list[EventSpec] | None, latency: float
     if not (math.isfinite(camera_hz) and 0.5 <= camera_hz <= 200):
         raise PlannerInputError(f"a camera rate of 0.5-200 Hz, got {camera_hz}", field="--camera-hz")
     say = progress or (lambda _m: None)
+    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
+    truth = Truth(scene, pending)  # the world's events checked before the plan
     say("planning the reach")
     problem = TrajectoryProblem.from_scene(scene)
     plan = problem.solve()
-    pending = sorted(events if events is not None else scene.events, key=lambda e: e.t)
     run = _Perceiving(scene, problem, Replanner(problem, initial=plan), latency, fallback, camera_hz,
-                      change_params, say, pending)
+                      change_params, say, pending, truth)
     say(f"executing in PyBullet with the camera at {camera_hz:g} Hz")
     with Simulation(scene, problem.robot) as sim:
         rec = sim.execute(plan.trajectory, n_frames=n_frames, controller=run.controller)
     executed = Trajectory(rec.t, rec.q_cmd, np.gradient(rec.q_cmd, rec.t, axis=0),
                           plan.trajectory.joint_names)
     report = _run_report(scene, plan, run.reactions, rec.report(run.target), latency, run.target)
-    report["success"] = report["success"] and all(f.true_verified is not False for f in run.frames)
+    # what was executed, against the world as it was at each moment (moving obstacles too)
+    say("checking the executed motion against the true world")
+    executed_check = check_over_time(problem.world, run.world, rec.t, rec.q_cmd)
+    report["executed_check"] = executed_check.as_dict()
+    report["success"] = (report["success"] and executed_check.success
+                         and all(f.true_verified is not False for f in run.frames))
     loop = run.loop
     report["perception"] = {
         "camera_hz": camera_hz, "static_render_s": loop.static_render_s if loop else None,
         "static_perception_s": loop.static_perception_s if loop else None,
         "summary": latency_summary(run.frames), "frames": [f.as_dict() for f in run.frames]}
-    return ReactiveRun(scene, plan.success, executed, run.reactions, rec, problem.robot, report)
+    return ReactiveRun(scene, plan.success, executed, run.reactions, rec, problem.robot, report,
+                       _tracks(truth, rec.t))
+
+
+def _tracks(truth: Truth, t: np.ndarray) -> dict[str, np.ndarray]:
+    """The true centre (N, 3) at times t of each obstacle the events add or move (NaN while
+    it is not there)."""
+    names = [ev.add.name if ev.add is not None else ev.move.obstacle for ev in truth.events
+             if ev.add is not None or ev.move is not None]
+    out = {n: np.full((len(t), 3), np.nan) for n in dict.fromkeys(names)}
+    for k, when in enumerate(t.tolist()):
+        for o in truth.obstacles_at(when):
+            if o.name in out:
+                out[o.name][k] = o.position
+    return out
 
 
 class _Perceiving:
@@ -230,15 +259,17 @@ class _Perceiving:
 
     def __init__(self, scene: Scene, problem: TrajectoryProblem, replanner: Replanner, latency: float,
                  fallback: bool, camera_hz: float, change_params: ChangeParams | None,
-                 say: Callable[[str], None], pending: list[EventSpec]):
+                 say: Callable[[str], None], pending: list[EventSpec], truth: Truth):
         self.scene, self.problem, self.latency, self.fallback = scene, problem, latency, fallback
         self.period, self.params, self.say, self.pending = 1.0 / camera_hz, change_params, say, pending
-        self.active = _Active(replanner, 0.0)
+        self.active = _Active(replanner, 0.0, replanner.initial.trajectory,
+                              clearance=scene.planning.clearance)
+        self.next_retry = 0.0
         self.reactions: list[Reaction] = []
         self.switches: list[tuple[float, Trajectory]] = []
         self.frames: list = []
         self.target = np.asarray(scene.target.position, float)
-        self.truth = scene  # the world as it is: the scene and the events so far
+        self.world = truth  # the world as it is at any time: the scene and its events
         self.loop = None
         self.next_frame = 0.0
 
@@ -254,7 +285,6 @@ class _Perceiving:
         while self.pending and t >= self.pending[0].t - 1e-9:
             ev = self.pending.pop(0)
             change, self.target = _apply_event(sim, ev, self.target)
-            self.truth = _changed_scene(self.truth, ev)
             if ev.target is not None and t + self.latency < self.scene.planning.duration:
                 # a new target is the user's command, not something to see: the planner is told
                 reaction, traj = _answer(self.active, ev, t, t + self.latency, change, self.latency,
@@ -263,6 +293,10 @@ class _Perceiving:
                 self.switches.append((t + self.latency, traj))  # in time order: one latency for all
             else:
                 self.say(f"t = {t:.2f} s: {change} (the planner is not told)")
+        present = set(sim.obstacles.values())
+        for name, motion in self.world.motions():  # moving obstacles where they are now
+            if motion.t0 <= t <= motion.t1 + self.period and name in present:
+                sim.move_obstacle(name, motion.position(t))
         if t >= self.next_frame - 1e-9:
             self.next_frame += self.period
             self._frame(t, sim)
@@ -273,7 +307,11 @@ class _Perceiving:
     def _frame(self, t: float, sim) -> None:
         record, seen = self.loop.frame(t, sim.joint_positions())
         self.frames.append(record)
-        if not seen or t + self.latency >= self.scene.planning.duration:
+        if t + self.latency >= self.scene.planning.duration:
+            return
+        if not seen:
+            if self.active.holding and t >= self.next_retry:
+                self._retry(t, record)
             return
         t_switch = t + self.latency
         change = "; ".join([f"{n} gone" for n in seen.remove]
@@ -283,45 +321,108 @@ class _Perceiving:
         record.update_s = reaction.update_time_s
         record.check_s = max(0.0, reaction.wall_time_s - reaction.update_time_s)
         record.change, record.verified = change, reaction.verified
-        if len(traj.t) > 1:  # the answer against the true geometry of the moment (not in the latency)
-            true_world = self.problem.world.with_scene(self.truth)
-            checked = true_world.check(traj.t, traj.q, start=traj.q[0], fail_fast=True)
+        ahead = traj.t >= t_switch - 1e-9  # the answer from its switch on
+        if ahead.sum() > 1:  # against the true geometry of the moment (not in the latency)
+            true_world = self.problem.world.with_scene(self.world.scene_at(t))
+            checked = true_world.check(traj.t[ahead], traj.q[ahead], start=traj.q[ahead][0], fail_fast=True)
             record.true_verified = bool(checked.success)
         self.say(f"t = {t:.2f} s: seen {change}; update {reaction.update_time_s * 1e3:.1f} ms")
         self.reactions.append(reaction)
         self.switches.append((t_switch, traj))
 
+    def _retry(self, t: float, record) -> None:
+        """The robot holds still (no verified answer to a change): plan the rest from scratch
+        from where it holds (`_plan_from_hold`), switched in at t + latency when it verifies;
+        else try again `RETRY_S` later."""
+        reaction, traj = _plan_from_hold(self.active, t, t + self.latency, "retry from the held state",
+                                         self.latency, self.say)
+        self.reactions.append(reaction)
+        record.update_s, record.check_s = reaction.update_time_s, max(0.0, reaction.wall_time_s
+                                                                       - reaction.update_time_s)
+        record.change, record.verified = reaction.change, reaction.verified
+        if reaction.verified:
+            self.switches.append((reaction.t_switch, traj))
+        else:
+            self.next_retry = t + RETRY_S
+
+
+def _plan_from_hold(active: _Active, t: float, t_switch: float, change: str, latency: float,
+                    say: Callable[[str], None]) -> tuple[Reaction, Trajectory]:
+    """The robot holds still: the rest planned from scratch from where it holds, at rest,
+    for the switch at t_switch (s); when it verifies it becomes the active replanner's plan
+    and the robot moves again, else it keeps holding. Returns the reaction and the
+    trajectory to follow."""
+    rp = active.replanner
+    t0 = time.perf_counter()
+    state = np.zeros_like(rp.state_at(0.0))
+    state[: len(active.following.q[0])] = active.following.q[-1]  # held: at rest
+    fresh = None
+    try:
+        fresh_problem = _scratch(rp.problem, state, t_switch - active.offset, active.clearance)
+    except PlannerInputError as exc:
+        ok, reason, computed = False, f"no plan from where the robot holds: {exc.reason}", 0.0
+    else:
+        fresh = fresh_problem.solve()
+        ok, reason, computed = fresh.success, fresh.report.reason, fresh.report.solve_time_s
+    wall = time.perf_counter() - t0
+    reaction = Reaction(t, t_switch, change, computed, wall, 0, ok, reason, wall <= latency,
+                        "from scratch (held)")
+    if not ok:
+        return reaction, active.following
+    say(f"t = {t:.2f} s: planned again from where the robot holds")
+    traj = _shifted(fresh.trajectory, t_switch)
+    active.replanner, active.offset = Replanner(fresh_problem, initial=fresh), t_switch
+    active.following, active.holding = traj, False
+    return reaction, traj
+
+
+RETRY_S = 0.5  # s of the reach between two plans from scratch while the robot holds still
+ESCAPE_MIN_M = 0.001  # m: the least start distance a plan from scratch lowers its clearance to (`_scratch`)
+
+
+def _scratch(problem: TrajectoryProblem, state: np.ndarray, t_now: float,
+             clearance: float | None = None) -> TrajectoryProblem:
+    """`scratch_problem` from `state` at t_now (s); where the state's configuration is nearer
+    an obstacle than the scene's clearance (the robot kept moving while the change was
+    answered, or holds next to a box the camera saw late), the plan is to keep 80 % of the
+    distance it starts at instead (from `ESCAPE_MIN_M` on): every plan from there would fail
+    the clearance at its first step. `clearance` (m) is the scene's (default: the problem's,
+    which an earlier such plan lowered); the new problem's `scene.planning.clearance` says
+    which was kept."""
+    clearance = problem.scene.planning.clearance if clearance is None else clearance
+    d0 = problem.world.distance(np.asarray(state[: problem.robot.nq], float))[0]
+    keep = round(0.8 * d0, 6) if ESCAPE_MIN_M <= d0 < clearance else clearance
+    return scratch_problem(problem, state, t_now, clearance=keep)
+
 
 def _check_removals(scene: Scene, events: list[EventSpec]) -> None:
-    """Each `remove` event names an obstacle there at its time: the scene's, or one an
-    earlier event added (the input error names the event)."""
+    """Each `remove` and `move` event names an obstacle there at its time: the scene's, or
+    one an earlier event added (the input error names the event)."""
     present = {o.name for o in scene.obstacles}
     for i, ev in sorted(enumerate(events), key=lambda ie: ie[1].t):
         if ev.add is not None:
             present.add(ev.add.name)
-        elif ev.remove is not None:
-            if ev.remove not in present:
-                raise PlannerInputError(f"no obstacle {ev.remove!r} to remove at t = {ev.t} s (there: "
+        elif ev.remove is not None or ev.move is not None:
+            name, what = (ev.remove, "remove") if ev.remove is not None else (ev.move.obstacle, "move")
+            if name not in present:
+                raise PlannerInputError(f"no obstacle {name!r} to {what} at t = {ev.t} s (there: "
                                         f"{', '.join(sorted(present)) or 'none'})", file=scene.source_file,
-                                        field=f"events.{i}.remove")
-            present.discard(ev.remove)
-
-
-def _changed_scene(scene: Scene, ev: EventSpec) -> Scene:
-    """The scene after the event: an obstacle added or removed, or the target moved."""
-    if ev.add is not None:
-        return scene.model_copy(update={"obstacles": list(scene.obstacles) + [ev.add]})
-    if ev.remove is not None:
-        return scene.model_copy(update={"obstacles": [o for o in scene.obstacles if o.name != ev.remove]})
-    return scene.model_copy(update={"target": scene.target.model_copy(update={"position": ev.target})})
+                                        field=f"events.{i}.{what}" + (".obstacle" if what == "move" else ""))
+            if ev.remove is not None:
+                present.discard(ev.remove)
 
 
 @dataclass
 class _Active:
-    """The replanner whose plan the robot follows, and the time (s) its plan starts at."""
+    """The replanner whose plan the robot follows, the time (s) its plan starts at, the
+    trajectory the robot was last handed (absolute times), and whether it holds still (no
+    verified plan since a change)."""
 
     replanner: Replanner
     offset: float
+    following: Trajectory | None = None
+    holding: bool = False
+    clearance: float | None = None  # m, the scene's (a plan from scratch may have lowered its problem's)
 
 
 def _pending_events(scene: Scene, events: list[EventSpec] | None, latency: float) -> list[EventSpec]:
@@ -350,6 +451,11 @@ def _apply_event(sim, ev: EventSpec, target: np.ndarray) -> tuple[str, np.ndarra
     if ev.remove is not None:
         sim.remove_obstacle(ev.remove)
         return f"{ev.remove} removed", target
+    if ev.move is not None:  # the controller moves it at each step from now on
+        m = ev.move
+        how = (f"slides at {list(m.velocity)} m/s" if m.velocity is not None
+               else f"swings about {list(m.pivot)} (period {m.period} s)")
+        return f"{m.obstacle} {how} for {m.duration} s", target
     target = np.asarray(ev.target, float)
     _, orn = pb.getBasePositionAndOrientation(sim.target_body, physicsClientId=sim.client)
     pb.resetBasePositionAndOrientation(
@@ -375,6 +481,14 @@ def answer_change(active: _Active, t: float, t_switch: float, change: str, laten
     `target`."""
     t0 = time.perf_counter()
     rp, offset = active.replanner, active.offset
+    if active.holding:  # the replanner's plan is not what the robot does: plan from where it holds
+        if add or remove:
+            known = {o.name for o in rp.problem.scene.obstacles}
+            rp.problem.change_obstacles(add=list(add), remove=[n for n in remove if n in known])
+        if target is not None:
+            rp.problem.move_target(np.asarray(target, float))
+        return _plan_from_hold(active, t, t_switch, change, latency, say)
+    X_before = rp.X.copy()
     upd = rp.update(t_switch - offset, add_obstacles=list(add), remove_obstacles=list(remove), target=target)
     traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
     computed = upd.update_time_s
@@ -383,7 +497,8 @@ def answer_change(active: _Active, t: float, t_switch: float, change: str, laten
         # the update does not verify: plan the rest from the predicted state instead
         say(f"t = {t:.2f} s: the update does not verify ({reason}); replanning the rest")
         try:
-            fresh_problem = scratch_problem(rp.problem, rp.state_at(t_switch - offset), t_switch - offset)
+            fresh_problem = _scratch(rp.problem, rp.state_at(t_switch - offset), t_switch - offset,
+                                     active.clearance)
         except PlannerInputError as exc:  # the old plan runs into the obstacle first
             reason = f"no plan from the state at the switch: {exc.reason}"
         else:
@@ -392,10 +507,47 @@ def answer_change(active: _Active, t: float, t_switch: float, change: str, laten
             computed += fresh.report.solve_time_s
             reason = fresh.report.reason
             active.replanner, active.offset = Replanner(fresh_problem, initial=fresh), t_switch
+    if ok:
+        active.holding = False
+    elif active.following is not None:  # nothing verified: never hand the robot an unverified plan
+        traj, ok, method, reason = _keep_or_hold(active, rp, offset, X_before, t_switch, reason, say)
+    active.following = traj
     wall = time.perf_counter() - t0
     reaction = Reaction(t, t_switch, change, computed, wall, upd.iterations, ok, reason, wall <= latency,
                         method)
     return reaction, traj
+
+
+def _keep_or_hold(active: _Active, rp: Replanner, offset: float, X_before: np.ndarray, t_switch: float,
+                  reason: str | None, say: Callable[[str], None]) -> tuple[Trajectory, bool, str, str | None]:
+    """No answer verified: keep what the robot follows when, from the switch on, it passes
+    the exact check in the changed world (the replanner `rp`, whose plan starting at `offset`
+    was `X_before`, is put back on it), else hold still at the state it reaches at the switch
+    (`active.holding`: the perceiving run retries from there). Returns the trajectory, whether
+    it verified, how it was answered and why."""
+    world = rp.problem.world
+    following = active.following
+    rest = following.t >= t_switch
+    t_rest = np.r_[t_switch, following.t[rest]]
+    q_rest = np.vstack([following.sample(t_switch)[0], following.q[rest]])
+    if not active.holding and len(t_rest) > 1:
+        kept = world.check(t_rest, q_rest, start=q_rest[0], fail_fast=True)
+        if kept.success:
+            start = replace(rp.initial, support_states=X_before)
+            active.replanner = Replanner(rp.problem, initial=start,
+                                         settings=replace(rp.settings, gp_scale=1.0))  # scaled already
+            active.offset = offset
+            say(f"t = {t_switch:.2f} s: keeping the plan the robot follows: it passes the check")
+            return following, True, "kept", None
+    q_hold = q_rest[0]
+    if not active.holding:
+        say(f"t = {t_switch:.2f} s: no verified plan ({reason}); holding still")
+    active.holding = True
+    t_hold = t_rest if len(t_rest) > 1 else np.array([t_switch, t_switch + 1e-3])
+    hold = Trajectory(t_hold, np.tile(q_hold, (len(t_hold), 1)), np.zeros((len(t_hold), len(q_hold))),
+                      following.joint_names)
+    where = "clear" if world.configuration_free(q_hold, 0.0) else "in contact"
+    return hold, False, "hold", f"holding still at t = {t_switch:.2f} s ({where}): {reason}"
 
 
 def _run_report(scene: Scene, plan, reactions: list[Reaction], sim_report: dict, latency: float,

@@ -15,7 +15,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from factorgraph_planner.perception.change import ChangeDetector, ChangeParams, ObstacleTracker, TrackUpdate
+from factorgraph_planner.perception.change import (
+    ChangeDetector,
+    ChangeParams,
+    DepthBackground,
+    ObstacleTracker,
+    StaticWatch,
+    TrackUpdate,
+)
 from factorgraph_planner.perception.pipeline import camera_pose, intrinsics, perceive
 from factorgraph_planner.perception.pointcloud import depth_to_cloud
 from factorgraph_planner.robot.kinematics import BatchedKinematics
@@ -41,6 +48,7 @@ class FrameRecord:
     change: str | None = None
     verified: bool | None = None
     true_verified: bool | None = None  # the answer checked against the true geometry of the moment
+    handed: list | None = None  # the boxes handed to the planner: [name, centre (3,), size (3,)] (m)
 
     @property
     def latency_s(self) -> float:
@@ -70,18 +78,35 @@ class SensingLoop:
             return kin.point_positions(np.atleast_2d(q), joints, centres)[0], radii
 
         t0 = time.perf_counter()
-        first = self._capture()
+        first_depth = self._depth()
         t1 = time.perf_counter()
+        first = self._cloud(first_depth)
         static = perceive(first, spec, "static", world, q_start)
-        self.static_render_s, self.static_perception_s = t1 - t0, time.perf_counter() - t1
         self.static_models = static.models
         self.detector = ChangeDetector(static.models.sdf.distance, static.models.plane, spec.workspace, body,
-                                       self.params)
+                                       self.params, camera=np.asarray(spec.camera.position, float))
         self.tracker = ObstacleTracker(self.params)
+        self.background = self._background(np.stack([first_depth, self._depth(), self._depth()]),
+                                           body(q_start))
+        for obs in world.obstacles:  # the scene's obstacles, watched for going
+            self.background.own(obs.name, lambda x, o=obs: o.primitive.distance_and_gradient(x)[0])
+        self.watch = StaticWatch(self.background, self.params)
+        self.static_render_s, self.static_perception_s = t1 - t0, time.perf_counter() - t1
 
-    def _capture(self):
-        """The next frame's cloud (each frame its own noise draw)."""
-        return self._cloud(self._depth())
+    def _background(self, depth: np.ndarray, body: tuple[np.ndarray, np.ndarray]) -> DepthBackground:
+        """The first frames (F, H, W) as the static background, the robot's pixels (within its
+        body spheres grown by the margin, at the start) marked."""
+        from scipy.spatial import cKDTree
+
+        noise = (self.spec.noise.sigma0, self.spec.noise.sigma_per_m2) if self.noisy else (0.0, 0.0)
+        bg = DepthBackground(depth, intrinsics(self.spec.camera), camera_pose(self.spec.camera),
+                             self.params.threshold, noise)
+        pixels = np.flatnonzero(bg.seen)
+        centres, radii = body
+        tree = cKDTree(bg.points(bg.depth, pixels))
+        hits = tree.query_ball_point(centres, radii + self.params.robot_margin, return_sorted=False)
+        bg.leave_out(pixels[np.fromiter((i for h in hits for i in h), np.int64)])
+        return bg
 
     def _depth(self) -> np.ndarray:
         """The next frame's depth image (H, W) m, its noise drawn (the sensor's part)."""
@@ -100,9 +125,12 @@ class SensingLoop:
         t0 = time.perf_counter()
         depth = self._depth()
         t1 = time.perf_counter()
-        change = self.detector.frame(self._cloud(depth).in_root(), q)
-        upd = self.tracker.step(change.boxes)
+        change = self.detector.frame(self.background.changed_points(depth), q)
+        upd = self.tracker.step(change.boxes, t)
+        upd.remove += self.watch.step(depth)
         record = FrameRecord(t, t1 - t0, time.perf_counter() - t1, change.new_points, len(change.boxes))
+        if upd.add:
+            record.handed = [[o.name, list(o.position), list(o.size)] for o in upd.add]
         return record, upd
 
 

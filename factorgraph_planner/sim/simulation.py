@@ -637,6 +637,15 @@ class Simulation(PyBulletClient):
         still = Trajectory(t, np.tile(q, (n, 1)), np.zeros((n, len(q))), tuple(self.robot.joint_names))
         return self.execute(still, n_frames=frames, from_current=True, control=_POSITION)
 
+    def move_obstacle(self, name: str, position: np.ndarray) -> None:
+        """Put the named obstacle at `position` (root frame, m), its orientation kept: a
+        moving obstacle's pose at the control step (it is kinematic: it pushes, nothing
+        pushes it)."""
+        body = self._obstacle_body(name)
+        _, orn = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+        pb.resetBasePositionAndOrientation(body, (self.offset + np.asarray(position, float)).tolist(), orn,
+                                           physicsClientId=self.client)
+
     def _obstacle_body(self, name: str) -> int:
         """The PyBullet body of the named obstacle."""
         body = next((b for b, n in self.obstacles.items() if n == name), None)
