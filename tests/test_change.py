@@ -215,10 +215,10 @@ def test_a_motion_is_seen_not_told():
 
     scene = Scene.load(SCENES / "icub_table_react.yaml")
     slide = MotionSpec(obstacle="falling_box", velocity=(0, 0.1, 0), duration=1.0)
-    events = list(scene.events) + [EventSpec(t=1.0, move=slide)]
+    events = [EventSpec(t=1.0, move=slide)] + list(scene.events)  # listed before the box it moves
     with pytest.raises(PlannerInputError, match="seen, not told") as err:
         run_reactive(scene, events=events)
-    assert err.value.field == "events.1.move"
+    assert err.value.field == "events.0.move"  # its place in the list given
     ghost = [EventSpec(t=1.0, move=MotionSpec(obstacle="ghost", velocity=(0, 0.1, 0), duration=1.0))]
     with pytest.raises(PlannerInputError, match="no obstacle 'ghost' to move"):
         run_reactive(scene, events=ghost, perceive=True)

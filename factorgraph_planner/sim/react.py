@@ -87,7 +87,9 @@ class Reaction:
     verified: bool
     reason: str | None
     in_time: bool
-    method: str = "isam2"  # or "from scratch" when the update did not verify
+    # "isam2"; "from scratch" when the update did not verify; "kept" (the followed plan still
+    # passes) or "hold" (the robot holds still) when neither did; "from scratch (held)"
+    method: str = "isam2"
 
     def as_dict(self) -> dict:
         """JSON-ready dict."""
@@ -147,17 +149,21 @@ def run_reactive(
     `events`) with an iSAM2 update switched in `latency` seconds (default
     `DEFAULT_LATENCY_S`) after the event. With `fallback`, an update that does not verify is
     replaced by a plan of the rest from scratch (same latency budget; the reaction records
-    which one answered). The stages: the events checked (`_pending_events`), the plan, each
-    event applied to the simulated world (`_apply_event`) and answered (`_answer`), the
+    which one answered). An answer that verifies neither way is never executed: the robot
+    keeps the plan it follows where that passes the check in the changed world, else holds
+    still (`_keep_or_hold`). The stages: the events checked (`_pending_events`), the plan,
+    each event applied to the simulated world (`_apply_event`) and answered (`_answer`), the
     run's report (`_run_report`).
 
-    With `perceive`, the obstacle events only change the simulated world: the planner is not
-    told (a new target, the user's command, it is).
+    With `perceive`, the obstacle events only change the simulated world (they add, remove
+    or move obstacles): the planner is not told (a new target, the user's command, it is).
     The scene's depth camera renders at `camera_hz` while the robot moves, and what it sees
-    change against the static scene of its first frame (`sim.sensing.SensingLoop`) is
+    change against the static scene of its first frames (`sim.sensing.SensingLoop`) is
     answered `latency` (default `DEFAULT_PERCEIVE_LATENCY_S`) after the frame; each answer is
-    also checked against the true geometry of the moment. The report's `perception` gives
-    every frame's latency (perception, update, check; rendering apart)."""
+    also checked against the true geometry of the moment, a robot holding still plans again
+    from where it holds, and the executed motion is checked against the true, moving world
+    (`geometry.motion.check_over_time`). The report's `perception` gives every frame's
+    latency (perception, update, check; rendering apart)."""
     _check_removals(scene, events if events is not None else scene.events)
     if perceive:
         return _run_perceiving(scene, events, DEFAULT_PERCEIVE_LATENCY_S if latency is None else latency,
@@ -165,7 +171,7 @@ def run_reactive(
     latency = DEFAULT_LATENCY_S if latency is None else latency
     say = progress or (lambda _m: None)
     pending = _pending_events(scene, events, latency)
-    moving = [i for i, ev in enumerate(pending) if ev.move is not None]
+    moving = [i for i, ev in enumerate(events if events is not None else scene.events) if ev.move is not None]
     if moving:
         raise PlannerInputError("an obstacle's motion is seen, not told: run it with the camera in the loop "
                                 "(--perceive)", file=scene.source_file, field=f"events.{moving[0]}.move")

@@ -63,8 +63,10 @@ class FrameRecord:
 class SensingLoop:
     """The camera and the perception of one reactive run in a running `Simulation`: the
     static scene perceived from the first frame (`pipeline.perceive`, the robot's points
-    removed at its start), then per frame the new points (`ChangeDetector`) and the tracked
-    obstacles (`ObstacleTracker`)."""
+    removed at its start) and its first three frames' per-pixel background
+    (`DepthBackground`, the scene's obstacles owning their pixels), then per frame the
+    changed region's new points (`ChangeDetector`), the tracked obstacles
+    (`ObstacleTracker`) and the scene's obstacles seen gone (`StaticWatch`)."""
 
     def __init__(self, sim, spec: PerceptionSpec, world, spheres: BodySpheres, q_start: np.ndarray,
                  params: ChangeParams | None = None, noisy: bool = True):
@@ -79,6 +81,7 @@ class SensingLoop:
 
         t0 = time.perf_counter()
         first_depth = self._depth()
+        more = [self._depth(), self._depth()]  # the background's other frames, before anything moves
         t1 = time.perf_counter()
         first = self._cloud(first_depth)
         static = perceive(first, spec, "static", world, q_start)
@@ -86,8 +89,7 @@ class SensingLoop:
         self.detector = ChangeDetector(static.models.sdf.distance, static.models.plane, spec.workspace, body,
                                        self.params, camera=np.asarray(spec.camera.position, float))
         self.tracker = ObstacleTracker(self.params)
-        self.background = self._background(np.stack([first_depth, self._depth(), self._depth()]),
-                                           body(q_start))
+        self.background = self._background(np.stack([first_depth] + more), body(q_start))
         for obs in world.obstacles:  # the scene's obstacles, watched for going
             self.background.own(obs.name, lambda x, o=obs: o.primitive.distance_and_gradient(x)[0])
         self.watch = StaticWatch(self.background, self.params)
