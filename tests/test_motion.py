@@ -95,11 +95,12 @@ def test_the_world_replays_additions_removals_and_motions():
 
 def test_a_swing_faster_than_the_limit_is_refused():
     bob = SphereObstacle(type="sphere", name="bob", radius=0.03, position=(-0.3, -0.5, 0.3))
-    events = [EventSpec(t=0.5, add=bob),
-              EventSpec(t=1.0, move=MotionSpec(obstacle="bob", pivot=(-0.3, -0.2, 0.6), axis=(1, 0, 0),
-                                               amplitude=1.0, period=1.0, duration=0.5))]
-    with pytest.raises(PlannerInputError, match="reaches .* m/s, more than 0.5 m/s"):
+    events = [EventSpec(t=1.0, move=MotionSpec(obstacle="bob", pivot=(-0.3, -0.2, 0.6), axis=(1, 0, 0),
+                                               amplitude=1.0, period=1.0, duration=0.5)),
+              EventSpec(t=0.5, add=bob)]  # listed before the event that adds its obstacle
+    with pytest.raises(PlannerInputError, match="reaches .* m/s, more than 0.5 m/s") as err:
         Truth(_scene(events), events)
+    assert err.value.field == "events.0.move"  # its place in the list given
 
 
 def test_the_check_over_time_finds_a_box_that_slides_into_the_arm(world, seed_scene):

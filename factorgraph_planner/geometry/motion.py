@@ -98,10 +98,11 @@ class Truth:
 
     def __init__(self, scene: Scene, events: list[EventSpec]):
         self.scene = scene
-        self.events = sorted(events, key=lambda e: e.t)
+        ordered = sorted(enumerate(events), key=lambda ie: ie[1].t)  # i: the event's place in `events`
+        self.events = [ev for _, ev in ordered]
         present = {o.name: o for o in scene.obstacles}
         self._motions: list[tuple[str, ObstacleMotion]] = []
-        for i, ev in enumerate(self.events):
+        for i, ev in ordered:
             if ev.add is not None:
                 present[ev.add.name] = ev.add
             elif ev.remove is not None:
