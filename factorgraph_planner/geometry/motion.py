@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
+from factorgraph_planner.geometry.risk import face_sigmas
+from factorgraph_planner.geometry.risk import grown as faces_grown
 from factorgraph_planner.geometry.world import World
 from factorgraph_planner.scene import (
     MAX_OBSTACLE_SPEED,
@@ -77,19 +79,14 @@ class ObstacleMotion:
 
 
 def grown(obs, rho: float, position: np.ndarray):
-    """The primitive obstacle spec `obs` at `position`, grown by `rho` m on every side (a box
-    by 2 rho per size, a sphere's and a cylinder's radius by rho, a cylinder's length by
-    2 rho): it contains every copy of `obs` translated by at most rho from there."""
-    where = tuple(float(v) for v in position)
-    if isinstance(obs, BoxObstacle):
-        return obs.model_copy(update={"position": where, "size": tuple(s + 2 * rho for s in obs.size)})
-    if isinstance(obs, SphereObstacle):
-        return obs.model_copy(update={"position": where, "radius": obs.radius + rho})
-    if isinstance(obs, CylinderObstacle):
-        return obs.model_copy(update={"position": where, "radius": obs.radius + rho,
-                                      "length": obs.length + 2 * rho})
-    raise PlannerInputError(f"a {obs.type} obstacle cannot move (boxes, spheres and cylinders can)",
-                            field=f"obstacles.{obs.name}")
+    """The primitive obstacle spec `obs` at `position`, grown by `rho` m on every side
+    (`geometry.risk.grown` with one margin for every face): it contains every copy of `obs`
+    translated by at most rho from there."""
+    if not isinstance(obs, BoxObstacle | SphereObstacle | CylinderObstacle):
+        raise PlannerInputError(f"a {obs.type} obstacle cannot move (boxes, spheres and cylinders can)",
+                                field=f"obstacles.{obs.name}")
+    placed = obs.model_copy(update={"position": tuple(float(v) for v in position)})
+    return faces_grown(placed, dict.fromkeys(face_sigmas(placed), rho))
 
 
 class Truth:

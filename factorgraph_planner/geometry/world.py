@@ -817,9 +817,7 @@ class World:
         if not np.isfinite(q).all():
             return self._failed(Failure.NON_FINITE, "trajectory contains NaN or infinite values", len(q))
         # dense configurations: subdivide steps where link bounding spheres move > clearance/2
-        Q = self._densify(q, max(clearance, 0.005) / 2)
-        R, p = self._joint_frames(Q)
-        step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
+        Q, R, p, step_of = self._dense_frames(q, clearance)
         findings: list[Finding] = []
         obs = self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
         if obs.colliding:
@@ -870,11 +868,17 @@ class World:
         `check` does, the exact link-obstacle distances below `clearance` (default the
         scene's) found; steps index q's rows."""
         clearance = self.scene.planning.clearance if clearance is None else clearance
-        q = np.atleast_2d(np.asarray(q, float))
+        _, R, p, step_of = self._dense_frames(np.atleast_2d(np.asarray(q, float)), clearance)
+        return self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
+
+    def _dense_frames(self, q: np.ndarray, clearance: float):
+        """The check's stepping of q (N, n): the densified configurations Q (B, n) (no link
+        moving more than max(clearance, 5 mm) / 2 a step), their joint frames (R, p) and each
+        one's trajectory step (B,)."""
         Q = self._densify(q, max(clearance, 0.005) / 2)
         R, p = self._joint_frames(Q)
         step_of = np.interp(np.arange(len(Q)), np.linspace(0, len(Q) - 1, len(q)), np.arange(len(q)))
-        return self._obstacle_contacts(R, p, step_of, clearance, fail_fast)
+        return Q, R, p, step_of
 
     def _obstacle_contacts(self, R: np.ndarray, p: np.ndarray, step_of: np.ndarray, clearance: float,
                            fail_fast: bool) -> ObstacleContacts:

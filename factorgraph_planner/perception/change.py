@@ -100,13 +100,7 @@ class ChangeDetector:
         else:
             thinned = p
         if len(thinned):  # the robot at q: every point within a body sphere (grown by the margin)
-            from scipy.spatial import cKDTree
-
-            centres, radii = self.body(q)
-            hits = cKDTree(thinned).query_ball_point(centres, radii + prm.robot_margin, return_sorted=False)
-            inside = np.fromiter((i for h in hits for i in h), np.int64)
-            near = np.zeros(len(thinned), bool)
-            near[inside] = True
+            near = within_spheres(thinned, *self.body(q), prm.robot_margin)
             renumber = np.cumsum(~near) - 1
             p, voxel_of = p[~near[voxel_of]], renumber[voxel_of[~near[voxel_of]]]
             thinned = thinned[~near]
@@ -169,6 +163,18 @@ class ChangeDetector:
             lo, hi = np.minimum(lo, lo + reach), np.maximum(hi, hi + reach)
         size = np.maximum(hi - lo, MIN_EXTENT)
         return (lo + hi) / 2, size
+
+
+def within_spheres(points: np.ndarray, centres: np.ndarray, radii: np.ndarray, margin: float) -> np.ndarray:
+    """(M,) whether each point (M, 3) lies within `margin` m of any sphere (centres (S, 3),
+    radii (S,)): the robot's own points (scipy's k-d tree of the points, one ball query per
+    sphere)."""
+    from scipy.spatial import cKDTree
+
+    hits = cKDTree(points).query_ball_point(centres, radii + margin, return_sorted=False)
+    near = np.zeros(len(points), bool)
+    near[np.fromiter((i for h in hits for i in h), np.int64)] = True
+    return near
 
 
 def _touches(box: tuple[np.ndarray, np.ndarray], centres: np.ndarray, radii: np.ndarray) -> bool:

@@ -22,6 +22,7 @@ from factorgraph_planner.perception.change import (
     ObstacleTracker,
     StaticWatch,
     TrackUpdate,
+    within_spheres,
 )
 from factorgraph_planner.perception.pipeline import camera_pose, intrinsics, perceive
 from factorgraph_planner.perception.pointcloud import depth_to_cloud
@@ -98,16 +99,11 @@ class SensingLoop:
     def _background(self, depth: np.ndarray, body: tuple[np.ndarray, np.ndarray]) -> DepthBackground:
         """The first frames (F, H, W) as the static background, the robot's pixels (within its
         body spheres grown by the margin, at the start) marked."""
-        from scipy.spatial import cKDTree
-
         noise = (self.spec.noise.sigma0, self.spec.noise.sigma_per_m2) if self.noisy else (0.0, 0.0)
         bg = DepthBackground(depth, intrinsics(self.spec.camera), camera_pose(self.spec.camera),
                              self.params.threshold, noise)
         pixels = np.flatnonzero(bg.seen)
-        centres, radii = body
-        tree = cKDTree(bg.points(bg.depth, pixels))
-        hits = tree.query_ball_point(centres, radii + self.params.robot_margin, return_sorted=False)
-        bg.leave_out(pixels[np.fromiter((i for h in hits for i in h), np.int64)])
+        bg.leave_out(pixels[within_spheres(bg.points(bg.depth, pixels), *body, self.params.robot_margin)])
         return bg
 
     def _depth(self) -> np.ndarray:
