@@ -14,7 +14,8 @@ calls no Python and re-eliminates the part of its Bayes tree from the first free
 A new obstacle or target invalidates only the families it changes: the first update's pass
 at the plan (cached when the replanner was built) evaluates only those again. Each update
 returns the dense trajectory from the current time on, verified on the exact geometry like
-a full plan.
+a full plan. An update that does not verify tries, in turn, longer steps, a Dogleg twin and
+detours: past the new obstacle (`planning.detours`), then through via points.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
 from factorgraph_planner.geometry.world import CheckReport, Failure
+from factorgraph_planner.planning.detours import obstacle_detours
 from factorgraph_planner.planning.problem import PlanResult, TrajectoryProblem
 from factorgraph_planner.scene import Scene
 from factorgraph_planner.trajectory import Trajectory
@@ -90,8 +92,10 @@ class ReplanSettings:
             again from the plan before it with up to `wide_steps` steps of the weaker
             damping `wide_sigma` (0 steps: no such stage).
         dogleg_fallback: then the same update by a Dogleg twin of the replanner.
+        obstacle_detours: then up to this many detours past a new obstacle, each iterated
+            `obstacle_detour_steps` steps (`planning.detours.obstacle_detours`; 0: none).
         detours: then up to this many via-point detours when a new obstacle blocks the
-            plan (0: local updates only).
+            plan (0: local updates only, and no detours past the obstacle either).
         guide_sigma: how hard "dogleg" and "gn" pull toward a detour (rad, rad/s; the
             proximal steps restart on it instead).
         gp_scale: the GP prior's weight in the updates is the problem's times this: a
@@ -114,6 +118,8 @@ class ReplanSettings:
     wide_steps: int = 40
     wide_sigma: float = 0.1
     dogleg_fallback: bool = True
+    obstacle_detours: int = 10
+    obstacle_detour_steps: int = 20
     detours: int = 3
     guide_sigma: float = 0.05
     gp_scale: float = 1.0
@@ -129,6 +135,9 @@ class ReplanSettings:
         if self.wide_steps < 0 or (self.wide_steps > 0 and not (self.wide_sigma and self.wide_sigma > 0)):
             raise ValueError(f"wide_steps must be >= 0 and wide_sigma > 0, got {self.wide_steps}, "
                              f"{self.wide_sigma}")
+        if self.obstacle_detours < 0 or self.obstacle_detour_steps < 1:
+            raise ValueError(f"obstacle_detours must be >= 0 and obstacle_detour_steps >= 1, got "
+                             f"{self.obstacle_detours}, {self.obstacle_detour_steps}")
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
         if self.early_check is not None and self.early_check < 1:
@@ -150,9 +159,10 @@ class ReplanSettings:
 # verified 15 (median 7-10 ms; held out 23 of 35, 16 and 17 of 20), at 0.3 17 (12 ms; 24, 16,
 # 17), the verified reactions' median mean squared jerk 3.5 and 10.9 (rad/s^3)^2 against the
 # seed plan's 0.5 and the constant-velocity updates' 3640: weight 1, the smoother at about
-# the same success (BENCHMARKS.md). The five drops it misses sit where the jerk plan's hand
+# the same success (BENCHMARKS.md). The five drops it missed sit where the jerk plan's hand
 # rises through the 6-9 cm between the table's front edge and the body (t = 1.5-2.5 s);
-# planning from scratch with either prior fails three of them too.
+# planning from scratch with either prior fails three of them too. Four of them verify on a
+# detour past the box (`planning.detours`); drop_0.5_1.0, under the table's front edge, on none.
 REPLAN_SETTINGS: dict[str, ReplanSettings] = {
     "constant_velocity": ReplanSettings(),
     "constant_acceleration": ReplanSettings(gp_scale=1e-3, without=("acceleration_limits", "torque_limits")),
@@ -340,7 +350,8 @@ class Replanner:
                 iterations += its
         if not check.success and add_obstacles and st.detours and not self._broken:
             try:
-                traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations)
+                traj, check, iterations = self._guided(t_now, k, x_meas, check, traj, iterations,
+                                                       X_before, [o.name for o in add_obstacles])
             except RuntimeError as exc:
                 self._broken = _elimination_failure(exc, t_now)
         if not check.success:  # the update's answer gets the full report of what is wrong
@@ -545,14 +556,21 @@ class Replanner:
         return X_prev, its
 
     def _guided(self, t_now: float, k: int, x_meas: np.ndarray, check: CheckReport, traj: Trajectory,
-                iterations: int):
-        """The new obstacle sits on the plan and the local update cannot leave it: move the
-        free states onto each via-point detour in turn (`_restart` for proximal steps,
-        `_pull` for the others), iterate from there and keep the first detour that
-        verifies. Every step is an iSAM2 update of the same graph."""
+                iterations: int, X_before: np.ndarray, added: list[str]):
+        """The new obstacles (named in `added`) sit on the plan and the local update cannot
+        leave it: move the free states onto each detour in turn, those past the obstacles
+        (`obstacle_detours`, from where the plan before the update, X_before, meets them)
+        first, then the via-point ones (`_restart` for proximal steps, `_pull` for the
+        others), iterate from there and keep the first detour that verifies. Every step is
+        an iSAM2 update of the same graph."""
+        st = self.settings
         n = self.problem.context.n_joints
-        for _, Xc in self.problem.detours(self.X, k, t_now, x_meas[:n])[: self.settings.detours]:
-            X, its = self._restart(Xc) if self.settings.optimizer == "proximal" else self._pull(Xc, k)
+        past = obstacle_detours(self.problem, X_before, k, t_now, x_meas, added)[: st.obstacle_detours]
+        via = self.problem.detours(self.X, k, t_now, x_meas[:n])[: st.detours]
+        tries = [(Xc, st.obstacle_detour_steps) for _, Xc in past]
+        tries += [(Xc, st.max_iterations) for _, Xc in via]
+        for Xc, steps in tries:
+            X, its = self._restart(Xc, steps) if st.optimizer == "proximal" else self._pull(Xc, k, steps)
             iterations += its
             self.X = X
             traj_c = self._remaining(t_now)
@@ -562,17 +580,18 @@ class Replanner:
             traj, check = traj_c, check_c
         return traj, check, iterations
 
-    def _restart(self, Xc: np.ndarray) -> tuple[np.ndarray, int]:
+    def _restart(self, Xc: np.ndarray, steps: int) -> tuple[np.ndarray, int]:
         """One step with the proximal terms on the detour Xc (sigma RESTART_SIGMA) moves
-        the estimate there, a warm restart inside the same iSAM2; then damped steps from it."""
+        the estimate there, a warm restart inside the same iSAM2; then up to `steps` damped
+        steps from it."""
         self._proximal_step(Xc, RESTART_SIGMA)
-        X, its = self._iterate(self.settings.max_iterations)
+        X, its = self._iterate(steps)
         return X, its + 1
 
-    def _pull(self, Xc: np.ndarray, k: int) -> tuple[np.ndarray, int]:
+    def _pull(self, Xc: np.ndarray, k: int, steps: int) -> tuple[np.ndarray, int]:
         """Temporary priors (sigma guide_sigma) pull the states after k toward the detour
-        Xc while the anchors to the old plan are released; iterate, drop the pulls,
-        re-anchor on the detoured plan, iterate again."""
+        Xc while the anchors to the old plan are released; iterate (up to `steps` - 1
+        steps), drop the pulls, re-anchor on the detoured plan, iterate again."""
         p = self.problem
         K = p.context.n_states
         guide = gtsam.noiseModel.Isotropic.Sigma(p.context.state_dim, self.settings.guide_sigma)
@@ -582,12 +601,12 @@ class Replanner:
         remove = [self.anchor_index.pop(j) for j in list(self.anchor_index) if j >= k]
         res = self.isam.update(pulls, gtsam.Values(), remove)
         pull_index = list(res.getNewFactorsIndices())
-        X, its = self._iterate(self.settings.max_iterations - 1)
+        X, its = self._iterate(max(steps - 1, 1))
         if self.settings.sigma:
             self._reanchor(X, self.settings.sigma, also_remove=pull_index)
         else:
             self.isam.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), pull_index)
-        X, its2 = self._iterate(self.settings.max_iterations - 1)
+        X, its2 = self._iterate(max(steps - 1, 1))
         return X, its + its2 + 2
 
     def _anchors(self, X: np.ndarray, sigma: float) -> tuple[list[gtsam.PriorFactorVector], list[int]]:
