@@ -112,3 +112,21 @@ def test_obstacle_detour_options_are_checked(jerk_seed):
         Replanner(problem, initial=plan, obstacle_detours=-1)
     with pytest.raises(ValueError, match="obstacle_detour_steps"):
         Replanner(problem, initial=plan, obstacle_detour_steps=0)
+
+
+def test_a_box_dropped_on_the_target_makes_no_scenario(jerk_seed):
+    # 1.6 s after an event at 4.0 s the jerk plan's hand is 1.7 cm from the target: a cube
+    # there holds the target, and no goal IK restart finds a collision-free configuration
+    # within its tolerance; 0.8 s ahead the box leaves the plan's own goal free
+    problem, plan, _, _ = jerk_seed
+    ahead = {lead: drop_scenarios(problem, plan, times=(4.0,), leads=(lead,)) for lead in (0.8, 1.6)}
+    assert [s.box.name for s in ahead[0.8]] == ["drop_4.0_0.8"]
+    assert ahead[1.6] == []
+    # that cube is clear of the robot at the event: the goal test is what leaves it out
+    traj = plan.trajectory
+    centre = problem.robot.frame_position(traj.q[int(np.searchsorted(traj.t, 5.6))])
+    assert np.linalg.norm(centre - problem.target) < 0.025
+    box = BoxObstacle(type="box", name="near_target", size=(0.05,) * 3, position=tuple(centre.tolist()))
+    scene = problem.scene.model_copy(update={"obstacles": list(problem.scene.obstacles) + [box]})
+    q_now = traj.q[int(np.searchsorted(traj.t, 4.0))]
+    assert problem.world.with_scene(scene).distance(q_now)[0] > problem.scene.planning.clearance + 0.01

@@ -27,7 +27,8 @@ def drop_scenarios(problem: TrajectoryProblem, plan: PlanResult, n: int = 20, si
                    leads=(0.6, 1.0, 1.4, 1.8, 2.2, 2.6)) -> list[ReplanScenario]:
     """Up to n scenarios: for each event time and lead, a cube of `size` metres centred on
     the hand's planned position `lead` seconds after the event; kept if the robot at the
-    event time is clear of it by the scene's clearance."""
+    event time is clear of it by the scene's clearance and the target can still be reached
+    (`_goal_left`): a box that takes the target leaves no plan to find."""
     traj = plan.trajectory
     out = []
     for t in times:
@@ -40,12 +41,26 @@ def drop_scenarios(problem: TrajectoryProblem, plan: PlanResult, n: int = 20, si
             box = BoxObstacle(type="box", name=f"drop_{t:.1f}_{lead:.1f}", size=(size,) * 3,
                               position=tuple(np.round(centre, 4).tolist()))
             scene = problem.scene.model_copy(update={"obstacles": list(problem.scene.obstacles) + [box]})
-            d, _, obs = problem.world.with_scene(scene).distance(q_now)
-            if d > problem.scene.planning.clearance + 0.01:
+            world = problem.world.with_scene(scene)
+            d, _, obs = world.distance(q_now)
+            if d > problem.scene.planning.clearance + 0.01 and _goal_left(problem, plan, scene, world):
                 out.append(ReplanScenario(float(t), box))
             if len(out) == n:
                 return out
     return out
+
+
+def _goal_left(problem: TrajectoryProblem, plan: PlanResult, scene, world) -> bool:
+    """Whether the changed `scene` (its `world`) keeps a collision-free configuration within
+    the target's tolerance: the plan's own final one, else one of the goal IK's restarts
+    (`TrajectoryProblem.goal_restarts`, 104 seeds on the seed scene). Boxes dropped next to
+    the target on the jerk prior's plan left none in 8 of its 75 held-out scenarios (three
+    with the target inside the box)."""
+    if world.configuration_free(plan.trajectory.q[-1], scene.planning.clearance):
+        return True
+    changed = TrajectoryProblem.from_scene(scene, robot=problem.robot, world=world, spheres=problem.spheres,
+                                           prior=problem.prior)
+    return changed.goal_restarts()[3]
 
 
 HELD_OUT_SETS = {
