@@ -234,6 +234,29 @@ def test_slab_spheres_hold_each_hull_and_bound_the_distances(world, robot, rng):
             assert tight[b, i, 0] <= world._exact(i, 0, R[b], p[b]) + 1e-9
 
 
+def test_the_compiled_slab_test_is_the_sphere_pairs_distance_test(world, robot, rng):
+    # `check_kernels.slabs_meet` against the sphere pairs' distances written out in numpy,
+    # for every moving link pair of the self-collision test at random configurations
+    from factorgraph_planner.geometry.check_kernels import slabs_meet
+
+    Q = rng.uniform(robot.lower, robot.upper, size=(40, robot.nq))
+    R, p = world._joint_frames(Q)
+    S, ks = world._shapes, np.arange(len(Q))
+    met_somewhere = 0
+    for ia, ib in world.self_pairs:
+        ja, jb = world._link_joint[ia], world._link_joint[ib]
+        ca = np.einsum("kab,sb->ksa", R[:, ja], S.slab_centres[ia]) + p[:, ja][:, None]
+        cb = np.einsum("kab,sb->ksa", R[:, jb], S.slab_centres[ib]) + p[:, jb][:, None]
+        gap = (np.linalg.norm(ca[:, :, None] - cb[:, None], axis=3) - S.slab_radii[ia][:, None]
+               - S.slab_radii[ib])
+        expected = gap.reshape(len(ks), -1).min(axis=1) <= 0
+        got = slabs_meet(R, p, int(ja), int(jb), S.slab_centres[ia], S.slab_radii[ia], S.slab_centres[ib],
+                         S.slab_radii[ib], ks)
+        np.testing.assert_array_equal(got, expected)
+        met_somewhere += bool(expected.any())
+    assert met_somewhere >= 5  # the test holds pairs that meet, not only apart ones
+
+
 def test_with_scene_keeps_the_models_of_unchanged_obstacles(seed_scene, world):
     # an update's new world rebuilds only what changed: the table keeps its model, a new box
     # gets one, and a moved box gets a new one at its new place

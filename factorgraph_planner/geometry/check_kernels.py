@@ -3,7 +3,8 @@
 The self-collision test first keeps the configurations where two links' bounding spheres
 overlap; for the hundreds of link pairs at the thousand-odd dense configurations of a
 trajectory, numpy's gathers of (B, pairs, 3) centre differences cost 10 ms a check, the
-loop here a fraction of it. Metres, root frame.
+loop here a fraction of it; then those where some two of the links' slab spheres meet
+(`slabs_meet`). Metres, root frame.
 """
 
 from __future__ import annotations
@@ -69,4 +70,37 @@ def relative_motion(R: np.ndarray, p: np.ndarray, ja: int, jb: int, centre: np.n
             out[k] = out[k - 1] + np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) + np.arccos(cos) * radius
         prev_c[:] = cur_c
         prev_R[:, :] = cur_R
+    return out
+
+
+@numba.njit(cache=True)
+def slabs_meet(R: np.ndarray, p: np.ndarray, ja: int, jb: int, centres_a: np.ndarray, radii_a: np.ndarray,
+               centres_b: np.ndarray, radii_b: np.ndarray, ks: np.ndarray) -> np.ndarray:
+    """(len(ks),) True at the configurations ks where some sphere of link a (centres_a (Sa, 3)
+    in joint ja's frame, radii_a) meets some sphere of link b (joint jb's): their centres'
+    distance minus both radii <= 0; joint frames R (B, J, 3, 3), p (B, J, 3)."""
+    Sa, Sb = len(radii_a), len(radii_b)
+    out = np.zeros(len(ks), np.bool_)
+    ca = np.empty((Sa, 3))
+    cb = np.empty((Sb, 3))
+    for n in range(len(ks)):
+        k = ks[n]
+        for s in range(Sa):
+            for i in range(3):
+                ca[s, i] = (p[k, ja, i] + R[k, ja, i, 0] * centres_a[s, 0] + R[k, ja, i, 1] * centres_a[s, 1]
+                            + R[k, ja, i, 2] * centres_a[s, 2])
+        for s in range(Sb):
+            for i in range(3):
+                cb[s, i] = (p[k, jb, i] + R[k, jb, i, 0] * centres_b[s, 0] + R[k, jb, i, 1] * centres_b[s, 1]
+                            + R[k, jb, i, 2] * centres_b[s, 2])
+        met = False
+        for s in range(Sa):
+            for t in range(Sb):
+                d0, d1, d2 = ca[s, 0] - cb[t, 0], ca[s, 1] - cb[t, 1], ca[s, 2] - cb[t, 2]
+                if np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radii_a[s] - radii_b[t] <= 0.0:
+                    met = True
+                    break
+            if met:
+                break
+        out[n] = met
     return out

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion
+from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion, slabs_meet
 from factorgraph_planner.geometry.sdf_kernels import tree_hinges, union_sdf
 from factorgraph_planner.robot import kinematics_kernels as kk
 from factors.context import interpolate_points
@@ -70,4 +70,5 @@ def warm_up_kernels() -> None:
                            np.ones((1, 1)), 1.0, 1)
     overlapping_pairs(np.zeros((1, 2, 3)), ids, ids, one)
     relative_motion(R, p, 0, 1, np.zeros(3), 1.0)
+    slabs_meet(R, p, 0, 1, zero3, one, zero3, one, ids)
     _warm = True

@@ -25,7 +25,7 @@ import fcl
 import numpy as np
 
 from factorgraph_planner.errors import PlannerInputError
-from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion
+from factorgraph_planner.geometry.check_kernels import overlapping_pairs, relative_motion, slabs_meet
 from factorgraph_planner.geometry.distance_field import FieldUnion, Primitive, PrimitiveField, rpy_matrix
 from factorgraph_planner.geometry.grid_field import ConvexPolytope
 from factorgraph_planner.geometry.perceived import PerceivedModels
@@ -750,14 +750,14 @@ class World:
 
     def _slabs_meet(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int, ks: np.ndarray) -> np.ndarray:
         """The configurations among `ks` at which some slab sphere of link ia meets one of
-        link ib (`slab_spheres`: their union holds each hull, so elsewhere the links are apart)."""
+        link ib (`slab_spheres`: their union holds each hull, so elsewhere the links are apart);
+        one compiled loop (`check_kernels.slabs_meet`: numpy's gathers of the sphere pairs at
+        every configuration took a quarter of an update's check)."""
         S = self._shapes
-        ja, jb = self._link_joint[ia], self._link_joint[ib]
-        ca = np.einsum("kab,sb->ksa", R[ks, ja], S.slab_centres[ia]) + p[ks, ja][:, None]
-        cb = np.einsum("kab,sb->ksa", R[ks, jb], S.slab_centres[ib]) + p[ks, jb][:, None]
-        gap = (np.linalg.norm(ca[:, :, None] - cb[:, None], axis=3) - S.slab_radii[ia][:, None]
-               - S.slab_radii[ib][None])
-        return ks[gap.reshape(len(ks), -1).min(axis=1) <= 0]
+        met = slabs_meet(R, p, int(self._link_joint[ia]), int(self._link_joint[ib]), S.slab_centres[ia],
+                         S.slab_radii[ia], S.slab_centres[ib], S.slab_radii[ib],
+                         np.ascontiguousarray(ks, np.int64))
+        return ks[met]
 
     def _relative_motion(self, R: np.ndarray, p: np.ndarray, ia: int, ib: int) -> np.ndarray:
         """(B,) an upper bound on how far any point of link ia has moved relative to link ib
