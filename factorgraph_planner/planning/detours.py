@@ -40,8 +40,8 @@ MIN_GAP_S = 0.01
 
 def support_extent(model: ObstacleModel, u: np.ndarray) -> float:
     """How far the obstacle reaches from its centre along the unit direction u (root frame,
-    m): a primitive's support (a box's exactly; a cylinder's and a sphere's by their
-    bounding box), a perceived polytope's bounding sphere radius."""
+    m): a box's and a sphere's support exactly (a mesh obstacle's oriented bounding box's),
+    a cylinder's by its bounding box, a perceived polytope's by its bounding sphere."""
     prim = model.primitive
     if isinstance(prim, Primitive):
         if prim.kind == "sphere":
