@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from factorgraph_planner.planning.problem import TrajectoryProblem
-from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner, ReplanSettings
+from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner, ReplanSettings, escape_clearance
+from factorgraph_planner.scene import BoxObstacle
 from factors.gp import interpolate
 
 
@@ -298,3 +299,32 @@ def test_events_from_the_command_line_are_parsed_or_rejected_with_the_reason():
         parse_event("box at 1.5 s")
     with pytest.raises(PlannerInputError, match="--event 2"):
         parse_event("t=1: box [0,0,0] size [0.05,-1,0.05]", 1)
+
+
+def test_an_update_from_within_the_clearance_keeps_most_of_its_start_distance(seed_scene, robot, world,
+                                                                               seed_problem, seed_plan):
+    # a box seen late (the camera's model of drop_1.5_1.4): at the switch the forearm is
+    # 3.9 mm from it, within the 1 cm clearance, so every answer fails the check at its first
+    # steps; escaping, the update is checked against 80 % of that distance and verifies
+    box = BoxObstacle(type="box", name="seen1", position=(-0.1281, -0.3359, 0.2003),
+                      size=(0.0725, 0.0591, 0.0611))
+    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    t = 1.8
+    held = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False)
+    stuck = held.update(t, add_obstacles=[box])
+    assert not stuck.success and "clearance below 0.010 m" in stuck.check.reasons[0]
+    assert stuck.clearance_m is None
+    replanner = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False)
+    update = replanner.update(t, add_obstacles=[box], escape=True)
+    assert update.success, update.check.reasons
+    d0 = replanner.problem.world.distance(update.trajectory.q[0])[0]
+    assert 0.001 < d0 < 0.01
+    lowered = escape_clearance(replanner.problem.world, update.trajectory.q[0], 0.01)
+    assert update.clearance_m == pytest.approx(lowered) == pytest.approx(0.8 * d0, abs=1e-6)
+    # the answer keeps that clearance throughout and moves away from the box
+    world_then = replanner.problem.world
+    assert world_then.check(update.trajectory.t, update.trajectory.q, clearance=update.clearance_m,
+                            start=update.trajectory.q[0]).success
+    assert world_then.distance(update.trajectory.q[20])[0] > d0
+    # a start that keeps the clearance is checked against it
+    assert escape_clearance(world_then, seed_plan.trajectory.q[0], 0.01) == 0.01

@@ -234,6 +234,21 @@ def test_slab_spheres_hold_each_hull_and_bound_the_distances(world, robot, rng):
             assert tight[b, i, 0] <= world._exact(i, 0, R[b], p[b]) + 1e-9
 
 
+def test_the_distance_within_a_limit_is_the_distance_below_it(world, robot, rng):
+    Q = np.vstack([rng.uniform(robot.lower, robot.upper, size=(12, robot.nq)), world.scene.robot.start])
+    below = 0
+    for q in Q:
+        d = world.distance(q)[0]
+        for limit in (0.01, 0.05, 0.2):
+            got = world.distance_within(q, limit)
+            if d < limit:
+                assert got == pytest.approx(d, abs=1e-12)
+                below += 1
+            else:
+                assert got == limit
+    assert below >= 3  # configurations near or in the table, not only far ones
+
+
 def test_the_compiled_slab_test_is_the_sphere_pairs_distance_test(world, robot, rng):
     # `check_kernels.slabs_meet` against the sphere pairs' distances written out in numpy,
     # for every moving link pair of the self-collision test at random configurations

@@ -563,6 +563,22 @@ class World:
         d, i, k = self._nearest(np.ndindex(bounds.shape), bounds, R[0], p[0])
         return (d, self.links[i].name, self.obstacles[k].name) if i >= 0 else (d, "", "")
 
+    def distance_within(self, q: np.ndarray, limit: float) -> float:
+        """The smallest robot-obstacle distance at q (m, negative when penetrating) where it is
+        below `limit` (m), else `limit`: as `distance(q)[0]`, but a link-obstacle pair whose
+        bounding-sphere or hull bound reaches `limit` is not measured (a configuration far
+        from every obstacle costs no exact query and builds no link mesh's BVH)."""
+        R, p = self._joint_frames(q)
+        best = float(limit)
+        if self.obstacles:
+            bounds = self._bounds(R, p)[0]
+            near = np.argwhere(bounds < best)
+            for i, k in near[np.argsort(bounds[near[:, 0], near[:, 1]], kind="stable")].tolist():
+                if bounds[i, k] >= best or self._hull_bound(i, k, R[0], p[0]) >= best:
+                    continue
+                best = min(best, self._exact(i, k, R[0], p[0]))
+        return best
+
     def configuration_free(self, q: np.ndarray, clearance: float) -> bool:
         """Whether configuration q keeps `clearance` (m) from every obstacle and has no
         self-contact: the verdict of `distance(q)[0] >= clearance and not

@@ -52,6 +52,8 @@ WIDE_FIRST_CHECK = 10  # the wide steps' first check, then one every WIDE_CHECK_
 WIDE_CHECK_EVERY = 5
 PRIOR_DAMPING = 300.0  # the proximal term's multiple of the GP prior's metric (`Replanner`)
 STEP_TOL = 1e-4  # rad, rad/s: an update has converged when no state moves more in a step
+ESCAPE_FRACTION = 0.8  # a plan from a start within the clearance keeps this much of its distance
+ESCAPE_MIN_M = 0.001  # m: the least start distance a plan lowers its clearance to (`escape_clearance`)
 
 
 def _elimination_failure(exc: RuntimeError, t_now: float) -> str:
@@ -63,6 +65,16 @@ def _elimination_failure(exc: RuntimeError, t_now: float) -> str:
     if "Indeterminate linear system" not in message:
         raise exc
     return f"iSAM2 could not eliminate the update for t = {t_now:.3f} s ({message.splitlines()[0]})"
+
+
+def escape_clearance(world, q: np.ndarray, clearance: float) -> float:
+    """The clearance (m) a plan that starts at configuration q can be held to in `world`:
+    `clearance` where q keeps it; where q is nearer an obstacle (the robot kept moving while
+    a change was answered, or a box was seen late), ESCAPE_FRACTION of q's distance, from
+    ESCAPE_MIN_M on (every plan from there would fail the clearance at its first step);
+    `clearance` again where q touches (no plan from there verifies)."""
+    d0 = world.distance_within(np.asarray(q, float), clearance)
+    return round(ESCAPE_FRACTION * d0, 6) if ESCAPE_MIN_M <= d0 < clearance else clearance
 
 
 @dataclass(frozen=True)
@@ -179,6 +191,7 @@ class ReplanUpdate:
     update_time_s: float  # optimization only; the exact check's time is verify_time_s
     iterations: int
     verify_time_s: float = 0.0
+    clearance_m: float | None = None  # m, the clearance it was checked against (None: the scene's)
 
     @property
     def success(self) -> bool:
@@ -242,6 +255,7 @@ class Replanner:
         self.anchor_index: dict[int, int] = {}
         self.pinned: set[int] = {0}
         self._verify_time = 0.0
+        self._clearance: float | None = None  # m: the current update's escape clearance (`update`)
         self._broken: str | None = None  # why iSAM2 gave up in an update (it then takes no more)
         self.measurement_index: int | None = None
         self._k = 0
@@ -313,14 +327,18 @@ class Replanner:
 
     # --- the update ----------------------------------------------------------------------
     def update(self, t_now: float, measured_state: np.ndarray | None = None, add_obstacles=(),
-               target: np.ndarray | None = None, remove_obstacles=()) -> ReplanUpdate:
+               target: np.ndarray | None = None, remove_obstacles=(), escape: bool = False) -> ReplanUpdate:
         """Fix the plan before `t_now` (s), hold the measured state [q; qd] there (default:
         the planned one), remove obstacles (by name: first, so that a moved obstacle is
         removed and added again), add obstacles (scene obstacle models), move the target (m,
         root frame); return the updated plan from t_now on. A failed update's check is the full
-        report of what is wrong. When iSAM2 gives up eliminating (GTSAM's indeterminate
-        system) and the Dogleg twin cannot make the update either, the answer is the plan
-        before it, with that reason first; such a replanner raises on further updates.
+        report of what is wrong. With `escape`, an update whose state at t_now is nearer an
+        obstacle than the scene's clearance is checked against `escape_clearance` (80 % of
+        that distance; `ReplanUpdate.clearance_m` says which), as a plan from scratch from
+        there is (a reactive run's answer to a box seen close to the arm). When iSAM2 gives up
+        eliminating (GTSAM's indeterminate system) and the Dogleg twin cannot make the update
+        either, the answer is the plan before it, with that reason first; such a replanner
+        raises on further updates.
 
         The stages: the new factors (`_hold_the_past`, `_changed_intervals`), iSAM2's damped
         steps (`_steps_after`), then the fallbacks of an update that does not verify (the
@@ -339,6 +357,10 @@ class Replanner:
         measurement_at, n_anchors = self._hold_the_past(new, remove, t_now, k, x_meas)
         changed_list = self._changed_intervals(new, remove, k, k_before, add_obstacles, target,
                                                remove_obstacles)
+        clearance = self.problem.scene.planning.clearance
+        q_now = x_meas[: self.problem.context.n_joints]
+        lowered = escape_clearance(self.problem.world, q_now, clearance) if escape else clearance
+        self._clearance = lowered if lowered < clearance else None
         X_before = self.X.copy()
         traj, check, iterations = self._steps_after(new, remove, measurement_at, n_anchors, changed_list,
                                                     X_before, t_now)
@@ -360,7 +382,7 @@ class Replanner:
                 check.add(Failure.SOLVER, self._broken, first=True)
         verify = self._verify_time
         elapsed = time.perf_counter() - t0 - verify
-        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify)
+        return ReplanUpdate(traj, check, self.X.copy(), elapsed, iterations, verify, self._clearance)
 
     def _hold_the_past(self, new: gtsam.NonlinearFactorGraph, remove: list[int], t_now: float, k: int,
                        x_meas: np.ndarray) -> tuple[int, int]:
@@ -511,7 +533,7 @@ class Replanner:
         twin = Replanner(self.problem, initial=start, optimizer="dogleg", max_iterations=DOGLEG_STEPS,
                          detours=0, dogleg_fallback=False, gp_scale=1.0,  # the weight is scaled already
                          without=())
-        upd = twin.update(t_now, measured_state=x_meas)
+        upd = twin.update(t_now, measured_state=x_meas, escape=self._clearance is not None)
         verify = self._verify_time + upd.verify_time_s
         if not upd.success:
             self._verify_time = verify
@@ -533,7 +555,8 @@ class Replanner:
         update's (as a plan's solve_time_s leaves out its verification). Candidates are
         checked fail-fast (a rejected one needs no full report)."""
         t0 = time.perf_counter()
-        check = self.problem.world.check(traj.t, traj.q, start=traj.q[0], fail_fast=fail_fast)
+        check = self.problem.world.check(traj.t, traj.q, clearance=self._clearance, start=traj.q[0],
+                                         fail_fast=fail_fast)
         self._verify_time += time.perf_counter() - t0
         return check
 

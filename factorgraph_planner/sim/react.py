@@ -24,7 +24,7 @@ from factorgraph_planner.extras import load
 from factorgraph_planner.geometry.motion import Truth, check_over_time
 from factorgraph_planner.perception.change import ChangeParams
 from factorgraph_planner.planning.problem import TrajectoryProblem
-from factorgraph_planner.planning.replan import Replanner, scratch_problem
+from factorgraph_planner.planning.replan import Replanner, escape_clearance, scratch_problem
 from factorgraph_planner.scene import BoxObstacle, EventSpec, Scene, SphereObstacle
 from factorgraph_planner.sim.simulation import Simulation, execution_verdict
 from factorgraph_planner.trajectory import Trajectory
@@ -383,7 +383,6 @@ def _plan_from_hold(active: _Active, t: float, t_switch: float, change: str, lat
 
 
 RETRY_S = 0.5  # s of the reach between two plans from scratch while the robot holds still
-ESCAPE_MIN_M = 0.001  # m: the least start distance a plan from scratch lowers its clearance to (`_scratch`)
 
 
 def _scratch(problem: TrajectoryProblem, state: np.ndarray, t_now: float,
@@ -391,13 +390,12 @@ def _scratch(problem: TrajectoryProblem, state: np.ndarray, t_now: float,
     """`scratch_problem` from `state` at t_now (s); where the state's configuration is nearer
     an obstacle than the scene's clearance (the robot kept moving while the change was
     answered, or holds next to a box the camera saw late), the plan is to keep 80 % of the
-    distance it starts at instead (from `ESCAPE_MIN_M` on): every plan from there would fail
-    the clearance at its first step. `clearance` (m) is the scene's (default: the problem's,
+    distance it starts at instead (`replan.escape_clearance`): every plan from there would
+    fail the clearance at its first step. `clearance` (m) is the scene's (default: the problem's,
     which an earlier such plan lowered); the new problem's `scene.planning.clearance` says
     which was kept."""
     clearance = problem.scene.planning.clearance if clearance is None else clearance
-    d0 = problem.world.distance(np.asarray(state[: problem.robot.nq], float))[0]
-    keep = round(0.8 * d0, 6) if ESCAPE_MIN_M <= d0 < clearance else clearance
+    keep = escape_clearance(problem.world, state[: problem.robot.nq], clearance)
     return scratch_problem(problem, state, t_now, clearance=keep)
 
 
@@ -495,8 +493,12 @@ def answer_change(active: _Active, t: float, t_switch: float, change: str, laten
             rp.problem.move_target(np.asarray(target, float))
         return _plan_from_hold(active, t, t_switch, change, latency, say)
     X_before = rp.X.copy()
-    upd = rp.update(t_switch - offset, add_obstacles=list(add), remove_obstacles=list(remove), target=target)
+    upd = rp.update(t_switch - offset, add_obstacles=list(add), remove_obstacles=list(remove), target=target,
+                    escape=True)
     traj, ok, method = _shifted(upd.trajectory, offset), upd.success, "isam2"
+    if upd.clearance_m is not None:
+        say(f"t = {t:.2f} s: the arm is within the clearance at the switch; the update keeps "
+            f"{upd.clearance_m * 1e3:.1f} mm")
     computed = upd.update_time_s
     reason = "; ".join(upd.check.reasons) or None
     if not ok and fallback:
