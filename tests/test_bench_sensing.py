@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from factorgraph_planner.evaluation.sensing import drop_runs, drop_summary
+from factorgraph_planner.evaluation.sensing import drop_runs, drop_summary, reactive_runs, reactive_summary
 from factorgraph_planner.scene import Scene
 from tests.conftest import SCENES
 
@@ -21,15 +21,22 @@ pytestmark = pytest.mark.benchmark
 OUT = Path("out")
 
 
-def test_dropped_boxes_seen_by_the_camera(benchmark):
+def _run_and_record(benchmark, runs, summarise, out_name: str) -> dict:
+    """Run `runs(seed scene)` once under the benchmark, write its rows and `summarise(rows)`
+    to out/<out_name>.json, print the summary; returns it."""
     benchmark.group = "sensing"
     rows: list = []
-    benchmark.pedantic(lambda: rows.extend(drop_runs(Scene.load(SCENES / "icub_table_reach.yaml"))),
+    benchmark.pedantic(lambda: rows.extend(runs(Scene.load(SCENES / "icub_table_reach.yaml"))),
                        rounds=1, iterations=1)
-    summary = drop_summary(rows)
+    summary = summarise(rows)
     OUT.mkdir(exist_ok=True)
-    (OUT / "sensing_bench.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
-    print(f"\nsensing: {summary}")
+    (OUT / f"{out_name}.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
+    print(f"\n{out_name}: {json.dumps(summary)}")
+    return summary
+
+
+def test_dropped_boxes_seen_by_the_camera(benchmark):
+    summary = _run_and_record(benchmark, drop_runs, drop_summary, "sensing_bench")
     benchmark.extra_info.update(summary)
     assert summary["runs"] == 20
 
@@ -37,16 +44,7 @@ def test_dropped_boxes_seen_by_the_camera(benchmark):
 def test_dropped_removed_slid_and_swung_seen_by_the_camera(benchmark):
     # the 20 scenarios of `scenarios.reactive_scenarios` (five of each kind), the planner not
     # told; the executed motion checked against the true, moving world
-    from factorgraph_planner.evaluation.sensing import reactive_runs, reactive_summary
-
-    benchmark.group = "sensing"
-    rows: list = []
-    benchmark.pedantic(lambda: rows.extend(reactive_runs(Scene.load(SCENES / "icub_table_reach.yaml"))),
-                       rounds=1, iterations=1)
-    summary = reactive_summary(rows)
-    OUT.mkdir(exist_ok=True)
-    (OUT / "reactive_bench.json").write_text(json.dumps({"summary": summary, "rows": rows}, indent=1))
-    print(f"\nreactive scenarios: {json.dumps(summary)}")
+    summary = _run_and_record(benchmark, reactive_runs, reactive_summary, "reactive_bench")
     benchmark.extra_info.update(summary["all"])
     assert summary["all"]["runs"] == 20 and all(summary[k]["runs"] == 5 for k in ("dropped", "removed",
                                                                                   "slid", "swung"))

@@ -568,16 +568,11 @@ class World:
         below `limit` (m), else `limit`: as `distance(q)[0]`, but a link-obstacle pair whose
         bounding-sphere or hull bound reaches `limit` is not measured (a configuration far
         from every obstacle costs no exact query and builds no link mesh's BVH)."""
+        if not self.obstacles:
+            return float(limit)
         R, p = self._joint_frames(q)
-        best = float(limit)
-        if self.obstacles:
-            bounds = self._bounds(R, p)[0]
-            near = np.argwhere(bounds < best)
-            for i, k in near[np.argsort(bounds[near[:, 0], near[:, 1]], kind="stable")].tolist():
-                if bounds[i, k] >= best or self._hull_bound(i, k, R[0], p[0]) >= best:
-                    continue
-                best = min(best, self._exact(i, k, R[0], p[0]))
-        return best
+        bounds = self._bounds(R, p)[0]
+        return self._nearest(map(tuple, np.argwhere(bounds < limit)), bounds, R[0], p[0], start=limit)[0]
 
     def configuration_free(self, q: np.ndarray, clearance: float) -> bool:
         """Whether configuration q keeps `clearance` (m) from every obstacle and has no
@@ -634,13 +629,14 @@ class World:
         return np.array([self._nearest(((i, k) for i in links), bounds, R[0], p[0])[0]
                          for k in range(len(self.obstacles))])
 
-    def _nearest(self, pairs, bounds: np.ndarray, R: np.ndarray, p: np.ndarray) -> tuple[float, int, int]:
+    def _nearest(self, pairs, bounds: np.ndarray, R: np.ndarray, p: np.ndarray,
+                 start: float = float("inf")) -> tuple[float, int, int]:
         """The least exact distance (m) over (link i, obstacle k) `pairs` at one
         configuration's joint frames (R, p), read in ascending order of their bounding-sphere
         bounds `bounds[i, k]`: the reading stops at the first bound no less than the best
-        distance so far, and skips a pair whose hull bound is no less. Returns (d, i, k);
-        (inf, -1, -1) without a pair."""
-        best = (float("inf"), -1, -1)
+        distance so far (at first `start`, m), and skips a pair whose hull bound is no less.
+        Returns (d, i, k); (start, -1, -1) when no pair is nearer than `start`."""
+        best = (float(start), -1, -1)
         for i, k in sorted(pairs, key=lambda ik: bounds[ik]):
             if bounds[i, k] >= best[0]:
                 break

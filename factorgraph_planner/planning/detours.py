@@ -118,8 +118,4 @@ def _detour_states(problem: TrajectoryProblem, t_from: float, x_from: np.ndarray
         tt = np.concatenate([[t_from], later])
         derivatives = np.stack([x_from[n : 2 * n], x_from[2 * n : 3 * n]])
         return prior_mean_through(tt, t_way, q_way, 3, start_derivatives=derivatives)[1:]
-    q = np.stack([np.interp(later, t_way, q_way[:, j]) for j in range(n)], axis=1)
-    slope = np.diff(q_way, axis=0) / np.diff(t_way)[:, None]
-    qd = slope[(later > t_via).astype(int)]
-    qd[-1] = 0.0
-    return problem.stack_states(later, q, qd)
+    return problem.piecewise_linear_states(later, t_way, q_way)

@@ -789,20 +789,25 @@ class TrajectoryProblem:
         through the via point's IK), cheapest first under every family but self-collision.
         The replanner's way out when a new obstacle sits on the current plan."""
         times, T = self.context.times, self.context.times[-1]
-        n = self.robot.nq
         later = times[k + 1 :]
         t_way = np.array([t_from, 0.5 * (t_from + T), T])
         out = []
         for v, qv, qe in zip(*self._via_configurations(q_from)):
-            q_way = np.stack([q_from, qv, qe])
-            q = np.stack([np.interp(later, t_way, q_way[:, j]) for j in range(n)], axis=1)
-            slope = np.diff(q_way, axis=0) / np.diff(t_way)[:, None]
-            qd = slope[(later > t_way[1]).astype(int)]
-            qd[-1] = 0.0
             X = X_base.copy()
-            X[k + 1 :] = self.stack_states(later, q, qd)
+            X[k + 1 :] = self.piecewise_linear_states(later, t_way, np.stack([q_from, qv, qe]))
             out.append((f"detour via {np.round(v, 3).tolist()}", X))
         return self._cheapest_first(out)
+
+    def piecewise_linear_states(self, times: np.ndarray, t_way: np.ndarray, q_way: np.ndarray) -> np.ndarray:
+        """States (len(times), d) at `times` (s) of the joint path piecewise linear through the
+        three waypoints q_way (3, n) at t_way (s): each segment's slope as the velocity, at
+        rest at the last time (a detour's states after the update's time)."""
+        n = q_way.shape[1]
+        q = np.stack([np.interp(times, t_way, q_way[:, j]) for j in range(n)], axis=1)
+        slope = np.diff(q_way, axis=0) / np.diff(t_way)[:, None]
+        qd = slope[(times > t_way[1]).astype(int)]
+        qd[-1] = 0.0
+        return self.stack_states(times, q, qd)
 
     def _via_configurations(self, q_from: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Via points (V, 3) around the midpoint of the hand at q_from and the target, their

@@ -588,11 +588,16 @@ class Replanner:
         an iSAM2 update of the same graph."""
         st = self.settings
         n = self.problem.context.n_joints
-        past = obstacle_detours(self.problem, X_before, k, t_now, x_meas, added)[: st.obstacle_detours]
-        via = self.problem.detours(self.X, k, t_now, x_meas[:n])[: st.detours]
-        tries = [(Xc, st.obstacle_detour_steps) for _, Xc in past]
-        tries += [(Xc, st.max_iterations) for _, Xc in via]
-        for Xc, steps in tries:
+        X_entry = self.X.copy()  # the via-point detours replace the states after k of this
+
+        def tries():  # the via-point detours are made only when no detour past the obstacles verifies
+            past = obstacle_detours(self.problem, X_before, k, t_now, x_meas, added)
+            for _, Xc in past[: st.obstacle_detours]:
+                yield Xc, st.obstacle_detour_steps
+            for _, Xc in self.problem.detours(X_entry, k, t_now, x_meas[:n])[: st.detours]:
+                yield Xc, st.max_iterations
+
+        for Xc, steps in tries():
             X, its = self._restart(Xc, steps) if st.optimizer == "proximal" else self._pull(Xc, k, steps)
             iterations += its
             self.X = X
