@@ -23,7 +23,7 @@ def hand_above_plane(X: np.ndarray) -> np.ndarray:
 
 
 # no Jacobian given: central differences (fine for prototyping); pass jac=... for speed
-problem.add(StateResidual("hand_above_plane", hand_above_plane, weight=1e5, states=range(K // 2, K - 1)))
+problem.add(StateResidual("hand_above_plane", hand_above_plane, weight=1e7, states=range(K // 2, K - 1)))
 result = problem.solve()
 
 hand_z = [problem.robot.frame_position(q)[2] for q in result.support_states[K // 2 : K - 1, :n]]

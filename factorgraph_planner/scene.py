@@ -313,10 +313,11 @@ class PlanningSpec(_Strict):
     # None: the prior's own count (`planning.problem.DEFAULT_SUPPORT_STATES`: 10, jerk prior 7)
     support_states: int | None = Field(default=None, ge=3, le=1000)
     optimizer: Literal["lm", "dogleg", "gn"] = "lm"
-    # the constant-velocity prior is the default: the replanner's update time, imitation's
-    # and inverse planning's figures are tuned with it; the jerk prior (C2 plans, slower
-    # solves: BENCHMARKS.md) is chosen here
-    prior: Literal["constant_velocity", "constant_acceleration"] = "constant_velocity"
+    # the jerk prior is the default (C2 plans, mean squared jerk 0.36 on the generated table
+    # scenes against the constant-velocity prior's 1137: BENCHMARKS.md); the reactive scene
+    # and the people's reach scenes (imitation, inverse planning) choose the
+    # constant-velocity prior, with which their figures were made
+    prior: Literal["constant_velocity", "constant_acceleration"] = "constant_acceleration"
     # chance-constrained clearance: each obstacle with a `position_std` is kept far enough
     # that the probability of contact at every checked configuration is at most this
     # (`geometry.risk`); None: the deterministic clearance only

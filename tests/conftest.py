@@ -58,6 +58,30 @@ def seed_plan(seed_problem):
     return seed_problem.solve()
 
 
+def with_prior(scene, prior: str):
+    """The scene with the GP prior `prior` (`planning.prior`)."""
+    return scene.model_copy(update={"planning": scene.planning.model_copy(update={"prior": prior})})
+
+
+@pytest.fixture(scope="session")
+def cv_scene(seed_scene):
+    """The seed scene with the constant-velocity prior (the default is the jerk prior): the
+    replanner's mechanisms and its benchmark's constant-velocity figures are pinned on it."""
+    return with_prior(seed_scene, "constant_velocity")
+
+
+@pytest.fixture(scope="session")
+def cv_problem(cv_scene, robot, world):
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+
+    return TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene))
+
+
+@pytest.fixture(scope="session")
+def cv_plan(cv_problem):
+    return cv_problem.solve()
+
+
 @pytest.fixture(scope="session")
 def toy_scene(tmp_path_factory):
     """The four-joint toy arm's scene (`tests/toy_robot.py`): a box on its straight path."""

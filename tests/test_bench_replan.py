@@ -1,6 +1,7 @@
 """Replanning benchmark (`make bench`): on generated scenarios (the seed plan with a box
 dropped on its path), the iSAM2 update against planning the same changed problem from
-scratch, with the success rate of both. Figures go to extra_info and BENCHMARKS.md."""
+scratch, with the success rate of both. Figures go to extra_info and BENCHMARKS.md. The
+first two are the constant-velocity prior's (`cv_plan`), the third the jerk prior's."""
 
 from __future__ import annotations
 
@@ -27,17 +28,17 @@ VARIANTS = {
 ROUNDS = 3
 
 
-def _fresh_problem(seed_scene, robot, world, seed_problem) -> TrajectoryProblem:
+def _fresh_problem(cv_scene, robot, world, cv_problem) -> TrajectoryProblem:
     """The seed problem again, with its own world (the replanner adds obstacles to it)."""
-    return TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                        spheres=seed_problem.spheres)
+    return TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene),
+                                        spheres=cv_problem.spheres)
 
 
-def _from_scratch(seed_problem, seed_plan, scn):
+def _from_scratch(cv_problem, cv_plan, scn):
     """The scenario's changed problem planned from scratch at the planned state of its event."""
-    ctx = seed_problem.context
-    x_now = interpolate(ctx.times, seed_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
-    return scratch_problem(seed_problem, x_now, scn.t_event, [scn.box]).solve()
+    ctx = cv_problem.context
+    x_now = interpolate(ctx.times, cv_plan.support_states, np.array([scn.t_event]), ctx.qc)[0]
+    return scratch_problem(cv_problem, x_now, scn.t_event, [scn.box]).solve()
 
 
 def _per_scenario(times: np.ndarray) -> np.ndarray:
@@ -45,9 +46,9 @@ def _per_scenario(times: np.ndarray) -> np.ndarray:
     return np.median(times, axis=0)
 
 
-def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
+def test_replan_vs_scratch(benchmark, cv_scene, robot, world, cv_plan, cv_problem):
     benchmark.group = "replanning"
-    scenarios = drop_scenarios(seed_problem, seed_plan, n=20)
+    scenarios = drop_scenarios(cv_problem, cv_plan, n=20)
     S, V = len(scenarios), len(VARIANTS)
     # per round and scenario: each variant's update time, verdict and wall time with the
     # check; the plan from scratch's time and verdict
@@ -58,12 +59,12 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
         for r in range(ROUNDS):  # the rounds in turn over the scenarios, not back to back
             for s, scn in enumerate(scenarios):
                 for v, options in enumerate(VARIANTS.values()):
-                    p = _fresh_problem(seed_scene, robot, world, seed_problem)
-                    replanner = Replanner(p, initial=seed_plan, **options)
+                    p = _fresh_problem(cv_scene, robot, world, cv_problem)
+                    replanner = Replanner(p, initial=cv_plan, **options)
                     update = replanner.update(scn.t_event, add_obstacles=[scn.box])
                     upd[r, s, v], ok[r, s, v] = update.update_time_s, update.success
                     wall[r, s, v] = update.update_time_s + update.verify_time_s
-                fresh = _from_scratch(seed_problem, seed_plan, scn)
+                fresh = _from_scratch(cv_problem, cv_plan, scn)
                 scratch[r, s], scratch_ok[r, s] = fresh.report["solve_time_s"], fresh.success
 
     benchmark.pedantic(run_all, rounds=1, iterations=1)
@@ -93,12 +94,12 @@ def test_replan_vs_scratch(benchmark, seed_scene, robot, world, seed_plan, seed_
     assert S == 20
 
 
-def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_plan, seed_problem):
+def test_replan_on_held_out_scenarios(benchmark, cv_scene, robot, world, cv_plan, cv_problem):
     # the default replanner and planning from scratch on the scenarios its settings were not
     # chosen on (`scenarios.HELD_OUT_SETS`): success per set, update and scratch medians
     # (each scenario's time the median of its ROUNDS rounds)
     benchmark.group = "replanning"
-    sets = held_out_scenarios(seed_problem, seed_plan)
+    sets = held_out_scenarios(cv_problem, cv_plan)
     # per set: (rounds, scenarios, 5) of update time, verdict, wall time, scratch time, verdict
     rows = {name: np.zeros((ROUNDS, len(scenarios), 5)) for name, scenarios in sets.items()}
 
@@ -106,9 +107,9 @@ def test_replan_on_held_out_scenarios(benchmark, seed_scene, robot, world, seed_
         for r in range(ROUNDS):
             for name, scenarios in sets.items():
                 for s, scn in enumerate(scenarios):
-                    p = _fresh_problem(seed_scene, robot, world, seed_problem)
-                    update = Replanner(p, initial=seed_plan).update(scn.t_event, add_obstacles=[scn.box])
-                    fresh = _from_scratch(seed_problem, seed_plan, scn)
+                    p = _fresh_problem(cv_scene, robot, world, cv_problem)
+                    update = Replanner(p, initial=cv_plan).update(scn.t_event, add_obstacles=[scn.box])
+                    fresh = _from_scratch(cv_problem, cv_plan, scn)
                     rows[name][r, s] = (update.update_time_s, update.success,
                                         update.update_time_s + update.verify_time_s,
                                         fresh.report["solve_time_s"], fresh.success)

@@ -14,7 +14,7 @@ import pytest
 
 from factorgraph_planner.evaluation.sensing import drop_runs, drop_summary, reactive_runs, reactive_summary
 from factorgraph_planner.scene import Scene
-from tests.conftest import SCENES
+from tests.conftest import SCENES, with_prior
 
 pytestmark = pytest.mark.benchmark
 
@@ -22,11 +22,13 @@ OUT = Path("out")
 
 
 def _run_and_record(benchmark, runs, summarise, out_name: str) -> dict:
-    """Run `runs(seed scene)` once under the benchmark, write its rows and `summarise(rows)`
+    """Run `runs(seed scene)` (its constant-velocity prior, as `icub_table_react.yaml`'s)
+    once under the benchmark, write its rows and `summarise(rows)`
     to out/<out_name>.json, print the summary; returns it."""
     benchmark.group = "sensing"
     rows: list = []
-    benchmark.pedantic(lambda: rows.extend(runs(Scene.load(SCENES / "icub_table_reach.yaml"))),
+    seed = with_prior(Scene.load(SCENES / "icub_table_reach.yaml"), "constant_velocity")  # as the react scene
+    benchmark.pedantic(lambda: rows.extend(runs(seed)),
                        rounds=1, iterations=1)
     summary = summarise(rows)
     OUT.mkdir(exist_ok=True)

@@ -242,7 +242,11 @@ def test_react_switches_to_the_update_after_the_default_latency(tmp_path):
     assert f"[default: ({DEFAULT_LATENCY_S})]" in runner.invoke(app, ["react", "--help"]).output
     out = tmp_path / "react"
     event = "t=0.5: box [-0.257, -0.265, 0.211] size [0.05, 0.05, 0.05]"  # on the seed plan's path
-    scene = str(SCENES / "icub_table_reach.yaml")
+    # the seed scene with the constant-velocity prior, as the reactive scene has it (the jerk
+    # prior's update of this box verifies, in 0.56 s with the check: late for the 0.5 s)
+    scene = str(tmp_path / "seed_cv.yaml")
+    Path(scene).write_text((SCENES / "icub_table_reach.yaml").read_text().replace(
+        "  clearance: 0.01\n", "  clearance: 0.01\n  prior: constant_velocity\n"))
     res = runner.invoke(app, ["react", scene, "--event", event, "--out", str(out)])
     assert res.exit_code == 0, res.output
     report = json.loads((out / "react_report.json").read_text())

@@ -83,7 +83,7 @@ def test_reach_with_approach_axis(small_problem, states):
         frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"),
     )
     ctx = small_problem.context
-    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
+    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval, order=ctx.order))
     r, _ = assert_family_jacobian(fam, states)
     assert r.shape == (1, 6)
 
@@ -102,7 +102,7 @@ def test_reach_with_a_closing_axis_takes_either_sense(small_problem, states):
         fam = Reach(kin, jid, pt, small_problem.target, approach_axis=[0, -1, 0],
                     approach_direction=R @ [0, -1.0, 0], closing_axis=[1, 0, 0], closing_direction=closing,
                     frame_rotation=lambda Q: kin.frame_rotation_jacobian(Q, "l_hand"))
-        fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval))
+        fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, ctx.interp_per_interval, order=ctx.order))
         r, _ = assert_family_jacobian(fam, states)
         assert r.shape == (1, 9)
         rows[sense] = r[0, 6:]
@@ -285,7 +285,7 @@ def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
         return np.stack([np.sin(X[:, 0]) * X[:, n], X[:, 1] ** 2], axis=1)
 
     def jac(X):
-        J = np.zeros((len(X), 2, 2 * n))
+        J = np.zeros((len(X), 2, ctx.state_dim))
         J[:, 0, 0] = np.cos(X[:, 0]) * X[:, n]
         J[:, 0, n] = np.sin(X[:, 0])
         J[:, 1, 1] = 2 * X[:, 1]
@@ -294,7 +294,7 @@ def test_custom_family_numeric_and_analytic_jacobians(small_problem, states):
     numeric = StateResidual("mine", fn, weight=2.0)
     analytic = StateResidual("mine2", fn, weight=2.0, jac=jac, states=[-1])
     for fam in (numeric, analytic):
-        fam.bind(TrajectoryContext(ctx.times, n, ctx.qc))
+        fam.bind(TrajectoryContext(ctx.times, n, ctx.qc, order=ctx.order))
         assert_family_jacobian(fam, states)
     assert analytic.groups().tolist() == [[ctx.n_states - 1]]
 
@@ -558,7 +558,7 @@ def test_compiled_limit_terms_are_those_of_the_dense_hinge(small_problem, rng):
     for name in ("joint_limits", "velocity_limits"):
         fam = p.family(name)
         q = rng.uniform(lo - 0.2, hi + 0.2, size=(40, n))
-        S = np.concatenate([q, rng.normal(scale=2.0, size=(40, n))], axis=1)
+        S = np.concatenate([q, rng.normal(scale=2.0, size=(40, p.context.state_dim - n))], axis=1)
         for jacobian in (True, False):
             dense = IntervalFamily.hinge_terms(fam, S, jacobian)
             compiled = fam.hinge_terms(S, jacobian)
@@ -606,7 +606,7 @@ def test_a_custom_residual_says_what_is_wrong_with_its_states_or_shapes(toy_prob
 
     ctx = toy_problem.context
     n, K = ctx.n_joints, ctx.n_states
-    bound = TrajectoryContext(ctx.times, n, ctx.qc)
+    bound = TrajectoryContext(ctx.times, n, ctx.qc, order=ctx.order)
     far = StateResidual("far", lambda X: X[:, :1], states=[K + 5])
     far.bind(bound)
     with pytest.raises(ValueError, match=rf"states \[{K + 5}\] outside the {K} support states"):

@@ -142,7 +142,7 @@ def test_task_space_demo_prior_jacobian_and_cost(seed_problem):
     means = rng.normal(scale=0.1, size=(K, 3)) + np.array([-0.3, -0.15, 0.1])
     covs = np.array([np.diag(rng.uniform(1e-4, 4e-4, 3)) for _ in range(K)])
     fam = TaskSpaceDemoPrior(kin, jid, pt, means, covs, weight=2.0)
-    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc))
+    fam.bind(TrajectoryContext(ctx.times, ctx.n_joints, ctx.qc, order=ctx.order))
     X = p.straight_line(p.goal_configuration()[0])
     assert_family_jacobian(fam, X)
     # the cost is the Gaussian's Mahalanobis term

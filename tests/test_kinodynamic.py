@@ -11,7 +11,7 @@ from scipy.integrate import quad_vec
 
 from factors import AccelerationLimits, TorqueLimits, TrajectoryContext, numerical_jacobian
 from factors.gp import interpolate, interpolation, prior_mean_through, process_covariance, transition
-from tests.conftest import four_state_problem
+from tests.conftest import four_state_problem, with_prior
 from tests.jacobians import assert_family_jacobian, assert_jacobian
 
 CA = "constant_acceleration"
@@ -222,6 +222,7 @@ def test_the_default_acceleration_limit_binds_the_jerk_prior_a_set_one_both(seed
     # also after the scene's round trip through its dict (the limit stays unset)
     cv = seed_plans["constant_velocity"]
     assert cv.success and cv.report["acceleration_limit_ratio"] > 1.0
+    seed_scene = with_prior(seed_scene, "constant_velocity")
     again = type(seed_scene).model_validate(seed_scene.model_dump(exclude={"source"}, exclude_none=True))
     assert world.with_scene(again).check(cv.trajectory.t, cv.trajectory.q).success
     assert not world.with_scene(again).acceleration_enforced  # the limits figure says so
@@ -260,14 +261,20 @@ def test_jerk_is_the_third_derivative_on_even_and_uneven_samples():
     assert np.allclose(traj.jerk(), np.diff(q, n=3, axis=0) / (t[1] - t[0]) ** 3, rtol=1e-9)
 
 
-def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(ca_problem):
-    # the seed scene says constant velocity; the problem was given the jerk prior
+def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(seed_scene, robot, world):
+    # the scene says constant velocity; the problem was given the jerk prior: its scene and
+    # world say so (the check enforces the jerk prior's acceleration limit), and so does a
+    # plan from scratch
     from factorgraph_planner.planning.replan import scratch_problem
 
+    cv_scene = with_prior(seed_scene, "constant_velocity")
+    ca_problem = four_state_problem(cv_scene, robot=robot, world=world.with_scene(cv_scene), prior=CA)
+    assert ca_problem.scene.planning.prior == CA and ca_problem.world.acceleration_enforced
+    assert not world.with_scene(cv_scene).acceleration_enforced
     n = ca_problem.robot.nq
     x_now = np.concatenate([ca_problem.q_start, np.full(n, 0.1), np.full(n, -0.2)])
     fresh = scratch_problem(ca_problem, x_now, 1.0)
-    assert ca_problem.scene.planning.prior != CA and fresh.prior == CA
+    assert fresh.prior == CA
     start = fresh.family("start_state")
     assert np.allclose(start.qd_start, 0.1) and np.allclose(start.qdd_start, -0.2)
     # its initializations leave the start in its own motion (the prior's mean from that
@@ -277,6 +284,23 @@ def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(ca_problem
         assert np.allclose(X[0, :n], ca_problem.q_start, atol=1e-9)
         assert np.allclose(X[0, n3[0]], 0.1, atol=1e-9) and np.allclose(X[0, n3[1]], -0.2, atol=1e-9)
         assert np.allclose(X[-1, n:], 0.0, atol=1e-9)
+
+
+@pytest.mark.long(seconds=3)
+@pytest.mark.parametrize("optimizer", ["proximal", "dogleg", "gn"])
+def test_every_replan_optimizer_moves_the_jerk_plans_target(seed_plans, seed_scene, robot, world, optimizer):
+    # Gauss-Newton's iSAM2 eliminates the jerk prior's plan graph by QR: by Cholesky it
+    # found the system indeterminate at the replanner's first update
+    from factorgraph_planner.planning.problem import TrajectoryProblem
+    from factorgraph_planner.planning.replan import Replanner
+
+    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
+                                           prior=CA)
+    replanner = Replanner(problem, initial=seed_plans[CA], optimizer=optimizer)
+    target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.03, 0.0])
+    update = replanner.update(1.5, target=target)
+    assert update.success, update.check.reasons
+    assert np.linalg.norm(robot.frame_position(update.trajectory.q[-1]) - target) <= 0.01
 
 
 @pytest.mark.long(seconds=4)

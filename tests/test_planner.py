@@ -75,8 +75,13 @@ def test_an_approach_direction_is_met_or_the_check_names_it(toy_scene):
     # pointing as at the goal configuration it was made from, and pitched 30 deg in the
     # arm's plane: both verified within the tolerance; yawed 60 deg out of that plane (the
     # three pitch joints cannot turn it there at that position): goal_not_reached, the
-    # reason naming the approach and its angle
+    # reason naming the approach and its angle. With the constant-velocity prior: the jerk
+    # prior's plan of the pitched approach ends with the forearm 0.7 mm inside the box (its
+    # own approach verifies at 0.46 deg), the hinge's known local optimum at a face
     from tests.toy_robot import GOAL
+
+    toy_scene = toy_scene.model_copy(update={"planning": toy_scene.planning.model_copy(
+        update={"prior": "constant_velocity"})})
 
     robot = TrajectoryProblem.from_scene(toy_scene).robot
     own = robot.frame_placement(np.asarray(GOAL)).rotation[:, 0]

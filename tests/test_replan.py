@@ -14,18 +14,23 @@ from factorgraph_planner.planning.replan import ANCHOR_SIGMA, Replanner, ReplanS
 from factorgraph_planner.scene import BoxObstacle
 from factors.gp import interpolate
 
+# The updates' mechanisms are pinned on the constant-velocity prior's seed plan and its
+# scenarios (`cv_scene`, `cv_problem`, `cv_plan` in conftest.py: the drops the replanning
+# benchmark names); the jerk prior's updates are tested in test_kinodynamic.py and
+# test_detours.py and measured in the benchmark.
 
-def test_moved_target_is_reached_after_an_update(seed_scene):
+
+def test_moved_target_is_reached_after_an_update(cv_scene):
     # the seed scene with the idle right arm held away from the hip: hanging at zero it sits
     # 6.5 mm from the hip, and the updates' torso motion pushes it through
-    scene = seed_scene.model_copy(update={"robot": seed_scene.robot.model_copy(
+    scene = cv_scene.model_copy(update={"robot": cv_scene.robot.model_copy(
         update={"fixed": {"r_shoulder_roll": 0.35, "r_elbow": 0.6}})})
     problem = TrajectoryProblem.from_scene(scene)
-    seed_plan = problem.solve()
-    assert seed_plan.success
+    cv_plan = problem.solve()
+    assert cv_plan.success
     robot = problem.robot
-    replanner = Replanner(problem, initial=seed_plan)
-    new_target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.05, 0.0])  # pushed 5 cm
+    replanner = Replanner(problem, initial=cv_plan)
+    new_target = np.asarray(cv_scene.target.position) + np.array([0.0, 0.05, 0.0])  # pushed 5 cm
     update = replanner.update(1.5, target=new_target)
     assert update.trajectory.t[0] == 1.5
     # the dense trajectory is the GP mean of the updated support states at its times
@@ -34,24 +39,24 @@ def test_moved_target_is_reached_after_an_update(seed_scene):
     assert np.allclose(update.trajectory.q, S[:, :robot.nq], atol=1e-12)
     assert np.allclose(update.trajectory.qd, S[:, robot.nq:], atol=1e-12)
     # the executed part is kept: the remaining trajectory starts where the plan was at 1.5 s
-    k = int(np.searchsorted(seed_plan.trajectory.t, 1.5))
-    assert np.allclose(update.trajectory.q[0], seed_plan.trajectory.q[k - 1:k + 1].mean(axis=0), atol=0.02)
+    k = int(np.searchsorted(cv_plan.trajectory.t, 1.5))
+    assert np.allclose(update.trajectory.q[0], cv_plan.trajectory.q[k - 1:k + 1].mean(axis=0), atol=0.02)
     assert update.success, update.check.reasons
     assert np.linalg.norm(robot.frame_position(update.trajectory.q[-1]) - new_target) <= 0.01
     assert replanner.scene.target.position == tuple(new_target)
 
 
 @pytest.mark.long(seconds=9)
-def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(seed_scene):
+def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(cv_scene):
     # with the reach as the only nonlinear family its group sits in the last interval: the
     # proximal steps still give every free interval a model (a zero one with the damping),
     # so every free state is damped, and the update reaches the moved target
     off = {"obstacle": 0.0, "self_collision": 0.0, "joint_limits": 0.0, "velocity_limits": 0.0}
-    problem = TrajectoryProblem.from_scene(seed_scene, weights=off)
+    problem = TrajectoryProblem.from_scene(cv_scene, weights=off)
     replanner = Replanner(problem, initial=problem.solve(), detours=0, dogleg_fallback=False, wide_steps=0)
     K = problem.context.n_states
     assert replanner.builder.buckets == {K - 2}
-    target = np.asarray(seed_scene.target.position) + np.array([0.0, 0.03, 0.0])
+    target = np.asarray(cv_scene.target.position) + np.array([0.0, 0.03, 0.0])
     update = replanner.update(1.5, target=target)
     k = replanner._k
     assert sorted(replanner.interval_index) == list(range(K - 1))  # the first update swaps in all of them
@@ -59,50 +64,50 @@ def test_intervals_without_nonlinear_groups_carry_the_proximal_terms(seed_scene)
     assert np.allclose(update.support_states[:k], replanner.initial.support_states[:k], atol=1e-6)
 
 
-def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(seed_scene, robot, world, seed_problem,
-                                                                   seed_plan):
+def test_a_dropped_box_is_avoided_by_proximal_steps_one_pass_each(cv_scene, robot, world, cv_problem,
+                                                                   cv_plan):
     from factorgraph_planner.evaluation.scenarios import drop_scenarios
 
-    scn = drop_scenarios(seed_problem, seed_plan, n=1)[0]
-    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                           spheres=seed_problem.spheres)
-    replanner = Replanner(problem, initial=seed_plan)
+    scn = drop_scenarios(cv_problem, cv_plan, n=1)[0]
+    problem = TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene),
+                                           spheres=cv_problem.spheres)
+    replanner = Replanner(problem, initial=cv_plan)
     ev = replanner.builder.evaluator
     passes = ev.passes
     update = replanner.update(scn.t_event, add_obstacles=[scn.box])
-    assert not problem.world.check(seed_plan.trajectory.t, seed_plan.trajectory.q).success  # box in the way
+    assert not problem.world.check(cv_plan.trajectory.t, cv_plan.trajectory.q).success  # box in the way
     assert update.success, update.check.reasons
-    assert update.check.min_clearance_m >= seed_scene.planning.clearance
+    assert update.check.min_clearance_m >= cv_scene.planning.clearance
     # each damped Gauss-Newton step linearizes once and evaluates no trial points
     assert ev.passes - passes <= update.iterations
 
 
-def test_the_plan_can_change_before_the_next_support_state(seed_scene, robot, world, seed_problem, seed_plan):
+def test_the_plan_can_change_before_the_next_support_state(cv_scene, robot, world, cv_problem, cv_plan):
     # an event at 1.5 s lies inside the interval (1.33 s, 2.0 s) and the box is 1 s ahead: with
     # the support state before the event fixed as well as the measured state, the state at
     # 2.0 s would be fixed too (the GP interpolation is invertible) and no update verified
     from factorgraph_planner.evaluation.scenarios import drop_scenarios
 
-    scn = next(s for s in drop_scenarios(seed_problem, seed_plan, n=20) if s.box.name == "drop_1.5_1.0")
-    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                           spheres=seed_problem.spheres)
-    replanner = Replanner(problem, initial=seed_plan, detours=0, dogleg_fallback=False)
+    scn = next(s for s in drop_scenarios(cv_problem, cv_plan, n=20) if s.box.name == "drop_1.5_1.0")
+    problem = TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene),
+                                           spheres=cv_problem.spheres)
+    replanner = Replanner(problem, initial=cv_plan, detours=0, dogleg_fallback=False)
     k = int(np.searchsorted(problem.context.times, scn.t_event)) - 1
     update = replanner.update(scn.t_event, add_obstacles=[scn.box])
     assert update.success, update.check.reasons
-    assert np.abs(update.support_states[k + 1] - seed_plan.support_states[k + 1]).max() > 0.01
-    assert np.allclose(update.support_states[:k], seed_plan.support_states[:k], atol=1e-6)  # executed
+    assert np.abs(update.support_states[k + 1] - cv_plan.support_states[k + 1]).max() > 0.01
+    assert np.allclose(update.support_states[:k], cv_plan.support_states[:k], atol=1e-6)  # executed
 
 
-def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world, seed_problem, seed_plan):
+def test_the_graph_keeps_its_size_over_a_run_of_updates(cv_scene, robot, world, cv_problem, cv_plan):
     # every damped step replaces the free intervals' linear models (the proximal terms are in
     # them); the removed factors' slots are reused, so a long run's graph holds its initial
     # factors, at most one pin per state, the measurement and one step's replacements (iSAM2
     # adds a step's factors before it removes the ones they replace: at most K - 1 interval
     # models and the measurement), however many steps were made
-    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                           spheres=seed_problem.spheres)
-    replanner = Replanner(problem, initial=seed_plan)
+    problem = TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene),
+                                           spheres=cv_problem.spheres)
+    replanner = Replanner(problem, initial=cv_plan)
     factors = replanner.isam.getFactorsUnsafe
     initial = factors().size()
     K = problem.context.n_states
@@ -120,8 +125,8 @@ def test_the_graph_keeps_its_size_over_a_run_of_updates(seed_scene, robot, world
     assert max(sizes) <= initial + 2 * K
 
 
-def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene, robot, world, seed_problem,
-                                                                    seed_plan, monkeypatch):
+def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(cv_scene, robot, world, cv_problem,
+                                                                    cv_plan, monkeypatch):
     # with the measurement and the pins held to 1e-9 (precision 1e18 beside the start
     # prior's 1e10 and the 0.1 rad damping) GTSAM's Cholesky declares an update at 0.5 s
     # indeterminate, in the damped steps and in the Dogleg twin alike: the update answers
@@ -130,29 +135,29 @@ def test_an_update_that_isam2_cannot_eliminate_is_reported_not_raised(seed_scene
     from factorgraph_planner.planning import replan
 
     monkeypatch.setattr(replan, "PIN_SIGMA", 1e-9)
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_0.5_1.0")
-    replanner, update = _drop_update((seed_scene, robot, world, seed_problem, seed_plan), scn)
+    scn = _bench_scenario(cv_problem, cv_plan, "drop_0.5_1.0")
+    replanner, update = _drop_update((cv_scene, robot, world, cv_problem, cv_plan), scn)
     assert not update.success
     assert update.check.reasons[0].startswith("iSAM2 could not eliminate the update for t = 0.500 s")
     assert len(update.check.reasons) > 1  # and what the plan before it does wrong
-    assert np.array_equal(update.support_states, seed_plan.support_states)
+    assert np.array_equal(update.support_states, cv_plan.support_states)
     with pytest.raises(RuntimeError, match="cannot take more updates"):
         replanner.update(1.5)
 
 
-def _bench_scenario(seed_problem, seed_plan, name, held_out: str | None = None):
+def _bench_scenario(cv_problem, cv_plan, name, held_out: str | None = None):
     """Drop scenario `name` of the benchmark's 20, or of the held-out set `held_out`."""
     from factorgraph_planner.evaluation.scenarios import drop_scenarios, held_out_scenarios
 
-    pool = (held_out_scenarios(seed_problem, seed_plan)[held_out] if held_out
-            else drop_scenarios(seed_problem, seed_plan, n=20))
+    pool = (held_out_scenarios(cv_problem, cv_plan)[held_out] if held_out
+            else drop_scenarios(cv_problem, cv_plan, n=20))
     return next(s for s in pool if s.box.name == name)
 
 
-def _fresh_replanner(seed_scene, robot, world, seed_problem, seed_plan, **options) -> Replanner:
-    problem = TrajectoryProblem.from_scene(seed_scene, robot=robot, world=world.with_scene(seed_scene),
-                                           spheres=seed_problem.spheres)
-    return Replanner(problem, initial=seed_plan, detours=0, **options)
+def _fresh_replanner(cv_scene, robot, world, cv_problem, cv_plan, **options) -> Replanner:
+    problem = TrajectoryProblem.from_scene(cv_scene, robot=robot, world=world.with_scene(cv_scene),
+                                           spheres=cv_problem.spheres)
+    return Replanner(problem, initial=cv_plan, detours=0, **options)
 
 
 def _drop_update(args, scn, **options):
@@ -170,11 +175,11 @@ def _drop_update(args, scn, **options):
     # which come first by default, are switched off here)
     ("drop_4.0_1.2", "other_leads", "clearance", {"wide_steps": 0}, "dogleg"),
 ])
-def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, robot, world, seed_problem,
-                                                                   seed_plan, name, held_out, reason, stage,
+def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(cv_scene, robot, world, cv_problem,
+                                                                   cv_plan, name, held_out, reason, stage,
                                                                    optimizer):
-    scn = _bench_scenario(seed_problem, seed_plan, name, held_out)
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    scn = _bench_scenario(cv_problem, cv_plan, name, held_out)
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     _, alone = _drop_update(args, scn, wide_steps=0, dogleg_fallback=False)
     assert not alone.success and reason in alone.check.reasons[0]
     helped, update = _drop_update(args, scn, **stage)
@@ -185,39 +190,39 @@ def test_a_fallback_stage_makes_the_update_the_damped_steps_cannot(seed_scene, r
     assert later.success and later.trajectory.t[0] == scn.t_event + 0.5
 
 
-def test_an_update_that_changes_nothing_keeps_the_plan(seed_scene, robot, world, seed_problem, seed_plan):
+def test_an_update_that_changes_nothing_keeps_the_plan(cv_scene, robot, world, cv_problem, cv_plan):
     # iSAM2 leaves its construction with the undamped Gauss-Newton step from the plan as its
     # delta (0.3-0.9 rad here); the first update linearizes at the plan, not there, so an
     # update with nothing new stays on the plan (0.6 rad away when it relinearized there,
     # 0.1 rad with iSAM2's plain Gauss-Newton)
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     for optimizer, tol in (("proximal", 0.05), ("gn", 0.01)):
         replanner = _fresh_replanner(*args, optimizer=optimizer)
         update = replanner.update(0.5)
         assert update.success, update.check.reasons
-        assert np.abs(update.support_states - seed_plan.support_states).max() < tol, optimizer
+        assert np.abs(update.support_states - cv_plan.support_states).max() < tol, optimizer
 
 
-def test_replanner_options_are_checked(seed_problem, seed_plan):
+def test_replanner_options_are_checked(cv_problem, cv_plan):
     with pytest.raises(ValueError, match="optimizer"):
-        Replanner(seed_problem, initial=seed_plan, optimizer="lbfgs")
+        Replanner(cv_problem, initial=cv_plan, optimizer="lbfgs")
     with pytest.raises(ValueError, match="anchor_sigma"):
-        Replanner(seed_problem, initial=seed_plan, anchor_sigma=0.0)
+        Replanner(cv_problem, initial=cv_plan, anchor_sigma=0.0)
     with pytest.raises(ValueError, match="anchor_sigma"):
-        Replanner(seed_problem, initial=seed_plan, optimizer="gn", anchor_sigma=float("nan"))
+        Replanner(cv_problem, initial=cv_plan, optimizer="gn", anchor_sigma=float("nan"))
     # each optimizer's own default: the damping of the proximal steps, the others' fixed prior
     for optimizer, sigma in ANCHOR_SIGMA.items():
-        assert Replanner(seed_problem, initial=seed_plan, optimizer=optimizer).settings.sigma == sigma
+        assert Replanner(cv_problem, initial=cv_plan, optimizer=optimizer).settings.sigma == sigma
     with pytest.raises(ValueError, match="wide_steps"):
-        Replanner(seed_problem, initial=seed_plan, wide_steps=-1)
+        Replanner(cv_problem, initial=cv_plan, wide_steps=-1)
     with pytest.raises(ValueError, match="wide_sigma"):
-        Replanner(seed_problem, initial=seed_plan, wide_sigma=0.0)
+        Replanner(cv_problem, initial=cv_plan, wide_sigma=0.0)
     with pytest.raises(ValueError, match="prior_damping"):
-        Replanner(seed_problem, initial=seed_plan, prior_damping=-1.0)
+        Replanner(cv_problem, initial=cv_plan, prior_damping=-1.0)
     with pytest.raises(ValueError, match="early_check"):
-        Replanner(seed_problem, initial=seed_plan, early_check=0)
+        Replanner(cv_problem, initial=cv_plan, early_check=0)
     # settings as one object, keyword options on top of them
-    r = Replanner(seed_problem, initial=seed_plan, settings=ReplanSettings(detours=0), wide_steps=0)
+    r = Replanner(cv_problem, initial=cv_plan, settings=ReplanSettings(detours=0), wide_steps=0)
     assert (r.settings.detours, r.settings.wide_steps, r.settings.dogleg_fallback) == (0, 0, True)
     # the anchor follows the optimizer unless it is given, also on settings made from others
     assert replace(ReplanSettings(), optimizer="gn").sigma == ANCHOR_SIGMA["gn"]
@@ -225,12 +230,12 @@ def test_replanner_options_are_checked(seed_problem, seed_plan):
 
 
 @pytest.mark.parametrize("name", ["drop_0.5_2.6", "drop_1.5_2.2"])
-def test_damping_in_the_priors_metric_verifies_in_three_steps(seed_scene, robot, world, seed_problem,
-                                                               seed_plan, name):
+def test_damping_in_the_priors_metric_verifies_in_three_steps(cv_scene, robot, world, cv_problem,
+                                                               cv_plan, name):
     # three damped steps, no fallback: with the GP prior's metric in the damping the plan
     # around the box verifies; with the isotropic damping alone (either sigma) it does not
-    scn = _bench_scenario(seed_problem, seed_plan, name)
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    scn = _bench_scenario(cv_problem, cv_plan, name)
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     alone = {"max_iterations": 3, "early_check": None, "wide_steps": 0, "dogleg_fallback": False}
     _, smooth = _drop_update(args, scn, **alone)
     assert smooth.success and smooth.iterations == 3, smooth.check.reasons
@@ -239,10 +244,10 @@ def test_damping_in_the_priors_metric_verifies_in_three_steps(seed_scene, robot,
         assert not isotropic.success
 
 
-def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robot, world, seed_problem,
-                                                                seed_plan):
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.5_1.4")
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+def test_an_update_that_verifies_at_its_early_check_stops_there(cv_scene, robot, world, cv_problem,
+                                                                cv_plan):
+    scn = _bench_scenario(cv_problem, cv_plan, "drop_1.5_1.4")
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     replanner, early = _drop_update(args, scn)
     assert early.success and early.iterations == replanner.settings.early_check == 3
     _, late = _drop_update(args, scn, early_check=None)
@@ -250,12 +255,12 @@ def test_an_update_that_verifies_at_its_early_check_stops_there(seed_scene, robo
 
 
 def test_the_damped_steps_stop_at_the_first_iterate_that_verifies_after_the_early_check(
-        seed_scene, robot, world, seed_problem, seed_plan):
+        cv_scene, robot, world, cv_problem, cv_plan):
     # box 1.0 s ahead of the event at 1.0 s: the iterate after 3 steps does not verify, the
     # one after 4 does; checked after each step from the early check on, the update stops
     # there (it made all 6 steps when only the 3rd and the last were checked)
-    scn = _bench_scenario(seed_problem, seed_plan, "drop_1.0_1.0")
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    scn = _bench_scenario(cv_problem, cv_plan, "drop_1.0_1.0")
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     alone = {"max_iterations": 3, "early_check": None, "wide_steps": 0, "dogleg_fallback": False}
     _, three = _drop_update(args, scn, **alone)
     assert not three.success
@@ -301,14 +306,14 @@ def test_events_from_the_command_line_are_parsed_or_rejected_with_the_reason():
         parse_event("t=1: box [0,0,0] size [0.05,-1,0.05]", 1)
 
 
-def test_an_update_from_within_the_clearance_keeps_most_of_its_start_distance(seed_scene, robot, world,
-                                                                               seed_problem, seed_plan):
+def test_an_update_from_within_the_clearance_keeps_most_of_its_start_distance(cv_scene, robot, world,
+                                                                               cv_problem, cv_plan):
     # a box seen late (the camera's model of drop_1.5_1.4): at the switch the forearm is
     # 3.9 mm from it, within the 1 cm clearance, so every answer fails the check at its first
     # steps; escaping, the update is checked against 80 % of that distance and verifies
     box = BoxObstacle(type="box", name="seen1", position=(-0.1281, -0.3359, 0.2003),
                       size=(0.0725, 0.0591, 0.0611))
-    args = (seed_scene, robot, world, seed_problem, seed_plan)
+    args = (cv_scene, robot, world, cv_problem, cv_plan)
     t = 1.8
     held = _fresh_replanner(*args, wide_steps=0, dogleg_fallback=False)
     stuck = held.update(t, add_obstacles=[box])
@@ -327,4 +332,4 @@ def test_an_update_from_within_the_clearance_keeps_most_of_its_start_distance(se
                             start=update.trajectory.q[0]).success
     assert world_then.distance(update.trajectory.q[20])[0] > d0
     # a start that keeps the clearance is checked against it
-    assert escape_clearance(world_then, seed_plan.trajectory.q[0], 0.01) == 0.01
+    assert escape_clearance(world_then, cv_plan.trajectory.q[0], 0.01) == 0.01

@@ -281,8 +281,10 @@ class TrajectoryProblem:
     """Support states over a time grid, a set of factor families, and how to solve them.
 
     Frames: positions in the robot's root frame; states x = [q; qd; qdd] (rad, rad/s,
-    rad/s^2) with the constant-acceleration prior, x = [q; qd] with the constant-velocity
-    prior (the default), in the scene's joint order.
+    rad/s^2) with the constant-acceleration (jerk) prior, the default, x = [q; qd] with the
+    constant-velocity prior, in the scene's joint order. A `prior` given apart from the
+    scene's replaces it in the problem's scene (and world): the plan is checked as one of
+    that prior.
 
     A scene ending in a grasp's approach (`target.approach_distance`): the problem is that of
     its reach to the pre-grasp point (`scene`, `world`, `target`: the reach's; `full_scene`,
@@ -302,6 +304,16 @@ class TrajectoryProblem:
         prior: str | None = None,
     ):
         t0 = time.perf_counter()
+        self.prior = prior or scene.planning.prior
+        try:
+            order = prior_order(self.prior)
+        except ValueError as exc:
+            raise PlannerInputError(str(exc), field="planning.prior") from None
+        if self.prior != scene.planning.prior:  # a prior given apart from the scene: its scene says it,
+            # so that the check holds its plans to that prior's limits (`World.acceleration_enforced`)
+            planning = scene.planning.model_copy(update={"prior": self.prior})
+            scene = scene.model_copy(update={"planning": planning})
+            world = world.with_scene(scene) if world is not None else None
         warm_up_kernels()  # compiled once per process, never inside a timed solve
         t1 = time.perf_counter()
         self.robot = robot or Robot.from_spec(scene.robot, scene.source)
@@ -336,11 +348,6 @@ class TrajectoryProblem:
         self.goal_ik_tried = 0  # how many seeds the last goal IK tried (`goal_restarts`)
         self.demo_promp = None  # the conditioned ProMP once a demo prior is added
         self.demo_prior_weight = 1.0  # used by add_demo_prior unless it is given a weight
-        self.prior = prior or scene.planning.prior
-        try:
-            order = prior_order(self.prior)
-        except ValueError as exc:
-            raise PlannerInputError(str(exc), field="planning.prior") from None
         K = support_states or scene.planning.support_states or DEFAULT_SUPPORT_STATES[self.prior]
         if K < 3:
             raise PlannerInputError("at least 3 support states", field="planning.support_states")

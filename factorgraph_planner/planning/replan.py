@@ -289,6 +289,9 @@ class Replanner:
         params.findUnusedFactorSlots = True
         params.setOptimizationParams(
             gtsam.ISAM2DoglegParams() if optimizer == "dogleg" else gtsam.ISAM2GaussNewtonParams())
+        if optimizer == "gn":  # the jerk prior's plan graph is indeterminate to Gauss-Newton's Cholesky
+            # at its first update (the goal held at rest at 1e8 beside the reaction weight's prior)
+            params.setFactorization("QR")
         self.isam = gtsam.ISAM2(params)
         graph = gtsam.NonlinearFactorGraph()
         for f in self.builder.native():

@@ -9,7 +9,7 @@ robot:
   joints: [torso_pitch, torso_roll, torso_yaw, l_shoulder_pitch, l_shoulder_roll,
            l_shoulder_yaw, l_elbow, l_wrist_prosup, l_wrist_pitch, l_wrist_yaw]
   start: [0, 0, 0, -0.5, 0.25, 0, 0.45, 0, 0, 0]
-  fixed: {}
+  fixed: {r_shoulder_roll: 0.35, r_elbow: 0.6}   # the idle right arm away from the hip
   velocity_limit: 1.0
 target:
   position: [-0.38, -0.14, 0.15]

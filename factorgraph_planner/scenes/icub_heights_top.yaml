@@ -20,3 +20,6 @@ planning:
   duration: 3.0
   steps: 300
   clearance: 0.01
+  # the constant-velocity prior: the imitation and inverse-planning figures of the people's
+  # reaches were made with it (the jerk prior's: BENCHMARKS.md, "Imitation")
+  prior: constant_velocity

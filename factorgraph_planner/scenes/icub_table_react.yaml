@@ -21,5 +21,8 @@ planning:
   duration: 6.0
   steps: 600
   clearance: 0.01
+  # the constant-velocity prior: its updates verify every drop scenario at 3.7 ms median,
+  # the jerk prior's 19 of 20 at 6.5 ms (BENCHMARKS.md, "Incremental replanning")
+  prior: constant_velocity
 events:
   - {t: 0.5, add: {name: falling_box, type: box, size: [0.05, 0.05, 0.05], position: [-0.257, -0.265, 0.211]}}
