@@ -290,6 +290,29 @@ def test_reactive_run_goes_around_a_box_that_appears_mid_reach():
     assert run.success
 
 
+@pytest.mark.long(seconds=10)
+def test_a_told_run_that_holds_still_plans_again_from_where_it_holds():
+    # a box dropped at 1 s where the hand is planned at 2 s: the arm is already within the
+    # clearance at the switch, neither the update nor the plan from the moving state
+    # verifies, and the robot holds still, clear of it; the next plan from the held state
+    # (at rest) verifies and the reach goes on to the target, touching nothing. The run
+    # itself is not a success: its first answer neither verified nor came in time
+    from factorgraph_planner.scene import Scene
+    from factorgraph_planner.sim.react import parse_event, run_reactive
+    from tests.conftest import SCENES
+
+    scene = Scene.load(SCENES / "icub_table_react.yaml").model_copy(update={"events": []})
+    event = parse_event("t=1.0: box [-0.087, -0.382, 0.183] size [0.05, 0.05, 0.05]")
+    run = run_reactive(scene, events=[event], n_frames=0)
+    held, retry = run.reactions
+    assert held.method == "hold" and not held.verified and "(clear)" in held.reason
+    assert retry.method == "from scratch (held)" and retry.verified
+    assert retry.change == "retry from the held state"
+    assert held.t_switch <= retry.t_event < held.t_switch + 0.1
+    assert run.report["contact_steps"] == 0 and run.report["final_hand_error_m"] <= 0.01
+    assert not run.success
+
+
 def test_events_from_the_command_line_are_parsed_or_rejected_with_the_reason():
     import pytest
 

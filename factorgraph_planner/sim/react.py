@@ -151,7 +151,8 @@ def run_reactive(
     replaced by a plan of the rest from scratch (same latency budget; the reaction records
     which one answered). An answer that verifies neither way is never executed: the robot
     keeps the plan it follows where that passes the check in the changed world, else holds
-    still (`_keep_or_hold`). The stages: the events checked (`_pending_events`), the plan,
+    still (`_keep_or_hold`) and plans again from where it holds every `RETRY_S` until a plan
+    verifies (`_plan_from_hold`). The stages: the events checked (`_pending_events`), the plan,
     each event applied to the simulated world (`_apply_event`) and answered (`_answer`), the
     run's report (`_run_report`).
 
@@ -184,9 +185,10 @@ def run_reactive(
     reactions: list[Reaction] = []
     switches: list[tuple[float, Trajectory]] = []
     target = np.asarray(scene.target.position, float)
+    next_retry = 0.0
 
     def controller(t: float, sim) -> Trajectory | None:
-        nonlocal target
+        nonlocal target, next_retry
         while pending and t >= pending[0].t - 1e-9:
             ev = pending.pop(0)
             t_switch = min(t + latency, horizon)
@@ -195,6 +197,16 @@ def run_reactive(
             reaction, traj = _answer(active, ev, t, t_switch, change, latency, fallback, say)
             reactions.append(reaction)
             switches.append((t_switch, traj))
+        # holding still (its switch made, no other pending): plan again from where it holds,
+        # every RETRY_S until one verifies, as the perceiving run does
+        if active.holding and not switches and t >= next_retry and t + latency < horizon:
+            reaction, traj = _plan_from_hold(active, t, t + latency, "retry from the held state", latency,
+                                             say)
+            reactions.append(reaction)
+            if reaction.verified:
+                switches.append((reaction.t_switch, traj))
+            else:
+                next_retry = t + RETRY_S
         if switches and t >= switches[0][0] - 1e-9:
             return switches.pop(0)[1]
         return None
