@@ -21,5 +21,5 @@ planning:
   steps: 300
   clearance: 0.01
   # the constant-velocity prior: the imitation and inverse-planning figures of the people's
-  # reaches were made with it (the jerk prior's: BENCHMARKS.md, "Imitation")
+  # reaches were made with it (the jerk prior's: BENCHMARKS.md, issue 28, "the jerk prior is the default")
   prior: constant_velocity
