@@ -815,15 +815,16 @@ def risk_cmd(
 
 def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = None):
     """A PlanViewer of the trajectory in `trajectory_path` planned for `scene`; with a
-    reactive run's report (`react`), its event and switch times on the slider and the
-    obstacles its events added, from their time on."""
+    reactive run's report (`react`), its event and switch times on the slider, the
+    obstacles its events added, from their time on, and those its events move where they
+    are at each step (`geometry.motion.Truth`)."""
     from factorgraph_planner.perception.pipeline import scene_world
     from factorgraph_planner.planning.viewer import PlanViewer
     from factorgraph_planner.robot.spheres import fit_body_spheres
 
     traj, robot = _executable_trajectory(scene, trajectory_path)
     world = scene_world(scene, robot)
-    marks, appearing = [], []
+    marks, appearing, positions = [], [], None
     if react is not None:
         from factorgraph_planner.scene import EventSpec
 
@@ -834,10 +835,29 @@ def _viewer(scene, trajectory_path: Path, port: int = 0, react: dict | None = No
             if ev.add is not None:  # shown from its time until an event removes it
                 gone = next((e.t for e in evs[i + 1:] if e.remove == ev.add.name), float("inf"))
                 appearing.append((ev.t, ev.add, gone))
+        if any(ev.move is not None for ev in evs):
+            positions = _moving_positions(scene, evs)
     samples = trajectory_path.parent / "posterior_samples.npz"  # `fgplan plan` writes it beside the plan
     sampled_hands = _read_hand_samples(samples) if samples.is_file() and react is None else None
     return PlanViewer(scene, robot, traj, world=world, spheres=fit_body_spheres(robot), port=port,
-                      marks=marks, appearing=appearing, sampled_hands=sampled_hands)
+                      marks=marks, appearing=appearing, sampled_hands=sampled_hands,
+                      obstacle_positions=positions)
+
+
+def _moving_positions(scene, events):
+    """{name: root-frame centre (m)} at time t (s) of the obstacles `events` move, as a
+    function of t (`geometry.motion.Truth`: where each is then)."""
+    import numpy as np
+
+    from factorgraph_planner.geometry.motion import Truth
+
+    truth = Truth(scene, events)
+    moving = {name for name, _ in truth.motions()}
+
+    def positions(t: float) -> dict:
+        return {o.name: np.asarray(o.position, float) for o in truth.obstacles_at(t) if o.name in moving}
+
+    return positions
 
 
 def _read_hand_samples(path: Path):

@@ -83,3 +83,30 @@ def test_fgplan_view_saves_a_plans_recording(tmp_path):
     assert res.exit_code == 2 and "give --scene" in res.output
     res = runner.invoke(app, ["view", str(tmp_path), "--save", str(tmp_path / "x.viser")])
     assert res.exit_code == 2 and "no trajectory.npz" in res.output
+
+
+def test_a_reactive_runs_moving_box_is_shown_where_it_is_at_each_step(seed_plan, seed_scene, tmp_path):
+    # a box added at 1 s slides +y at 5 cm/s from 1.5 s for 2 s: the viewer of the run puts
+    # it where it is at the shown step (where it was added before its motion, 7.5 cm on at
+    # 3 s, 10 cm on once it stops), as the simulated world had it
+    from factorgraph_planner.cli import _viewer
+
+    seed_plan.trajectory.save(tmp_path / "executed.npz")
+    box = {"name": "slider", "type": "box", "size": [0.05, 0.05, 0.05], "position": [-0.45, -0.3, 0.115]}
+    react = {"reactions": [], "events": [
+        {"t": 1.0, "add": box},
+        {"t": 1.5, "move": {"obstacle": "slider", "duration": 2.0, "velocity": [0.0, 0.05, 0.0]}},
+    ]}
+    viewer = _viewer(seed_scene, tmp_path / "executed.npz", react=react)
+    try:
+        ((t_add, _, node),) = viewer.appearing
+        assert t_add == 1.0
+        for t, dy in ((1.2, 0.0), (3.0, 0.075), (5.0, 0.1)):
+            viewer.show_time(t)
+            shown = viewer.t[viewer.step]
+            expected = 0.05 * min(max(shown - 1.5, 0.0), 2.0)
+            assert abs(expected - dy) < 0.002  # the shown step is within a grid step of t
+            assert np.allclose(node.position, [-0.45, -0.3 + expected, 0.115], atol=1e-9)
+            assert node.visible
+    finally:
+        viewer.close()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -43,14 +44,17 @@ class PlanViewer:
     spheres. A reactive run's times go on the slider as `marks` ((t, label), e.g. an event
     and its switch), and the obstacles its events add as `appearing` ((t, obstacle spec) or
     (t, obstacle spec, t removed)), shown from their time on (until their removal);
-    `sampled_hands` (S, M, 3) m draws the hand paths of trajectories drawn from the plan's
-    posterior. The server listens on `host`:`port` (0: a free port) until `close`."""
+    `obstacle_positions(t)` gives where each moving obstacle is at time t (s): {name: root-frame
+    centre (3,) m}, shown there at each step; `sampled_hands` (S, M, 3) m draws the hand paths
+    of trajectories drawn from the plan's posterior. The server listens on `host`:`port` (0: a
+    free port) until `close`."""
 
     def __init__(self, scene: Scene, robot: Robot, trajectory: Trajectory, world: World | None = None,
                  spheres: BodySpheres | None = None, host: str = "127.0.0.1", port: int = 0,
                  steps: int = VIEW_STEPS, marks: list[tuple[float, str]] | None = None,
                  appearing: list[tuple] | None = None,
-                 sampled_hands: np.ndarray | None = None):
+                 sampled_hands: np.ndarray | None = None,
+                 obstacle_positions: Callable[[float], dict[str, np.ndarray]] | None = None):
         viser = load("viz", "viser", "the interactive viewer")
         if port == 0:
             import socket
@@ -70,10 +74,19 @@ class PlanViewer:
         self.marks, self.appearing = list(marks or []), []
         self._add_scene()
         self.sample_nodes = self._add_samples(sampled_hands)
+        event_nodes = {}
         for t_add, obs, *until in appearing or []:
             node = self._add_obstacle(obs, f"/events/{obs.name}")
             if node is not None:
                 self.appearing.append((float(t_add), float(until[0]) if until else np.inf, node))
+                event_nodes[obs.name] = node
+        # each step's moving obstacles: (node, root-frame centre); an added one's is its event's
+        nodes = self.obstacle_nodes | event_nodes
+        self.moving = None
+        if obstacle_positions is not None:
+            self.moving = [[(nodes[name], np.asarray(c, float))
+                            for name, c in obstacle_positions(float(t)).items() if name in nodes]
+                           for t in self.t]
         self._add_robot()
         self._add_spheres(spheres)
         self._add_panel()
@@ -210,6 +223,8 @@ class PlanViewer:
                 text += f"; closest: {link} to {obstacle}, {100 * d:.2f} cm"
             for t_add, t_gone, node in self.appearing:
                 node.visible = bool(t_add <= self.t[k] < t_gone)
+            for node, centre in self.moving[k] if self.moving is not None else ():
+                node.position = centre
             passed = [label for t_mark, label in self.marks if t_mark <= self.t[k] + 1e-9]
             if passed:
                 text += f"; last: {passed[-1]}"
