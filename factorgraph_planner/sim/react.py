@@ -200,13 +200,7 @@ def run_reactive(
         # holding still (its switch made, no other pending): plan again from where it holds,
         # every RETRY_S until one verifies, as the perceiving run does
         if active.holding and not switches and t >= next_retry and t + latency < horizon:
-            reaction, traj = _plan_from_hold(active, t, t + latency, "retry from the held state", latency,
-                                             say)
-            reactions.append(reaction)
-            if reaction.verified:
-                switches.append((reaction.t_switch, traj))
-            else:
-                next_retry = t + RETRY_S
+            next_retry = _retry_from_hold(active, t, latency, say, reactions, switches)[1]
         if switches and t >= switches[0][0] - 1e-9:
             return switches.pop(0)[1]
         return None
@@ -352,16 +346,11 @@ class _Perceiving:
         """The robot holds still (no verified answer to a change): plan the rest from scratch
         from where it holds (`_plan_from_hold`), switched in at t + latency when it verifies;
         else try again `RETRY_S` later."""
-        reaction, traj = _plan_from_hold(self.active, t, t + self.latency, "retry from the held state",
-                                         self.latency, self.say)
-        self.reactions.append(reaction)
+        reaction, self.next_retry = _retry_from_hold(self.active, t, self.latency, self.say, self.reactions,
+                                                     self.switches)
         record.update_s, record.check_s = reaction.update_time_s, max(0.0, reaction.wall_time_s
                                                                        - reaction.update_time_s)
         record.change, record.verified = reaction.change, reaction.verified
-        if reaction.verified:
-            self.switches.append((reaction.t_switch, traj))
-        else:
-            self.next_retry = t + RETRY_S
 
 
 def _plan_from_hold(active: _Active, t: float, t_switch: float, change: str, latency: float,
@@ -395,6 +384,21 @@ def _plan_from_hold(active: _Active, t: float, t_switch: float, change: str, lat
 
 
 RETRY_S = 0.5  # s of the reach between two plans from scratch while the robot holds still
+
+
+def _retry_from_hold(active: _Active, t: float, latency: float, say: Callable[[str], None],
+                     reactions: list[Reaction], switches: list[tuple[float, Trajectory]]
+                     ) -> tuple[Reaction, float]:
+    """A robot holding still at t (s) plans again from where it holds (`_plan_from_hold`),
+    for the switch at t + latency: the reaction goes to `reactions` and, when it verifies,
+    its plan to `switches`. Returns the reaction and when to try next (`RETRY_S` later when it
+    did not verify)."""
+    reaction, traj = _plan_from_hold(active, t, t + latency, "retry from the held state", latency, say)
+    reactions.append(reaction)
+    if reaction.verified:
+        switches.append((reaction.t_switch, traj))
+        return reaction, t
+    return reaction, t + RETRY_S
 
 
 def _scratch(problem: TrajectoryProblem, state: np.ndarray, t_now: float,
