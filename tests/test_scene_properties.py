@@ -9,7 +9,7 @@ import math
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from factorgraph_planner.errors import PlannerInputError
@@ -132,6 +132,9 @@ plan_options = st.lists(
 @pytest.mark.long(seconds=45)
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(options=plan_options)
+# found by CI: the jerk prior over 29 short intervals, which GTSAM's Cholesky called indeterminate
+@example(options=[("--support-states", "29"), ("--optimizer", "dogleg")])
+@example(options=[("--support-states", "40"), ("--optimizer", "gn")])
 def test_fgplan_plan_options_are_used_or_refused_by_name(toy_scene, tmp_path_factory, options):
     """`fgplan plan` on the toy arm with mutated options: a plan (exit 0 or 1), or exit 2 with
     one line naming the option or field; never another exception (the runner's exit 1 for

@@ -70,11 +70,39 @@ def laplace_posterior(families: list[FactorFamily], keys: list[int], times: np.n
     values = gtsam.Values()
     for k, x in zip(keys, X):
         values.insert(k, np.asarray(x, float))
-    marginals = gtsam.Marginals(graph, values)
     d = X.shape[1]
-    cov = np.empty((len(keys) * d, len(keys) * d))
-    joint = marginals.jointMarginalCovariance(gtsam.KeyVector(keys))
-    for i, ki in enumerate(keys):
-        for j, kj in enumerate(keys):
-            cov[i * d : (i + 1) * d, j * d : (j + 1) * d] = joint.at(ki, kj)
+    try:
+        marginals = gtsam.Marginals(graph, values)
+    except RuntimeError as exc:  # Cholesky's pivot too small: many short GP intervals
+        if "Indeterminate" not in str(exc):
+            raise
+        cov = _covariance_by_svd(graph, values, keys, d)
+    else:
+        cov = np.empty((len(keys) * d, len(keys) * d))
+        joint = marginals.jointMarginalCovariance(gtsam.KeyVector(keys))
+        for i, ki in enumerate(keys):
+            for j, kj in enumerate(keys):
+                cov[i * d : (i + 1) * d, j * d : (j + 1) * d] = joint.at(ki, kj)
     return Posterior(np.asarray(times, float), np.asarray(X, float).copy(), cov)
+
+
+# singular values below this fraction of the largest count as a direction the graph leaves free
+_FREE_DIRECTION = 1e-12
+
+
+def _covariance_by_svd(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, keys: list[int],
+                       d: int) -> np.ndarray:
+    """The joint covariance (K d, K d) of the support states, in `keys`' order, from the SVD
+    of the whitened Jacobian of `graph` at `values`: (A^T A)^-1 = V S^-2 V^T. The fallback for
+    graphs whose Cholesky elimination GTSAM calls indeterminate although they are only badly
+    conditioned (the jerk prior's Q(dt)^-1 grows as dt^-5 over short intervals); a graph that
+    leaves a direction free still raises."""
+    ordering = gtsam.Ordering()
+    for k in keys:
+        ordering.push_back(k)
+    A, _ = graph.linearize(values).jacobian(ordering)
+    _, s, vt = np.linalg.svd(A, full_matrices=False)
+    if s.size < len(keys) * d or s[-1] <= _FREE_DIRECTION * s[0]:
+        raise RuntimeError("Indeterminate linear system: the plan's graph leaves a direction of its "
+                           "support states free, so its posterior has no finite covariance")
+    return (vt.T / s**2) @ vt

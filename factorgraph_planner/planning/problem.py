@@ -874,11 +874,13 @@ class TrajectoryProblem:
             params = gtsam.DoglegParams()
             params.setMaxIterations(max_iterations)
             params.setRelativeErrorTol(relative_tolerance)
+            params.setLinearSolverType("MULTIFRONTAL_QR")
             opt = gtsam.DoglegOptimizer(graph, values, params)
         else:
             params = gtsam.GaussNewtonParams()
             params.setMaxIterations(max_iterations)
             params.setRelativeErrorTol(relative_tolerance)
+            params.setLinearSolverType("MULTIFRONTAL_QR")
             opt = gtsam.GaussNewtonOptimizer(graph, values, params)
         result = opt.optimize()
         X = np.array([result.atVector(k) for k in self.keys])
