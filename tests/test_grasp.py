@@ -297,3 +297,25 @@ def test_fgplan_grasp_lifts_the_can(tmp_path):
     res = runner.invoke(app, ["view", str(out), "--save", str(out / "grasp.viser")])
     assert res.exit_code == 0, res.output
     assert (out / "grasp.viser").stat().st_size > 1000
+
+
+def test_the_grasp_benchmarks_scenes_hold_the_idle_arm_clear_of_the_hip():
+    # the seed scene's idle right arm hangs with the hand 6 mm from the hip (r_hip_1): every
+    # turn of the torso then slid it onto the hip, the closest IK solution of 30 % of the
+    # clutter set's unreachable pre-grasp poses; the benchmark's scenes hold it as the board
+    # and heights scenes do
+    from factorgraph_planner.evaluation.grasp_scenes import IDLE_ARM, clutter_scenes, single_object_scenes
+
+    hanging = Scene.load(SCENES / "icub_table_reach.yaml")
+    assert hanging.robot.fixed == {}
+    gaps = []
+    for scene in (hanging, single_object_scenes(n=1)[0], clutter_scenes(n=1)[0]):
+        robot = Robot.from_spec(scene.robot, scene.source)
+        world = World(scene, robot)
+        gaps.append(min(world.link_distance(np.asarray(scene.robot.start), "r_hand", hip)
+                        for hip in ("r_hip_1", "r_hip_3")))
+    assert gaps[0] < 0.01 and min(gaps[1:]) > 0.03, gaps
+    assert all(s.robot.fixed == IDLE_ARM for s in clutter_scenes(n=3) + single_object_scenes(n=3))
+    with pytest.raises(ValueError, match="no link"):
+        World(hanging, Robot.from_spec(hanging.robot, hanging.source)).link_distance(
+            np.asarray(hanging.robot.start), "r_hand", "tail")

@@ -698,6 +698,18 @@ class World:
             self_contact[b] = True
         return distances, self_contact
 
+    def link_distance(self, q: np.ndarray, a: str, b: str) -> float:
+        """Exact distance (m) between the meshes of links `a` and `b` (names) at configuration
+        q (rad, scene joint order); 0 when they touch (fcl's mesh distance is unsigned)."""
+        names = [lk.name for lk in self.links]
+        for name in (a, b):
+            if name not in names:
+                raise ValueError(f"the robot has no link {name!r}")
+        R, p = self._joint_frames(q)
+        oa = self._link_object(names.index(a), R[0], p[0])
+        ob = self._link_object(names.index(b), R[0], p[0])
+        return max(float(fcl.distance(oa, ob, fcl.DistanceRequest(), fcl.DistanceResult())), 0.0)
+
     def self_collisions(self, q: np.ndarray) -> list[tuple[str, str]]:
         """Pairs (moving link, other link) in contact at q; see `excluded_pairs`."""
         R, p = self._joint_frames(q)
