@@ -51,10 +51,11 @@ IDLE_ARM = {"r_shoulder_roll": 0.35, "r_elbow": 0.6}
 
 def _scenes(n: int, seed: int, others: tuple[int, int], label: str, first: int = 0) -> list[Scene]:
     """`n` scenes of one object on the table (with `others` (min, max) neighbours), the
-    object's kind `KINDS` in turn from the `first`-th."""
+    object's kind `KINDS` in turn from the `first`-th; the seed scene's robot with its idle
+    right arm held (`IDLE_ARM`, rad)."""
     rng = np.random.default_rng(seed)
     base = Scene.load(SEED_SCENE).model_dump(mode="json", exclude_none=True)
-    base["robot"]["fixed"] = IDLE_ARM
+    base["robot"]["fixed"] = dict(IDLE_ARM)
     table = base["obstacles"][0]
     out = []
     for i in range(n):

@@ -4,7 +4,8 @@ Each family's weight reads as an inverse variance (weight = 1 / sigma^2, in the 
 residual units): the graph's cost is 0.5 sum_f w_f ||r_f||^2, so at the MAP support states
 X* the Gauss-Newton information is sum_f w_f J_f^T J_f and the approximate posterior over
 the support states is N(X*, (sum_f w_f J_f^T J_f)^-1). GTSAM computes it from the graph
-linearized at X* (`gtsam.Marginals`, by elimination); exact where every family is linear
+linearized at X* (`gtsam.Marginals`, by elimination; where its Cholesky stops on a pivot
+it calls indeterminate, from the SVD of the whitened Jacobian); exact where every family is linear
 (the GP prior, state priors), the local approximation where hinges are active (an inactive
 hinge adds no information). States are [q; qd] or [q; qd; qdd] per support time (rad,
 rad/s, rad/s^2) in the scene's joint order.

@@ -874,6 +874,8 @@ class TrajectoryProblem:
             params = gtsam.DoglegParams()
             params.setMaxIterations(max_iterations)
             params.setRelativeErrorTol(relative_tolerance)
+            # QR, not Cholesky: the jerk prior over many short intervals (its Q(dt)^-1 ~ dt^-5) is
+            # too badly conditioned for Cholesky's pivots, and these optimizers have no damping
             params.setLinearSolverType("MULTIFRONTAL_QR")
             opt = gtsam.DoglegOptimizer(graph, values, params)
         else:
