@@ -58,16 +58,11 @@ def seed_plan(seed_problem):
     return seed_problem.solve()
 
 
-def with_prior(scene, prior: str):
-    """The scene with the GP prior `prior` (`planning.prior`)."""
-    return scene.model_copy(update={"planning": scene.planning.model_copy(update={"prior": prior})})
-
-
 @pytest.fixture(scope="session")
 def cv_scene(seed_scene):
     """The seed scene with the constant-velocity prior (the default is the jerk prior): the
     replanner's mechanisms and its benchmark's constant-velocity figures are pinned on it."""
-    return with_prior(seed_scene, "constant_velocity")
+    return seed_scene.with_updates(prior="constant_velocity")
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ import pytest
 
 from factorgraph_planner.evaluation.sensing import drop_runs, drop_summary, reactive_runs, reactive_summary
 from factorgraph_planner.scene import Scene
-from tests.conftest import SCENES, with_prior
+from tests.conftest import SCENES
 
 pytestmark = pytest.mark.benchmark
 
@@ -27,7 +27,8 @@ def _run_and_record(benchmark, runs, summarise, out_name: str) -> dict:
     to out/<out_name>.json, print the summary; returns it."""
     benchmark.group = "sensing"
     rows: list = []
-    seed = with_prior(Scene.load(SCENES / "icub_table_reach.yaml"), "constant_velocity")  # as the react scene
+    # the constant-velocity prior, as the react scene
+    seed = Scene.load(SCENES / "icub_table_reach.yaml").with_updates(prior="constant_velocity")
     benchmark.pedantic(lambda: rows.extend(runs(seed)),
                        rounds=1, iterations=1)
     summary = summarise(rows)

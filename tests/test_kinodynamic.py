@@ -11,7 +11,7 @@ from scipy.integrate import quad_vec
 
 from factors import AccelerationLimits, TorqueLimits, TrajectoryContext, numerical_jacobian
 from factors.gp import interpolate, interpolation, prior_mean_through, process_covariance, transition
-from tests.conftest import four_state_problem, with_prior
+from tests.conftest import four_state_problem
 from tests.jacobians import assert_family_jacobian, assert_jacobian
 
 CA = "constant_acceleration"
@@ -222,7 +222,7 @@ def test_the_default_acceleration_limit_binds_the_jerk_prior_a_set_one_both(seed
     # also after the scene's round trip through its dict (the limit stays unset)
     cv = seed_plans["constant_velocity"]
     assert cv.success and cv.report["acceleration_limit_ratio"] > 1.0
-    seed_scene = with_prior(seed_scene, "constant_velocity")
+    seed_scene = seed_scene.with_updates(prior="constant_velocity")
     again = type(seed_scene).model_validate(seed_scene.model_dump(exclude={"source"}, exclude_none=True))
     assert world.with_scene(again).check(cv.trajectory.t, cv.trajectory.q).success
     assert not world.with_scene(again).acceleration_enforced  # the limits figure says so
@@ -267,7 +267,7 @@ def test_from_scratch_keeps_the_jerk_prior_given_apart_from_the_scene(seed_scene
     # plan from scratch
     from factorgraph_planner.planning.replan import scratch_problem
 
-    cv_scene = with_prior(seed_scene, "constant_velocity")
+    cv_scene = seed_scene.with_updates(prior="constant_velocity")
     ca_problem = four_state_problem(cv_scene, robot=robot, world=world.with_scene(cv_scene), prior=CA)
     assert ca_problem.scene.planning.prior == CA and ca_problem.world.acceleration_enforced
     assert not world.with_scene(cv_scene).acceleration_enforced

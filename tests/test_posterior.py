@@ -123,15 +123,11 @@ def test_a_posterior_gtsams_cholesky_calls_indeterminate_comes_from_the_svd(toy_
     # holds every direction; the SVD of the whitened Jacobian inverts it
     import gtsam
 
-    from factors import build_graph
+    from factorgraph_planner.planning.posterior import key_ordering, linearization_point
 
     problem = TrajectoryProblem.from_scene(toy_scene, support_states=29, prior="constant_acceleration")
     plan = problem.solve(optimizer="dogleg", max_attempts=1)
-    X = plan.support_states
-    graph, _ = build_graph(problem.families, problem.keys, X)
-    values = gtsam.Values()
-    for k, x in zip(problem.keys, X):
-        values.insert(k, x)
+    graph, values = linearization_point(problem.families, problem.keys, plan.support_states)
     with pytest.raises(RuntimeError, match="Indeterminate"):
         gtsam.Marginals(graph, values)
     post = plan.posterior()
@@ -139,7 +135,7 @@ def test_a_posterior_gtsams_cholesky_calls_indeterminate_comes_from_the_svd(toy_
     assert np.isfinite(S).all() and np.allclose(S, S.T, rtol=0, atol=1e-12 * np.abs(S).max())
     assert np.linalg.eigvalsh(S).min() > 0
     # S is the inverse of the Gauss-Newton information at X
-    A, _ = graph.linearize(values).jacobian(_ordering(problem.keys))
+    A, _ = graph.linearize(values).jacobian(key_ordering(problem.keys))
     H = A.T @ A
     assert np.abs(S @ H - np.eye(len(H))).max() < 1e-5
     d = problem.context.state_dim
@@ -147,35 +143,21 @@ def test_a_posterior_gtsams_cholesky_calls_indeterminate_comes_from_the_svd(toy_
 
 
 def test_the_svd_covariance_is_gtsams_where_gtsam_eliminates(toy_scene):
-    import gtsam
-
-    from factorgraph_planner.planning.posterior import _covariance_by_svd
-    from factors import build_graph
+    from factorgraph_planner.planning.posterior import _covariance_by_svd, linearization_point
 
     problem = TrajectoryProblem(toy_scene, support_states=5, prior="constant_acceleration")
     problem.add(GPPrior(weight=1.0))
     problem.add(StartState(problem.q_start, weight=1e4))
     problem.add(GoalConfiguration(np.asarray(GOAL), weight=1e3))
     X = problem.solve(max_attempts=1).support_states
-    graph, _ = build_graph(problem.families, problem.keys, X)
-    values = gtsam.Values()
-    for k, x in zip(problem.keys, X):
-        values.insert(k, x)
+    graph, values = linearization_point(problem.families, problem.keys, X)
     S = np.linalg.inv(_information(problem)[0])
     C = _covariance_by_svd(graph, values, problem.keys, X.shape[1])
     assert np.abs(C - S).max() <= 1e-9 * np.abs(S).max()
     # a graph that leaves a state free has no covariance: refused, not made finite
     free = TrajectoryProblem(toy_scene, support_states=5, prior="constant_acceleration")
     free.add(GPPrior(weight=1.0))
-    graph, _ = build_graph(free.families, free.keys, X)
+    graph, _ = linearization_point(free.families, free.keys, X)
     with pytest.raises(RuntimeError, match="free"):
         _covariance_by_svd(graph, values, free.keys, X.shape[1])
 
-
-def _ordering(keys: list[int]):
-    import gtsam
-
-    ordering = gtsam.Ordering()
-    for k in keys:
-        ordering.push_back(k)
-    return ordering

@@ -67,10 +67,7 @@ def laplace_posterior(families: list[FactorFamily], keys: list[int], times: np.n
                       X: np.ndarray) -> Posterior:
     """The Laplace approximation at support states X (K, d) of the graph of `families` over
     `keys` (GTSAM's joint marginal of all support states, the graph linearized at X)."""
-    graph, _ = build_graph(families, keys, X)
-    values = gtsam.Values()
-    for k, x in zip(keys, X):
-        values.insert(k, np.asarray(x, float))
+    graph, values = linearization_point(families, keys, X)
     d = X.shape[1]
     try:
         marginals = gtsam.Marginals(graph, values)
@@ -87,6 +84,25 @@ def laplace_posterior(families: list[FactorFamily], keys: list[int], times: np.n
     return Posterior(np.asarray(times, float), np.asarray(X, float).copy(), cov)
 
 
+def linearization_point(families: list[FactorFamily], keys: list[int], X: np.ndarray
+                        ) -> tuple[gtsam.NonlinearFactorGraph, gtsam.Values]:
+    """The graph of `families` over `keys` and the support states X (K, d) as its Values,
+    where the posterior linearizes it."""
+    graph, _ = build_graph(families, keys, X)
+    values = gtsam.Values()
+    for k, x in zip(keys, X):
+        values.insert(k, np.asarray(x, float))
+    return graph, values
+
+
+def key_ordering(keys: list[int]) -> gtsam.Ordering:
+    """A GTSAM elimination ordering of `keys` as listed (the covariance's block order)."""
+    ordering = gtsam.Ordering()
+    for k in keys:
+        ordering.push_back(k)
+    return ordering
+
+
 # singular values below this fraction of the largest count as a direction the graph leaves free
 _FREE_DIRECTION = 1e-12
 
@@ -98,10 +114,7 @@ def _covariance_by_svd(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, 
     graphs whose Cholesky elimination GTSAM calls indeterminate although they are only badly
     conditioned (the jerk prior's Q(dt)^-1 grows as dt^-5 over short intervals); a graph that
     leaves a direction free still raises."""
-    ordering = gtsam.Ordering()
-    for k in keys:
-        ordering.push_back(k)
-    A, _ = graph.linearize(values).jacobian(ordering)
+    A, _ = graph.linearize(values).jacobian(key_ordering(keys))
     _, s, vt = np.linalg.svd(A, full_matrices=False)
     if s.size < len(keys) * d or s[-1] <= _FREE_DIRECTION * s[0]:
         raise RuntimeError("Indeterminate linear system: the plan's graph leaves a direction of its "

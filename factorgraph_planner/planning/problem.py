@@ -311,8 +311,7 @@ class TrajectoryProblem:
             raise PlannerInputError(str(exc), field="planning.prior") from None
         if self.prior != scene.planning.prior:  # a prior given apart from the scene: its scene says it,
             # so that the check holds its plans to that prior's limits (`World.acceleration_enforced`)
-            planning = scene.planning.model_copy(update={"prior": self.prior})
-            scene = scene.model_copy(update={"planning": planning})
+            scene = scene.with_updates(prior=self.prior)
             world = world.with_scene(scene) if world is not None else None
         warm_up_kernels()  # compiled once per process, never inside a timed solve
         t1 = time.perf_counter()
